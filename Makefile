@@ -1,0 +1,40 @@
+# One-command setup: every target creates/updates .venv (Python 3.11) first; idempotent.
+PY ?= python3.11
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.stamp-install
+
+.PHONY: all venv test lint demo bench colcon clean
+
+all: test
+
+$(BIN)/python:
+	$(PY) -m venv $(VENV)
+	$(BIN)/python -m pip install -q --upgrade pip
+
+# torch is installed first and pinned, so nothing later pulls a CUDA build.
+$(STAMP): $(BIN)/python requirements.txt setup.py
+	$(BIN)/pip install -q torch==2.13.0
+	$(BIN)/pip install -q -r requirements.txt
+	$(BIN)/pip install -q --no-deps --no-build-isolation -e .
+	touch $(STAMP)
+
+venv: $(STAMP)
+
+lint: $(STAMP)
+	$(BIN)/ruff check l2b_nav test
+
+test: lint
+	$(BIN)/python -m pytest -q test
+
+demo: $(STAMP)
+	$(BIN)/python -m l2b_nav demo
+
+bench: $(STAMP)
+	$(BIN)/python -m l2b_nav bench sim
+
+colcon: $(STAMP)
+	. $(BIN)/activate && colcon build --base-paths . --build-base build --install-base install
+
+clean:
+	rm -rf build install log .pytest_cache

@@ -1,0 +1,41 @@
+"""``python -m l2b_nav <verb>``: train, eval, report, bench, demo."""
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+#: verb -> (module with add_arguments(parser) and main(args), help)
+VERBS = {
+    "train": ("l2b_nav.learn.train", "train SARL / L2B-SARL (imitation, then V-learning)"),
+    "eval": ("l2b_nav.eval.cli", "evaluate a policy on the test cases (paper Table I)"),
+    "report": ("l2b_nav.eval.report", "tables and figures from evaluation JSON files"),
+    "bench": ("l2b_nav.bench.cli", "benchmarks: sim, train, ros"),
+    "demo": ("l2b_nav.ros.launcher", "start crowd_sim + policy nodes and summarise episodes"),
+}
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="python -m l2b_nav", description=__doc__)
+    sub = parser.add_subparsers(dest="verb", metavar="{" + ",".join(VERBS) + "}", required=True)
+    for verb, (module, help_) in VERBS.items():
+        p = sub.add_parser(verb, help=help_, description=help_)
+        importlib.import_module(module).add_arguments(p)
+        p.set_defaults(_module=module)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(importlib.import_module(args._module).main(args) or 0)
+    except ValueError as exc:  # bad input: one clear line, no traceback
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,27 @@
+"""``python -m l2b_nav bench {sim,train,ros}``: print medians, optionally write JSON."""
+from __future__ import annotations
+
+import argparse
+import importlib
+import json
+from pathlib import Path
+
+TARGETS = {"sim": "l2b_nav.bench.sim", "train": "l2b_nav.bench.train", "ros": "l2b_nav.bench.ros"}
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("target", choices=sorted(TARGETS), help="what to measure")
+    p.add_argument("--json", type=Path, default=None, help="also write the figures to this JSON file")
+    p.add_argument("--repeats", type=int, default=5, help="runs per figure; the median is reported")
+    p.add_argument("--quick", action="store_true", help="shorter runs (smoke test)")
+
+
+def main(args: argparse.Namespace) -> int:
+    if args.repeats < 1:
+        raise ValueError(f"--repeats={args.repeats} is invalid: expected an integer >= 1")
+    result = importlib.import_module(TARGETS[args.target]).run(repeats=args.repeats, quick=args.quick)
+    if args.json is not None:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(result, indent=2) + "\n")
+        print(f"wrote {args.json}")
+    return 0

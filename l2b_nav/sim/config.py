@@ -1,0 +1,114 @@
+"""Environment configuration: one dataclass, validated, loadable from ``config/env.yaml``."""
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, fields
+from pathlib import Path
+from typing import Any, Mapping
+
+import yaml
+
+REACTIONS = ("gaussian", "evac")
+BEEP_ZONES = ("front", "full")
+MAX_HUMANS = 50
+
+
+@dataclass(frozen=True)
+class EnvConfig:
+    """Every parameter of the crowd simulation; sources are in ``config/env.yaml``."""
+
+    num_humans: int = 5
+    time_step: float = 0.25
+    time_limit: float = 25.0
+    circle_radius: float = 4.0
+    start_noise: float = 1.0
+    human_radius: float = 0.3
+    robot_radius: float = 0.3
+    v_pref: float = 1.0
+    human_v_pref: float = 1.0
+    discomfort_dist: float = 0.2
+    beep_range: float = 1.0
+    alpha: float = 0.1
+    collision_penalty: float = -0.25
+    success_reward: float = 1.0
+    beta: float = 0.2
+    eta: float = 0.5
+    rs_time_scaling: bool = True
+    reaction: str = "evac"
+    beep_zone: str = "front"
+    robot_visible: bool = False
+    beep: bool = True
+    neighbor_dist: float = 10.0
+    max_neighbors: int = 10
+    time_horizon: float = 5.0
+    time_horizon_obst: float = 5.0
+    rvo_radius_margin: float = 0.01
+
+    def __post_init__(self) -> None:
+        _check_int(self, "num_humans", 0, MAX_HUMANS)
+        _check_int(self, "max_neighbors", 1, 1000)
+        for name in ("time_step", "time_limit", "circle_radius", "human_radius", "robot_radius",
+                     "v_pref", "human_v_pref", "beep_range", "neighbor_dist", "time_horizon",
+                     "time_horizon_obst"):
+            _check_float(self, name, lo=0.0, lo_open=True)
+        for name in ("start_noise", "discomfort_dist", "alpha", "beta", "eta", "rvo_radius_margin"):
+            _check_float(self, name, lo=0.0)
+        _check_float(self, "collision_penalty", hi=0.0)
+        _check_float(self, "success_reward", lo=0.0, lo_open=True)
+        if self.time_step > self.time_limit:
+            raise ValueError(f"time_step={self.time_step} must not exceed time_limit={self.time_limit}")
+        _check_choice(self, "reaction", REACTIONS)
+        _check_choice(self, "beep_zone", BEEP_ZONES)
+        for name in ("rs_time_scaling", "robot_visible", "beep"):
+            if not isinstance(getattr(self, name), bool):
+                raise ValueError(f"{name}={getattr(self, name)!r} must be true or false")
+
+    def replace(self, **changes: Any) -> "EnvConfig":
+        """A copy with some fields changed (validated again)."""
+        return dataclasses.replace(self, **changes)
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> "EnvConfig":
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(data) - known)
+        if unknown:
+            raise ValueError(f"unknown environment parameter(s) {unknown}; known: {sorted(known)}")
+        return cls(**dict(data))
+
+    @classmethod
+    def from_yaml(cls, path: str | Path, **overrides: Any) -> "EnvConfig":
+        data = yaml.safe_load(Path(path).read_text()) or {}
+        data.update(overrides)
+        return cls.from_dict(data)
+
+
+def _check_int(cfg: EnvConfig, name: str, lo: int, hi: int) -> None:
+    value = getattr(cfg, name)
+    if isinstance(value, bool) or not isinstance(value, int) or not lo <= value <= hi:
+        raise ValueError(f"{name}={value!r} is invalid: expected an integer in [{lo}, {hi}]")
+
+
+def _check_float(cfg: EnvConfig, name: str, lo: float | None = None, hi: float | None = None,
+                 lo_open: bool = False) -> None:
+    value = getattr(cfg, name)
+    ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+    if ok and lo is not None:
+        ok = value > lo if lo_open else value >= lo
+    if ok and hi is not None:
+        ok = value <= hi
+    if not ok:
+        lo_s = "" if lo is None else (f"> {lo}" if lo_open else f">= {lo}")
+        hi_s = "" if hi is None else f"<= {hi}"
+        rng = " and ".join(s for s in (lo_s, hi_s) if s)
+        raise ValueError(f"{name}={value!r} is invalid: expected a finite number {rng}")
+    object.__setattr__(cfg, name, float(value))
+
+
+def _check_choice(cfg: EnvConfig, name: str, choices: tuple[str, ...]) -> None:
+    value = getattr(cfg, name)
+    if value not in choices:
+        raise ValueError(f"{name}={value!r} is invalid: expected one of {list(choices)}")

@@ -1,0 +1,91 @@
+"""Gymnasium environment ``l2b_nav/CrowdNav-v0``: the paper's circle-crossing task with beeps."""
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from .actions import action_table
+from .config import EnvConfig
+from .scenario import case_rng, circle_crossing
+from .world import World
+
+ROBOT_FIELDS = ("px", "py", "vx", "vy", "radius", "gx", "gy", "v_pref", "theta", "r_b")
+HUMAN_FIELDS = ("px", "py", "vx", "vy", "radius")
+
+
+class CrowdNavEnv(gym.Env):
+    """Robot crossing a circle of ORCA pedestrians; actions are design doc §3.3 indices.
+
+    Observation (Dict): ``robot`` (10: px, py, vx, vy, radius, gx, gy, v_pref, theta, r_b),
+    ``humans`` (N x 5: px, py, vx, vy, radius) and ``closest`` (5, the crowd-agent state of
+    Eq. 11). ``options={"stream": "test", "case": k}`` in ``reset`` replays a fixed case.
+    Use :meth:`step_command` for a raw (vx, vy, beep) command.
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 4}
+
+    def __init__(self, config: EnvConfig | None = None, render_mode: str | None = None, **kwargs: Any):
+        cfg = config if config is not None else EnvConfig()
+        self.cfg = cfg.replace(**kwargs) if kwargs else cfg
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode={render_mode!r} is invalid: expected one of "
+                             f"{self.metadata['render_modes']} or None")
+        self.render_mode = render_mode
+        self.actions = action_table(self.cfg.beep, self.cfg.v_pref)
+        self.action_space = spaces.Discrete(len(self.actions))
+        n = self.cfg.num_humans
+        big = np.float32(1e3)
+        self.observation_space = spaces.Dict({
+            "robot": spaces.Box(-big, big, (len(ROBOT_FIELDS),), np.float32),
+            "humans": spaces.Box(-big, big, (n, len(HUMAN_FIELDS)), np.float32),
+            "closest": spaces.Box(-big, big, (len(HUMAN_FIELDS),), np.float32),
+        })
+        self.world: World | None = None
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        options = options or {}
+        if "case" in options:
+            rng = case_rng(options.get("stream", "test"), int(options["case"]))
+        else:
+            rng = self.np_random
+        self.world = World(self.cfg, circle_crossing(self.cfg, rng), record=self.render_mode is not None)
+        return self._obs(), {}
+
+    def step(self, action):
+        if not self.action_space.contains(action):
+            raise ValueError(f"action={action!r} is invalid: expected an integer in [0, {self.action_space.n - 1}]")
+        vx, vy, beep = self.actions[int(action)]
+        return self.step_command(vx, vy, bool(beep))
+
+    def step_command(self, vx: float, vy: float, beep: bool = False):
+        """Raw command: map-frame velocity in m/s (clipped to v_pref) and beep flag."""
+        if self.world is None:
+            raise RuntimeError("call reset() before step()")
+        if not (math.isfinite(vx) and math.isfinite(vy)):
+            raise ValueError(f"command (vx={vx}, vy={vy}) is not finite; expected finite m/s")
+        res = self.world.step(vx, vy, beep)
+        terminated = res.outcome in ("success", "collision")
+        truncated = res.outcome == "timeout"
+        info = {"r_e": res.r_e, "r_s": res.r_s, "d_t": res.d_t, "beep": res.beep, "reacted": res.reacted,
+                "human_overlaps": res.human_overlaps, "outcome": res.outcome, "time": self.world.time}
+        if res.outcome is not None:
+            info["episode_metrics"] = self.world.metrics
+        return self._obs(), float(res.reward), terminated, truncated, info
+
+    def _obs(self) -> dict:
+        w = self.world
+        return {"robot": w.robot_state().astype(np.float32),
+                "humans": w.human_states().astype(np.float32).reshape(self.cfg.num_humans, 5),
+                "closest": w.closest_human().astype(np.float32)}
+
+    def render(self):
+        if self.render_mode is None:
+            gym.logger.warn("render() called without render_mode; pass render_mode='rgb_array'")
+            return None
+        from .render import render_rgb
+        return render_rgb(self.world)

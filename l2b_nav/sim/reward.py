@@ -1,0 +1,35 @@
+"""The L2B reward R = R_e + R_s (paper Eq. 5-7), vectorised; used by the env and the planner.
+
+d_t is the *surface* distance between the robot and the closest pedestrian (centre distance
+minus both radii), taken as the closest approach within the step, as CrowdNav measures
+``dmin``: with it, "collision" is d_t < 0 (Sec. V-A: r_c + r_i >= d) and the discomfort
+distance d_disc = 0.2 m is a gap between bodies, as in CrowdNav.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .config import EnvConfig
+
+
+def reward_env(d_t, reached, t, cfg: EnvConfig) -> np.ndarray:
+    """R_e of Eq. (6): 1 - alpha t/t_lim at the goal, -0.25 on collision (checked first), else 0."""
+    d_t = np.asarray(d_t, dtype=float)
+    collided = d_t < 0.0
+    goal = cfg.success_reward - cfg.alpha * np.asarray(t, dtype=float) / cfg.time_limit
+    return np.where(collided, cfg.collision_penalty, np.where(np.asarray(reached, bool), goal, 0.0))
+
+
+def reward_social(d_t, beep, cfg: EnvConfig) -> np.ndarray:
+    """R_s of Eq. (7): beta (d_t - r_b) if beeping at someone within r_b, else eta (d_t - d_disc)
+    inside the discomfort distance, else 0; times the time step if ``rs_time_scaling``."""
+    d_t = np.asarray(d_t, dtype=float)
+    beep = np.asarray(beep, dtype=bool)
+    rs = np.where(beep & (d_t < cfg.beep_range), cfg.beta * (d_t - cfg.beep_range),
+                  np.where(d_t < cfg.discomfort_dist, cfg.eta * (d_t - cfg.discomfort_dist), 0.0))
+    return rs * cfg.time_step if cfg.rs_time_scaling else rs
+
+
+def reward(d_t, reached, beep, t, cfg: EnvConfig) -> tuple[np.ndarray, np.ndarray]:
+    """(R_e, R_s) of Eq. (5); the reward is their sum."""
+    return reward_env(d_t, reached, t, cfg), reward_social(d_t, beep, cfg)

@@ -1,0 +1,79 @@
+"""Circle-crossing scenarios (paper Sec. V-A, CrowdNav's generator) from disjoint seed streams."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .config import EnvConfig
+
+#: Seed streams never overlap: the stream id is part of the seed entropy.
+STREAMS = {"test": 0, "val": 1, "train": 2}
+ROBOT_START = (0.0, -4.0)
+ROBOT_GOAL = (0.0, 4.0)
+
+
+@dataclass(frozen=True)
+class Scenario:
+    robot_start: np.ndarray  # (2,)
+    robot_goal: np.ndarray  # (2,)
+    human_starts: np.ndarray  # (N, 2)
+    human_goals: np.ndarray  # (N, 2)
+    human_radii: np.ndarray  # (N,)
+
+
+def case_rng(stream: str, index: int) -> np.random.Generator:
+    """Random generator of case ``index`` of a seed stream ("test", "val" or "train")."""
+    if stream not in STREAMS:
+        raise ValueError(f"stream={stream!r} is invalid: expected one of {sorted(STREAMS)}")
+    if int(index) < 0:
+        raise ValueError(f"case index={index} is invalid: expected an integer >= 0")
+    return np.random.default_rng([0x12B, STREAMS[stream], int(index)])
+
+
+def circle_crossing(cfg: EnvConfig, rng: np.random.Generator, max_tries: int = 1000,
+                    max_restarts: int = 100) -> Scenario:
+    """Humans on a circle with uniform noise, goals opposite; rejection as in CrowdNav.
+
+    A human is redrawn while it is closer than r_i + r_j + d_disc to any placed agent's start
+    or goal. Random sequential placement can jam (about 1 in 4 layouts at N = 20 on the 4 m
+    circle), so a jammed layout is restarted from scratch with the same generator: the result
+    stays a deterministic function of the seed.
+    """
+    for _ in range(max_restarts):
+        scenario = _place(cfg, rng, max_tries)
+        if scenario is not None:
+            return scenario
+    raise RuntimeError(f"could not place num_humans={cfg.num_humans} on a circle of radius "
+                       f"{cfg.circle_radius} m; use fewer humans or a larger circle_radius")
+
+
+def _place(cfg: EnvConfig, rng: np.random.Generator, max_tries: int) -> Scenario | None:
+    r = cfg.circle_radius
+    start = np.array(ROBOT_START) * r / 4.0
+    goal = np.array(ROBOT_GOAL) * r / 4.0
+    n = cfg.num_humans
+    pts = np.empty((2 * n + 2, 2))  # starts and goals of everyone placed so far
+    radii = np.empty(2 * n + 2)
+    pts[0], pts[1] = start, goal
+    radii[:2] = cfg.robot_radius
+    k = 2
+    batch = 32  # candidates drawn at once; the first valid one is taken (CrowdNav's rule)
+    for _ in range(n):
+        for _try in range(0, max_tries, batch):
+            angle = rng.random(batch) * 2 * np.pi
+            noise = (rng.random((batch, 2)) - 0.5) * cfg.start_noise * cfg.human_v_pref
+            cand = np.stack([r * np.cos(angle), r * np.sin(angle)], axis=1) + noise
+            min_d = radii[:k] + cfg.human_radius + cfg.discomfort_dist
+            diff = cand[:, None, :] - pts[None, :k]
+            ok = ((diff ** 2).sum(-1) >= min_d ** 2).all(axis=1)
+            if ok.any():
+                p = cand[int(np.argmax(ok))]
+                break
+        else:
+            return None
+        pts[k], pts[k + 1] = p, -p
+        radii[k:k + 2] = cfg.human_radius
+        k += 2
+    starts = pts[2:k:2].reshape(n, 2)
+    return Scenario(start, goal, starts.copy(), -starts, np.full(n, cfg.human_radius))
