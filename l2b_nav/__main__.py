@@ -15,19 +15,22 @@ VERBS = {
 }
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(verb: str | None = None) -> argparse.ArgumentParser:
+    """The top-level parser; only the chosen verb's module is imported (fast --help)."""
     parser = argparse.ArgumentParser(prog="python -m l2b_nav", description=__doc__)
     sub = parser.add_subparsers(dest="verb", metavar="{" + ",".join(VERBS) + "}", required=True)
-    for verb, (module, help_) in VERBS.items():
-        p = sub.add_parser(verb, help=help_, description=help_)
-        importlib.import_module(module).add_arguments(p)
-        p.set_defaults(_module=module)
+    for name, (module, help_) in VERBS.items():
+        p = sub.add_parser(name, help=help_, description=help_)
+        if name == verb:
+            importlib.import_module(module).add_arguments(p)
+            p.set_defaults(_module=module)
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
+    argv = sys.argv[1:] if argv is None else argv
+    verb = next((a for a in argv if not a.startswith("-")), None)
+    args = build_parser(verb if verb in VERBS else None).parse_args(argv)
     try:
         return int(importlib.import_module(args._module).main(args) or 0)
     except ValueError as exc:  # bad input: one clear line, no traceback

@@ -1,0 +1,34 @@
+# l2b_nav training hyper-parameters (l2b_nav.learn.train.TrainConfig); sources per line.
+policy: l2b_sarl          # sarl | l2b_sarl (paper Sec. V-A)
+beta: 0.2                 # Eq. (7) path-clearing factor; paper default 0.2
+seed: 0
+env: {}                   # overrides of config/env.yaml, e.g. {reaction: gaussian}
+gamma: 0.9                # discount, paper Sec. V-A
+# imitation learning (paper: 3k ORCA episodes, Adam lr 0.01, 50 epochs) -- scaled to this machine
+il_episodes: 1000         # paper 3000; 1000 reach the same start here (docs/results.md)
+il_densities: [5, 10, 15, 20]
+il_epochs: 10             # paper 50
+il_lr: 0.01               # paper
+il_batch: 100             # CrowdNav train.config
+il_safety_space: 0.15     # CrowdNav IL ORCA safety space
+# V-learning (paper: Adam lr 0.001, batch 100, 20k episodes, eps 0.5->0.1 over the first 5k)
+rl_episodes: 4000         # paper 20000 (budget: <= 15 min on 2 cores)
+rl_lr: 0.001              # paper
+batch_size: 100           # paper
+num_envs: 32              # worlds stepped together (one forward pass for all lookaheads)
+grad_steps_per_step: 2    # TD updates per batched environment step
+target_update_steps: 500  # gradient steps between target-network copies (fixed target, Mnih 2015)
+replay_capacity: 100000   # CrowdNav capacity
+eps_start: 0.5            # paper
+eps_end: 0.1              # paper
+eps_fraction: 0.25        # paper: first 5k of 20k episodes
+curriculum:               # [start fraction, densities]; paper: N=10 then N=20; here all N after half
+  - [0.0, [10]]
+  - [0.5, [5, 10, 15, 20]]
+bf16_acting: true         # bf16 autocast for the acting forward pass (AMX); updates stay fp32
+val_every: 500            # episodes between validations (val stream, greedy)
+val_cases: 50             # validation cases per density
+val_densities: [5, 10, 15, 20]
+checkpoint_every: 1000
+final_eval_cases: 500     # test cases per N for the table in model.json (reporting only)
+final_eval_densities: [5, 10, 15, 20]

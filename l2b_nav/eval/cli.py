@@ -1,0 +1,109 @@
+"""``python -m l2b_nav eval``: the paper's Table I on fixed test cases (design doc §3.2)."""
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+from .. import PACKAGE_DIR
+from ..sim.config import EnvConfig
+from .metrics import format_table, summarize
+from .runner import episode_env, run_case, run_cases
+
+POLICY_CHOICES = ("l2b_sarl", "sarl", "orca")
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--policy", choices=POLICY_CHOICES, required=True)
+    p.add_argument("--beta", type=float, default=None, help="pick the bundled L2B-SARL model of this beta")
+    p.add_argument("--model", type=Path, default=None, help="model file (overrides the bundled one)")
+    p.add_argument("--humans", type=int, nargs="+", default=[5, 10, 15, 20], help="densities N")
+    p.add_argument("--cases", type=int, default=500, help="test cases per N")
+    p.add_argument("--first-case", type=int, default=0, help="index K of the first test case")
+    p.add_argument("--json", type=Path, default=None, help="write the results here")
+    p.add_argument("--workers", type=int, default=None, help="processes (default: all cores)")
+    p.add_argument("--plots", type=Path, default=None, help="write trajectory PNGs of chosen cases here")
+    p.add_argument("--plot-cases", type=int, nargs="*", default=[0, 1, 2], help="case offsets to plot")
+    p.add_argument("--env", type=Path, default=None, help="env YAML for the orca baseline (default config/env.yaml)")
+
+
+def _load_trained(policy, beta, model):
+    from ..learn.planner import load_planner
+
+    return load_planner(policy, beta, model, num_threads=1)
+
+
+def _rebuild(state_dict, meta):
+    from ..learn.network import ValueNetwork
+    from ..learn.planner import Planner
+
+    net = ValueNetwork(**meta["network"])
+    net.load_state_dict(state_dict)
+    return Planner(net, EnvConfig.from_dict(meta["env"]), gamma=meta["gamma"], closest_only=meta["closest_only"],
+                   meta=meta)
+
+
+def _orca(env_dict):
+    from ..learn.orca_policy import OrcaPolicy
+
+    return OrcaPolicy(EnvConfig.from_dict(env_dict))
+
+
+def evaluate(loader, loader_args, densities, cases, first_case=0, workers=None) -> dict:
+    if cases < 1:
+        raise ValueError(f"--cases={cases} is invalid: expected an integer >= 1")
+    if first_case < 0:
+        raise ValueError(f"--first-case={first_case} is invalid: expected an integer >= 0")
+    for n in densities:
+        if not 0 <= n <= 50:
+            raise ValueError(f"--humans {n} is invalid: expected integers in [0, 50]")
+    eps = run_cases(loader, loader_args, list(densities), list(range(first_case, first_case + cases)), "test",
+                    workers)
+    return {str(n): summarize(e) for n, e in eps.items()}
+
+
+def evaluate_planner(planner, densities, cases, first_case=0, workers=None) -> dict:
+    """Exact evaluation of an in-memory planner (used at the end of training)."""
+    meta = {**planner.meta, **planner.file_signature()}
+    return evaluate(_rebuild, ({k: v.clone() for k, v in planner.net.state_dict().items()}, meta), densities,
+                    cases, first_case, workers)
+
+
+def main(args: argparse.Namespace) -> int:
+    t0 = time.time()
+    if args.policy == "orca":
+        env_path = args.env or PACKAGE_DIR.parent / "config" / "env.yaml"
+        env_cfg = EnvConfig.from_yaml(env_path) if Path(env_path).is_file() else EnvConfig()
+        if args.beta is not None:
+            env_cfg = env_cfg.replace(beta=args.beta)
+        loader, largs = _orca, (env_cfg.to_dict(),)
+        planner = _orca(env_cfg.to_dict())
+        model = None
+    else:
+        if args.policy == "sarl" and args.beta is not None and args.model is None:
+            raise ValueError("--beta selects an L2B-SARL model; SARL has no beep and one bundled model")
+        planner = _load_trained(args.policy, args.beta, args.model)
+        loader, largs = _load_trained, (args.policy, args.beta, args.model)
+        model = str(args.model) if args.model else f"bundled:{Path(planner.meta.get('path', '')).name or args.policy}"
+    result = evaluate(loader, largs, args.humans, args.cases, args.first_case, args.workers)
+    beta = planner.env_cfg.beta if args.policy == "l2b_sarl" else None
+    result.update({"policy": args.policy, "beta": beta, "model": model, "first_case": args.first_case,
+                   "wall_time_s": round(time.time() - t0, 1)})
+    print(format_table(result, f"{args.policy} (beta={beta}) on test cases {args.first_case}.."
+                               f"{args.first_case + args.cases - 1}"))
+    print(f"{time.time() - t0:.1f}s")
+    if args.json:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(result, indent=2) + "\n")
+        print(f"wrote {args.json}")
+    if args.plots:
+        from ..sim.render import save_png
+
+        for n in args.humans:
+            for off in args.plot_cases:
+                k = args.first_case + off
+                world = run_case(planner, episode_env(planner, n), k, "test", record=True)
+                save_png(world, args.plots / f"{args.policy}_N{n}_case{k}.png")
+        print(f"wrote figures to {args.plots}")
+    return 0

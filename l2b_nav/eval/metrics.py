@@ -1,0 +1,56 @@
+"""Aggregate per-episode metrics into the paper's Table I figures (design doc §3.2)."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+
+def summarize(episodes: list[dict]) -> dict:
+    """episodes: dicts with outcome, time, steps, beeps, discomfort_steps, min_separation, path_length."""
+    n = len(episodes)
+    if n == 0:
+        raise ValueError("no episodes to summarise")
+    outcomes = [e["outcome"] for e in episodes]
+    succ = [e for e in episodes if e["outcome"] == "success"]
+    steps = sum(e["steps"] for e in episodes)
+    seps = [e["min_separation"] for e in episodes if math.isfinite(e["min_separation"])]
+    rate = {k: outcomes.count(k) / n for k in ("success", "collision", "timeout")}
+    return {
+        **rate,
+        "time": float(np.mean([e["time"] for e in succ])) if succ else None,
+        "beep_frequency": sum(e["beeps"] for e in episodes) / max(steps, 1),
+        "discomfort_frequency": sum(e["discomfort_steps"] for e in episodes) / max(steps, 1),
+        "min_separation": float(np.mean(seps)) if seps else None,
+        "path_length": float(np.mean([e["path_length"] for e in succ])) if succ else None,
+        "cases": n,
+        "success_ci95": wilson(rate["success"], n),
+    }
+
+
+def wilson(p: float, n: int, z: float = 1.96) -> list[float]:
+    """95 % Wilson score interval of a rate p over n cases."""
+    denom = 1 + z * z / n
+    centre = (p + z * z / (2 * n)) / denom
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
+    return [round(max(0.0, centre - half), 4), round(min(1.0, centre + half), 4)]
+
+
+def episode_dict(case: int, metrics) -> dict:
+    return {"case": case, "outcome": metrics.outcome, "time": metrics.time, "steps": metrics.steps,
+            "beeps": metrics.beeps, "discomfort_steps": metrics.discomfort_steps,
+            "min_separation": metrics.min_separation, "path_length": metrics.path_length}
+
+
+def format_table(result: dict, title: str = "") -> str:
+    """Text table in the layout of the paper's Table I plus beep and discomfort frequency."""
+    lines = [title] if title else []
+    lines.append(f"{'N':>3} {'Success':>8} {'Collision':>9} {'Timeout':>8} {'Time':>7} {'Beep%':>6} "
+                 f"{'Disc%':>6} {'cases':>6}")
+    keys = sorted((k for k in result if k.isdigit()), key=int, reverse=True)
+    for k in keys:
+        r = result[k]
+        t = f"{r['time']:.2f}" if r["time"] is not None else "-"
+        lines.append(f"{k:>3} {r['success']:8.3f} {r['collision']:9.3f} {r['timeout']:8.3f} {t:>7} "
+                     f"{100 * r['beep_frequency']:6.2f} {100 * r['discomfort_frequency']:6.2f} {r['cases']:6d}")
+    return "\n".join(lines)

@@ -1,0 +1,92 @@
+"""Run policies on fixed cases: one episode at a time (exact, as the ROS node decides) or batched."""
+from __future__ import annotations
+
+import os
+from concurrent.futures import ProcessPoolExecutor
+
+import numpy as np
+
+from ..sim.config import EnvConfig
+from ..sim.scenario import case_rng, circle_crossing
+from ..sim.world import World
+from .metrics import episode_dict
+
+
+def run_case(planner, env_cfg: EnvConfig, case_index: int, stream: str = "test", record: bool = False):
+    """One episode of ``case_index`` with ``planner.decide`` each step; returns the World."""
+    world = World(env_cfg, circle_crossing(env_cfg, case_rng(stream, case_index)), record=record)
+    while not world.done:
+        d = planner.decide(world.robot_state(), world.human_states(), world.time)
+        world.step(d.vx, d.vy, d.beep)
+    return world
+
+
+def episode_env(planner, num_humans: int) -> EnvConfig:
+    """The evaluation world: the planner's own environment parameters at density N."""
+    return planner.env_cfg.replace(num_humans=num_humans)
+
+
+# -- parallel exact evaluation ----------------------------------------------------------------
+_WORKER = {}
+
+
+def _init_worker(loader, loader_args):
+    import torch
+
+    torch.set_num_threads(1)
+    _WORKER["planner"] = loader(*loader_args)
+
+
+def _run_chunk(job):
+    n, cases, stream = job
+    planner = _WORKER["planner"]
+    cfg = episode_env(planner, n)
+    return n, [episode_dict(k, run_case(planner, cfg, k, stream).metrics) for k in cases]
+
+
+def run_cases(loader, loader_args: tuple, densities: list[int], cases: list[int], stream: str = "test",
+              workers: int | None = None) -> dict[int, list[dict]]:
+    """Exact episodes for every (N, case), spread over ``workers`` processes (default: all cores).
+
+    ``loader(*loader_args)`` builds the planner inside each worker (models are not pickled).
+    Results do not depend on the number of workers: every episode is decided on its own.
+    """
+    workers = workers or os.cpu_count() or 1
+    chunk = max(1, len(cases) // (4 * workers) + 1)
+    jobs = [(n, cases[i:i + chunk], stream) for n in densities for i in range(0, len(cases), chunk)]
+    out: dict[int, list[dict]] = {n: [] for n in densities}
+    if workers == 1:
+        _init_worker(loader, loader_args)
+        results = map(_run_chunk, jobs)
+        for n, eps in results:
+            out[n].extend(eps)
+    else:
+        with ProcessPoolExecutor(workers, initializer=_init_worker, initargs=(loader, loader_args)) as ex:
+            for n, eps in ex.map(_run_chunk, jobs):
+                out[n].extend(eps)
+    for n in out:
+        out[n].sort(key=lambda e: e["case"])
+    return out
+
+
+# -- batched evaluation (training-time validation) --------------------------------------------
+def run_batched(planner, base_cfg: EnvConfig, densities: list[int], cases: list[int], stream: str = "val",
+                num_envs: int = 64) -> dict[int, list[dict]]:
+    """Greedy episodes of all (N, case) pairs, many worlds per forward pass (fast, not bit-exact)."""
+    from ..learn.vec import VecWorlds
+
+    out: dict[int, list[dict]] = {}
+    for n in densities:
+        vec = VecWorlds(base_cfg, min(num_envs, len(cases)), stream, list(cases), lambda n=n: n, max(n, 1))
+        eps = []
+        while vec.active:
+            idx = vec.active
+            robot, humans, mask, t = vec.observe(idx)
+            a = planner.act_batch(robot, humans, mask, t)
+            _, finished = vec.step(idx, planner.actions[a])
+            eps.extend(episode_dict(k, m) for k, _, m in finished)
+            vec.restart_finished(idx)
+        out[n] = sorted(eps, key=lambda e: e["case"])
+    return out
+
+

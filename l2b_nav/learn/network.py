@@ -1,0 +1,48 @@
+"""SARL value network (Chen et al. 2019) with masks for any number of humans."""
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+from .features import HUMAN_DIM, SELF_DIM
+
+
+def mlp(sizes: list[int], last_relu: bool = False) -> nn.Sequential:
+    layers: list[nn.Module] = []
+    for i in range(len(sizes) - 1):
+        layers.append(nn.Linear(sizes[i], sizes[i + 1]))
+        if i < len(sizes) - 2 or last_relu:
+            layers.append(nn.ReLU())
+    return nn.Sequential(*layers)
+
+
+class ValueNetwork(nn.Module):
+    """V(s^jn): per-human MLP, attention over [e_i, mean(e)], weighted sum, value MLP (CrowdNav sizes).
+
+    ``mask`` (B, N) marks real humans; padded rows get zero attention and do not enter the
+    mean, so padding never changes the value. With no human the crowd feature is zero.
+    """
+
+    def __init__(self, mlp1=(150, 100), mlp2=(100, 50), attention=(100, 100), mlp3=(150, 100, 100)):
+        super().__init__()
+        self.sizes = {"mlp1": list(mlp1), "mlp2": list(mlp2), "attention": list(attention), "mlp3": list(mlp3)}
+        d_in = SELF_DIM + HUMAN_DIM
+        self.mlp1 = mlp([d_in, *mlp1], last_relu=True)
+        self.mlp2 = mlp([mlp1[-1], *mlp2])
+        self.attention = mlp([2 * mlp1[-1], *attention, 1])
+        self.mlp3 = mlp([SELF_DIM + mlp2[-1], *mlp3, 1])
+
+    def forward(self, self_f: torch.Tensor, human_f: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+        b, n, _ = human_f.shape
+        joint = torch.cat([self_f[:, None, :].expand(b, n, self_f.shape[-1]), human_f], dim=-1)
+        e = self.mlp1(joint)  # (B, N, 100)
+        h = self.mlp2(e)  # (B, N, 50)
+        m = mask.to(e.dtype)[..., None]
+        count = m.sum(1).clamp(min=1.0)
+        mean = (e * m).sum(1) / count  # (B, 100)
+        scores = self.attention(torch.cat([e, mean[:, None, :].expand_as(e)], dim=-1)).squeeze(-1)
+        scores = scores.masked_fill(~mask, float("-inf"))
+        weights = torch.softmax(scores, dim=1)
+        weights = torch.nan_to_num(weights, nan=0.0)  # rows with no human at all
+        crowd = (weights[..., None] * h).sum(1)  # (B, 50)
+        return self.mlp3(torch.cat([self_f, crowd], dim=-1)).squeeze(-1)

@@ -1,0 +1,194 @@
+"""The one-step-lookahead planner shared by training, evaluation and the ROS policy node.
+
+value(a) = R(s, a) + gamma^(dt * v_pref) * V(s'_a)   (paper Eq. 2), s'_a from the crowd
+predictor (``predictor.predict``); all actions of all environments in one forward pass.
+"""
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from .. import PACKAGE_DIR
+from ..sim.actions import action_table
+from ..sim.config import EnvConfig
+from .features import FEATURE_LAYOUT, closest_only, rotate, to_tensors
+from .network import ValueNetwork
+from .predictor import predict
+
+FORMAT_VERSION = 1
+MODELS_DIR = PACKAGE_DIR / "models"
+POLICIES = ("sarl", "l2b_sarl")
+
+
+class ModelError(RuntimeError):
+    """A model file is missing, corrupt or does not match this code."""
+
+
+@dataclass
+class Decision:
+    vx: float
+    vy: float
+    beep: bool
+    action: int
+
+
+def pad_humans(humans_list: list[np.ndarray], n_max: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Stack per-environment (N_b, 5) arrays into (B, N_max, 5) with a validity mask (B, N_max)."""
+    n_max = max([len(h) for h in humans_list] + [0]) if n_max is None else n_max
+    out = np.zeros((len(humans_list), max(n_max, 1), 5))
+    out[..., 4] = 0.3  # harmless radius for padding rows
+    mask = np.zeros((len(humans_list), max(n_max, 1)), dtype=bool)
+    for i, h in enumerate(humans_list):
+        out[i, :len(h)] = h
+        mask[i, :len(h)] = True
+    return out, mask
+
+
+class Planner:
+    """SARL / L2B-SARL decision maker around a :class:`ValueNetwork`."""
+
+    def __init__(self, net: ValueNetwork, env_cfg: EnvConfig, gamma: float = 0.9, closest_only: bool = False,
+                 bf16: bool = False, meta: dict | None = None):
+        self.net = net.eval()
+        self.env_cfg = env_cfg
+        self.gamma = gamma
+        self.closest_only = closest_only
+        self.bf16 = bf16
+        self.actions = action_table(env_cfg.beep, env_cfg.v_pref)
+        self.discount = gamma ** (env_cfg.time_step * env_cfg.v_pref)
+        self.meta = meta or {}
+
+    @property
+    def policy(self) -> str:
+        return "l2b_sarl" if self.env_cfg.beep else "sarl"
+
+    @classmethod
+    def untrained(cls, policy: str = "l2b_sarl", env_cfg: EnvConfig | None = None, seed: int = 0) -> "Planner":
+        _check_policy(policy)
+        torch.manual_seed(seed)
+        cfg = (env_cfg or EnvConfig()).replace(beep=policy == "l2b_sarl")
+        return cls(ValueNetwork(), cfg, meta={"policy": policy, "untrained": True})
+
+    # -- values ---------------------------------------------------------------------------
+    def value(self, robot: np.ndarray, humans: np.ndarray, mask: np.ndarray) -> torch.Tensor:
+        """V of joint states: robot (B, 10), humans (B, N, 5), mask (B, N)."""
+        self_f, human_f = rotate(robot, humans)
+        if self.closest_only:
+            mask = closest_only(human_f, mask)
+        s, h, m = to_tensors(self_f, human_f, mask)
+        with torch.no_grad(), torch.autocast("cpu", dtype=torch.bfloat16, enabled=self.bf16):
+            return self.net(s, h, m).float()
+
+    def scores(self, robot: np.ndarray, humans: np.ndarray, mask: np.ndarray, t: np.ndarray) -> np.ndarray:
+        """Lookahead value of every action, (B, A)."""
+        look = predict(self.env_cfg, self.actions, robot, humans, mask, t)
+        b, a = look.reward.shape
+        n = humans.shape[1]
+        v = self.value(look.robot.reshape(b * a, 10), look.humans.reshape(b * a, n, 5),
+                       np.broadcast_to(mask[:, None, :], (b, a, n)).reshape(b * a, n)).numpy().reshape(b, a)
+        return look.reward + np.where(look.terminal, 0.0, self.discount * v)
+
+    def act_batch(self, robot, humans, mask, t, epsilon: float = 0.0, rng: np.random.Generator | None = None):
+        """Greedy (or epsilon-greedy, training only) action index per environment."""
+        best = np.argmax(self.scores(robot, humans, mask, t), axis=1)
+        if epsilon > 0.0:
+            rng = rng or np.random.default_rng()
+            explore = rng.random(len(best)) < epsilon
+            best = np.where(explore, rng.integers(0, len(self.actions), len(best)), best)
+        return best
+
+    def decide(self, robot_state: np.ndarray, humans: np.ndarray, t: float = 0.0) -> Decision:
+        """One decision for one robot: robot_state (10,), humans (N, 5) with N >= 0."""
+        robot_state = np.asarray(robot_state, dtype=float).reshape(1, 10)
+        humans = np.asarray(humans, dtype=float).reshape(-1, 5)
+        if not (np.isfinite(robot_state).all() and np.isfinite(humans).all() and math.isfinite(t)):
+            raise ValueError("observation contains NaN or infinite values")
+        h, m = pad_humans([humans])
+        k = int(self.act_batch(robot_state, h, m, np.array([t]))[0])
+        vx, vy, beep = self.actions[k]
+        return Decision(float(vx), float(vy), bool(beep > 0.5), k)
+
+    # -- files ----------------------------------------------------------------------------
+    def save(self, path: str | Path, meta: dict | None = None) -> Path:
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        meta = {**self.meta, **(meta or {})}
+        meta.update(self.file_signature())
+        torch.save({"state_dict": self.net.state_dict(), "meta": meta}, path)
+        path.with_suffix(".json").write_text(json.dumps(meta, indent=2, default=str) + "\n")
+        self.meta = meta
+        return path
+
+    def file_signature(self) -> dict:
+        return {"format_version": FORMAT_VERSION, "policy": self.policy, "num_actions": len(self.actions),
+                "feature_layout": FEATURE_LAYOUT, "network": self.net.sizes, "env": self.env_cfg.to_dict(),
+                "gamma": self.gamma, "closest_only": self.closest_only}
+
+
+def _check_policy(policy: str) -> None:
+    if policy not in POLICIES:
+        raise ValueError(f"policy={policy!r} is invalid: expected one of {list(POLICIES)}")
+
+
+def bundled_model_path(policy: str, beta: float | None = None) -> Path:
+    """Bundled weights by name: sarl.pt, l2b_sarl_beta<beta>.pt."""
+    _check_policy(policy)
+    if policy == "sarl":
+        return MODELS_DIR / "sarl.pt"
+    beta = 0.2 if beta is None else float(beta)
+    return MODELS_DIR / f"l2b_sarl_beta{beta:g}.pt"
+
+
+def train_command(policy: str, beta: float | None, path: Path) -> str:
+    beta_arg = f" --beta {beta:g}" if policy == "l2b_sarl" and beta is not None else ""
+    return f"python -m l2b_nav train --policy {policy}{beta_arg} --out {path.parent / path.stem}"
+
+
+def load_planner(policy: str | None = "l2b_sarl", beta: float | None = 0.2, model_path: str | Path | None = None,
+                 num_threads: int | None = None, bf16: bool = False) -> Planner:
+    """Load a bundled model by (policy, beta) or a file; checks it matches this code."""
+    if num_threads is not None:
+        if int(num_threads) < 1:
+            raise ValueError(f"num_threads={num_threads} is invalid: expected an integer >= 1")
+        torch.set_num_threads(int(num_threads))
+    if model_path is None:
+        path = bundled_model_path(policy or "l2b_sarl", beta)
+    else:
+        path = Path(model_path)
+        if path.is_dir():
+            path = path / "model.pt"
+    how = train_command(policy or "l2b_sarl", beta, path if model_path is None else Path("runs/model"))
+    if not path.is_file():
+        raise ModelError(f"model file {path} does not exist; make it with: {how}")
+    try:
+        blob = torch.load(path, map_location="cpu", weights_only=True)
+        meta, state = blob["meta"], blob["state_dict"]
+    except Exception as exc:  # noqa: BLE001 - any failure to read means a corrupt file
+        raise ModelError(f"model file {path} is corrupt or not an l2b_nav model ({exc.__class__.__name__}); "
+                         f"re-create it with: {how}") from None
+    problems = []
+    if meta.get("format_version") != FORMAT_VERSION:
+        problems.append(f"format_version {meta.get('format_version')} != {FORMAT_VERSION}")
+    if meta.get("feature_layout") != FEATURE_LAYOUT:
+        problems.append("feature layout differs from this code")
+    if policy is not None and meta.get("policy") != policy:
+        problems.append(f"policy {meta.get('policy')!r} != requested {policy!r}")
+    env_cfg = EnvConfig.from_dict(meta.get("env", {}))
+    if meta.get("num_actions") != len(action_table(env_cfg.beep)):
+        problems.append(f"action set size {meta.get('num_actions')} does not match beep={env_cfg.beep}")
+    if problems:
+        raise ModelError(f"model file {path} does not match this code: {'; '.join(problems)}; "
+                         f"re-train with: {how}")
+    net = ValueNetwork(**meta["network"])
+    try:
+        net.load_state_dict(state)
+    except Exception as exc:  # noqa: BLE001
+        raise ModelError(f"model file {path} has weights that do not fit the network ({exc}); "
+                         f"re-train with: {how}") from None
+    return Planner(net, env_cfg, gamma=meta.get("gamma", 0.9), closest_only=meta.get("closest_only", False),
+                   bf16=bf16, meta=meta)

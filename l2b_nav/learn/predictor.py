@@ -1,0 +1,50 @@
+"""One-step crowd predictor a real robot can run: constant velocity, plus the beep reaction.
+
+For every environment b and candidate action a it predicts the next joint state and the
+reward R(s, a) with the environment's own reward code (``l2b_nav.sim.reward``).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..sim import beep as beep_model
+from ..sim.config import EnvConfig
+from ..sim.geometry import closest_distance
+from ..sim.reward import reward
+
+
+@dataclass
+class Lookahead:
+    robot: np.ndarray  # (B, A, 10) predicted robot states
+    humans: np.ndarray  # (B, A, N, 5) predicted human states
+    reward: np.ndarray  # (B, A) R_e + R_s of the transition
+    terminal: np.ndarray  # (B, A) predicted collision or arrival
+
+
+def predict(cfg: EnvConfig, actions: np.ndarray, robot: np.ndarray, humans: np.ndarray, mask: np.ndarray,
+            t: np.ndarray) -> Lookahead:
+    """robot (B, 10), humans (B, N, 5), mask (B, N), t (B,) seconds; actions (A, 3) = (vx, vy, beep)."""
+    b, a = robot.shape[0], actions.shape[0]
+    dt = cfg.time_step
+    pos, goal = robot[:, None, 0:2], robot[:, None, 5:7]  # (B, 1, 2)
+    v_a = np.broadcast_to(actions[None, :, :2], (b, a, 2))
+    beeps = np.broadcast_to(actions[None, :, 2] > 0.5, (b, a))
+    h_pos = np.broadcast_to(humans[:, None, :, 0:2], (b, a) + humans.shape[1:2] + (2,))
+    h_vel = np.broadcast_to(humans[:, None, :, 2:4], h_pos.shape)
+    if beeps.any():
+        front = beep_model.front_direction(v_a, np.broadcast_to(goal - pos, (b, a, 2)))
+        h_vel, _ = beep_model.react(h_pos, h_vel, np.broadcast_to(pos, (b, a, 2)), front, beeps,
+                                    cfg.beep_range, cfg.reaction, cfg.beep_zone)
+    radii = humans[:, None, :, 4]
+    centre = closest_distance(h_pos - pos[:, :, None, :], h_vel - v_a[:, :, None, :], dt)
+    surface = np.where(mask[:, None, :], centre - radii - robot[:, None, None, 4], np.inf)
+    d_t = surface.min(axis=-1) if surface.shape[-1] else np.full((b, a), np.inf)
+    new_pos = pos + v_a * dt
+    reached = np.sqrt(((new_pos - goal) ** 2).sum(-1)) < robot[:, None, 4]
+    r_e, r_s = reward(d_t, reached, beeps, t[:, None] + dt, cfg)
+    next_robot = np.concatenate([new_pos, v_a, np.broadcast_to(robot[:, None, 4:], (b, a, 6))], axis=-1)
+    next_humans = np.concatenate([h_pos + h_vel * dt, h_vel, np.broadcast_to(radii, h_pos.shape[:-1])[..., None]],
+                                 axis=-1)
+    return Lookahead(next_robot, next_humans, r_e + r_s, reached | (d_t < 0))

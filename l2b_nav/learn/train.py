@@ -1,0 +1,409 @@
+"""``python -m l2b_nav train``: imitation learning from ORCA, then V-learning (paper Sec. V-A).
+
+Read top to bottom: config -> imitation data -> imitation fit -> RL loop (act in a batch of
+worlds with the lookahead planner, store transitions, TD updates against a target network,
+validate, checkpoint) -> select the best validated weights -> final evaluation -> model files.
+"""
+from __future__ import annotations
+
+import argparse
+import copy
+import csv
+import dataclasses
+import json
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+import yaml
+
+from .. import PACKAGE_DIR
+from ..eval.metrics import episode_dict, format_table, summarize
+from ..eval.runner import run_batched
+from ..sim.config import EnvConfig
+from ..sim.scenario import case_rng, circle_crossing
+from ..sim.world import World
+from .features import rotate
+from .network import ValueNetwork
+from .orca_policy import OrcaPolicy
+from .planner import POLICIES, Planner, pad_humans
+from .replay import ReplayMemory
+from .vec import VecWorlds
+
+DEFAULT_CONFIG = PACKAGE_DIR.parent / "config" / "train.yaml"
+
+
+@dataclass
+class TrainConfig:
+    """Every training hyper-parameter; sources are given in ``config/train.yaml``."""
+
+    policy: str = "l2b_sarl"
+    beta: float = 0.2
+    seed: int = 0
+    env: dict = field(default_factory=dict)  # overrides of config/env.yaml
+    gamma: float = 0.9
+    # imitation learning
+    il_episodes: int = 1000
+    il_densities: list = field(default_factory=lambda: [5, 10, 15, 20])
+    il_epochs: int = 10
+    il_lr: float = 0.01
+    il_batch: int = 100
+    il_safety_space: float = 0.15
+    # reinforcement learning
+    rl_episodes: int = 4000
+    rl_lr: float = 0.001
+    batch_size: int = 100
+    num_envs: int = 32
+    grad_steps_per_step: int = 2
+    target_update_steps: int = 500
+    replay_capacity: int = 100000
+    eps_start: float = 0.5
+    eps_end: float = 0.1
+    eps_fraction: float = 0.25
+    curriculum: list = field(default_factory=lambda: [[0.0, [10]], [0.5, [5, 10, 15, 20]]])
+    bf16_acting: bool = True
+    # validation / checkpoints
+    val_every: int = 500
+    val_cases: int = 50
+    val_densities: list = field(default_factory=lambda: [5, 10, 15, 20])
+    checkpoint_every: int = 1000
+    final_eval_cases: int = 500
+    final_eval_densities: list = field(default_factory=lambda: [5, 10, 15, 20])
+
+    def __post_init__(self):
+        if self.policy not in POLICIES:
+            raise ValueError(f"policy={self.policy!r} is invalid: expected one of {list(POLICIES)}")
+        for name in ("il_episodes", "rl_episodes", "il_epochs", "final_eval_cases"):
+            if int(getattr(self, name)) < 0:
+                raise ValueError(f"{name}={getattr(self, name)} is invalid: expected an integer >= 0")
+        for name in ("num_envs", "batch_size", "il_batch", "val_every", "val_cases", "checkpoint_every",
+                     "replay_capacity", "target_update_steps"):
+            if int(getattr(self, name)) < 1:
+                raise ValueError(f"{name}={getattr(self, name)} is invalid: expected an integer >= 1")
+        if not 0.0 <= self.beta <= 10.0:
+            raise ValueError(f"beta={self.beta} is invalid: expected a number in [0, 10] (paper: 0.1..0.4)")
+        if not 0.0 < self.gamma < 1.0:
+            raise ValueError(f"gamma={self.gamma} is invalid: expected a number in (0, 1)")
+
+    @classmethod
+    def load(cls, path: Path | None, **overrides) -> "TrainConfig":
+        data = yaml.safe_load(Path(path).read_text()) if path else {}
+        known = {f.name for f in dataclasses.fields(cls)}
+        bad = sorted(set(data or {}) - known)
+        if bad:
+            raise ValueError(f"unknown training parameter(s) {bad} in {path}")
+        data = {**(data or {}), **{k: v for k, v in overrides.items() if v is not None}}
+        return cls(**data)
+
+    def env_config(self) -> EnvConfig:
+        base = EnvConfig.from_yaml(PACKAGE_DIR.parent / "config" / "env.yaml") \
+            if (PACKAGE_DIR.parent / "config" / "env.yaml").is_file() else EnvConfig()
+        return base.replace(**{**self.env, "beta": float(self.beta), "beep": self.policy == "l2b_sarl"})
+
+
+# ---------------------------------------------------------------------------------------------
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--policy", choices=POLICIES, default=None, help="sarl (9 actions) or l2b_sarl (17, beeps)")
+    p.add_argument("--beta", type=float, default=None, help="path-clearing penalty factor of Eq. (7)")
+    p.add_argument("--out", type=Path, required=True, help="run directory (model.pt, model.json, log.csv)")
+    p.add_argument("--config", type=Path, default=DEFAULT_CONFIG, help="training YAML (default config/train.yaml)")
+    p.add_argument("--seed", type=int, default=None)
+    p.add_argument("--rl-episodes", type=int, default=None, help="override rl_episodes")
+    p.add_argument("--il-episodes", type=int, default=None, help="override il_episodes")
+    p.add_argument("--final-eval-cases", type=int, default=None, help="test cases per N for the final table")
+    p.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE",
+                   help="override any training key (YAML value), e.g. --set num_envs=16 env.reaction=gaussian")
+    p.add_argument("--resume", action="store_true", help="continue the run in --out from its last checkpoint")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def main(args: argparse.Namespace) -> int:
+    overrides = {"policy": args.policy, "beta": args.beta, "seed": args.seed, "rl_episodes": args.rl_episodes,
+                 "il_episodes": args.il_episodes, "final_eval_cases": args.final_eval_cases}
+    if args.resume and (args.out / "config.json").is_file():
+        cfg = TrainConfig(**json.loads((args.out / "config.json").read_text()))
+    else:
+        if not args.config.is_file():
+            raise ValueError(f"--config {args.config} does not exist")
+        cfg = TrainConfig.load(args.config, **overrides)
+    for item in args.set:
+        key, sep, value = item.partition("=")
+        if not sep:
+            raise ValueError(f"--set {item!r} is invalid: expected KEY=VALUE")
+        value = yaml.safe_load(value)
+        if key.startswith("env."):
+            cfg = dataclasses.replace(cfg, env={**cfg.env, key[4:]: value})
+        elif key in {f.name for f in dataclasses.fields(TrainConfig)}:
+            cfg = dataclasses.replace(cfg, **{key: value})
+        else:
+            raise ValueError(f"--set {key}: unknown training parameter")
+    train(cfg, args.out, resume=args.resume, progress=not args.quiet)
+    return 0
+
+
+# ---------------------------------------------------------------------------------------------
+def git_commit() -> str:
+    try:
+        out = subprocess.run(["git", "rev-parse", "HEAD"], cwd=PACKAGE_DIR.parent, capture_output=True,
+                             text=True, timeout=5)
+        dirty = subprocess.run(["git", "status", "--porcelain", "--", "l2b_nav", "config"], cwd=PACKAGE_DIR.parent,
+                               capture_output=True, text=True, timeout=5).stdout.strip()
+        return out.stdout.strip() + ("-dirty" if dirty else "") if out.returncode == 0 else "unknown"
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+
+
+def discounted_values(rewards: list[float], discount: float) -> list[float]:
+    """V(s_i) = sum_{t>=i} discount^(t-i) r_t (CrowdNav's imitation targets)."""
+    out, acc = [], 0.0
+    for r in reversed(rewards):
+        acc = r + discount * acc
+        out.append(acc)
+    return out[::-1]
+
+
+def collect_demonstrations(cfg: TrainConfig, env_cfg: EnvConfig, discount: float):
+    """ORCA robot episodes from the train stream; successful and collision episodes are kept."""
+    orca = OrcaPolicy(env_cfg, safety_space=cfg.il_safety_space)
+    rng = np.random.default_rng(cfg.seed)
+    robots, humans_list, values, outcomes = [], [], [], []
+    for k in range(cfg.il_episodes):
+        n = int(rng.choice(cfg.il_densities))
+        wcfg = env_cfg.replace(num_humans=n)
+        world = World(wcfg, circle_crossing(wcfg, case_rng("train", 10_000_000 + k)))
+        states, rewards = [], []
+        while not world.done:
+            states.append((world.robot_state(), world.human_states()))
+            d = orca.decide(world.robot_state(), world.human_states(), world.time)
+            rewards.append(world.step(d.vx, d.vy, False).reward)
+        outcomes.append(world.metrics.outcome)
+        if world.metrics.outcome in ("success", "collision"):
+            for (r, h), v in zip(states, discounted_values(rewards, discount)):
+                robots.append(r)
+                humans_list.append(h)
+                values.append(v)
+    return robots, humans_list, np.array(values), outcomes
+
+
+def fit_values(net: ValueNetwork, robots, humans_list, values, n_max: int, epochs: int, lr: float, batch: int,
+               gen: torch.Generator) -> list[float]:
+    """Imitation: regress V on demonstration returns (MSE, Adam). Returns the loss per epoch."""
+    humans, mask = pad_humans(humans_list, n_max)
+    self_f, human_f = rotate(np.stack(robots), humans)
+    s, h, m = (torch.tensor(self_f, dtype=torch.float32), torch.tensor(human_f, dtype=torch.float32),
+               torch.tensor(mask))
+    y = torch.tensor(values, dtype=torch.float32)
+    opt = torch.optim.Adam(net.parameters(), lr=lr)
+    losses = []
+    net.train()
+    for _ in range(epochs):
+        perm = torch.randperm(len(y), generator=gen)
+        total = 0.0
+        for i in range(0, len(y), batch):
+            j = perm[i:i + batch]
+            loss = torch.nn.functional.mse_loss(net(s[j], h[j], m[j]), y[j])
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+            total += float(loss.detach()) * len(j)
+        losses.append(total / max(len(y), 1))
+    net.eval()
+    return losses
+
+
+def epsilon_at(cfg: TrainConfig, episode: int) -> float:
+    """Linear decay from eps_start to eps_end over the first eps_fraction of the episodes."""
+    horizon = max(1.0, cfg.eps_fraction * cfg.rl_episodes)
+    frac = min(1.0, episode / horizon)
+    return cfg.eps_start + frac * (cfg.eps_end - cfg.eps_start)
+
+
+def densities_at(cfg: TrainConfig, episode: int) -> list[int]:
+    """Density curriculum: the last stage whose start fraction has been reached."""
+    frac = episode / max(1, cfg.rl_episodes)
+    choice = cfg.curriculum[0][1]
+    for start, dens in cfg.curriculum:
+        if frac >= start:
+            choice = dens
+    return list(choice)
+
+
+def validate(planner: Planner, cfg: TrainConfig, env_cfg: EnvConfig) -> dict:
+    eps = run_batched(planner, env_cfg, cfg.val_densities, list(range(cfg.val_cases)), stream="val")
+    table = {str(n): summarize(e) for n, e in eps.items()}
+    succ = np.mean([t["success"] for t in table.values()])
+    times = [t["time"] for t in table.values() if t["time"] is not None]
+    table["score"] = float(succ - 0.01 * (np.mean(times) if times else 25.0))
+    return table
+
+
+class Progress:
+    def __init__(self, total: int, enabled: bool):
+        self.total, self.enabled, self.t0, self.last = total, enabled, time.time(), 0.0
+
+    def update(self, done: int, text: str) -> None:
+        now = time.time()
+        if not self.enabled or (now - self.last < 1.0 and done < self.total):
+            return
+        self.last = now
+        frac = done / max(1, self.total)
+        bar = "#" * int(30 * frac)
+        sys.stderr.write(f"\r[{bar:<30}] {done}/{self.total} {text} {time.time() - self.t0:5.0f}s ")
+        sys.stderr.flush()
+
+    def close(self) -> None:
+        if self.enabled:
+            sys.stderr.write("\n")
+
+
+# ---------------------------------------------------------------------------------------------
+def train(cfg: TrainConfig, out: Path, resume: bool = False, progress: bool = True) -> Path:
+    """Run imitation + V-learning into ``out``; returns the path of model.pt."""
+    t_start = time.time()
+    out.mkdir(parents=True, exist_ok=True)
+    torch.set_num_threads(1)
+    torch.manual_seed(cfg.seed)
+    gen = torch.Generator().manual_seed(cfg.seed)
+    rng = np.random.default_rng(cfg.seed + 1)
+    env_cfg = cfg.env_config()
+    n_max = max([max(d) for _, d in cfg.curriculum] + list(cfg.il_densities) + [1])
+    (out / "config.json").write_text(json.dumps(dataclasses.asdict(cfg), indent=2) + "\n")
+    net = ValueNetwork()
+    planner = Planner(net, env_cfg, gamma=cfg.gamma, bf16=cfg.bf16_acting,
+                      meta={"policy": cfg.policy, "beta": cfg.beta})
+    state = {"episode": 0, "step": 0, "grad_steps": 0, "best_score": -1e9, "wall_time": 0.0, "il": None}
+    ckpt = out / "checkpoint.pt"
+    optimizer = torch.optim.Adam(net.parameters(), lr=cfg.rl_lr)
+    if resume and ckpt.is_file():
+        blob = torch.load(ckpt, weights_only=False)
+        net.load_state_dict(blob["net"])
+        optimizer.load_state_dict(blob["optimizer"])
+        state = blob["state"]
+        gen.set_state(blob["gen"])
+        print(f"resumed {out} at episode {state['episode']}")
+    target = copy.deepcopy(net).eval()
+
+    # 1) imitation learning from an ORCA robot --------------------------------------------------
+    if state["il"] is None:
+        t0 = time.time()
+        robots, humans_list, values, outcomes = collect_demonstrations(cfg, env_cfg, planner.discount)
+        t1 = time.time()
+        losses = fit_values(net, robots, humans_list, values, n_max, cfg.il_epochs, cfg.il_lr, cfg.il_batch, gen) \
+            if len(values) else []
+        target.load_state_dict(net.state_dict())
+        state["il"] = {"episodes": cfg.il_episodes, "states": len(values),
+                       "orca_success": outcomes.count("success") / max(1, len(outcomes)),
+                       "collect_s": round(t1 - t0, 1), "fit_s": round(time.time() - t1, 1), "losses": losses}
+        print(f"imitation: {len(values)} states from {cfg.il_episodes} ORCA episodes "
+              f"(success {state['il']['orca_success']:.2f}), loss {losses[:1]} -> {losses[-1:]}, "
+              f"{time.time() - t0:.0f}s", flush=True)
+
+    # 2) V-learning ------------------------------------------------------------------------------
+    memory = ReplayMemory(cfg.replay_capacity, n_max)
+    log_path = out / "log.csv"
+    new_log = not (resume and log_path.is_file())
+    log_file = log_path.open("w" if new_log else "a", newline="")
+    log = csv.writer(log_file)
+    if new_log:
+        log.writerow(["episode", "step", "grad_steps", "epsilon", "success", "collision", "timeout", "beep_freq",
+                      "loss", "val_score", "wall_s"])
+    case_counter = iter(range(state["episode"] * 7 + 1, 10**9))  # fresh train cases after a resume
+    vec = VecWorlds(env_cfg, cfg.num_envs, "train", case_counter,
+                    lambda: int(rng.choice(densities_at(cfg, state["episode"]))), n_max)
+    recent: list[str] = []
+    beeps = steps = 0
+    loss_val = float("nan")
+    bar = Progress(cfg.rl_episodes, progress)
+    discount = planner.discount
+    t_rl = time.time()
+    val_next = (state["episode"] // cfg.val_every + 1) * cfg.val_every
+    ckpt_next = (state["episode"] // cfg.checkpoint_every + 1) * cfg.checkpoint_every
+    while state["episode"] < cfg.rl_episodes:
+        idx = vec.active
+        robot, humans, mask, t = vec.observe(idx)
+        a = planner.act_batch(robot, humans, mask, t, epsilon_at(cfg, state["episode"]), rng)
+        results, finished = vec.step(idx, planner.actions[a])
+        robot2, humans2, mask2, _ = vec.observe(idx)
+        s = (*rotate(robot, humans), mask)
+        s2 = (*rotate(robot2, humans2), mask2)
+        rewards = np.array([r.reward for r in results])
+        terminal = np.array([r.outcome in ("success", "collision") for r in results])
+        memory.push(s, rewards, s2, terminal)
+        vec.restart_finished(idx)
+        beeps += int(sum(r.beep for r in results))
+        steps += len(results)
+        state["step"] += 1
+        for _k, _n, m in finished:
+            recent = (recent + [m.outcome])[-200:]
+        state["episode"] += len(finished)
+        # TD updates: y = r + gamma^(dt v_pref) V_target(s') for non-terminal s'
+        if len(memory) >= cfg.batch_size:
+            net.train()
+            for _ in range(cfg.grad_steps_per_step):
+                bs, br, bs2, bt = memory.sample(cfg.batch_size, gen)
+                with torch.no_grad():
+                    y = br + discount * target(*bs2) * (~bt).float()
+                loss = torch.nn.functional.mse_loss(net(*bs), y)
+                optimizer.zero_grad()
+                loss.backward()
+                optimizer.step()
+                state["grad_steps"] += 1
+                if state["grad_steps"] % cfg.target_update_steps == 0:
+                    target.load_state_dict(net.state_dict())
+            net.eval()
+            loss_val = float(loss)
+        rates = {k: recent.count(k) / max(1, len(recent)) for k in ("success", "collision", "timeout")}
+        bar.update(min(state["episode"], cfg.rl_episodes),
+                   f"eps={epsilon_at(cfg, state['episode']):.2f} S/C/T={rates['success']:.2f}/"
+                   f"{rates['collision']:.2f}/{rates['timeout']:.2f} loss={loss_val:.4f}")
+        if state["episode"] >= val_next or state["episode"] >= cfg.rl_episodes:
+            val_next += cfg.val_every
+            table = validate(planner, cfg, env_cfg)
+            if table["score"] > state["best_score"]:
+                state["best_score"] = table["score"]
+                state["best_episode"] = state["episode"]
+                state["best_val"] = table
+                torch.save(net.state_dict(), out / "best_net.pt")
+            log.writerow([state["episode"], state["step"], state["grad_steps"],
+                          round(epsilon_at(cfg, state["episode"]), 3), rates["success"], rates["collision"],
+                          rates["timeout"], beeps / max(1, steps), loss_val, table["score"],
+                          round(state["wall_time"] + time.time() - t_start, 1)])
+            log_file.flush()
+            bar.close()
+            print(format_table(table, f"validation at episode {state['episode']} (score {table['score']:.3f})"),
+                  flush=True)
+        if state["episode"] >= ckpt_next:
+            ckpt_next += cfg.checkpoint_every
+            torch.save({"net": net.state_dict(), "optimizer": optimizer.state_dict(), "state": state,
+                        "gen": gen.get_state()}, ckpt)
+    bar.close()
+    log_file.close()
+    rl_s = time.time() - t_rl
+    wall = state["wall_time"] + time.time() - t_start
+    state["wall_time"] = wall
+
+    # 3) select the best validated weights, evaluate, write the model ------------------------------
+    if (out / "best_net.pt").is_file():
+        net.load_state_dict(torch.load(out / "best_net.pt", weights_only=True))
+    planner.bf16 = False
+    final = {}
+    if cfg.final_eval_cases > 0:
+        from ..eval.cli import evaluate_planner
+
+        final = evaluate_planner(planner, cfg.final_eval_densities, cfg.final_eval_cases, first_case=0)
+        print(format_table(final, "final evaluation (test cases)"), flush=True)
+    meta = {"policy": cfg.policy, "beta": cfg.beta, "action_set": len(planner.actions), "config": dataclasses.asdict(cfg),
+            "commit": git_commit(), "wall_time_s": round(wall, 1), "rl_wall_time_s": round(rl_s, 1),
+            "imitation": state["il"], "rl_episodes": state["episode"], "env_steps": int(steps),
+            "grad_steps": state["grad_steps"], "best_episode": state.get("best_episode"),
+            "validation": state.get("best_val"), "evaluation": final, "torch": torch.__version__,
+            "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
+    path = planner.save(out / "model.pt", meta)
+    torch.save({"net": net.state_dict(), "optimizer": optimizer.state_dict(), "state": state,
+                "gen": gen.get_state()}, ckpt)
+    print(f"wrote {path} ({wall:.0f}s wall, {state['grad_steps']} gradient steps)", flush=True)
+    return path

@@ -1,0 +1,61 @@
+"""A batch of independent worlds stepped together (training and validation rollouts)."""
+from __future__ import annotations
+
+from typing import Callable
+
+import numpy as np
+
+from ..sim.config import EnvConfig
+from ..sim.scenario import case_rng, circle_crossing
+from ..sim.world import World
+from .planner import pad_humans
+
+
+class VecWorlds:
+    """``num`` worlds; a finished world restarts on the next case of its seed stream.
+
+    ``density`` returns the number of humans of each new episode; ``cases`` is an iterator of
+    case indices (so train, validation and test episodes come from disjoint, fixed streams).
+    """
+
+    def __init__(self, cfg: EnvConfig, num: int, stream: str, cases, density: Callable[[], int], n_max: int):
+        self.cfg, self.stream, self.cases, self.density, self.n_max = cfg, stream, iter(cases), density, n_max
+        self.worlds: list[World | None] = [None] * num
+        self.case_of = [-1] * num
+        for i in range(num):
+            self._restart(i)
+
+    def _restart(self, i: int) -> None:
+        k = next(self.cases, None)
+        if k is None:
+            self.worlds[i] = None
+            return
+        cfg = self.cfg.replace(num_humans=int(self.density()))
+        self.worlds[i] = World(cfg, circle_crossing(cfg, case_rng(self.stream, k)))
+        self.case_of[i] = k
+
+    @property
+    def active(self) -> list[int]:
+        return [i for i, w in enumerate(self.worlds) if w is not None]
+
+    def observe(self, idx: list[int]):
+        """(robot (B, 10), humans (B, n_max, 5), mask (B, n_max), t (B,)) of worlds ``idx``."""
+        ws = [self.worlds[i] for i in idx]
+        humans, mask = pad_humans([w.human_states() for w in ws], self.n_max)
+        return np.stack([w.robot_state() for w in ws]), humans, mask, np.array([w.time for w in ws])
+
+    def step(self, idx: list[int], commands: np.ndarray):
+        """Step worlds ``idx`` with rows (vx, vy, beep); returns (results, finished metrics list)."""
+        results, finished = [], []
+        for i, (vx, vy, beep) in zip(idx, commands):
+            w = self.worlds[i]
+            res = w.step(vx, vy, beep > 0.5)
+            results.append(res)
+            if w.done:
+                finished.append((self.case_of[i], w.crowd.n, w.metrics))
+        return results, finished
+
+    def restart_finished(self, idx: list[int]) -> None:
+        for i in idx:
+            if self.worlds[i] is not None and self.worlds[i].done:
+                self._restart(i)
