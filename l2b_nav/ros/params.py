@@ -1,0 +1,211 @@
+"""ROS parameter helpers: declare typed parameters with descriptors and ranges, reject bad ones clearly.
+
+Every environment parameter of :class:`l2b_nav.sim.EnvConfig` becomes a crowd_sim parameter of the
+same name. Defaults come from ``config/crowd_sim.yaml`` (the file that also works as ``--params-file``);
+the built-in values below are used only when that file cannot be found.
+"""
+from __future__ import annotations
+
+import sys
+from dataclasses import dataclass, fields
+from pathlib import Path
+from typing import Any
+
+import yaml
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType
+from rclpy.exceptions import InvalidParameterTypeException, ParameterException
+
+from l2b_nav.sim.config import BEEP_ZONES, MAX_HUMANS, REACTIONS, EnvConfig
+
+PACKAGE = "l2b_nav"
+
+
+class ParameterError(ValueError):
+    """A parameter given to a node is of the wrong type or out of range (one clear line)."""
+
+
+@dataclass(frozen=True)
+class Spec:
+    """One ROS parameter: type, description, range (inclusive) or choices."""
+
+    type: type
+    description: str
+    lo: float | None = None
+    hi: float | None = None
+    choices: tuple[str, ...] = ()
+
+    def descriptor(self, name: str, read_only: bool = False) -> ParameterDescriptor:
+        d = ParameterDescriptor(name=name, description=self.description, read_only=read_only)
+        if self.type is bool:
+            d.type = ParameterType.PARAMETER_BOOL
+        elif self.type is int:
+            d.type = ParameterType.PARAMETER_INTEGER
+            if self.lo is not None:
+                d.integer_range = [IntegerRange(from_value=int(self.lo), to_value=int(self.hi), step=1)]
+        elif self.type is float:
+            d.type = ParameterType.PARAMETER_DOUBLE
+            if self.lo is not None:
+                d.floating_point_range = [FloatingPointRange(from_value=float(self.lo), to_value=float(self.hi),
+                                                             step=0.0)]
+        else:
+            d.type = ParameterType.PARAMETER_STRING
+        if self.choices:
+            d.additional_constraints = "one of: " + ", ".join(self.choices)
+        elif self.lo is not None:
+            d.additional_constraints = f"{self.type.__name__} in [{self.lo}, {self.hi}]"
+        return d
+
+    def expected(self) -> str:
+        if self.choices:
+            return "one of " + ", ".join(repr(c) for c in self.choices)
+        kind = {bool: "true or false", int: "an integer", float: "a floating-point number (write 1.0, not 1)",
+                str: "a string"}[self.type]
+        return kind + (f" in [{self.lo}, {self.hi}]" if self.lo is not None else "")
+
+    def check(self, name: str, value: Any) -> Any:
+        """The value if it has the right type, range and choice; else :class:`ParameterError`."""
+        ok = isinstance(value, self.type) and not (self.type is not bool and isinstance(value, bool))
+        if ok and self.lo is not None:
+            ok = self.lo <= value <= self.hi
+        if ok and self.choices:
+            ok = value in self.choices
+        if not ok:
+            raise ParameterError(f"parameter {name}={value!r} is invalid: expected {self.expected()}")
+        return value
+
+
+#: Environment parameters (names and meaning of l2b_nav.sim.EnvConfig; sources in config/env.yaml).
+ENV_SPECS: dict[str, Spec] = {
+    "num_humans": Spec(int, "number of pedestrians N (paper: 5, 10, 15, 20)", 0, MAX_HUMANS),
+    "time_step": Spec(float, "simulation and control period [s] (CrowdNav 0.25)", 0.01, 1.0),
+    "time_limit": Spec(float, "episode time limit t_lim [s], Eq. (6)", 0.25, 600.0),
+    "circle_radius": Spec(float, "circle-crossing radius [m] (paper 4.0)", 0.5, 50.0),
+    "start_noise": Spec(float, "start/goal noise factor U[-0.5,0.5)*v_pref*start_noise per axis", 0.0, 5.0),
+    "human_radius": Spec(float, "pedestrian radius [m] (paper 0.3)", 0.05, 2.0),
+    "robot_radius": Spec(float, "robot radius r_c [m] (paper 0.3)", 0.05, 2.0),
+    "v_pref": Spec(float, "robot preferred (= maximum) speed [m/s]; faster commands are clipped", 0.05, 5.0),
+    "human_v_pref": Spec(float, "pedestrians' ORCA maximum speed [m/s]", 0.05, 5.0),
+    "discomfort_dist": Spec(float, "discomfort distance d_disc [m], Eq. (7)", 0.0, 2.0),
+    "beep_range": Spec(float, "beep radius r_b [m], Eq. (7)-(9)", 0.05, 10.0),
+    "alpha": Spec(float, "decay of the goal reward, Eq. (6)", 0.0, 1.0),
+    "collision_penalty": Spec(float, "reward R_e on collision, Eq. (6)", -10.0, 0.0),
+    "success_reward": Spec(float, "reward R_e at the goal before decay, Eq. (6)", 0.01, 10.0),
+    "beta": Spec(float, "path-clearing (beep) penalty factor of the reward, Eq. (7)", 0.0, 10.0),
+    "eta": Spec(float, "discomfort penalty factor of the reward, Eq. (7)", 0.0, 10.0),
+    "rs_time_scaling": Spec(bool, "multiply R_s by time_step as CrowdNav does for discomfort"),
+    "reaction": Spec(str, "beep reaction: gaussian = Eq. (8)-(9); evac = authors' ERVO push", choices=REACTIONS),
+    "beep_zone": Spec(str, "front = half-disc ahead of the robot (Fig. 3); full = whole disc", choices=BEEP_ZONES),
+    "robot_visible": Spec(bool, "pedestrians avoid the robot (false in CrowdNav's published results)"),
+    "beep": Spec(bool, "beeps are effective (L2B-SARL); false = beeps are ignored (SARL world)"),
+    "neighbor_dist": Spec(float, "ORCA neighbour distance [m]", 0.1, 100.0),
+    "max_neighbors": Spec(int, "ORCA maximum neighbours", 1, 1000),
+    "time_horizon": Spec(float, "ORCA time horizon [s]", 0.1, 100.0),
+    "time_horizon_obst": Spec(float, "ORCA obstacle time horizon [s]", 0.1, 100.0),
+    "rvo_radius_margin": Spec(float, "radius margin added inside RVO2 [m]", 0.0, 1.0),
+}
+assert set(ENV_SPECS) == {f.name for f in fields(EnvConfig)}, "ENV_SPECS out of sync with EnvConfig"
+
+MODES = ("lockstep", "realtime")
+
+#: crowd_sim's own parameters (besides the environment).
+SIM_SPECS: dict[str, Spec] = {
+    "mode": Spec(str, "lockstep: step once the command and beep for the last observation arrived "
+                      "(deterministic); realtime: step on a timer at real_time_factor / time_step Hz",
+                 choices=MODES),
+    "real_time_factor": Spec(float, "realtime mode: simulated seconds per wall-clock second", 0.01, 1000.0),
+    "episodes": Spec(int, "episodes to run, then idle (0 = run forever)", 0, 10_000_000),
+    "first_case": Spec(int, "test-case index of the first episode (test seed stream, as the evaluator)",
+                       0, 2**31 - 1),
+    "cmd_timeout": Spec(float, "wall-clock seconds: realtime: older commands stop the robot; lockstep: wait "
+                               "this long for /cmd_vel and /beep, then step with a stop and warn", 0.01, 600.0),
+    "frame_id": Spec(str, "fixed frame of all published poses"),
+    "plots_dir": Spec(str, "if not empty, write a trajectory figure per episode into this folder"),
+}
+
+POLICIES = ("l2b_sarl", "sarl")
+
+POLICY_SPECS: dict[str, Spec] = {
+    "policy": Spec(str, "l2b_sarl (17 actions, may beep) or sarl (9 actions)", choices=POLICIES),
+    "beta": Spec(float, "path-clearing penalty the bundled model was trained with (picks the model)", 0.1, 0.4),
+    "model_path": Spec(str, "model file (.pt) to load instead of the bundled one; empty = bundled"),
+    "num_threads": Spec(int, "torch intra-op threads for the value network", 1, 64),
+    "observation_timeout": Spec(float, "observations (and decisions) older than this [s, ROS time] are stale: "
+                                       "the robot is stopped", 0.01, 600.0),
+    "latency_report_period": Spec(float, "log decision latency p50/p99 every this many seconds (wall)",
+                                  0.5, 3600.0),
+}
+
+BUILTIN_SIM_DEFAULTS = {"mode": "lockstep", "real_time_factor": 1.0, "episodes": 0, "first_case": 0,
+                        "cmd_timeout": 2.0, "frame_id": "map", "plots_dir": ""}
+BUILTIN_POLICY_DEFAULTS = {"policy": "l2b_sarl", "beta": 0.2, "model_path": "", "num_threads": 1,
+                           "observation_timeout": 1.0, "latency_report_period": 30.0}
+
+
+def find_config(filename: str) -> Path | None:
+    """``config/<filename>`` of the source tree, of a colcon/pip install prefix, or of the ament index."""
+    candidates = [Path(__file__).resolve().parents[2] / "config" / filename,
+                  Path(sys.prefix) / "share" / PACKAGE / "config" / filename]
+    try:
+        from ament_index_python.packages import get_package_share_directory
+        candidates.append(Path(get_package_share_directory(PACKAGE)) / "config" / filename)
+    except Exception:  # not in an ament index (pip route, or AMENT_PREFIX_PATH unset)
+        pass
+    for path in candidates:
+        if path.is_file():
+            return path
+    return None
+
+
+def read_params_file(path: str | Path, node_name: str) -> dict[str, Any]:
+    """The ``<node_name>: ros__parameters:`` (or ``/**``) mapping of a ROS params file."""
+    data = yaml.safe_load(Path(path).read_text()) or {}
+    for key in (node_name, "/" + node_name, "/**"):
+        section = data.get(key)
+        if isinstance(section, dict) and isinstance(section.get("ros__parameters"), dict):
+            return dict(section["ros__parameters"])
+    raise ParameterError(f"{path}: no '{node_name}: ros__parameters:' section")
+
+
+def defaults(node_name: str, specs: dict[str, Spec], builtin: dict[str, Any], filename: str) -> dict[str, Any]:
+    """Defaults of a node's parameters: built-in values overlaid by the packaged params file."""
+    values = dict(builtin)
+    path = find_config(filename)
+    if path is not None:
+        for name, value in read_params_file(path, node_name).items():
+            if name in specs:
+                values[name] = specs[name].check(name, value)
+    return values
+
+
+def declare(node, specs: dict[str, Spec], values: dict[str, Any], read_only=()) -> dict[str, Any]:
+    """Declare every parameter of ``specs`` on ``node``; returns the resulting values.
+
+    Overrides from ``-p name:=value`` or ``--params-file`` that have the wrong type or lie out of range
+    raise :class:`ParameterError` with one clear line (rclpy's own exceptions are long and nested).
+    """
+    out = {}
+    for name, spec in specs.items():
+        try:
+            param = node.declare_parameter(name, values[name], spec.descriptor(name, name in read_only))
+        except InvalidParameterTypeException as exc:
+            got = _override_repr(exc)
+            raise ParameterError(f"parameter {name}{got} has the wrong type: expected {spec.expected()}") from None
+        except ParameterException as exc:
+            reason = str(exc).split("Reason:")[-1].strip(" '\",()")
+            raise ParameterError(f"parameter {name} rejected ({reason}): expected {spec.expected()}") from None
+        value = param.value
+        out[name] = spec.check(name, value)
+    return out
+
+
+def _override_repr(exc: Exception) -> str:
+    text = str(exc)
+    marker = "to '"
+    if marker in text:
+        return "=" + text.split(marker, 1)[1].split("'", 1)[0]
+    return ""
+
+
+def env_config(values: dict[str, Any]) -> EnvConfig:
+    """EnvConfig from parameter values (validated again by EnvConfig itself)."""
+    return EnvConfig(**{name: values[name] for name in ENV_SPECS})
