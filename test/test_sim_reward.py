@@ -1,0 +1,89 @@
+"""Reward of paper Eq. (5)-(7): every branch of R_e and R_s, with and without rs_time_scaling."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from l2b_nav.sim.config import EnvConfig
+from l2b_nav.sim.reward import reward, reward_env, reward_social
+
+RAW = EnvConfig(rs_time_scaling=False)  # beta 0.2, eta 0.5, r_b 1.0, d_disc 0.2, alpha 0.1, t_lim 25
+SCALED = EnvConfig(rs_time_scaling=True)  # the same, R_s times time_step 0.25
+
+
+# -- R_e (Eq. 6) ---------------------------------------------------------------------------
+@pytest.mark.parametrize("t", [0.25, 10.0, 25.0])
+def test_re_goal_decays_with_time(t):
+    assert reward_env(1.0, True, t, RAW) == pytest.approx(1.0 - 0.1 * t / 25.0)
+
+
+def test_re_goal_values():
+    assert reward_env(0.5, True, 12.5, RAW) == pytest.approx(0.95)
+    cfg = EnvConfig(alpha=0.5, time_limit=10.0, time_step=0.25)
+    assert reward_env(0.5, True, 5.0, cfg) == pytest.approx(0.75)
+
+
+@pytest.mark.parametrize("d_t", [-0.6, -0.01, -1e-9])
+def test_re_collision(d_t):
+    assert reward_env(d_t, False, 3.0, RAW) == pytest.approx(-0.25)
+
+
+def test_re_collision_takes_precedence_over_the_goal():
+    # The code checks collision first (CrowdNav's order; the paper lists the goal case first,
+    # but the episode ends as a collision, so the collision reward is paid).
+    assert reward_env(-0.1, True, 3.0, RAW) == pytest.approx(-0.25)
+
+
+@pytest.mark.parametrize("d_t", [0.0, 0.1, 5.0, np.inf])
+def test_re_otherwise_zero(d_t):
+    assert reward_env(d_t, False, 3.0, RAW) == 0.0
+
+
+def test_re_collision_penalty_is_configurable():
+    assert reward_env(-0.1, False, 1.0, EnvConfig(collision_penalty=-1.0)) == -1.0
+
+
+# -- R_s (Eq. 7) ---------------------------------------------------------------------------
+@pytest.mark.parametrize("d_t", [0.0, 0.1, 0.5, 0.99])
+def test_rs_beep_within_range(d_t):
+    assert reward_social(d_t, True, RAW) == pytest.approx(0.2 * (d_t - 1.0))
+    assert reward_social(d_t, True, SCALED) == pytest.approx(0.25 * 0.2 * (d_t - 1.0))
+
+
+def test_rs_beep_branch_comes_before_discomfort():
+    # d_t = 0.1 < d_disc and beeping: beta branch (Eq. 7 "if ... else if"), not eta
+    assert reward_social(0.1, True, RAW) == pytest.approx(0.2 * (0.1 - 1.0))
+    assert reward_social(0.1, True, RAW) != pytest.approx(0.5 * (0.1 - 0.2))
+
+
+@pytest.mark.parametrize("d_t", [0.0, 0.05, 0.19])
+def test_rs_discomfort_without_beep(d_t):
+    assert reward_social(d_t, False, RAW) == pytest.approx(0.5 * (d_t - 0.2))
+    assert reward_social(d_t, False, SCALED) == pytest.approx(0.25 * 0.5 * (d_t - 0.2))
+
+
+@pytest.mark.parametrize(("d_t", "beep"), [(0.2, False), (0.5, False), (1.0, True), (1.5, True), (np.inf, True),
+                                          (np.inf, False)])
+def test_rs_otherwise_zero(d_t, beep):
+    assert reward_social(d_t, beep, RAW) == 0.0
+    assert reward_social(d_t, beep, SCALED) == 0.0
+
+
+def test_rs_beta_and_eta_are_the_factors():
+    cfg = EnvConfig(beta=0.4, eta=0.9, rs_time_scaling=False)
+    assert reward_social(0.5, True, cfg) == pytest.approx(0.4 * -0.5)
+    assert reward_social(0.1, False, cfg) == pytest.approx(0.9 * -0.1)
+
+
+def test_rs_time_scaling_uses_the_time_step():
+    cfg = EnvConfig(time_step=0.1, rs_time_scaling=True)
+    assert reward_social(0.5, True, cfg) == pytest.approx(0.1 * 0.2 * -0.5)
+
+
+def test_reward_is_vectorised_and_returns_both_terms():
+    d = np.array([-0.1, 0.1, 0.1, 0.5, 2.0])
+    reached = np.array([False, False, True, False, True])
+    beep = np.array([False, False, True, True, False])
+    r_e, r_s = reward(d, reached, beep, 5.0, RAW)
+    np.testing.assert_allclose(r_e, [-0.25, 0.0, 1 - 0.1 * 5 / 25, 0.0, 1 - 0.1 * 5 / 25])
+    np.testing.assert_allclose(r_s, [0.5 * -0.3, 0.5 * -0.1, 0.2 * -0.9, 0.2 * -0.5, 0.0])
