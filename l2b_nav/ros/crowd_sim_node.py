@@ -68,6 +68,7 @@ MARKER_QOS = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST, reliability=Re
                         durability=DurabilityPolicy.VOLATILE)
 
 SETTLE_S = 0.3  # lockstep: wall seconds between discovering the policy and the first observation
+GOAL_LEAD_S = 0.01  # lockstep: wall seconds between a new episode's goal and its first observation
 
 
 class CrowdSimNode(Node):
@@ -111,10 +112,11 @@ class CrowdSimNode(Node):
         self.markers_cleared = False
         self.wall_clock = Clock(clock_type=ClockType.STEADY_TIME)
         self.started = False
+        self.first_obs_due: float | None = None
         self._ready_since: float | None = None
 
         if self.p["mode"] == "lockstep":
-            self.timer = self.create_timer(0.02, self._lockstep_tick, clock=self.wall_clock)
+            self.timer = self.create_timer(0.005, self._lockstep_tick, clock=self.wall_clock)
         else:
             period = self.cfg.time_step / self.p["real_time_factor"]
             self.timer = self.create_timer(period, self._realtime_tick, clock=self.wall_clock)
@@ -156,9 +158,15 @@ class CrowdSimNode(Node):
         if self.episode > 0:
             self.sim_ns += round(cfg.time_step * 1e9)  # the first observation is strictly after the last
         self.episode_start_ns = self.sim_ns
+        self.obs_ns = None
         self.markers_cleared = False
         self.pub_goal.publish(conv.goal_to_pose(self.world.robot_goal, self._header(self.sim_ns)))
-        self._publish_observation()
+        if self.p["mode"] == "lockstep":
+            # Give the latched goal a head start over the first observation of the episode: the
+            # policy must use this episode's goal from its first decision on (determinism).
+            self.first_obs_due = time.monotonic() + GOAL_LEAD_S
+        else:
+            self._publish_observation()
 
     def _header(self, ns: int) -> Header:
         return Header(stamp=conv.to_time(ns), frame_id=self.p["frame_id"])
@@ -272,6 +280,11 @@ class CrowdSimNode(Node):
                 return
             self.started = True
             self._start_next()
+            return
+        if self.first_obs_due is not None:
+            if now >= self.first_obs_due and self.world is not None:
+                self.first_obs_due = None
+                self._publish_observation()
             return
         if self.obs_ns is not None and self.world is not None and now - self.obs_wall > self.p["cmd_timeout"]:
             self.timeouts += 1
