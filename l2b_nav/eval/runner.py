@@ -4,8 +4,6 @@ from __future__ import annotations
 import os
 from concurrent.futures import ProcessPoolExecutor
 
-import numpy as np
-
 from ..sim.config import EnvConfig
 from ..sim.scenario import case_rng, circle_crossing
 from ..sim.world import World

@@ -68,7 +68,7 @@ class Planner:
         return "l2b_sarl" if self.env_cfg.beep else "sarl"
 
     @classmethod
-    def untrained(cls, policy: str = "l2b_sarl", env_cfg: EnvConfig | None = None, seed: int = 0) -> "Planner":
+    def untrained(cls, policy: str = "l2b_sarl", env_cfg: EnvConfig | None = None, seed: int = 0) -> Planner:
         _check_policy(policy)
         torch.manual_seed(seed)
         cfg = (env_cfg or EnvConfig()).replace(beep=policy == "l2b_sarl")
@@ -119,15 +119,23 @@ class Planner:
         path.parent.mkdir(parents=True, exist_ok=True)
         meta = {**self.meta, **(meta or {})}
         meta.update(self.file_signature())
-        torch.save({"state_dict": self.net.state_dict(), "meta": meta}, path)
-        path.with_suffix(".json").write_text(json.dumps(meta, indent=2, default=str) + "\n")
-        self.meta = meta
+        text = json.dumps(meta, indent=2, default=_jsonable)
+        torch.save({"state_dict": self.net.state_dict(), "meta_json": text}, path)
+        path.with_suffix(".json").write_text(text + "\n")
+        self.meta = json.loads(text)
         return path
 
     def file_signature(self) -> dict:
         return {"format_version": FORMAT_VERSION, "policy": self.policy, "num_actions": len(self.actions),
                 "feature_layout": FEATURE_LAYOUT, "network": self.net.sizes, "env": self.env_cfg.to_dict(),
                 "gamma": self.gamma, "closest_only": self.closest_only}
+
+
+def _jsonable(x):
+    """numpy scalars and paths in metadata -> JSON."""
+    if isinstance(x, np.generic):
+        return x.item()
+    return str(x)
 
 
 def _check_policy(policy: str) -> None:
@@ -167,7 +175,7 @@ def load_planner(policy: str | None = "l2b_sarl", beta: float | None = 0.2, mode
         raise ModelError(f"model file {path} does not exist; make it with: {how}")
     try:
         blob = torch.load(path, map_location="cpu", weights_only=True)
-        meta, state = blob["meta"], blob["state_dict"]
+        meta, state = json.loads(blob["meta_json"]), blob["state_dict"]
     except Exception as exc:  # noqa: BLE001 - any failure to read means a corrupt file
         raise ModelError(f"model file {path} is corrupt or not an l2b_nav model ({exc.__class__.__name__}); "
                          f"re-create it with: {how}") from None

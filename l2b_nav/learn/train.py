@@ -22,7 +22,7 @@ import torch
 import yaml
 
 from .. import PACKAGE_DIR
-from ..eval.metrics import episode_dict, format_table, summarize
+from ..eval.metrics import format_table, summarize
 from ..eval.runner import run_batched
 from ..sim.config import EnvConfig
 from ..sim.scenario import case_rng, circle_crossing
@@ -90,7 +90,7 @@ class TrainConfig:
             raise ValueError(f"gamma={self.gamma} is invalid: expected a number in (0, 1)")
 
     @classmethod
-    def load(cls, path: Path | None, **overrides) -> "TrainConfig":
+    def load(cls, path: Path | None, **overrides) -> TrainConfig:
         data = yaml.safe_load(Path(path).read_text()) if path else {}
         known = {f.name for f in dataclasses.fields(cls)}
         bad = sorted(set(data or {}) - known)
@@ -355,7 +355,7 @@ def train(cfg: TrainConfig, out: Path, resume: bool = False, progress: bool = Tr
                 if state["grad_steps"] % cfg.target_update_steps == 0:
                     target.load_state_dict(net.state_dict())
             net.eval()
-            loss_val = float(loss)
+            loss_val = float(loss.detach())
         rates = {k: recent.count(k) / max(1, len(recent)) for k in ("success", "collision", "timeout")}
         bar.update(min(state["episode"], cfg.rl_episodes),
                    f"eps={epsilon_at(cfg, state['episode']):.2f} S/C/T={rates['success']:.2f}/"
@@ -396,7 +396,8 @@ def train(cfg: TrainConfig, out: Path, resume: bool = False, progress: bool = Tr
 
         final = evaluate_planner(planner, cfg.final_eval_densities, cfg.final_eval_cases, first_case=0)
         print(format_table(final, "final evaluation (test cases)"), flush=True)
-    meta = {"policy": cfg.policy, "beta": cfg.beta, "action_set": len(planner.actions), "config": dataclasses.asdict(cfg),
+    meta = {"policy": cfg.policy, "beta": cfg.beta, "action_set": len(planner.actions),
+            "config": dataclasses.asdict(cfg),
             "commit": git_commit(), "wall_time_s": round(wall, 1), "rl_wall_time_s": round(rl_s, 1),
             "imitation": state["il"], "rl_episodes": state["episode"], "env_steps": int(steps),
             "grad_steps": state["grad_steps"], "best_episode": state.get("best_episode"),

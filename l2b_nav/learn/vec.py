@@ -1,7 +1,7 @@
 """A batch of independent worlds stepped together (training and validation rollouts)."""
 from __future__ import annotations
 
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 

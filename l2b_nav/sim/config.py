@@ -3,9 +3,10 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, fields
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any
 
 import yaml
 
@@ -64,7 +65,7 @@ class EnvConfig:
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"{name}={getattr(self, name)!r} must be true or false")
 
-    def replace(self, **changes: Any) -> "EnvConfig":
+    def replace(self, **changes: Any) -> EnvConfig:
         """A copy with some fields changed (validated again)."""
         return dataclasses.replace(self, **changes)
 
@@ -72,7 +73,7 @@ class EnvConfig:
         return dataclasses.asdict(self)
 
     @classmethod
-    def from_dict(cls, data: Mapping[str, Any]) -> "EnvConfig":
+    def from_dict(cls, data: Mapping[str, Any]) -> EnvConfig:
         known = {f.name for f in fields(cls)}
         unknown = sorted(set(data) - known)
         if unknown:
@@ -80,7 +81,7 @@ class EnvConfig:
         return cls(**dict(data))
 
     @classmethod
-    def from_yaml(cls, path: str | Path, **overrides: Any) -> "EnvConfig":
+    def from_yaml(cls, path: str | Path, **overrides: Any) -> EnvConfig:
         data = yaml.safe_load(Path(path).read_text()) or {}
         data.update(overrides)
         return cls.from_dict(data)

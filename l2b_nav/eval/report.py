@@ -1,0 +1,85 @@
+"""``python -m l2b_nav report``: Markdown tables (with the paper's Table I beside) and figures."""
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from .metrics import wilson
+
+#: Paper Table I: N -> (success, collision, timeout, time)
+PAPER = {
+    "l2b_sarl": {"20": (0.906, 0.094, 0.000, 13.85), "15": (0.880, 0.118, 0.002, 11.60),
+                 "10": (0.904, 0.086, 0.004, 11.31), "5": (0.978, 0.020, 0.002, 10.14)},
+    "sarl": {"20": (0.700, 0.184, 0.116, 13.50), "15": (0.778, 0.064, 0.158, 12.43),
+             "10": (0.922, 0.046, 0.032, 11.91), "5": (0.966, 0.032, 0.002, 10.09)},
+}
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("results", type=Path, nargs="+", help="JSON files written by `eval --json`")
+    p.add_argument("--out", type=Path, default=None, help="write the Markdown here (default: print)")
+    p.add_argument("--figures", type=Path, default=None, help="write success/beep-frequency PNGs here")
+
+
+def markdown(results: list[dict]) -> str:
+    lines = ["| policy | β | N | success (95% CI) | collision | timeout | time (s) | beep % | discomfort % | "
+             "paper S / C / T / time |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
+    for r in results:
+        for n in sorted((k for k in r if k.isdigit()), key=int, reverse=True):
+            row = r[n]
+            lo, hi = row.get("success_ci95") or wilson(row["success"], row["cases"])
+            paper = PAPER.get(r.get("policy"), {}).get(n)
+            paper_s = " / ".join(f"{x:g}" for x in paper) if paper else "-"
+            t = f"{row['time']:.2f}" if row["time"] is not None else "-"
+            lines.append(f"| {r.get('policy')} | {r.get('beta') if r.get('beta') is not None else '-'} | {n} | "
+                         f"{row['success']:.3f} ({lo:.3f}–{hi:.3f}) | {row['collision']:.3f} | "
+                         f"{row['timeout']:.3f} | {t} | {100 * row['beep_frequency']:.2f} | "
+                         f"{100 * row['discomfort_frequency']:.2f} | {paper_s} |")
+    return "\n".join(lines) + "\n"
+
+
+def figures(results: list[dict], out: Path) -> list[Path]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for key, label in (("success", "success rate"), ("beep_frequency", "path-clearing frequency")):
+        fig, ax = plt.subplots(figsize=(4.5, 3.2), dpi=120)
+        for r in results:
+            ns = sorted((k for k in r if k.isdigit()), key=int)
+            name = r.get("policy") + (f" β={r['beta']}" if r.get("beta") is not None else "")
+            ax.plot([int(n) for n in ns], [r[n][key] for n in ns], marker="o", label=name)
+        ax.set_xlabel("number of pedestrians N")
+        ax.set_ylabel(label)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+        path = out / f"{key}.png"
+        fig.savefig(path, bbox_inches="tight")
+        plt.close(fig)
+        paths.append(path)
+    return paths
+
+
+def main(args: argparse.Namespace) -> int:
+    results = []
+    for path in args.results:
+        try:
+            results.append(json.loads(path.read_text()))
+        except (OSError, json.JSONDecodeError) as exc:
+            raise ValueError(f"cannot read evaluation JSON {path}: {exc}") from None
+    text = markdown(results)
+    if args.out:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text(text)
+        print(f"wrote {args.out}")
+    else:
+        print(text)
+    if args.figures:
+        for p in figures(results, args.figures):
+            print(f"wrote {p}")
+    return 0

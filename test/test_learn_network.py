@@ -1,0 +1,96 @@
+"""Value network and joint-state features: masks, rotation invariance, zero humans."""
+import numpy as np
+import pytest
+import torch
+
+from l2b_nav.learn.features import closest_only, rotate, to_tensors
+from l2b_nav.learn.network import ValueNetwork
+from l2b_nav.learn.planner import pad_humans
+
+
+def _scene(rng, n):
+    robot = np.array([rng.uniform(-3, 3), rng.uniform(-3, 3), 0.3, -0.4, 0.3, rng.uniform(-3, 3), 3.5, 1.0, 0.0, 1.0])
+    humans = np.concatenate([rng.uniform(-4, 4, (n, 2)), rng.uniform(-1, 1, (n, 2)), np.full((n, 1), 0.3)], axis=1)
+    return robot, humans
+
+
+def _value(net, robot, humans, n_max=None):
+    h, m = pad_humans([humans], n_max)
+    s, hf = rotate(robot[None], h)
+    with torch.no_grad():
+        return float(net(*to_tensors(s, hf, m))[0])
+
+
+@pytest.fixture(scope="module")
+def net():
+    torch.manual_seed(0)
+    return ValueNetwork().eval()
+
+
+def test_padding_does_not_change_value(net):
+    robot, humans = _scene(np.random.default_rng(1), 5)
+    v5 = _value(net, robot, humans)
+    for n_max in (6, 12, 40):
+        assert _value(net, robot, humans, n_max) == pytest.approx(v5, abs=1e-6)
+
+
+def test_padding_rows_content_is_ignored(net):
+    robot, humans = _scene(np.random.default_rng(2), 3)
+    h, m = pad_humans([humans], 8)
+    s, hf = rotate(robot[None], h)
+    hf2 = hf.copy()
+    hf2[0, 3:] = 99.0  # garbage in padded rows
+    with torch.no_grad():
+        a = net(*to_tensors(s, hf, m))
+        b = net(*to_tensors(s, hf2, m))
+    assert torch.allclose(a, b)
+
+
+def test_human_order_does_not_matter(net):
+    robot, humans = _scene(np.random.default_rng(3), 7)
+    perm = np.random.default_rng(4).permutation(7)
+    assert _value(net, robot, humans[perm]) == pytest.approx(_value(net, robot, humans), abs=1e-5)
+
+
+def test_rotation_and_translation_invariance(net):
+    robot, humans = _scene(np.random.default_rng(5), 6)
+    v = _value(net, robot, humans)
+    for angle, shift in ((0.7, (1.0, -2.0)), (np.pi, (0.0, 0.0)), (-2.1, (5.0, 3.0))):
+        c, s = np.cos(angle), np.sin(angle)
+        rot = np.array([[c, -s], [s, c]])
+        r2, h2 = robot.copy(), humans.copy()
+        r2[0:2] = rot @ robot[0:2] + shift
+        r2[2:4] = rot @ robot[2:4]
+        r2[5:7] = rot @ robot[5:7] + shift
+        h2[:, 0:2] = humans[:, 0:2] @ rot.T + shift
+        h2[:, 2:4] = humans[:, 2:4] @ rot.T
+        assert _value(net, r2, h2) == pytest.approx(v, abs=1e-5)
+
+
+def test_rotated_frame_points_x_to_goal():
+    robot = np.array([1.0, 1.0, 0.0, 1.0, 0.3, 1.0, 5.0, 1.0, 0.0, 1.0])  # goal straight up (+y)
+    humans = np.array([[1.0, 2.0, 0.0, -1.0, 0.3]])
+    s, h = rotate(robot[None], humans[None])
+    assert s[0, 0] == pytest.approx(4.0)  # d_g
+    assert s[0, 3] == pytest.approx(1.0) and s[0, 4] == pytest.approx(0.0)  # moving towards the goal = +x
+    assert h[0, 0, 0] == pytest.approx(1.0) and h[0, 0, 1] == pytest.approx(0.0, abs=1e-9)
+    assert h[0, 0, 2] == pytest.approx(-1.0)  # human walks towards the robot
+    assert h[0, 0, 5] == pytest.approx(1.0) and h[0, 0, 6] == pytest.approx(0.6)
+
+
+def test_zero_humans_is_valid(net):
+    robot, _ = _scene(np.random.default_rng(6), 0)
+    v = _value(net, robot, np.zeros((0, 5)))
+    assert np.isfinite(v)
+    # and equals the value with only padded rows
+    assert _value(net, robot, np.zeros((0, 5)), 5) == pytest.approx(v, abs=1e-6)
+
+
+def test_closest_only_keeps_one_valid_human():
+    robot, humans = _scene(np.random.default_rng(7), 5)
+    h, m = pad_humans([humans], 8)
+    _, hf = rotate(robot[None], h)
+    keep = closest_only(hf, m)
+    assert keep.sum() == 1
+    surface = np.linalg.norm(humans[:, :2] - robot[:2], axis=1) - 0.6
+    assert keep[0, int(np.argmin(surface))]

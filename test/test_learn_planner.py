@@ -1,0 +1,83 @@
+"""Lookahead planner: one batched forward pass, beeps when only a beep clears the path."""
+import numpy as np
+import pytest
+import torch
+from torch import nn
+
+from l2b_nav.learn.planner import Planner
+from l2b_nav.sim.config import EnvConfig
+
+
+class CrowdingValue(nn.Module):
+    """A hand-made value function: near the goal is good, humans within 1.2 m are bad."""
+
+    def __init__(self):
+        super().__init__()
+        self.calls = 0
+
+    def forward(self, self_f, human_f, mask):
+        self.calls += 1
+        crowding = (torch.clamp(1.2 - human_f[..., 5], min=0.0) * mask).sum(1)
+        return 1.0 - self_f[:, 0] - 2.0 * crowding
+
+    def eval(self):
+        return self
+
+
+def _blocked_scene():
+    robot = np.array([0.0, 0.0, 0.0, 0.0, 0.3, 0.0, 4.0, 1.0, 0.0, 1.0])
+    humans = np.array([[0.0, 0.95, 0.0, 0.0, 0.3]])  # standing right in front (within r_b), on the way to the goal
+    return robot, humans
+
+
+def _planner(beep, beta=0.2):
+    cfg = EnvConfig(beep=beep, beta=beta, reaction="evac", rs_time_scaling=True)
+    return Planner(CrowdingValue(), cfg)
+
+
+def test_scores_all_17_actions_in_one_forward_pass():
+    p = _planner(True)
+    robot, humans = _blocked_scene()
+    scores = p.scores(np.repeat(robot[None], 4, 0), np.repeat(humans[None], 4, 0), np.ones((4, 1), bool),
+                      np.zeros(4))
+    assert scores.shape == (4, 17)
+    assert p.net.calls == 1
+
+
+def test_beeps_when_only_a_beep_clears_the_path():
+    robot, humans = _blocked_scene()
+    d = _planner(True).decide(robot, humans, 0.0)
+    assert d.beep and 8 <= d.action <= 15
+    assert d.vy > 0  # and keeps heading for the goal
+
+
+def test_sarl_cannot_beep_and_high_beta_stops_beeping():
+    robot, humans = _blocked_scene()
+    d = _planner(False).decide(robot, humans, 0.0)
+    assert not d.beep and d.action <= 8
+    assert not _planner(True, beta=10.0).decide(robot, humans, 0.0).beep
+
+
+def test_beep_does_not_help_when_the_human_is_behind():
+    robot, humans = _blocked_scene()
+    humans = humans.copy()
+    humans[0, 1] = -0.95  # behind: the beep reaches nobody in the front half-disc, only costs
+    assert not _planner(True).decide(robot, humans, 0.0).beep
+
+
+def test_decide_rejects_non_finite_observations():
+    robot, humans = _blocked_scene()
+    humans = humans.copy()
+    humans[0, 0] = np.nan
+    with pytest.raises(ValueError, match="NaN"):
+        _planner(True).decide(robot, humans, 0.0)
+
+
+def test_epsilon_greedy_explores_only_when_asked():
+    p = _planner(True)
+    robot, humans = _blocked_scene()
+    r, h, m = np.repeat(robot[None], 200, 0), np.repeat(humans[None], 200, 0), np.ones((200, 1), bool)
+    greedy = p.act_batch(r, h, m, np.zeros(200))
+    assert len(set(greedy.tolist())) == 1
+    explored = p.act_batch(r, h, m, np.zeros(200), epsilon=0.5, rng=np.random.default_rng(0))
+    assert len(set(explored.tolist())) > 5

@@ -1,0 +1,102 @@
+"""Imitation learning, an RL smoke run, model files and evaluation determinism."""
+import dataclasses
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from l2b_nav.eval.cli import evaluate_planner
+from l2b_nav.learn.network import ValueNetwork
+from l2b_nav.learn.planner import ModelError, Planner, load_planner
+from l2b_nav.learn.train import TrainConfig, collect_demonstrations, discounted_values, fit_values, train
+
+SMOKE = dict(policy="l2b_sarl", il_episodes=6, il_densities=[5], il_epochs=2, rl_episodes=12, num_envs=4,
+             curriculum=[[0.0, [5]]], val_every=6, val_cases=2, val_densities=[5], checkpoint_every=6,
+             final_eval_cases=2, final_eval_densities=[5], batch_size=16)
+
+
+def test_discounted_values():
+    assert discounted_values([0.0, 0.0, 1.0], 0.5) == pytest.approx([0.25, 0.5, 1.0])
+
+
+def test_imitation_reduces_the_loss():
+    cfg = TrainConfig(**{**SMOKE, "il_episodes": 8})
+    env_cfg = cfg.env_config()
+    planner = Planner(ValueNetwork(), env_cfg)
+    robots, humans, values, outcomes = collect_demonstrations(cfg, env_cfg, planner.discount)
+    assert len(values) > 50 and len(outcomes) == 8
+    torch.manual_seed(0)
+    losses = fit_values(ValueNetwork(), robots, humans, values, 5, 6, 0.01, 32, torch.Generator().manual_seed(0))
+    assert losses[-1] < 0.5 * losses[0]
+
+
+@pytest.fixture(scope="module")
+def smoke_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("run")
+    train(TrainConfig(**SMOKE), out, progress=False)
+    return out
+
+
+def test_rl_smoke_run_writes_a_loadable_model(smoke_run):
+    for name in ("model.pt", "model.json", "log.csv", "checkpoint.pt", "config.json"):
+        assert (smoke_run / name).is_file(), name
+    meta = json.loads((smoke_run / "model.json").read_text())
+    assert meta["policy"] == "l2b_sarl" and meta["action_set"] == 17
+    assert meta["rl_episodes"] >= 12 and meta["wall_time_s"] > 0 and meta["commit"]
+    assert set(meta["evaluation"]["5"]) >= {"success", "collision", "timeout", "time", "beep_frequency"}
+    planner = load_planner("l2b_sarl", model_path=smoke_run / "model.pt")
+    assert len(planner.actions) == 17
+    d = planner.decide(np.array([0, -4, 0, 0, 0.3, 0, 4, 1, 0, 1.0]), np.zeros((0, 5)), 0.0)
+    assert np.hypot(d.vx, d.vy) <= 1.0 + 1e-9
+
+
+def test_resume_continues_a_run(smoke_run, tmp_path):
+    import shutil
+
+    run = tmp_path / "run"
+    shutil.copytree(smoke_run, run)
+    cfg = dataclasses.replace(TrainConfig(**SMOKE), rl_episodes=18)
+    (run / "config.json").write_text(json.dumps(dataclasses.asdict(cfg)))
+    train(cfg, run, resume=True, progress=False)
+    meta = json.loads((run / "model.json").read_text())
+    assert meta["rl_episodes"] >= 18
+    assert meta["imitation"]["episodes"] == 6  # imitation was not redone
+
+
+def test_missing_and_corrupt_model_files(tmp_path):
+    with pytest.raises(ModelError, match=r"does not exist.*python -m l2b_nav train"):
+        load_planner("l2b_sarl", model_path=tmp_path / "nope.pt")
+    bad = tmp_path / "bad.pt"
+    bad.write_bytes(b"not a model")
+    with pytest.raises(ModelError, match=r"bad.pt is corrupt.*python -m l2b_nav train"):
+        load_planner("l2b_sarl", model_path=bad)
+
+
+def test_model_that_does_not_match_the_code_is_refused(tmp_path):
+    planner = Planner.untrained("sarl")
+    path = planner.save(tmp_path / "sarl.pt")
+    with pytest.raises(ModelError, match="policy 'sarl' != requested 'l2b_sarl'"):
+        load_planner("l2b_sarl", model_path=path)
+    blob = torch.load(path, weights_only=True)
+    meta = json.loads(blob["meta_json"])
+    meta["feature_layout"] = "something else"
+    blob["meta_json"] = json.dumps(meta)
+    torch.save(blob, path)
+    with pytest.raises(ModelError, match="feature layout"):
+        load_planner("sarl", model_path=path)
+
+
+def test_evaluation_is_deterministic():
+    planner = Planner.untrained("l2b_sarl", seed=3)
+    a = evaluate_planner(planner, [5, 10], 3, first_case=7, workers=1)
+    b = evaluate_planner(planner, [5, 10], 3, first_case=7, workers=2)
+    assert json.dumps(a, sort_keys=True) == json.dumps(b, sort_keys=True)
+    assert a["5"]["cases"] == 3
+
+
+def test_bad_training_config_is_rejected():
+    with pytest.raises(ValueError, match="policy='dqn'"):
+        TrainConfig(policy="dqn")
+    with pytest.raises(ValueError, match="num_envs=0"):
+        TrainConfig(num_envs=0)
