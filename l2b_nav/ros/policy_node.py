@@ -200,12 +200,18 @@ class PolicyNode(Node):
         return {"decisions": int(lat.size), "p50_ms": float(np.percentile(lat, 50)),
                 "p99_ms": float(np.percentile(lat, 99)), "max_ms": float(lat.max())}
 
-    def report_latency(self) -> None:
+    def latency_line(self) -> str | None:
         s = self.latency_stats()
-        if s["decisions"]:
-            self.get_logger().info(f"decision latency p50 {s['p50_ms']:.2f} ms, p99 {s['p99_ms']:.2f} ms over the "
-                                   f"last {s['decisions']} decisions ({self.decisions} decisions, {self.beeps} beeps, "
-                                   f"{self.stops} stops in total)")
+        if not s["decisions"]:
+            return None
+        return (f"decision latency p50 {s['p50_ms']:.2f} ms, p99 {s['p99_ms']:.2f} ms over the last "
+                f"{s['decisions']} decisions ({self.decisions} decisions, {self.beeps} beeps, {self.stops} stops "
+                "in total)")
+
+    def report_latency(self) -> None:
+        line = self.latency_line()
+        if line:
+            self.get_logger().info(line)
 
 
 def main(args: list[str] | None = None) -> int:
@@ -227,10 +233,12 @@ def main(args: list[str] | None = None) -> int:
         rclpy.logging.get_logger(NODE_NAME).error(str(exc))
         rc = 1
     finally:
+        line = node.latency_line() if node is not None else None
         if node is not None:
-            node.report_latency()
             node.destroy_node()
         rclpy.try_shutdown()
+        if line:  # after the node is gone: the context may already be shut down by the signal
+            rclpy.logging.get_logger(NODE_NAME).info(line)
     return rc
 
 

@@ -1,0 +1,278 @@
+"""``python -m l2b_nav demo``: start crowd_sim + policy as child processes, summarise the episodes.
+
+No ``ros2 launch``: this plain script writes a params file for crowd_sim (the model's own environment
+parameters at the chosen density), starts both nodes with ``sys.executable -m ...``, listens to
+``/crowd_sim/episode``, prints one line per episode and a summary table, and stops its children with
+SIGINT when done or on Ctrl-C. Exit status: 0 when all episodes ran, 1 when a child died (its log tail
+is printed), 3 on a wall-clock timeout, 130 on Ctrl-C.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import yaml
+
+CHILD_STOP_S = 15.0  # wall seconds a child gets to exit after SIGINT before it is killed
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--humans", type=int, default=20, help="pedestrians N (default 20)")
+    p.add_argument("--policy", choices=("l2b_sarl", "sarl"), default="l2b_sarl", help="policy (default l2b_sarl)")
+    p.add_argument("--beta", type=float, default=0.2, help="beta of the bundled model, 0.1..0.4 (default 0.2)")
+    p.add_argument("--model", type=Path, default=None, help="model file instead of the bundled one")
+    p.add_argument("--episodes", type=int, default=5, help="episodes to run (default 5)")
+    p.add_argument("--first-case", type=int, default=0, help="test-case index of the first episode (default 0)")
+    p.add_argument("--mode", choices=("lockstep", "realtime"), default="lockstep", help="crowd_sim mode")
+    p.add_argument("--rtf", type=float, default=1.0, help="real-time factor in realtime mode (default 1)")
+    p.add_argument("--cmd-timeout", type=float, default=5.0,
+                   help="crowd_sim's cmd_timeout in wall seconds (default 5)")
+    p.add_argument("--threads", type=int, default=1, help="torch threads of the policy node (default 1)")
+    p.add_argument("--plots", type=Path, default=None, help="write one trajectory figure per episode here")
+    p.add_argument("--json", type=Path, default=None, help="write episode records and the summary here")
+    p.add_argument("--log-dir", type=Path, default=None, help="children's logs (default: a temporary folder)")
+    p.add_argument("--timeout", type=float, default=None, help="wall-clock limit in seconds (default: generous)")
+    p.add_argument("--verbose", action="store_true", help="show the nodes' own log lines")
+
+
+def _check(args) -> None:
+    if not 0 <= args.humans <= 50:
+        raise ValueError(f"--humans={args.humans} is invalid: expected an integer in [0, 50]")
+    if not 0.1 <= args.beta <= 0.4:
+        raise ValueError(f"--beta={args.beta} is invalid: expected a number in [0.1, 0.4]")
+    if args.episodes < 1:
+        raise ValueError(f"--episodes={args.episodes} is invalid: expected an integer >= 1")
+    if args.first_case < 0:
+        raise ValueError(f"--first-case={args.first_case} is invalid: expected an integer >= 0")
+    if not (0.01 <= args.rtf <= 1000):
+        raise ValueError(f"--rtf={args.rtf} is invalid: expected a number in [0.01, 1000]")
+    if not 0.01 <= args.cmd_timeout <= 600:
+        raise ValueError(f"--cmd-timeout={args.cmd_timeout} is invalid: expected seconds in [0.01, 600]")
+    if args.threads < 1:
+        raise ValueError(f"--threads={args.threads} is invalid: expected an integer >= 1")
+
+
+def model_env(policy: str, beta: float, model: Path | None):
+    """(model path, EnvConfig it was trained with); ModelError if missing or corrupt."""
+    from l2b_nav.learn.planner import bundled_model_path, load_planner
+
+    path = Path(model).resolve() if model is not None else bundled_model_path(policy, beta)
+    planner = load_planner(policy=policy, beta=beta, model_path=path if model is not None else None)
+    return path, planner.env_cfg
+
+
+def crowd_sim_params(env_cfg, humans: int, mode: str, rtf: float, episodes: int, first_case: int,
+                     cmd_timeout: float, plots: Path | None) -> dict:
+    """The ``crowd_sim: ros__parameters:`` mapping: the model's environment at density ``humans``."""
+    values = env_cfg.replace(num_humans=humans).to_dict()
+    values.update(mode=mode, real_time_factor=float(rtf), episodes=int(episodes), first_case=int(first_case),
+                  cmd_timeout=float(cmd_timeout), plots_dir=str(plots.resolve()) if plots else "")
+    return {"crowd_sim": {"ros__parameters": values}}
+
+
+class Child:
+    """One node process with its log file."""
+
+    def __init__(self, name: str, argv: list[str], log_dir: Path, verbose: bool):
+        self.name = name
+        self.log_path = log_dir / f"{name}.log"
+        self._log = None if verbose else open(self.log_path, "wb")
+        out = None if verbose else self._log
+        # Own session: a Ctrl-C in the terminal reaches the launcher only, which then stops the children.
+        self.proc = subprocess.Popen(argv, stdout=out, stderr=subprocess.STDOUT if out else None,
+                                     stdin=subprocess.DEVNULL, start_new_session=True)
+
+    @property
+    def pid(self) -> int:
+        return self.proc.pid
+
+    def poll(self):
+        return self.proc.poll()
+
+    def stop(self) -> int:
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGINT)
+            try:
+                self.proc.wait(CHILD_STOP_S)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait()
+        if self._log is not None:
+            self._log.close()
+        return self.proc.returncode
+
+    def tail(self, lines: int = 15) -> str:
+        try:
+            return "\n".join(self.log_path.read_text(errors="replace").splitlines()[-lines:])
+        except OSError:
+            return "(no log)"
+
+
+def node_argv(module: str, ros_args: list[str]) -> list[str]:
+    return [sys.executable, "-m", module, "--ros-args", *ros_args]
+
+
+def format_episode(rec: dict, total: int) -> str:
+    sep = rec.get("min_separation")
+    sep_s = "    -   " if sep is None else f"{sep:7.3f} m"
+    return (f"episode {rec['episode'] + 1:3d}/{total}  case {rec['case']:5d}  {rec['result']:<9s} "
+            f"t={rec['time']:6.2f} s  beeps {rec['beeps']:3d}  min_sep {sep_s}  path {rec['path_length']:6.2f} m")
+
+
+def summarise(records: list[dict]) -> dict:
+    n = len(records)
+    if n == 0:
+        return {"episodes": 0}
+    count = {k: sum(r["result"] == k for r in records) for k in ("success", "collision", "timeout")}
+    ok = [r["time"] for r in records if r["result"] == "success"]
+    steps = sum(r.get("steps", 0) for r in records)
+    seps = [r["min_separation"] for r in records if r.get("min_separation") is not None]
+    return {"episodes": n, "success": count["success"] / n, "collision": count["collision"] / n,
+            "timeout": count["timeout"] / n, "time": sum(ok) / len(ok) if ok else None,
+            "beeps": sum(r["beeps"] for r in records), "beep_frequency": sum(r["beeps"] for r in records) / steps
+            if steps else 0.0, "min_separation": sum(seps) / len(seps) if seps else None,
+            "sim_time": sum(r["time"] for r in records),
+            "cmd_timeouts": sum(r.get("cmd_timeouts", 0) for r in records)}
+
+
+def format_summary(s: dict, humans: int, policy: str, beta: float) -> str:
+    if not s.get("episodes"):
+        return "no episode finished"
+
+    def f(x, fmt):
+        return "-" if x is None else format(x, fmt)
+
+    head = f"{'N':>3} {'policy':<9} {'beta':>5} {'episodes':>8} {'success':>8} {'collision':>9} {'timeout':>8} " \
+           f"{'time [s]':>8} {'beep freq':>9} {'min sep [m]':>11}"
+    row = f"{humans:>3} {policy:<9} {beta:>5.2f} {s['episodes']:>8d} {s['success']:>8.3f} {s['collision']:>9.3f} " \
+          f"{s['timeout']:>8.3f} {f(s['time'], '8.2f'):>8} {s['beep_frequency']:>9.4f} " \
+          f"{f(s['min_separation'], '11.3f'):>11}"
+    return head + "\n" + row
+
+
+class _Stop(Exception):
+    pass
+
+
+def _raise_stop(signum, frame):
+    raise _Stop()
+
+
+def run(args) -> int:
+    _check(args)
+    from l2b_nav.learn.planner import ModelError
+
+    try:
+        model_path, env_cfg = model_env(args.policy, args.beta, args.model)
+    except ModelError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 1
+    import rclpy
+    from rclpy.node import Node
+    from rclpy.signals import SignalHandlerOptions
+    from std_msgs.msg import String
+
+    from l2b_nav.ros.crowd_sim_node import EPISODE_QOS
+
+    log_dir = args.log_dir or Path(tempfile.mkdtemp(prefix="l2b_demo_"))
+    log_dir.mkdir(parents=True, exist_ok=True)
+    params = log_dir / "crowd_sim_params.yaml"
+    params.write_text(yaml.safe_dump(crowd_sim_params(env_cfg, args.humans, args.mode, args.rtf, args.episodes,
+                                                      args.first_case, args.cmd_timeout, args.plots)))
+    if args.timeout is not None:
+        limit = args.timeout
+    elif args.mode == "lockstep":
+        limit = 120.0 + args.episodes * env_cfg.time_limit * 2.0
+    else:
+        limit = 120.0 + args.episodes * (env_cfg.time_limit + 1.0) / args.rtf * 1.5
+
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, signal_handler_options=SignalHandlerOptions.NO)
+    records: list[dict] = []
+    node = Node("l2b_demo", context=ctx)
+    node.create_subscription(String, "crowd_sim/episode", lambda m: records.append(json.loads(m.data)),
+                             EPISODE_QOS)
+    from rclpy.executors import SingleThreadedExecutor
+    executor = SingleThreadedExecutor(context=ctx)
+    executor.add_node(node)
+    old_term = signal.signal(signal.SIGTERM, _raise_stop)
+    children: list[Child] = []
+    rc = 0
+    t0 = time.monotonic()
+    printed = 0
+    print(f"demo: {args.policy} beta={args.beta:g} N={args.humans} {args.episodes} episode(s) {args.mode}"
+          + (f" rtf={args.rtf:g}" if args.mode == "realtime" else "") + f"; model {model_path}; logs {log_dir}",
+          flush=True)
+    try:
+        children.append(Child("crowd_sim", node_argv("l2b_nav.ros.crowd_sim_node", ["--params-file", str(params)]),
+                              log_dir, args.verbose))
+        children.append(Child("policy", node_argv("l2b_nav.ros.policy_node", [
+            "-p", f"policy:={args.policy}", "-p", f"beta:={float(args.beta)!r}", "-p", f"model_path:={model_path}",
+            "-p", f"num_threads:={args.threads}", "-p", "use_sim_time:=true"]), log_dir, args.verbose))
+        while len(records) < args.episodes:
+            executor.spin_once(timeout_sec=0.1)
+            while printed < len(records):
+                print(format_episode(records[printed], args.episodes), flush=True)
+                printed += 1
+            dead = [c for c in children if c.poll() is not None]
+            if dead:
+                for c in dead:
+                    print(f"error: {c.name} (pid {c.pid}) exited with status {c.poll()} before the episodes "
+                          f"were done; last lines of {c.log_path}:\n{c.tail()}", file=sys.stderr)
+                rc = 1
+                break
+            if time.monotonic() - t0 > limit:
+                print(f"error: wall-clock limit of {limit:.0f} s reached after {len(records)} episode(s); "
+                      f"logs in {log_dir}", file=sys.stderr)
+                rc = 3
+                break
+    except (KeyboardInterrupt, _Stop):
+        print("interrupted: stopping the nodes", file=sys.stderr)
+        rc = 130
+    finally:
+        signal.signal(signal.SIGTERM, old_term)
+        codes = {c.name: c.stop() for c in children}
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown(context=ctx)
+    wall = time.monotonic() - t0
+    for name, code in codes.items():
+        if code not in (0, None) and rc == 0:
+            print(f"error: {name} exited with status {code}; last lines of its log:\n"
+                  f"{next(c for c in children if c.name == name).tail()}", file=sys.stderr)
+            rc = 1
+    while printed < len(records):
+        print(format_episode(records[printed], args.episodes))
+        printed += 1
+    records = records[:args.episodes]
+    summary = summarise(records)
+    print()
+    print(format_summary(summary, args.humans, args.policy, args.beta))
+    if summary.get("episodes"):
+        print(f"{summary['sim_time']:.1f} simulated s in {wall:.1f} wall s "
+              f"({summary['sim_time'] / wall:.1f}x, start-up included)")
+    if args.json is not None:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps({"policy": args.policy, "beta": args.beta, "humans": args.humans,
+                                         "mode": args.mode, "model": str(model_path), "episodes": records,
+                                         "summary": summary, "child_exit_codes": codes}, indent=2) + "\n")
+    if args.plots is not None and summary.get("episodes"):
+        print(f"trajectory figures in {args.plots}")
+    return rc
+
+
+def main(args: argparse.Namespace) -> int:
+    return run(args)
+
+
+if __name__ == "__main__":  # pragma: no cover
+    parser = argparse.ArgumentParser(prog="python -m l2b_nav.ros.launcher", description=__doc__)
+    add_arguments(parser)
+    sys.exit(main(parser.parse_args()))
+
