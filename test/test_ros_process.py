@@ -1,0 +1,127 @@
+"""Node processes: clean shutdown on SIGINT / SIGTERM, clear one-line errors, and the demo launcher.
+
+The launcher test runs 10 lockstep episodes at N = 10 over ROS and checks each against the offline
+evaluator (``l2b_nav.eval.runner.run_case``) for the same model, case and parameters.
+"""
+from __future__ import annotations
+
+import json
+import signal
+import subprocess
+import sys
+
+import pytest
+
+pytest.importorskip("rclpy")
+
+from .ros_util import REPO, env_with_repo, read_until, start_node, stop  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def model(tmp_path_factory):
+    """A model file: the bundled L2B-SARL beta=0.2 if present, else a saved untrained network."""
+    from l2b_nav.learn.planner import Planner, bundled_model_path
+
+    bundled = bundled_model_path("l2b_sarl", 0.2)
+    if bundled.is_file():
+        return bundled
+    return Planner.untrained("l2b_sarl", seed=3).save(tmp_path_factory.mktemp("model") / "untrained.pt")
+
+
+def assert_clean(rc, out, what):
+    assert rc == 0, f"{what}: exit {rc}\n{out}"
+    assert "Traceback" not in out, f"{what}: traceback\n{out}"
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+def test_nodes_shut_down_cleanly(sig, model):
+    sim = start_node("l2b_nav.ros.crowd_sim_node", ["-p", "num_humans:=5", "-p", "cmd_timeout:=0.5"])
+    pol = start_node("l2b_nav.ros.policy_node", ["-p", f"model_path:={model}", "-p", "use_sim_time:=true",
+                                                 "-p", "latency_report_period:=0.5"])
+    try:
+        read_until(sim, "episode 0 case 0", 60)  # both running and talking
+        read_until(pol, "decision latency", 30)
+    finally:
+        rc_pol, out_pol = stop(pol, sig)
+        rc_sim, out_sim = stop(sim, sig)
+    assert_clean(rc_pol, out_pol, "policy")
+    assert_clean(rc_sim, out_sim, "crowd_sim")
+
+
+def test_integer_beta_is_rejected_with_one_line():
+    proc = start_node("l2b_nav.ros.policy_node", ["-p", "beta:=1"])
+    out, _ = proc.communicate(timeout=60)
+    out = out.decode()
+    assert proc.returncode == 2, out
+    assert "Traceback" not in out and "beta=1 has the wrong type" in out and "1.0" in out
+    assert len([line for line in out.splitlines() if line.strip()]) == 1, out
+
+
+def test_out_of_range_crowd_sim_parameter_is_rejected():
+    proc = start_node("l2b_nav.ros.crowd_sim_node", ["-p", "num_humans:=77"])
+    out, _ = proc.communicate(timeout=60)
+    out = out.decode()
+    assert proc.returncode == 2 and "Traceback" not in out and "num_humans" in out, out
+
+
+def test_missing_model_exits_with_path_and_train_command(tmp_path):
+    missing = tmp_path / "nowhere.pt"
+    proc = start_node("l2b_nav.ros.policy_node", ["-p", f"model_path:={missing}"])
+    out, _ = proc.communicate(timeout=60)
+    out = out.decode()
+    assert proc.returncode == 1, out
+    lines = [line for line in out.splitlines() if line.strip()]
+    assert len(lines) == 1 and str(missing) in lines[0] and "python -m l2b_nav train" in lines[0], out
+
+
+def test_launcher_lockstep_equals_offline_evaluator(tmp_path, model):
+    from l2b_nav.eval.runner import run_case
+    from l2b_nav.learn.planner import load_planner
+
+    out_json = tmp_path / "demo.json"
+    first = 40
+    proc = subprocess.run([sys.executable, "-m", "l2b_nav", "demo", "--humans", "10", "--episodes", "10",
+                           "--first-case", str(first), "--model", str(model), "--json", str(out_json),
+                           "--log-dir", str(tmp_path / "logs"), "--cmd-timeout", "20", "--timeout", "240"],
+                          capture_output=True, text=True, env=env_with_repo(), cwd=REPO, timeout=300)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert "success" in proc.stdout and "episode  10/10" in proc.stdout
+    data = json.loads(out_json.read_text())
+    assert data["child_exit_codes"] == {"crowd_sim": 0, "policy": 0}
+    eps = data["episodes"]
+    assert [e["case"] for e in eps] == list(range(first, first + 10))
+    planner = load_planner(policy="l2b_sarl", model_path=model, num_threads=1)
+    cfg = planner.env_cfg.replace(num_humans=10)
+    for e in eps:
+        m = run_case(planner, cfg, e["case"]).metrics
+        assert e["cmd_timeouts"] == 0
+        assert (e["result"], e["steps"], e["beeps"]) == (m.outcome, m.steps, m.beeps), e
+        assert e["time"] == pytest.approx(m.time) and e["path_length"] == pytest.approx(m.path_length, abs=1e-5)
+
+
+def test_launcher_bad_argument_is_one_line(model):
+    proc = subprocess.run([sys.executable, "-m", "l2b_nav", "demo", "--humans", "60", "--model", str(model)],
+                          capture_output=True, text=True, env=env_with_repo(), cwd=REPO, timeout=120)
+    assert proc.returncode == 2 and "--humans=60" in proc.stderr and "Traceback" not in proc.stderr
+
+
+def test_launcher_exits_non_zero_when_a_child_dies(tmp_path, model):
+    import os
+    from pathlib import Path
+
+    launcher = subprocess.Popen([sys.executable, "-m", "l2b_nav", "demo", "--humans", "5", "--episodes", "1000",
+                                 "--model", str(model), "--log-dir", str(tmp_path)], stdout=subprocess.PIPE,
+                                stderr=subprocess.STDOUT, env=env_with_repo(), cwd=REPO, start_new_session=True)
+    try:
+        read_until(launcher, "episode   1/1000", 90)
+        children = Path(f"/proc/{launcher.pid}/task/{launcher.pid}/children").read_text().split()
+        policy = [int(c) for c in children if "policy_node" in Path(f"/proc/{c}/cmdline").read_text()]
+        assert len(policy) == 1, children
+        os.kill(policy[0], signal.SIGKILL)
+        out, _ = launcher.communicate(timeout=60)
+    finally:
+        if launcher.poll() is None:
+            launcher.kill()
+    out = out.decode()
+    assert launcher.returncode == 1, out
+    assert "policy" in out and "exited with status -9" in out, out
