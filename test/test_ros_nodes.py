@@ -247,6 +247,7 @@ def policy_setup(ctx, ex, planner, **params):
     node = PolicyNode(planner=planner, context=ctx,
                       parameter_overrides=[Parameter(k, value=v) for k, v in params.items()])
     ex.add_node(node)
+    planner.calls.clear()  # drop the warm-up decisions
     sim = FakeSim(ctx, ex)
     spin = spinner(ex)
     wait_for(sim.ready, 10, spin, "policy subscriptions")

@@ -8,6 +8,7 @@ saying why. Episode time for the planner is the observation stamp minus the goal
 """
 from __future__ import annotations
 
+import gc
 import sys
 import time
 from collections import deque
@@ -45,6 +46,7 @@ class PolicyNode(Node):
                                    model_path=self.p["model_path"] or None, num_threads=self.p["num_threads"])
         self.planner = planner
         cfg = planner.env_cfg
+        self._warm_up()
         self.robot_radius, self.v_pref, self.r_b = cfg.robot_radius, cfg.v_pref, cfg.beep_range
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
@@ -69,6 +71,19 @@ class PolicyNode(Node):
             f"policy={meta.get('policy', self.p['policy'])} beta={meta.get('beta', self.p['beta'])} "
             f"v_pref={self.v_pref} r_b={self.r_b} actions={len(getattr(planner, 'actions', []))} "
             f"threads={self.p['num_threads']} model={self.p['model_path'] or 'bundled'}")
+
+    def _warm_up(self) -> None:
+        """A few throw-away decisions (torch's first calls are slow) so the first real one is on time."""
+        cfg = self.planner.env_cfg
+        robot = np.array([0.0, -4.0, 0.0, 0.0, cfg.robot_radius, 0.0, 4.0, cfg.v_pref, 0.0, cfg.beep_range])
+        humans = np.array([[1.0, 0.0, 0.0, 0.0, cfg.human_radius]] * 5)
+        try:
+            for _ in range(3):
+                self.planner.decide(robot, humans, 0.0)
+        except Exception as exc:  # noqa: BLE001 - reported again (and handled) on the first real decision
+            self.get_logger().warning(f"planner warm-up failed: {exc}")
+        gc.collect()
+        gc.freeze()  # long-lived objects out of the collector's way: fewer pauses while deciding
 
     def _on_set_parameters(self, params):
         from rcl_interfaces.msg import SetParametersResult
