@@ -205,13 +205,13 @@ class CrowdSimNode(Node):
                "cmd_timeouts": self.timeouts}
         self.timeouts = 0
         self.results.append(rec)
+        if self.p["plots_dir"]:  # before the record: whoever waits for the record finds the figure
+            self._save_plot()
         self.pub_episode.publish(String(data=json.dumps(rec)))
         self.finished += 1
         sep = "-" if rec["min_separation"] is None else f"{rec['min_separation']:.3f} m"
         self.get_logger().info(f"episode {self.episode} case {self.case}: {m.outcome} t={m.time:.2f} s "
                                f"beeps={m.beeps} min_sep={sep} path={m.path_length:.2f} m")
-        if self.p["plots_dir"]:
-            self._save_plot()
         n = self.p["episodes"]
         if n and self.finished >= n:
             self.world = None
