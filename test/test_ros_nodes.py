@@ -188,6 +188,21 @@ def test_nan_cmd_ignored_robot_stops_and_fast_cmd_clipped():
         assert fake.odom[-1].twist.twist.linear.y == pytest.approx(1.0)
 
 
+def test_markers_published_while_subscribed():
+    from visualization_msgs.msg import MarkerArray
+
+    from l2b_nav.ros.crowd_sim_node import MARKER_QOS
+
+    with ros_context() as (ctx, ex):
+        sim_node(ctx, ex, num_humans=3)
+        fake = FakePolicy(ctx, ex, auto_reply=(0.0, 1.0, True))
+        arrays = []
+        fake.node.create_subscription(MarkerArray, "crowd_sim/markers", arrays.append, MARKER_QOS)
+        wait_for(lambda: len(arrays) >= 3, 20, spinner(ex), "marker arrays")
+        ns = [m.ns for m in arrays[-1].markers]
+        assert ns.count("humans") == 3 and {"robot", "goal", "beep"} <= set(ns)
+
+
 def test_lockstep_timeout_steps_with_a_stop():
     with ros_context() as (ctx, ex):
         sim = sim_node(ctx, ex, num_humans=2, cmd_timeout=0.2)
