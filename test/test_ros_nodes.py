@@ -319,7 +319,8 @@ def test_one_reply_per_stamp_with_goal_time_and_beep():
         assert len(sim.cmds) == 3
 
 
-@pytest.mark.parametrize("case", ["no_goal", "bad_cloud", "nan_cloud", "stale", "decision_fails"])
+@pytest.mark.parametrize("case", ["no_goal", "bad_cloud", "missing_field", "wrong_datatype", "nan_cloud", "stale",
+                                  "decision_fails"])
 def test_policy_safety_stops(case):
     with ros_context() as (ctx, ex):
         planner = StubPlanner(vx=0.0, vy=1.0, beep=True, fail=case == "decision_fails")
@@ -332,6 +333,12 @@ def test_policy_safety_stops(case):
         if case == "bad_cloud":
             cloud = conv.humans_to_cloud(np.zeros((2, 5)) + 0.3, Header(stamp=conv.to_time(t)))
             cloud.point_step = 27
+        elif case == "missing_field":
+            cloud = conv.humans_to_cloud(np.zeros((2, 5)) + 0.3, Header(stamp=conv.to_time(t)))
+            cloud.fields = [f for f in cloud.fields if f.name != "radius"]
+        elif case == "wrong_datatype":
+            cloud = conv.humans_to_cloud(np.zeros((2, 5)) + 0.3, Header(stamp=conv.to_time(t)))
+            cloud.fields[0].datatype = 8  # FLOAT64
         elif case == "nan_cloud":
             h = np.array([[1.0, math.nan, 0.0, 0.0, 0.3]])
             cloud = conv.humans_to_cloud(h, Header(stamp=conv.to_time(t)))

@@ -64,8 +64,11 @@ def test_out_of_range_crowd_sim_parameter_is_rejected():
     assert proc.returncode == 2 and "Traceback" not in out and "num_humans" in out, out
 
 
-def test_missing_model_exits_with_path_and_train_command(tmp_path):
-    missing = tmp_path / "nowhere.pt"
+@pytest.mark.parametrize("kind", ["missing", "corrupt"])
+def test_bad_model_exits_with_path_and_train_command(tmp_path, kind):
+    missing = tmp_path / "model.pt"
+    if kind == "corrupt":
+        missing.write_bytes(b"\x00garbage")
     proc = start_node("l2b_nav.ros.policy_node", ["-p", f"model_path:={missing}"])
     out, _ = proc.communicate(timeout=60)
     out = out.decode()
