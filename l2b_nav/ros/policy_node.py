@@ -58,9 +58,11 @@ class PolicyNode(Node):
         self.latencies: deque[float] = deque(maxlen=10_000)  # seconds, observation complete -> published
         self.decisions = self.stops = self.beeps = 0
         self.waiting_since: float | None = None  # wall time an observation started waiting for a goal
+        # The goal subscription first: when a new goal and an observation are ready at once, the
+        # executor serves entities in creation order, so the observation is decided with the new goal.
+        self.sub_goal = self.create_subscription(conv.PoseStamped, "goal", self._on_goal, LATCHED_QOS)
         self.sub_humans = self.create_subscription(conv.PointCloud2, "humans", self._on_humans, OBS_QOS)
         self.sub_odom = self.create_subscription(conv.Odometry, "odom", self._on_odom, OBS_QOS)
-        self.sub_goal = self.create_subscription(conv.PoseStamped, "goal", self._on_goal, LATCHED_QOS)
         self.watchdog = self.create_timer(self.p["observation_timeout"], self._on_watchdog)
         self.report_timer = self.create_timer(self.p["latency_report_period"], self.report_latency,
                                               clock=Clock(clock_type=ClockType.STEADY_TIME))
