@@ -40,7 +40,11 @@ class ValueNetwork(nn.Module):
         m = mask.to(e.dtype)[..., None]
         count = m.sum(1).clamp(min=1.0)
         mean = (e * m).sum(1) / count  # (B, 100)
-        scores = self.attention(torch.cat([e, mean[:, None, :].expand_as(e)], dim=-1)).squeeze(-1)
+        # attention([e_i, mean(e)]): the first layer is split so the mean part is computed once per state
+        first = self.attention[0]
+        w_e, w_m = first.weight[:, :e.shape[-1]], first.weight[:, e.shape[-1]:]
+        a = torch.nn.functional.linear(e, w_e) + torch.nn.functional.linear(mean, w_m, first.bias)[:, None, :]
+        scores = self.attention[1:](a).squeeze(-1)
         scores = scores.masked_fill(~mask, float("-inf"))
         weights = torch.softmax(scores, dim=1)
         weights = torch.nan_to_num(weights, nan=0.0)  # rows with no human at all

@@ -66,6 +66,9 @@ class TrainConfig:
     eps_fraction: float = 0.25
     curriculum: list = field(default_factory=lambda: [[0.0, [10]], [0.5, [5, 10, 15, 20]]])
     bf16_acting: bool = True
+    bf16_learning: bool = False
+    lr_final_fraction: float = 1.0
+    closest_only: bool = False
     # validation / checkpoints
     val_every: int = 500
     val_cases: int = 50
@@ -273,7 +276,7 @@ def train(cfg: TrainConfig, out: Path, resume: bool = False, progress: bool = Tr
     n_max = max([max(d) for _, d in cfg.curriculum] + list(cfg.il_densities) + [1])
     (out / "config.json").write_text(json.dumps(dataclasses.asdict(cfg), indent=2) + "\n")
     net = ValueNetwork()
-    planner = Planner(net, env_cfg, gamma=cfg.gamma, bf16=cfg.bf16_acting,
+    planner = Planner(net, env_cfg, gamma=cfg.gamma, bf16=cfg.bf16_acting, closest_only=cfg.closest_only,
                       meta={"policy": cfg.policy, "beta": cfg.beta})
     state = {"episode": 0, "step": 0, "grad_steps": 0, "best_score": -1e9, "wall_time": 0.0, "il": None}
     ckpt = out / "checkpoint.pt"
@@ -322,7 +325,12 @@ def train(cfg: TrainConfig, out: Path, resume: bool = False, progress: bool = Tr
     t_rl = time.time()
     val_next = (state["episode"] // cfg.val_every + 1) * cfg.val_every
     ckpt_next = (state["episode"] // cfg.checkpoint_every + 1) * cfg.checkpoint_every
+    t_act = t_learn = 0.0
+    autocast = torch.autocast("cpu", dtype=torch.bfloat16, enabled=cfg.bf16_learning)
+    lr_decay = torch.optim.lr_scheduler.LambdaLR(
+        optimizer, lambda _: 1.0 - (1.0 - cfg.lr_final_fraction) * min(1.0, state["episode"] / cfg.rl_episodes))
     while state["episode"] < cfg.rl_episodes:
+        t0 = time.perf_counter()
         idx = vec.active
         robot, humans, mask, t = vec.observe(idx)
         a = planner.act_batch(robot, humans, mask, t, epsilon_at(cfg, state["episode"]), rng)
@@ -340,22 +348,28 @@ def train(cfg: TrainConfig, out: Path, resume: bool = False, progress: bool = Tr
         for _k, _n, m in finished:
             recent = (recent + [m.outcome])[-200:]
         state["episode"] += len(finished)
+        t1 = time.perf_counter()
+        t_act += t1 - t0
         # TD updates: y = r + gamma^(dt v_pref) V_target(s') for non-terminal s'
         if len(memory) >= cfg.batch_size:
             net.train()
             for _ in range(cfg.grad_steps_per_step):
                 bs, br, bs2, bt = memory.sample(cfg.batch_size, gen)
-                with torch.no_grad():
-                    y = br + discount * target(*bs2) * (~bt).float()
-                loss = torch.nn.functional.mse_loss(net(*bs), y)
+                with torch.no_grad(), autocast:
+                    y = br + discount * target(*bs2).float() * (~bt).float()
+                with autocast:
+                    pred = net(*bs).float()
+                loss = torch.nn.functional.mse_loss(pred, y)
                 optimizer.zero_grad()
                 loss.backward()
                 optimizer.step()
                 state["grad_steps"] += 1
                 if state["grad_steps"] % cfg.target_update_steps == 0:
                     target.load_state_dict(net.state_dict())
+            lr_decay.step()
             net.eval()
             loss_val = float(loss.detach())
+        t_learn += time.perf_counter() - t1
         rates = {k: recent.count(k) / max(1, len(recent)) for k in ("success", "collision", "timeout")}
         bar.update(min(state["episode"], cfg.rl_episodes),
                    f"eps={epsilon_at(cfg, state['episode']):.2f} S/C/T={rates['success']:.2f}/"
@@ -400,7 +414,11 @@ def train(cfg: TrainConfig, out: Path, resume: bool = False, progress: bool = Tr
             "config": dataclasses.asdict(cfg),
             "commit": git_commit(), "wall_time_s": round(wall, 1), "rl_wall_time_s": round(rl_s, 1),
             "imitation": state["il"], "rl_episodes": state["episode"], "env_steps": int(steps),
-            "grad_steps": state["grad_steps"], "best_episode": state.get("best_episode"),
+            "grad_steps": state["grad_steps"],
+            "timing": {"acting_s": round(t_act, 1), "learning_s": round(t_learn, 1),
+                       "env_steps_per_s": round(steps / max(t_act, 1e-9), 1),
+                       "grad_steps_per_s": round(state["grad_steps"] / max(t_learn, 1e-9), 1)},
+            "best_episode": state.get("best_episode"),
             "validation": state.get("best_val"), "evaluation": final, "torch": torch.__version__,
             "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
     path = planner.save(out / "model.pt", meta)
