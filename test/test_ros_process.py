@@ -128,3 +128,27 @@ def test_launcher_exits_non_zero_when_a_child_dies(tmp_path, model):
     out = out.decode()
     assert launcher.returncode == 1, out
     assert "policy" in out and "exited with status -9" in out, out
+
+
+def test_launcher_ctrl_c_stops_children(tmp_path, model):
+    import os
+    from pathlib import Path
+
+    launcher = subprocess.Popen([sys.executable, "-m", "l2b_nav", "demo", "--humans", "5", "--episodes", "1000",
+                                 "--model", str(model), "--log-dir", str(tmp_path)], stdout=subprocess.PIPE,
+                                stderr=subprocess.STDOUT, env=env_with_repo(), cwd=REPO, start_new_session=True)
+    try:
+        read_until(launcher, "episode   1/1000", 90)
+        children = [int(c) for c in Path(f"/proc/{launcher.pid}/task/{launcher.pid}/children").read_text().split()]
+        assert len(children) == 2
+        rc, out = stop(launcher, signal.SIGINT, timeout=60)
+    finally:
+        if launcher.poll() is None:
+            launcher.kill()
+    assert rc == 130 and "Traceback" not in out, out
+    assert "interrupted" in out and "success" in out  # the summary of what ran is still printed
+    for pid in children:
+        assert not Path(f"/proc/{pid}").exists() or "Z" in Path(f"/proc/{pid}/stat").read_text().split()[2]
+    for log in ("crowd_sim.log", "policy.log"):
+        assert "Traceback" not in (tmp_path / log).read_text()
+    assert os.path.exists(tmp_path / "crowd_sim_params.yaml")
