@@ -99,6 +99,21 @@ def test_params_file_matches_env_yaml():
         assert type(sim[k]) is type(v), k
 
 
+def test_params_file_works_as_ros_params_file(tmp_path):
+    data = yaml.safe_load((REPO / "config" / "crowd_sim.yaml").read_text())
+    data["crowd_sim"]["ros__parameters"].update(num_humans=7, reaction="gaussian", cmd_timeout=3.5)
+    path = tmp_path / "p.yaml"
+    path.write_text(yaml.safe_dump(data))
+    with ros_context() as (ctx, ex):
+        node = CrowdSimNode(context=ctx, cli_args=["--ros-args", "--params-file", str(path)])
+        ex.add_node(node)
+        assert (node.cfg.num_humans, node.cfg.reaction, node.p["cmd_timeout"]) == (7, "gaussian", 3.5)
+        policy = PolicyNode(planner=StubPlanner(), context=ctx,
+                            cli_args=["--ros-args", "--params-file", str(REPO / "config" / "policy.yaml")])
+        ex.add_node(policy)
+        assert policy.get_parameter("use_sim_time").value is True and policy.p["beta"] == 0.2
+
+
 @pytest.mark.parametrize("params, match", [
     ({"num_humans": 100}, "num_humans"),
     ({"time_step": 1}, "time_step=1 has the wrong type"),
