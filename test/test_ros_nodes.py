@@ -238,6 +238,10 @@ def test_realtime_mode_steps_on_a_timer():
         n0 = len(fake.odom)
         wait_for(lambda: len(fake.odom) > n0 + 1, 5, spin, "steps with the command")
         assert any(m.twist.twist.linear.y == pytest.approx(1.0) for m in fake.odom[n0:])
+        assert all(m.twist.twist.linear.y == 0.0 for m in fake.odom[:5])  # no command yet: standing
+        # the command goes stale after cmd_timeout (wall): the robot stops again
+        n1 = len(fake.odom)
+        wait_for(lambda: len(fake.odom) > n1 and fake.odom[-1].twist.twist.linear.y == 0.0, 5, spin, "a stop")
         assert sim.world is not None
 
 
