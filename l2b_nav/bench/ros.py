@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import statistics
 import sys
 import tempfile
@@ -32,9 +33,11 @@ TARGET_SPEEDUP = 20.0
 TARGET_RSS_GROWTH_MB = 20.0
 
 
-def _model(tmp: Path) -> tuple[Path, str]:
+def _model(tmp: Path, model: Path | None = None) -> tuple[Path, str]:
     from l2b_nav.learn.planner import Planner, bundled_model_path
 
+    if model is not None:
+        return Path(model), f"model file {model}"
     bundled = bundled_model_path("l2b_sarl", 0.2)
     if bundled.is_file():
         return bundled, "bundled l2b_sarl beta=0.2"
@@ -102,19 +105,22 @@ def measure(model: Path, humans: int, episodes: int, first_case: int, tmp: Path)
             "cmd_timeouts": sum(r.get("cmd_timeouts", 0) for r in records)}
 
 
-def run(repeats: int = 5, quick: bool = False) -> dict:
+def run(repeats: int = 5, quick: bool = False, model: Path | None = None) -> dict:
     if repeats < 1:
         raise ValueError(f"repeats={repeats} is invalid: expected an integer >= 1")
     episodes = 3 if quick else 10
     with tempfile.TemporaryDirectory(prefix="l2b_bench_ros_") as d:
         tmp = Path(d)
-        model, what = _model(tmp)
+        model, what = _model(tmp, model)
         runs = [measure(model, HUMANS, episodes, 1000 + 100 * i, tmp) for i in range(repeats)]
     med = {k: statistics.median(r[k] for r in runs) for k in ("latency_p50_ms", "latency_p99_ms",
                                                              "sim_s_per_wall_s")}
+    load = os.getloadavg()[0]
     out = {"humans": HUMANS, "episodes_per_run": episodes, "repeats": repeats, "model": what, "threads": 1,
+           "cpus": os.cpu_count(), "loadavg_1min_after": load,
            **med, "runs": runs, "targets": {"latency_p99_ms": TARGET_P99_MS, "sim_s_per_wall_s": TARGET_SPEEDUP}}
-    print(f"bench ros: N={HUMANS}, {episodes} lockstep episodes per run, {repeats} run(s), model: {what}")
+    print(f"bench ros: N={HUMANS}, {episodes} lockstep episodes per run, {repeats} run(s), model: {what}; "
+          f"{os.cpu_count()} CPUs, load average {load:.1f} afterwards (other processes inflate the p99)")
     print(f"{'figure':<34} {'median':>10} {'target':>10}")
     print(f"{'decision latency p50 [ms]':<34} {med['latency_p50_ms']:>10.2f} {'':>10}")
     print(f"{'decision latency p99 [ms]':<34} {med['latency_p99_ms']:>10.2f} {'<= 5':>10}")
@@ -129,7 +135,7 @@ def _rss_mb(pid: int) -> float:
     return float("nan")
 
 
-def soak(episodes: int = 200, humans: int = HUMANS, warmup: int = 10) -> dict:
+def soak(episodes: int = 200, humans: int = HUMANS, warmup: int = 10, model: Path | None = None) -> dict:
     """Both nodes as child processes for ``episodes`` lockstep episodes; resident memory per node."""
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
@@ -142,7 +148,7 @@ def soak(episodes: int = 200, humans: int = HUMANS, warmup: int = 10) -> dict:
     from l2b_nav.ros.launcher import Child, node_argv
 
     tmp = Path(tempfile.mkdtemp(prefix="l2b_soak_"))
-    model, what = _model(tmp)
+    model, what = _model(tmp, model)
     env_cfg = load_planner(policy="l2b_sarl", model_path=model).env_cfg
     ctx = rclpy.Context()
     rclpy.init(context=ctx, signal_handler_options=SignalHandlerOptions.NO)
@@ -188,9 +194,12 @@ if __name__ == "__main__":
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--soak", type=int, default=0, metavar="EPISODES", help="soak run of this many episodes")
     parser.add_argument("--humans", type=int, default=HUMANS)
+    parser.add_argument("--model", type=Path, default=None, help="model file (default: the bundled one)")
+    parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--quick", action="store_true")
     parser.add_argument("--json", type=Path, default=None)
     a = parser.parse_args()
-    result = soak(a.soak, a.humans) if a.soak else run(quick=True, repeats=1)
+    result = soak(a.soak, a.humans, model=a.model) if a.soak else run(a.repeats, a.quick, model=a.model)
     if a.json:
         a.json.write_text(json.dumps(result, indent=2) + "\n")
     sys.exit(0)
