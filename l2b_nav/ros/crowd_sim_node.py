@@ -154,7 +154,14 @@ class CrowdSimNode(Node):
         self.episode += 1
         self.case = self.p["first_case"] + self.episode
         cfg = self.cfg
-        self.world = World(cfg, circle_crossing(cfg, case_rng("test", self.case)), record=bool(self.p["plots_dir"]))
+        try:
+            scenario = circle_crossing(cfg, case_rng("test", self.case))
+        except RuntimeError as exc:  # e.g. too many humans for the circle: say so, stay up, idle
+            self.world = None
+            self.get_logger().error(f"cannot start episode {self.episode} (case {self.case}): {exc}; idle "
+                                    "(change the parameters and call crowd_sim/reset)")
+            return
+        self.world = World(cfg, scenario, record=bool(self.p["plots_dir"]))
         if self.episode > 0:
             self.sim_ns += round(cfg.time_step * 1e9)  # the first observation is strictly after the last
         self.episode_start_ns = self.sim_ns
@@ -231,8 +238,9 @@ class CrowdSimNode(Node):
     def _on_reset(self, request, response):
         self.started = True
         self._start_next()
-        response.success = True
-        response.message = f"episode {self.episode} case {self.case} started"
+        response.success = self.world is not None
+        response.message = f"episode {self.episode} case {self.case} " + \
+            ("started" if response.success else "could not start (see the log)")
         return response
 
     # -- commands ----------------------------------------------------------------------------------
