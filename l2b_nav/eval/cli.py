@@ -25,13 +25,25 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--workers", type=int, default=None, help="processes (default: all cores)")
     p.add_argument("--plots", type=Path, default=None, help="write trajectory PNGs of chosen cases here")
     p.add_argument("--plot-cases", type=int, nargs="*", default=[0, 1, 2], help="case offsets to plot")
+    p.add_argument("--beep-override", choices=("never", "front"), default=None,
+                   help="ablation: suppress every beep, or beep whenever someone is in the front half-disc")
+    p.add_argument("--env-set", nargs="*", default=[], metavar="KEY=VALUE",
+                   help="ablation: evaluate in a world with these env parameters changed (e.g. reaction=gaussian)")
     p.add_argument("--env", type=Path, default=None, help="env YAML for the orca baseline (default config/env.yaml)")
 
 
-def _load_trained(policy, beta, model):
+def _load_trained(policy, beta, model, override=None, env_set=None):
     from ..learn.planner import load_planner
 
-    return load_planner(policy, beta, model, num_threads=1)
+    planner = load_planner(policy, beta, model, num_threads=1)
+    if env_set:
+        planner.env_cfg = planner.env_cfg.replace(**env_set)
+        planner.meta = {**planner.meta, "env_set": env_set}
+    if override:
+        from .ablation import BeepOverride
+
+        planner = BeepOverride(planner, override)
+    return planner
 
 
 def _rebuild(state_dict, meta):
@@ -70,6 +82,19 @@ def evaluate_planner(planner, densities, cases, first_case=0, workers=None) -> d
                     cases, first_case, workers)
 
 
+def _parse_env_set(items: list[str]) -> dict:
+    import yaml
+
+    out = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep:
+            raise ValueError(f"--env-set {item!r} is invalid: expected KEY=VALUE")
+        out[key] = yaml.safe_load(value)
+    EnvConfig.from_dict({**EnvConfig().to_dict(), **out})  # validates names and values
+    return out
+
+
 def main(args: argparse.Namespace) -> int:
     t0 = time.time()
     if args.policy == "orca":
@@ -83,12 +108,14 @@ def main(args: argparse.Namespace) -> int:
     else:
         if args.policy == "sarl" and args.beta is not None and args.model is None:
             raise ValueError("--beta selects an L2B-SARL model; SARL has no beep and one bundled model")
-        planner = _load_trained(args.policy, args.beta, args.model)
-        loader, largs = _load_trained, (args.policy, args.beta, args.model)
+        env_set = _parse_env_set(args.env_set)
+        planner = _load_trained(args.policy, args.beta, args.model, args.beep_override, env_set)
+        loader, largs = _load_trained, (args.policy, args.beta, args.model, args.beep_override, env_set)
         model = str(args.model) if args.model else f"bundled:{Path(planner.meta.get('path', '')).name or args.policy}"
     result = evaluate(loader, largs, args.humans, args.cases, args.first_case, args.workers)
     beta = planner.env_cfg.beta if args.policy == "l2b_sarl" else None
-    result.update({"policy": args.policy, "beta": beta, "model": model, "first_case": args.first_case,
+    result.update({"policy": args.policy, "beta": beta, "model": model, "beep_override": args.beep_override,
+                   "env_set": args.env_set, "first_case": args.first_case,
                    "wall_time_s": round(time.time() - t0, 1)})
     print(format_table(result, f"{args.policy} (beta={beta}) on test cases {args.first_case}.."
                                f"{args.first_case + args.cases - 1}"))

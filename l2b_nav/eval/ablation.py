@@ -1,0 +1,36 @@
+"""Beep ablations for evaluation: does the beep itself change the outcome?
+
+``never``: the trained policy's moves, its beeps suppressed. ``front``: the trained policy's
+moves, with a beep whenever a pedestrian is inside the beep's reach (front half-disc of r_b).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from ..sim import beep as beep_model
+
+OVERRIDES = ("never", "front")
+
+
+class BeepOverride:
+    """Wraps a planner; replaces its beep decision by a fixed rule."""
+
+    def __init__(self, planner, rule: str):
+        if rule not in OVERRIDES:
+            raise ValueError(f"beep override {rule!r} is invalid: expected one of {list(OVERRIDES)}")
+        self.planner, self.rule = planner, rule
+        self.env_cfg = planner.env_cfg
+        self.meta = {**planner.meta, "beep_override": rule}
+        self.policy = getattr(planner, "policy", "l2b_sarl")
+
+    def decide(self, robot_state, humans, t=0.0):
+        d = self.planner.decide(robot_state, humans, t)
+        if self.rule == "never":
+            d.beep = False
+        else:
+            cfg = self.env_cfg
+            pos, vel, goal = robot_state[0:2], np.array([d.vx, d.vy]), robot_state[5:7]
+            front = beep_model.front_direction(vel, goal - pos)
+            mask, _, _ = beep_model.affected(np.asarray(humans)[:, :2], pos, front, cfg.beep_range, cfg.beep_zone)
+            d.beep = bool(mask.any())
+        return d
