@@ -18,11 +18,9 @@ import time
 from pathlib import Path
 
 import numpy as np
-import rclpy
 from geometry_msgs.msg import Twist
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock as ClockMsg
@@ -40,6 +38,7 @@ from l2b_nav.ros.params import (
     defaults,
     env_config,
 )
+from l2b_nav.ros.spin import run_node
 from l2b_nav.sim.config import EnvConfig
 from l2b_nav.sim.scenario import case_rng, circle_crossing
 from l2b_nav.sim.world import World
@@ -345,22 +344,7 @@ class CrowdSimNode(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    rclpy.init(args=args)
-    node = None
-    rc = 0
-    try:
-        node = CrowdSimNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except ParameterError as exc:
-        rclpy.logging.get_logger(NODE_NAME).error(str(exc))
-        rc = 2
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return rc
+    return run_node(NODE_NAME, CrowdSimNode, args)
 
 
 if __name__ == "__main__":

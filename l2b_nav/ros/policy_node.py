@@ -14,16 +14,15 @@ import time
 from collections import deque
 
 import numpy as np
-import rclpy
 from geometry_msgs.msg import Twist
 from rclpy.clock import Clock, ClockType
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from std_msgs.msg import Bool
 
 from l2b_nav.ros import conversions as conv
 from l2b_nav.ros.crowd_sim_node import CMD_QOS, LATCHED_QOS, OBS_QOS
 from l2b_nav.ros.params import BUILTIN_POLICY_DEFAULTS, POLICY_SPECS, ParameterError, declare, defaults
+from l2b_nav.ros.spin import run_node
 
 NODE_NAME = "policy"
 READ_ONLY = ("policy", "beta", "model_path", "num_threads")
@@ -232,31 +231,10 @@ class PolicyNode(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    rclpy.init(args=args)
-    node = None
-    rc = 0
-    try:
-        node = PolicyNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except ParameterError as exc:
-        rclpy.logging.get_logger(NODE_NAME).error(str(exc))
-        rc = 2
-    except Exception as exc:  # a missing/corrupt model: one line naming the path and the train command
-        from l2b_nav.learn.planner import ModelError
-        if not isinstance(exc, (ModelError, ValueError)):
-            raise
-        rclpy.logging.get_logger(NODE_NAME).error(str(exc))
-        rc = 1
-    finally:
-        line = node.latency_line() if node is not None else None
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-        if line:  # after the node is gone: the context may already be shut down by the signal
-            rclpy.logging.get_logger(NODE_NAME).info(line)
-    return rc
+    from l2b_nav.learn.planner import ModelError
+
+    # a missing or corrupt model: one line naming the path and the training command, exit status 1
+    return run_node(NODE_NAME, PolicyNode, args, fatal=(ModelError,), farewell=PolicyNode.latency_line)
 
 
 if __name__ == "__main__":
