@@ -19,9 +19,13 @@ from .ros_util import REPO, env_with_repo, read_until, start_node, stop  # noqa:
 
 @pytest.fixture(scope="module")
 def model(tmp_path_factory):
-    """A model file: the bundled L2B-SARL beta=0.2 if present, else a saved untrained network."""
+    """A model file: $L2B_ROS_TEST_MODEL, else the bundled L2B-SARL beta=0.2, else a saved untrained net."""
+    import os
+
     from l2b_nav.learn.planner import Planner, bundled_model_path
 
+    if os.environ.get("L2B_ROS_TEST_MODEL"):
+        return os.environ["L2B_ROS_TEST_MODEL"]
     bundled = bundled_model_path("l2b_sarl", 0.2)
     if bundled.is_file():
         return bundled
