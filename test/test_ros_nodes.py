@@ -338,6 +338,22 @@ def test_one_reply_per_stamp_with_goal_time_and_beep():
         assert len(sim.cmds) == 3
 
 
+def test_policy_starts_over_when_stamps_jump_back():
+    with ros_context() as (ctx, ex):
+        node, sim, spin = policy_setup(ctx, ex, StubPlanner(), use_sim_time=True)  # ROS time 0: never stale
+        t = 100 * 10**9
+        sim.send_goal(t)
+        wait_for(lambda: node.goal is not None, 5, spin, "goal")
+        sim.observe(t + 250_000_000)
+        wait_for(lambda: len(sim.cmds) == 1 and len(sim.beeps) == 1, 5, spin, "first reply")
+        assert sim.cmds[0].linear.y == 1.0
+        sim.send_goal(0)  # a new simulation: stamps from 0 again
+        wait_for(lambda: node.goal[0] == 0, 5, spin, "new goal")
+        sim.observe(0)
+        wait_for(lambda: len(sim.cmds) == 2 and len(sim.beeps) == 2, 5, spin, "reply after the restart")
+        assert sim.cmds[1].linear.y == 1.0
+
+
 @pytest.mark.parametrize("case", ["no_goal", "bad_cloud", "missing_field", "wrong_datatype", "nan_cloud", "stale",
                                   "decision_fails"])
 def test_policy_safety_stops(case):

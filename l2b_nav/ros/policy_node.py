@@ -114,7 +114,7 @@ class PolicyNode(Node):
 
     def _on_humans(self, msg) -> None:
         stamp = conv.to_ns(msg.header.stamp)
-        if stamp <= self.answered_ns:
+        if stamp <= self.answered_ns and not self._time_jumped_back(stamp):
             return
         try:
             self.humans = (stamp, conv.cloud_to_humans(msg))
@@ -126,7 +126,7 @@ class PolicyNode(Node):
 
     def _on_odom(self, msg) -> None:
         stamp = conv.to_ns(msg.header.stamp)
-        if stamp <= self.answered_ns:
+        if stamp <= self.answered_ns and not self._time_jumped_back(stamp):
             return
         try:
             pos, vel = conv.odom_to_robot(msg)
@@ -136,6 +136,17 @@ class PolicyNode(Node):
             return
         self.odom = (stamp, pos, vel)
         self._maybe_decide()
+
+    def _time_jumped_back(self, stamp: int) -> bool:
+        """Stamps far behind the last answered one: the source restarted (e.g. a new crowd_sim). Start over."""
+        if self.answered_ns - stamp <= self.p["observation_timeout"] * 1e9:
+            return False
+        self.get_logger().info(f"observation stamps jumped back by {(self.answered_ns - stamp) * 1e-9:.2f} s "
+                               "(source restarted?): starting over")
+        self.answered_ns, self.humans, self.odom = -1, None, None
+        if self.goal is not None and self.goal[0] > stamp:
+            self.goal = None  # from before the restart; the new source publishes its own (latched)
+        return True
 
     # -- decisions ---------------------------------------------------------------------------------
     def _maybe_decide(self) -> None:
