@@ -132,7 +132,7 @@ def test_policy_beta_integer_and_range_rejected_clearly():
     with ros_context() as (ctx, _):
         with pytest.raises(ParameterError, match=r"beta=1 has the wrong type.*floating-point.*\[0.1, 0.4\]"):
             PolicyNode(planner=StubPlanner(), context=ctx, parameter_overrides=[Parameter("beta", value=1)])
-        with pytest.raises(ParameterError, match="beta"):
+        with pytest.raises(ParameterError, match=r"beta=0.9 is out of range: expected .*\[0.1, 0.4\]"):
             PolicyNode(planner=StubPlanner(), context=ctx, parameter_overrides=[Parameter("beta", value=0.9)])
 
 

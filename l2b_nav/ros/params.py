@@ -55,11 +55,11 @@ class Spec:
             d.additional_constraints = f"{self.type.__name__} in [{self.lo}, {self.hi}]"
         return d
 
-    def expected(self) -> str:
+    def expected(self, hint: bool = True) -> str:
         if self.choices:
             return "one of " + ", ".join(repr(c) for c in self.choices)
-        kind = {bool: "true or false", int: "an integer", float: "a floating-point number (write 1.0, not 1)",
-                str: "a string"}[self.type]
+        kind = {bool: "true or false", int: "an integer", float: "a floating-point number" +
+                (" (write 1.0, not 1)" if hint else ""), str: "a string"}[self.type]
         return kind + (f" in [{self.lo}, {self.hi}]" if self.lo is not None else "")
 
     def check(self, name: str, value: Any) -> Any:
@@ -191,8 +191,10 @@ def declare(node, specs: dict[str, Spec], values: dict[str, Any], read_only=()) 
             got = _override_repr(exc)
             raise ParameterError(f"parameter {name}{got} has the wrong type: expected {spec.expected()}") from None
         except ParameterException as exc:
-            reason = str(exc).split("Reason:")[-1].strip(" '\",()")
-            raise ParameterError(f"parameter {name} rejected ({reason}): expected {spec.expected()}") from None
+            override = getattr(node, "_parameter_overrides", {}).get(name)
+            got = f"={override.value!r}" if override is not None else ""
+            why = "is out of range" if "out of range" in str(exc) else f"was rejected ({exc})"
+            raise ParameterError(f"parameter {name}{got} {why}: expected {spec.expected(hint=False)}") from None
         value = param.value
         out[name] = spec.check(name, value)
     return out
