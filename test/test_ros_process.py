@@ -117,10 +117,12 @@ def test_launcher_exits_non_zero_when_a_child_dies(tmp_path, model):
     from pathlib import Path
 
     launcher = subprocess.Popen([sys.executable, "-m", "l2b_nav", "demo", "--humans", "5", "--episodes", "1000",
-                                 "--model", str(model), "--log-dir", str(tmp_path)], stdout=subprocess.PIPE,
-                                stderr=subprocess.STDOUT, env=env_with_repo(), cwd=REPO, start_new_session=True)
+                                 "--model", str(model), "--log-dir", str(tmp_path), "--plots", str(tmp_path / "plots")],
+                                stdout=subprocess.PIPE, stderr=subprocess.STDOUT, env=env_with_repo(), cwd=REPO,
+                                start_new_session=True)
     try:
         read_until(launcher, "episode   1/1000", 90)
+        assert list((tmp_path / "plots").glob("episode_0000_case_0.png"))  # written before the record
         children = Path(f"/proc/{launcher.pid}/task/{launcher.pid}/children").read_text().split()
         policy = [int(c) for c in children if "policy_node" in Path(f"/proc/{c}/cmdline").read_text()]
         assert len(policy) == 1, children
@@ -156,3 +158,14 @@ def test_launcher_ctrl_c_stops_children(tmp_path, model):
     for log in ("crowd_sim.log", "policy.log"):
         assert "Traceback" not in (tmp_path / log).read_text()
     assert os.path.exists(tmp_path / "crowd_sim_params.yaml")
+
+
+def test_bench_ros_quick_runs(tmp_path, model):
+    out = tmp_path / "bench.json"
+    proc = subprocess.run([sys.executable, "-m", "l2b_nav.bench.ros", "--quick", "--repeats", "1", "--model",
+                           str(model), "--json", str(out)], capture_output=True, text=True, env=env_with_repo(),
+                          cwd=REPO, timeout=180)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    data = json.loads(out.read_text())
+    assert data["latency_p99_ms"] >= data["latency_p50_ms"] > 0 and data["sim_s_per_wall_s"] > 1
+    assert data["runs"][0]["cmd_timeouts"] == 0 and data["runs"][0]["decisions"] > 0
