@@ -87,3 +87,16 @@ def test_reward_is_vectorised_and_returns_both_terms():
     r_e, r_s = reward(d, reached, beep, 5.0, RAW)
     np.testing.assert_allclose(r_e, [-0.25, 0.0, 1 - 0.1 * 5 / 25, 0.0, 1 - 0.1 * 5 / 25])
     np.testing.assert_allclose(r_s, [0.5 * -0.3, 0.5 * -0.1, 0.2 * -0.9, 0.2 * -0.5, 0.0])
+
+
+@pytest.mark.parametrize("cfg", [RAW, SCALED, EnvConfig(beta=0.4, eta=0.9, alpha=0.3, collision_penalty=-1.0)])
+def test_scalar_reward_equals_the_vectorised_one(cfg):
+    """The simulator's scalar hot path (reward_scalar) gives bit-identical values to reward()."""
+    from l2b_nav.sim.reward import reward_scalar
+
+    for d_t in (-0.7, -1e-12, 0.0, 0.05, 0.1999, 0.2, 0.5, 0.9999, 1.0, 1.7, np.inf):
+        for reached in (False, True):
+            for beep in (False, True):
+                for t in (0.25, 7.75, 25.0):
+                    r_e, r_s = reward(d_t, reached, beep, t, cfg)
+                    assert reward_scalar(d_t, reached, beep, t, cfg) == (float(r_e), float(r_s))

@@ -39,6 +39,16 @@ def test_closest_distance():
     assert closest_distance(np.array([1.0, 0.0]), np.zeros(2), 1.0) == pytest.approx(1.0)
 
 
+def test_closest_distance_matches_dense_sampling_and_broadcasts():
+    rng = np.random.default_rng(0)
+    p, v = rng.normal(size=(3, 40, 2)), 3 * rng.normal(size=(3, 40, 2))
+    got = closest_distance(p, v, 0.25)
+    assert got.shape == (3, 40)
+    t = np.linspace(0.0, 0.25, 2001)
+    dense = np.linalg.norm(p[..., None, :] + v[..., None, :] * t[:, None], axis=-1).min(-1)
+    assert np.all(got <= dense + 1e-12) and np.allclose(got, dense, atol=1e-6)
+
+
 # -- collision -----------------------------------------------------------------------------
 def test_collision_caught_when_passing_through_within_one_step_head_on():
     """Robot +y at 1 m/s, human -y at 1 m/s, 0.58 m to the side: 0.5 m relative motion in the step.

@@ -7,6 +7,8 @@ import pyrvo
 from . import beep as beep_model
 from .config import EnvConfig
 
+_to_tuple = pyrvo.Vector2.to_tuple
+
 
 class Crowd:
     """N ORCA pedestrians walking to their goals; optionally the robot as an extra ORCA agent."""
@@ -56,15 +58,16 @@ class Crowd:
                 pref, _ = beep_model.react(self.positions, pref, robot_pos, front, True, cfg.beep_range,
                                            "gaussian", cfg.beep_zone)
         sim = self._sim
-        for i, (px, py) in enumerate(pref.tolist()):
-            sim.set_agent_pref_velocity(i, (px, py))
+        ids = range(self.n)
+        for _ in map(sim.set_agent_pref_velocity, ids, pref.tolist()):  # hot path: no per-agent Python frame
+            pass
         if self._robot_id is not None:
             rid = self._robot_id
             sim.set_agent_position(rid, (float(robot_pos[0]), float(robot_pos[1])))
             sim.set_agent_velocity(rid, (float(robot_vel[0]), float(robot_vel[1])))
             sim.set_agent_pref_velocity(rid, (float(robot_vel[0]), float(robot_vel[1])))
         sim.do_step()
-        vel = np.array([sim.get_agent_velocity(i).to_tuple() for i in range(self.n)]).reshape(-1, 2)
+        vel = np.array(list(map(_to_tuple, map(sim.get_agent_velocity, ids))), dtype=float).reshape(-1, 2)
         if cfg.reaction == "evac" and mask.any():
             vel = vel + np.where(mask[:, None], unit, 0.0)
             for i in np.flatnonzero(mask):

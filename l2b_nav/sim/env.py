@@ -36,6 +36,7 @@ class CrowdNavEnv(gym.Env):
                              f"{self.metadata['render_modes']} or None")
         self.render_mode = render_mode
         self.actions = action_table(self.cfg.beep, self.cfg.v_pref)
+        self._commands = [(float(vx), float(vy), bool(b)) for vx, vy, b in self.actions]  # as Python scalars
         self.action_space = spaces.Discrete(len(self.actions))
         n = self.cfg.num_humans
         big = np.float32(1e3)
@@ -57,10 +58,10 @@ class CrowdNavEnv(gym.Env):
         return self._obs(), {}
 
     def step(self, action):
-        if not self.action_space.contains(action):
+        # fast path for a plain int; anything else goes through the action space's own check
+        if not (type(action) is int and 0 <= action < len(self._commands)) and not self.action_space.contains(action):
             raise ValueError(f"action={action!r} is invalid: expected an integer in [0, {self.action_space.n - 1}]")
-        vx, vy, beep = self.actions[int(action)]
-        return self.step_command(vx, vy, bool(beep))
+        return self.step_command(*self._commands[int(action)])
 
     def step_command(self, vx: float, vy: float, beep: bool = False):
         """Raw command: map-frame velocity in m/s (clipped to v_pref) and beep flag."""
@@ -79,9 +80,11 @@ class CrowdNavEnv(gym.Env):
 
     def _obs(self) -> dict:
         w = self.world
+        humans = w.human_states().astype(np.float32).reshape(self.cfg.num_humans, 5)
+        i = w.closest_index()
         return {"robot": w.robot_state().astype(np.float32),
-                "humans": w.human_states().astype(np.float32).reshape(self.cfg.num_humans, 5),
-                "closest": w.closest_human().astype(np.float32)}
+                "humans": humans,
+                "closest": humans[i].copy() if i >= 0 else np.zeros(5, np.float32)}
 
     def render(self):
         if self.render_mode is None:

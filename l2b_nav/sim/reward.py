@@ -33,3 +33,20 @@ def reward_social(d_t, beep, cfg: EnvConfig) -> np.ndarray:
 def reward(d_t, reached, beep, t, cfg: EnvConfig) -> tuple[np.ndarray, np.ndarray]:
     """(R_e, R_s) of Eq. (5); the reward is their sum."""
     return reward_env(d_t, reached, t, cfg), reward_social(d_t, beep, cfg)
+
+
+def reward_scalar(d_t: float, reached: bool, beep: bool, t: float, cfg: EnvConfig) -> tuple[float, float]:
+    """:func:`reward` for one step with Python floats (the simulator's hot path); same values."""
+    if d_t < 0.0:
+        r_e = cfg.collision_penalty
+    elif reached:
+        r_e = cfg.success_reward - cfg.alpha * t / cfg.time_limit
+    else:
+        r_e = 0.0
+    if beep and d_t < cfg.beep_range:
+        r_s = cfg.beta * (d_t - cfg.beep_range)
+    elif d_t < cfg.discomfort_dist:
+        r_s = cfg.eta * (d_t - cfg.discomfort_dist)
+    else:
+        r_s = 0.0
+    return float(r_e), float(r_s * cfg.time_step if cfg.rs_time_scaling else r_s)

@@ -58,19 +58,40 @@ def _place(cfg: EnvConfig, rng: np.random.Generator, max_tries: int) -> Scenario
     pts[0], pts[1] = start, goal
     radii[:2] = cfg.robot_radius
     k = 2
-    batch = 32  # candidates drawn at once; the first valid one is taken (CrowdNav's rule)
+    batch = 32  # candidates per try batch: 32 angles, then 32 (x, y) noise pairs; the first valid one is taken
+    n_batches = len(range(0, max_tries, batch))
+    bits = rng.bit_generator
     for _ in range(n):
-        for _try in range(0, max_tries, batch):
-            angle = rng.random(batch) * 2 * np.pi
-            noise = (rng.random((batch, 2)) - 0.5) * cfg.start_noise * cfg.human_v_pref
-            cand = np.stack([r * np.cos(angle), r * np.sin(angle)], axis=1) + noise
-            min_d = radii[:k] + cfg.human_radius + cfg.discomfort_dist
-            diff = cand[:, None, :] - pts[None, :k]
-            ok = ((diff ** 2).sum(-1) >= min_d ** 2).all(axis=1)
+        min_d2 = (radii[:k] + cfg.human_radius + cfg.discomfort_dist) ** 2
+        p = None
+        done, chunk = 0, 1
+        while done < n_batches:
+            # Several batches are drawn and checked at once (one draw of m * 96 numbers is the same stream
+            # as m draws of 32 + 64). If a batch before the last one succeeds, the generator is rewound and
+            # advanced by exactly the batches used, so the stream and the scenario are those of one batch
+            # at a time.
+            m = min(chunk, n_batches - done)
+            state = bits.state if m > 1 else None
+            u = rng.random((m, 3 * batch))
+            angle = u[:, :batch] * 2 * np.pi
+            noise_x = (u[:, batch::2] - 0.5) * cfg.start_noise * cfg.human_v_pref  # noise pairs (x, y) follow
+            noise_y = (u[:, batch + 1::2] - 0.5) * cfg.start_noise * cfg.human_v_pref
+            cx = (r * np.cos(angle) + noise_x).ravel()
+            cy = (r * np.sin(angle) + noise_y).ravel()
+            dx = cx[:, None] - pts[:k, 0]
+            dy = cy[:, None] - pts[:k, 1]
+            ok = (dx * dx + dy * dy >= min_d2).all(axis=1)
             if ok.any():
-                p = cand[int(np.argmax(ok))]
+                j = int(np.argmax(ok))
+                used = j // batch + 1
+                if used < m:
+                    bits.state = state
+                    rng.random(used * 3 * batch)
+                p = np.array([cx[j], cy[j]])
                 break
-        else:
+            done += m
+            chunk *= 4
+        if p is None:
             return None
         pts[k], pts[k + 1] = p, -p
         radii[k:k + 2] = cfg.human_radius

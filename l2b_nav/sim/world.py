@@ -6,11 +6,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from . import beep as beep_model
 from .config import EnvConfig
 from .crowd import Crowd
 from .geometry import closest_distance
-from .reward import reward
+from .reward import reward_scalar
 from .scenario import Scenario, circle_crossing
 
 SUCCESS, COLLISION, TIMEOUT = "success", "collision", "timeout"
@@ -89,12 +88,18 @@ class World:
         """Observable state of every human: px, py, vx, vy, radius (N, 5)."""
         return np.concatenate([self.human_pos, self.human_vel, self.human_radii[:, None]], axis=1)
 
+    def closest_index(self) -> int:
+        """Index of the pedestrian closest to the robot (surface distance), -1 if there is none."""
+        if self.crowd.n == 0:
+            return -1
+        rel = self.human_pos - self.robot_pos
+        x, y = rel[:, 0], rel[:, 1]
+        return int(np.argmin(np.sqrt(x * x + y * y) - self.human_radii))
+
     def closest_human(self) -> np.ndarray:
         """Observable state of the closest pedestrian (crowd-agent state of Eq. 11), zeros if none."""
-        if self.crowd.n == 0:
-            return np.zeros(5)
-        d = np.linalg.norm(self.human_pos - self.robot_pos, axis=1) - self.human_radii
-        return self.human_states()[int(np.argmin(d))]
+        i = self.closest_index()
+        return np.zeros(5) if i < 0 else self.human_states()[i]
 
     # -- dynamics ------------------------------------------------------------------------
     def clip_command(self, vx: float, vy: float) -> np.ndarray:
@@ -114,20 +119,20 @@ class World:
         v = self.clip_command(vx, vy)
         beep = bool(beep) and cfg.beep
         dt = cfg.time_step
-        p0_h = self.human_pos
-        front = beep_model.front_direction(v, self.robot_goal - self.robot_pos) if beep else v
-        mask = self.crowd.step(self.robot_pos, v, front, beep)
-        v_h = self.human_vel
-        if self.crowd.n:
-            centre = closest_distance(p0_h - self.robot_pos, v_h - v, dt)
-            d_t = float(np.min(centre - self.human_radii - cfg.robot_radius))
+        crowd = self.crowd
+        p0_h = crowd.positions
+        front = self._front(v) if beep else v
+        mask = crowd.step(self.robot_pos, v, front, beep)
+        if crowd.n:
+            centre = closest_distance(p0_h - self.robot_pos, crowd.velocities - v, dt)
+            d_t = float((centre - crowd.radii).min()) - cfg.robot_radius
         else:
             d_t = math.inf
         new_pos = self.robot_pos + v * dt
         self.time += dt
-        reached = math.hypot(*(new_pos - self.robot_goal)) < cfg.robot_radius
-        r_e, r_s = reward(d_t, reached, beep, self.time, cfg)
-        r_e, r_s = float(r_e), float(r_s)
+        to_goal = new_pos - self.robot_goal
+        reached = math.hypot(to_goal[0], to_goal[1]) < cfg.robot_radius
+        r_e, r_s = reward_scalar(d_t, reached, beep, self.time, cfg)
         if d_t < 0:
             outcome = COLLISION
         elif reached:
@@ -154,14 +159,25 @@ class World:
             self._record()
         return StepResult(r_e + r_s, r_e, r_s, d_t, beep, int(mask.sum()), overlaps, outcome)
 
+    def _front(self, v: np.ndarray) -> np.ndarray:
+        """beep.front_direction for one robot, in scalar arithmetic (same values, no array overhead)."""
+        speed = math.sqrt(v[0] * v[0] + v[1] * v[1])
+        if speed > 1e-9:
+            return v / speed
+        g = self.robot_goal - self.robot_pos
+        gnorm = math.sqrt(g[0] * g[0] + g[1] * g[1])
+        return g / gnorm if gnorm > 1e-9 else np.zeros(2)
+
     def _human_overlaps(self) -> int:
         n = self.crowd.n
         if n < 2:
             return 0
         p = self.human_pos
-        diff = p[:, None] - p[None]
-        r = self.human_radii[:, None] + self.human_radii[None]
-        return int(((diff * diff).sum(-1) < r * r).sum() - n) // 2
+        x, y = p[:, 0], p[:, 1]
+        dx = x[:, None] - x
+        dy = y[:, None] - y
+        r = self.human_radii[:, None] + self.human_radii
+        return (int(np.count_nonzero(dx * dx + dy * dy < r * r)) - n) // 2  # minus the n self-pairs
 
     def _record(self) -> None:
         self.metrics.trajectory.append((self.time, self.robot_pos.copy(), self.human_pos.copy(), self.last_beep))
