@@ -81,3 +81,24 @@ def test_epsilon_greedy_explores_only_when_asked():
     assert len(set(greedy.tolist())) == 1
     explored = p.act_batch(r, h, m, np.zeros(200), epsilon=0.5, rng=np.random.default_rng(0))
     assert len(set(explored.tolist())) > 5
+
+
+def test_query_env_lookahead_reads_a_copy_of_the_simulator():
+    from l2b_nav.eval.runner import run_case
+    from l2b_nav.learn.query_env import QueryEnvPlanner
+    from l2b_nav.sim import World
+    from l2b_nav.sim.scenario import case_rng, circle_crossing
+
+    cfg = EnvConfig(num_humans=5)
+    world = World(cfg, circle_crossing(cfg, case_rng("test", 0)))
+    before = world.human_states().copy()
+    q = QueryEnvPlanner(Planner.untrained("l2b_sarl", cfg))
+    scores = q.scores_worlds([world])
+    assert scores.shape == (1, 17) and np.isfinite(scores).all()
+    np.testing.assert_array_equal(world.human_states(), before)  # the real world did not move
+    assert world.time == 0.0
+    twin = world.clone()
+    twin.step(0.0, 1.0, False)
+    world.step(0.0, 1.0, False)
+    np.testing.assert_allclose(twin.human_states(), world.human_states())  # the copy predicts exactly
+    assert run_case(q, cfg, 1).metrics.outcome in ("success", "collision", "timeout")

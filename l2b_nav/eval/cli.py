@@ -27,18 +27,26 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--plot-cases", type=int, nargs="*", default=[0, 1, 2], help="case offsets to plot")
     p.add_argument("--beep-override", choices=("never", "front"), default=None,
                    help="ablation: suppress every beep, or beep whenever someone is in the front half-disc")
+    p.add_argument("--query-env", action="store_true",
+                   help="ablation: lookahead from a copy of the true simulator (CrowdNav query_env)")
     p.add_argument("--env-set", nargs="*", default=[], metavar="KEY=VALUE",
                    help="ablation: evaluate in a world with these env parameters changed (e.g. reaction=gaussian)")
     p.add_argument("--env", type=Path, default=None, help="env YAML for the orca baseline (default config/env.yaml)")
 
 
-def _load_trained(policy, beta, model, override=None, env_set=None):
+def _load_trained(policy, beta, model, override=None, env_set=None, query_env=False):
     from ..learn.planner import load_planner
 
+    if query_env and override:
+        raise ValueError("--query-env and --beep-override cannot be combined")
     planner = load_planner(policy, beta, model, num_threads=1)
     if env_set:
         planner.env_cfg = planner.env_cfg.replace(**env_set)
         planner.meta = {**planner.meta, "env_set": env_set}
+    if query_env:
+        from ..learn.query_env import QueryEnvPlanner
+
+        planner = QueryEnvPlanner(planner)
     if override:
         from .ablation import BeepOverride
 
@@ -109,12 +117,14 @@ def main(args: argparse.Namespace) -> int:
         if args.policy == "sarl" and args.beta is not None and args.model is None:
             raise ValueError("--beta selects an L2B-SARL model; SARL has no beep and one bundled model")
         env_set = _parse_env_set(args.env_set)
-        planner = _load_trained(args.policy, args.beta, args.model, args.beep_override, env_set)
-        loader, largs = _load_trained, (args.policy, args.beta, args.model, args.beep_override, env_set)
+        largs = (args.policy, args.beta, args.model, args.beep_override, env_set, args.query_env)
+        planner = _load_trained(*largs)
+        loader = _load_trained
         model = str(args.model) if args.model else f"bundled:{Path(planner.meta.get('path', '')).name or args.policy}"
     result = evaluate(loader, largs, args.humans, args.cases, args.first_case, args.workers)
     beta = planner.env_cfg.beta if args.policy == "l2b_sarl" else None
     result.update({"policy": args.policy, "beta": beta, "model": model, "beep_override": args.beep_override,
+                   "lookahead": "query_env" if args.query_env else "predictor",
                    "env_set": args.env_set, "first_case": args.first_case,
                    "wall_time_s": round(time.time() - t0, 1)})
     print(format_table(result, f"{args.policy} (beta={beta}) on test cases {args.first_case}.."

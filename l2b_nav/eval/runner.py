@@ -13,8 +13,12 @@ from .metrics import episode_dict
 def run_case(planner, env_cfg: EnvConfig, case_index: int, stream: str = "test", record: bool = False):
     """One episode of ``case_index`` with ``planner.decide`` each step; returns the World."""
     world = World(env_cfg, circle_crossing(env_cfg, case_rng(stream, case_index)), record=record)
+    privileged = getattr(planner, "query_env", False)
     while not world.done:
-        d = planner.decide(world.robot_state(), world.human_states(), world.time)
+        if privileged:
+            d = planner.decide_world(world)
+        else:
+            d = planner.decide(world.robot_state(), world.human_states(), world.time)
         world.step(d.vx, d.vy, d.beep)
     return world
 

@@ -33,6 +33,16 @@ class Crowd:
             self._sim.set_agent_radius(self._robot_id, robot_radius + cfg.rvo_radius_margin)
             self._sim.set_agent_max_speed(self._robot_id, cfg.v_pref)
 
+    def clone(self) -> Crowd:
+        """An independent copy (same positions, velocities, goals) for privileged lookahead."""
+        twin = Crowd(self.cfg, self.positions, self.goals, self.radii,
+                     robot_radius=None if self._robot_id is None else self._sim.get_agent_radius(self._robot_id)
+                     - self.cfg.rvo_radius_margin)
+        for i, (vx, vy) in enumerate(self.velocities.tolist()):
+            twin._sim.set_agent_velocity(i, (vx, vy))
+        twin.velocities = self.velocities.copy()
+        return twin
+
     def preferred_velocities(self) -> np.ndarray:
         """CrowdNav's humans: goal - position, normalised to v_pref when longer."""
         pref = self.goals - self.positions

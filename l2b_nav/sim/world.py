@@ -1,6 +1,8 @@
 """One episode of the crowd-navigation world: robot + crowd + reward + termination (ROS-free)."""
 from __future__ import annotations
 
+import copy
+import dataclasses
 import math
 from dataclasses import dataclass, field
 
@@ -102,6 +104,16 @@ class World:
         return np.zeros(5) if i < 0 else self.human_states()[i]
 
     # -- dynamics ------------------------------------------------------------------------
+    def clone(self) -> World:
+        """An independent copy of the current state (no trajectory recording): CrowdNav's
+        ``onestep_lookahead`` reads the future from such a copy."""
+        twin = copy.copy(self)
+        twin.crowd = self.crowd.clone()
+        twin.robot_pos, twin.robot_vel = self.robot_pos.copy(), self.robot_vel.copy()
+        twin.metrics = dataclasses.replace(self.metrics, trajectory=[])
+        twin.record = False
+        return twin
+
     def clip_command(self, vx: float, vy: float) -> np.ndarray:
         v = np.array([vx, vy], dtype=float)
         if not np.isfinite(v).all():
