@@ -15,7 +15,7 @@ import yaml
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType
 from rclpy.exceptions import InvalidParameterTypeException, ParameterException
 
-from l2b_nav.sim.config import BEEP_ZONES, MAX_HUMANS, REACTIONS, EnvConfig
+from l2b_nav.sim.config import BEEP_DISTANCES, BEEP_ZONES, MAX_HUMANS, REACTIONS, EnvConfig
 
 PACKAGE = "l2b_nav"
 
@@ -95,6 +95,8 @@ ENV_SPECS: dict[str, Spec] = {
     "rs_time_scaling": Spec(bool, "multiply R_s by time_step as CrowdNav does for discomfort"),
     "reaction": Spec(str, "beep reaction: gaussian = Eq. (8)-(9); evac = authors' ERVO push", choices=REACTIONS),
     "beep_zone": Spec(str, "front = half-disc ahead of the robot (Fig. 3); full = whole disc", choices=BEEP_ZONES),
+    "beep_distance": Spec(str, "d_t of the beta term of Eq. (7): surface or center distance",
+                          choices=BEEP_DISTANCES),
     "robot_visible": Spec(bool, "pedestrians avoid the robot (false in CrowdNav's published results)"),
     "beep": Spec(bool, "beeps are effective (L2B-SARL); false = beeps are ignored (SARL world)"),
     "neighbor_dist": Spec(float, "ORCA neighbour distance [m]", 0.1, 100.0),

@@ -12,6 +12,7 @@ import yaml
 
 REACTIONS = ("gaussian", "evac")
 BEEP_ZONES = ("front", "full")
+BEEP_DISTANCES = ("surface", "center")
 MAX_HUMANS = 50
 
 
@@ -38,6 +39,7 @@ class EnvConfig:
     rs_time_scaling: bool = True
     reaction: str = "evac"
     beep_zone: str = "front"
+    beep_distance: str = "surface"
     robot_visible: bool = False
     beep: bool = True
     neighbor_dist: float = 10.0
@@ -61,6 +63,7 @@ class EnvConfig:
             raise ValueError(f"time_step={self.time_step} must not exceed time_limit={self.time_limit}")
         _check_choice(self, "reaction", REACTIONS)
         _check_choice(self, "beep_zone", BEEP_ZONES)
+        _check_choice(self, "beep_distance", BEEP_DISTANCES)
         for name in ("rs_time_scaling", "robot_visible", "beep"):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"{name}={getattr(self, name)!r} must be true or false")

@@ -20,12 +20,20 @@ def reward_env(d_t, reached, t, cfg: EnvConfig) -> np.ndarray:
     return np.where(collided, cfg.collision_penalty, np.where(np.asarray(reached, bool), goal, 0.0))
 
 
+def _beep_offset(cfg: EnvConfig) -> float:
+    """``beep_distance: center`` measures the beep term's d_t between centres (as Eq. 8-9 do)."""
+    return cfg.robot_radius + cfg.human_radius if cfg.beep_distance == "center" else 0.0
+
+
 def reward_social(d_t, beep, cfg: EnvConfig) -> np.ndarray:
     """R_s of Eq. (7): beta (d_t - r_b) if beeping at someone within r_b, else eta (d_t - d_disc)
-    inside the discomfort distance, else 0; times the time step if ``rs_time_scaling``."""
+    inside the discomfort distance, else 0; times the time step if ``rs_time_scaling``.
+    The beep term's d_t is the surface distance, or the centre distance with
+    ``beep_distance: center``."""
     d_t = np.asarray(d_t, dtype=float)
     beep = np.asarray(beep, dtype=bool)
-    rs = np.where(beep & (d_t < cfg.beep_range), cfg.beta * (d_t - cfg.beep_range),
+    d_b = d_t + _beep_offset(cfg)
+    rs = np.where(beep & (d_b < cfg.beep_range), cfg.beta * (d_b - cfg.beep_range),
                   np.where(d_t < cfg.discomfort_dist, cfg.eta * (d_t - cfg.discomfort_dist), 0.0))
     return rs * cfg.time_step if cfg.rs_time_scaling else rs
 
@@ -43,8 +51,9 @@ def reward_scalar(d_t: float, reached: bool, beep: bool, t: float, cfg: EnvConfi
         r_e = cfg.success_reward - cfg.alpha * t / cfg.time_limit
     else:
         r_e = 0.0
-    if beep and d_t < cfg.beep_range:
-        r_s = cfg.beta * (d_t - cfg.beep_range)
+    d_b = d_t + _beep_offset(cfg)
+    if beep and d_b < cfg.beep_range:
+        r_s = cfg.beta * (d_b - cfg.beep_range)
     elif d_t < cfg.discomfort_dist:
         r_s = cfg.eta * (d_t - cfg.discomfort_dist)
     else:
