@@ -102,3 +102,16 @@ def test_query_env_lookahead_reads_a_copy_of_the_simulator():
     world.step(0.0, 1.0, False)
     np.testing.assert_allclose(twin.human_states(), world.human_states())  # the copy predicts exactly
     assert run_case(q, cfg, 1).metrics.outcome in ("success", "collision", "timeout")
+
+
+def test_beep_distance_center_penalises_only_within_reach():
+    from l2b_nav.sim.reward import reward_scalar, reward_social
+
+    surface = EnvConfig(rs_time_scaling=False, beta=0.2)
+    center = surface.replace(beep_distance="center")
+    # closest surface gap 0.6 m = centre distance 1.2 m: beyond the reach of the beep (r_b = 1 m)
+    assert reward_social(0.6, True, surface) == pytest.approx(0.2 * (0.6 - 1.0))
+    assert reward_social(0.6, True, center) == pytest.approx(0.0)
+    # surface gap 0.2 m = centre 0.8 m: inside the reach, beta (0.8 - 1.0) with centre distance
+    assert reward_social(0.2, True, center) == pytest.approx(0.2 * (0.8 - 1.0))
+    assert reward_scalar(0.2, False, True, 1.0, center)[1] == pytest.approx(float(reward_social(0.2, True, center)))
