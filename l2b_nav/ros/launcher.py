@@ -150,7 +150,8 @@ def format_summary(s: dict, humans: int, policy: str, beta: float) -> str:
 
     head = f"{'N':>3} {'policy':<9} {'beta':>5} {'episodes':>8} {'success':>8} {'collision':>9} {'timeout':>8} " \
            f"{'time [s]':>8} {'beep freq':>9} {'min sep [m]':>11}"
-    row = f"{humans:>3} {policy:<9} {beta:>5.2f} {s['episodes']:>8d} {s['success']:>8.3f} {s['collision']:>9.3f} " \
+    beta_s = f"{beta:.2f}" if policy == "l2b_sarl" else "-"
+    row = f"{humans:>3} {policy:<9} {beta_s:>5} {s['episodes']:>8d} {s['success']:>8.3f} {s['collision']:>9.3f} " \
           f"{s['timeout']:>8.3f} {f(s['time'], '8.2f'):>8} {s['beep_frequency']:>9.4f} " \
           f"{f(s['min_separation'], '11.3f'):>11}"
     return head + "\n" + row
