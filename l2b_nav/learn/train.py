@@ -69,6 +69,7 @@ class TrainConfig:
     bf16_learning: bool = False
     lr_final_fraction: float = 1.0
     closest_only: bool = False
+    ema_decay: float = 0.0
     # validation / checkpoints
     val_every: int = 500
     val_cases: int = 50
@@ -289,6 +290,11 @@ def train(cfg: TrainConfig, out: Path, resume: bool = False, progress: bool = Tr
         gen.set_state(blob["gen"])
         print(f"resumed {out} at episode {state['episode']}")
     target = copy.deepcopy(net).eval()
+    # Polyak average of the weights: validated, selected and shipped (0 = use the raw weights)
+    ema = torch.optim.swa_utils.AveragedModel(
+        net, multi_avg_fn=torch.optim.swa_utils.get_ema_multi_avg_fn(cfg.ema_decay)) if cfg.ema_decay > 0 else None
+    if ema is not None and resume and ckpt.is_file() and blob.get("ema") is not None:
+        ema.load_state_dict(blob["ema"])
 
     # 1) imitation learning from an ORCA robot --------------------------------------------------
     if state["il"] is None:
@@ -364,6 +370,8 @@ def train(cfg: TrainConfig, out: Path, resume: bool = False, progress: bool = Tr
                 loss.backward()
                 optimizer.step()
                 state["grad_steps"] += 1
+                if ema is not None:
+                    ema.update_parameters(net)
                 if state["grad_steps"] % cfg.target_update_steps == 0:
                     target.load_state_dict(net.state_dict())
             lr_decay.step()
@@ -376,12 +384,14 @@ def train(cfg: TrainConfig, out: Path, resume: bool = False, progress: bool = Tr
                    f"{rates['collision']:.2f}/{rates['timeout']:.2f} loss={loss_val:.4f}")
         if state["episode"] >= val_next or state["episode"] >= cfg.rl_episodes:
             val_next += cfg.val_every
-            table = validate(planner, cfg, env_cfg)
+            shipped = ema.module if ema is not None else net
+            table = validate(Planner(shipped, env_cfg, gamma=cfg.gamma, bf16=cfg.bf16_acting,
+                                     closest_only=cfg.closest_only), cfg, env_cfg)
             if table["score"] > state["best_score"]:
                 state["best_score"] = table["score"]
                 state["best_episode"] = state["episode"]
                 state["best_val"] = table
-                torch.save(net.state_dict(), out / "best_net.pt")
+                torch.save(shipped.state_dict(), out / "best_net.pt")
             log.writerow([state["episode"], state["step"], state["grad_steps"],
                           round(epsilon_at(cfg, state["episode"]), 3), rates["success"], rates["collision"],
                           rates["timeout"], beeps / max(1, steps), loss_val, table["score"],
@@ -393,7 +403,8 @@ def train(cfg: TrainConfig, out: Path, resume: bool = False, progress: bool = Tr
         if state["episode"] >= ckpt_next:
             ckpt_next += cfg.checkpoint_every
             torch.save({"net": net.state_dict(), "optimizer": optimizer.state_dict(), "state": state,
-                        "gen": gen.get_state()}, ckpt)
+                        "gen": gen.get_state(),
+                        "ema": ema.state_dict() if ema is not None else None}, ckpt)
     bar.close()
     log_file.close()
     rl_s = time.time() - t_rl
@@ -423,6 +434,7 @@ def train(cfg: TrainConfig, out: Path, resume: bool = False, progress: bool = Tr
             "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
     path = planner.save(out / "model.pt", meta)
     torch.save({"net": net.state_dict(), "optimizer": optimizer.state_dict(), "state": state,
-                "gen": gen.get_state()}, ckpt)
+                "gen": gen.get_state(),
+                        "ema": ema.state_dict() if ema is not None else None}, ckpt)
     print(f"wrote {path} ({wall:.0f}s wall, {state['grad_steps']} gradient steps)", flush=True)
     return path

@@ -1,0 +1,44 @@
+"""Bundled models: present, documented, loadable by name, and still good (regression guard)."""
+import json
+
+import pytest
+
+from l2b_nav.eval.runner import episode_env, run_case
+from l2b_nav.learn.planner import MODELS_DIR, ModelError, bundled_model_path, load_planner
+
+BUNDLED = [("sarl", None, 9), ("l2b_sarl", 0.2, 17)]
+
+
+@pytest.mark.parametrize("policy,beta,actions", BUNDLED)
+def test_bundled_model_has_metadata(policy, beta, actions):
+    path = bundled_model_path(policy, beta)
+    assert path.parent == MODELS_DIR and path.is_file()
+    meta = json.loads(path.with_suffix(".json").read_text())
+    for key in ("config", "commit", "wall_time_s", "evaluation", "validation", "env", "feature_layout"):
+        assert key in meta, key
+    assert meta["policy"] == policy and meta["num_actions"] == actions
+    assert set(meta["evaluation"]) >= {"5", "10", "15", "20"}
+    assert meta["evaluation"]["20"]["cases"] == 500
+
+
+@pytest.mark.parametrize("policy,beta,actions", BUNDLED)
+def test_bundled_model_loads_by_name(policy, beta, actions):
+    planner = load_planner(policy, beta)
+    assert len(planner.actions) == actions
+    assert planner.env_cfg.beep == (policy == "l2b_sarl")
+
+
+def test_unknown_beta_names_the_train_command():
+    with pytest.raises(ModelError, match=r"l2b_sarl_beta0.35.pt does not exist.*--beta 0.35"):
+        load_planner("l2b_sarl", 0.35)
+
+
+def test_l2b_regression_guard_at_n20():
+    """20 fixed test cases at N = 20 with the exact evaluator: the bundled model must stay good."""
+    planner = load_planner("l2b_sarl", 0.2, num_threads=1)
+    cfg = episode_env(planner, 20)
+    worlds = [run_case(planner, cfg, k) for k in range(20)]
+    outcomes = [w.metrics.outcome for w in worlds]
+    assert outcomes.count("success") >= 17, outcomes
+    assert outcomes.count("timeout") <= 1, outcomes
+    assert sum(w.metrics.beeps for w in worlds) > 0  # L2B-SARL still uses its path-clearing action
