@@ -416,6 +416,7 @@ def train(cfg: TrainConfig, out: Path, resume: bool = False, progress: bool = Tr
         net.load_state_dict(torch.load(out / "best_net.pt", weights_only=True))
     planner.bf16 = False
     final = {}
+    t_eval = time.time()
     if cfg.final_eval_cases > 0:
         from ..eval.cli import evaluate_planner
 
@@ -424,6 +425,7 @@ def train(cfg: TrainConfig, out: Path, resume: bool = False, progress: bool = Tr
     meta = {"policy": cfg.policy, "beta": cfg.beta, "action_set": len(planner.actions),
             "config": dataclasses.asdict(cfg),
             "commit": git_commit(), "wall_time_s": round(wall, 1), "rl_wall_time_s": round(rl_s, 1),
+            "final_eval_s": round(time.time() - t_eval, 1),
             "imitation": state["il"], "rl_episodes": state["episode"], "env_steps": int(steps),
             "grad_steps": state["grad_steps"],
             "timing": {"acting_s": round(t_act, 1), "learning_s": round(t_learn, 1),
