@@ -32,7 +32,7 @@ crowd_sim:
     rs_time_scaling: true
     reaction: evac
     beep_zone: front
-    beep_distance: surface
+    beep_distance: center
     robot_visible: false
     beep: true
     neighbor_dist: 10.0

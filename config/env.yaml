@@ -18,7 +18,7 @@ eta: 0.5                 # discomfort penalty factor of Eq. (7), paper Sec. V-A
 rs_time_scaling: true    # multiply R_s by time_step as CrowdNav does for discomfort (see docs/results.md)
 reaction: evac           # beep reaction: gaussian = Eq. (8)-(9); evac = authors' ERVO push (docs/results.md)
 beep_zone: front         # front = half-disc ahead of the robot (Fig. 3); full = whole disc of radius r_b
-beep_distance: surface   # d_t of the beta term of Eq. (7): surface (as d_disc) or center (as Eq. 8-9)
+beep_distance: center    # d_t of the beta term of Eq. (7): center (as Eq. 8-9, docs/results.md) or surface
 robot_visible: false     # humans ignore the robot, as in all of CrowdNav's published results
 beep: true               # 17-action set with beeps (L2B-SARL); false = SARL's 9 actions
 neighbor_dist: 10.0      # m; ORCA, CrowdNav env.config

@@ -107,7 +107,7 @@ def test_query_env_lookahead_reads_a_copy_of_the_simulator():
 def test_beep_distance_center_penalises_only_within_reach():
     from l2b_nav.sim.reward import reward_scalar, reward_social
 
-    surface = EnvConfig(rs_time_scaling=False, beta=0.2)
+    surface = EnvConfig(rs_time_scaling=False, beta=0.2, beep_distance="surface")
     center = surface.replace(beep_distance="center")
     # closest surface gap 0.6 m = centre distance 1.2 m: beyond the reach of the beep (r_b = 1 m)
     assert reward_social(0.6, True, surface) == pytest.approx(0.2 * (0.6 - 1.0))

@@ -7,8 +7,9 @@ import pytest
 from l2b_nav.sim.config import EnvConfig
 from l2b_nav.sim.reward import reward, reward_env, reward_social
 
-RAW = EnvConfig(rs_time_scaling=False)  # beta 0.2, eta 0.5, r_b 1.0, d_disc 0.2, alpha 0.1, t_lim 25
-SCALED = EnvConfig(rs_time_scaling=True)  # the same, R_s times time_step 0.25
+# beta 0.2, eta 0.5, r_b 1.0, d_disc 0.2, alpha 0.1, t_lim 25; the beta term on the surface distance
+RAW = EnvConfig(rs_time_scaling=False, beep_distance="surface")
+SCALED = EnvConfig(rs_time_scaling=True, beep_distance="surface")  # the same, R_s times time_step 0.25
 
 
 # -- R_e (Eq. 6) ---------------------------------------------------------------------------
@@ -70,13 +71,13 @@ def test_rs_otherwise_zero(d_t, beep):
 
 
 def test_rs_beta_and_eta_are_the_factors():
-    cfg = EnvConfig(beta=0.4, eta=0.9, rs_time_scaling=False)
+    cfg = EnvConfig(beta=0.4, eta=0.9, rs_time_scaling=False, beep_distance="surface")
     assert reward_social(0.5, True, cfg) == pytest.approx(0.4 * -0.5)
     assert reward_social(0.1, False, cfg) == pytest.approx(0.9 * -0.1)
 
 
 def test_rs_time_scaling_uses_the_time_step():
-    cfg = EnvConfig(time_step=0.1, rs_time_scaling=True)
+    cfg = EnvConfig(time_step=0.1, rs_time_scaling=True, beep_distance="surface")
     assert reward_social(0.5, True, cfg) == pytest.approx(0.1 * 0.2 * -0.5)
 
 
@@ -89,7 +90,8 @@ def test_reward_is_vectorised_and_returns_both_terms():
     np.testing.assert_allclose(r_s, [0.5 * -0.3, 0.5 * -0.1, 0.2 * -0.9, 0.2 * -0.5, 0.0])
 
 
-@pytest.mark.parametrize("cfg", [RAW, SCALED, EnvConfig(beta=0.4, eta=0.9, alpha=0.3, collision_penalty=-1.0)])
+@pytest.mark.parametrize("cfg", [RAW, SCALED, EnvConfig(beta=0.4, eta=0.9, alpha=0.3, collision_penalty=-1.0),
+                                 EnvConfig(beta=0.3)])
 def test_scalar_reward_equals_the_vectorised_one(cfg):
     """The simulator's scalar hot path (reward_scalar) gives bit-identical values to reward()."""
     from l2b_nav.sim.reward import reward_scalar

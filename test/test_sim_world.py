@@ -89,7 +89,7 @@ def test_near_miss_is_not_a_collision_but_discomfort():
 
 @pytest.mark.parametrize(("scaling", "factor"), [(True, 0.25), (False, 1.0)])
 def test_reward_terms_in_a_constructed_state(scaling, factor):
-    cfg = EnvConfig(rs_time_scaling=scaling)
+    cfg = EnvConfig(rs_time_scaling=scaling, beep_distance="surface")
     w = make_world(cfg, [(0.0, 0.7)])  # surface distance 0.1 m, robot standing
     res = w.step(0.0, 0.0, False)
     assert res.d_t == pytest.approx(0.1, abs=1e-6)

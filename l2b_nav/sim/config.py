@@ -39,7 +39,7 @@ class EnvConfig:
     rs_time_scaling: bool = True
     reaction: str = "evac"
     beep_zone: str = "front"
-    beep_distance: str = "surface"
+    beep_distance: str = "center"
     robot_visible: bool = False
     beep: bool = True
     neighbor_dist: float = 10.0
