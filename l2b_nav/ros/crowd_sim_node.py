@@ -46,7 +46,7 @@ from l2b_nav.sim.world import World
 NODE_NAME = "crowd_sim"
 READ_ONLY = ("mode", "real_time_factor", "first_case", "frame_id")
 
-# QoS, chosen on purpose (see docs/ros.md):
+# QoS, chosen on purpose (see README, "Topics and services"):
 #: observations: reliable so that lockstep never loses one; volatile (stale data is useless); small queue.
 OBS_QOS = QoSProfile(depth=5, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.VOLATILE)
