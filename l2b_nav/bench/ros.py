@@ -82,6 +82,7 @@ def measure(model: Path, humans: int, episodes: int, first_case: int, tmp: Path)
         ex.add_node(policy)
         deadline = time.monotonic() + 60 + episodes * 30
         t_first = None
+        t_start = time.monotonic()
         while len(records) < episodes:
             ex.spin_once(timeout_sec=0.1)
             if t_first is None and policy.decisions:
@@ -90,7 +91,7 @@ def measure(model: Path, humans: int, episodes: int, first_case: int, tmp: Path)
                 raise RuntimeError(f"crowd_sim exited with {sim.poll()}:\n{sim.tail()}")
             if time.monotonic() > deadline:
                 raise RuntimeError(f"bench ros: timed out after {len(records)} episodes")
-        wall = time.monotonic() - t_first
+        wall = time.monotonic() - (t_first if t_first is not None else t_start)
         stats = policy.latency_stats()
         ex.shutdown()
         policy.destroy_node()

@@ -202,7 +202,10 @@ def run(args) -> int:
     from rclpy.executors import SingleThreadedExecutor
     executor = SingleThreadedExecutor(context=ctx)
     executor.add_node(node)
+    # Explicit handlers: a launcher started from a non-interactive shell in the background inherits
+    # SIGINT as ignored, and Python then never raises KeyboardInterrupt.
     old_term = signal.signal(signal.SIGTERM, _raise_stop)
+    old_int = signal.signal(signal.SIGINT, _raise_stop)
     children: list[Child] = []
     rc = 0
     t0 = time.monotonic()
@@ -238,6 +241,7 @@ def run(args) -> int:
         rc = 130
     finally:
         signal.signal(signal.SIGTERM, old_term)
+        signal.signal(signal.SIGINT, old_int)
         codes = {c.name: c.stop() for c in children}
         executor.shutdown()
         node.destroy_node()
