@@ -6,7 +6,7 @@ import pytest
 from l2b_nav.eval.runner import episode_env, run_case
 from l2b_nav.learn.planner import MODELS_DIR, ModelError, bundled_model_path, load_planner
 
-BUNDLED = [("sarl", None, 9), ("l2b_sarl", 0.2, 17)]
+BUNDLED = [("sarl", None, 9), ("l2b_sarl", 0.2, 17), ("l2b_sarl", 0.1, 17), ("l2b_sarl", 0.4, 17)]
 
 
 @pytest.mark.parametrize("policy,beta,actions", BUNDLED)

@@ -268,6 +268,7 @@ class Progress:
 def train(cfg: TrainConfig, out: Path, resume: bool = False, progress: bool = True) -> Path:
     """Run imitation + V-learning into ``out``; returns the path of model.pt."""
     t_start = time.time()
+    commit = git_commit()  # the code this run starts from
     out.mkdir(parents=True, exist_ok=True)
     torch.set_num_threads(1)
     torch.manual_seed(cfg.seed)
@@ -424,7 +425,7 @@ def train(cfg: TrainConfig, out: Path, resume: bool = False, progress: bool = Tr
         print(format_table(final, "final evaluation (test cases)"), flush=True)
     meta = {"policy": cfg.policy, "beta": cfg.beta, "action_set": len(planner.actions),
             "config": dataclasses.asdict(cfg),
-            "commit": git_commit(), "wall_time_s": round(wall, 1), "rl_wall_time_s": round(rl_s, 1),
+            "commit": commit, "wall_time_s": round(wall, 1), "rl_wall_time_s": round(rl_s, 1),
             "final_eval_s": round(time.time() - t_eval, 1),
             "imitation": state["il"], "rl_episodes": state["episode"], "env_steps": int(steps),
             "grad_steps": state["grad_steps"],
