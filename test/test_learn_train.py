@@ -100,3 +100,25 @@ def test_bad_training_config_is_rejected():
         TrainConfig(policy="dqn")
     with pytest.raises(ValueError, match="num_envs=0"):
         TrainConfig(num_envs=0)
+
+
+def test_eval_cli_writes_the_contract_json(tmp_path):
+    from l2b_nav.__main__ import main
+
+    out = tmp_path / "orca.json"
+    assert main(["eval", "--policy", "orca", "--humans", "5", "10", "--cases", "2", "--first-case", "3",
+                 "--workers", "1", "--json", str(out)]) == 0
+    data = json.loads(out.read_text())
+    assert data["policy"] == "orca" and "beta" in data and "model" in data
+    for n in ("5", "10"):
+        row = data[n]
+        assert set(row) >= {"success", "collision", "timeout", "time", "beep_frequency", "discomfort_frequency",
+                            "min_separation", "cases"}
+        assert row["cases"] == 2 and abs(row["success"] + row["collision"] + row["timeout"] - 1.0) < 1e-9
+
+
+def test_eval_cli_rejects_bad_values(capsys):
+    from l2b_nav.__main__ import main
+
+    assert main(["eval", "--policy", "orca", "--cases", "0"]) == 2
+    assert "--cases=0" in capsys.readouterr().err

@@ -120,7 +120,9 @@ def main(args: argparse.Namespace) -> int:
         largs = (args.policy, args.beta, args.model, args.beep_override, env_set, args.query_env)
         planner = _load_trained(*largs)
         loader = _load_trained
-        model = str(args.model) if args.model else f"bundled:{Path(planner.meta.get('path', '')).name or args.policy}"
+        from ..learn.planner import bundled_model_path
+
+        model = str(args.model) if args.model else str(bundled_model_path(args.policy, args.beta))
     result = evaluate(loader, largs, args.humans, args.cases, args.first_case, args.workers)
     beta = planner.env_cfg.beta if args.policy == "l2b_sarl" else None
     result.update({"policy": args.policy, "beta": beta, "model": model, "beep_override": args.beep_override,
