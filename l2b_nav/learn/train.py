@@ -290,6 +290,7 @@ def train(cfg: TrainConfig, out: Path, resume: bool = False, progress: bool = Tr
         state = blob["state"]
         gen.set_state(blob["gen"])
         print(f"resumed {out} at episode {state['episode']}")
+    wall0 = state["wall_time"]  # wall time of earlier sessions of this run (resume)
     target = copy.deepcopy(net).eval()
     # Polyak average of the weights: validated, selected and shipped (0 = use the raw weights)
     ema = torch.optim.swa_utils.AveragedModel(
@@ -396,20 +397,21 @@ def train(cfg: TrainConfig, out: Path, resume: bool = False, progress: bool = Tr
             log.writerow([state["episode"], state["step"], state["grad_steps"],
                           round(epsilon_at(cfg, state["episode"]), 3), rates["success"], rates["collision"],
                           rates["timeout"], beeps / max(1, steps), loss_val, table["score"],
-                          round(state["wall_time"] + time.time() - t_start, 1)])
+                          round(wall0 + time.time() - t_start, 1)])
             log_file.flush()
             bar.close()
             print(format_table(table, f"validation at episode {state['episode']} (score {table['score']:.3f})"),
                   flush=True)
         if state["episode"] >= ckpt_next:
             ckpt_next += cfg.checkpoint_every
+            state["wall_time"] = wall0 + time.time() - t_start
             torch.save({"net": net.state_dict(), "optimizer": optimizer.state_dict(), "state": state,
                         "gen": gen.get_state(),
                         "ema": ema.state_dict() if ema is not None else None}, ckpt)
     bar.close()
     log_file.close()
     rl_s = time.time() - t_rl
-    wall = state["wall_time"] + time.time() - t_start
+    wall = wall0 + time.time() - t_start
     state["wall_time"] = wall
 
     # 3) select the best validated weights, evaluate, write the model ------------------------------
