@@ -36,3 +36,4 @@ bf16_learning: false      # bf16 autocast in TD updates (pays off for large batc
 lr_final_fraction: 0.1    # linear learning-rate decay to this fraction of rl_lr by the last episode
 closest_only: false       # ablation: value net sees only the closest pedestrian (Eq. 11 crowd-agent state)
 ema_decay: 0.0            # Polyak average of the weights for validation and the shipped model (0 = off)
+predict_beep: true        # ablation: false = the lookahead predicts humans at constant velocity even when beeping

@@ -115,3 +115,10 @@ def test_beep_distance_center_penalises_only_within_reach():
     # surface gap 0.2 m = centre 0.8 m: inside the reach, beta (0.8 - 1.0) with centre distance
     assert reward_social(0.2, True, center) == pytest.approx(0.2 * (0.8 - 1.0))
     assert reward_scalar(0.2, False, True, 1.0, center)[1] == pytest.approx(float(reward_social(0.2, True, center)))
+
+
+def test_a_lookahead_blind_to_the_beep_sees_no_reason_to_beep():
+    robot, humans = _blocked_scene()
+    p = _planner(True)
+    p.predict_beep = False
+    assert not p.decide(robot, humans, 0.0).beep

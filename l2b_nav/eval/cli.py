@@ -61,7 +61,7 @@ def _rebuild(state_dict, meta):
     net = ValueNetwork(**meta["network"])
     net.load_state_dict(state_dict)
     return Planner(net, EnvConfig.from_dict(meta["env"]), gamma=meta["gamma"], closest_only=meta["closest_only"],
-                   meta=meta)
+                   meta=meta, predict_beep=meta.get("predict_beep", True))
 
 
 def _orca(env_dict):

@@ -53,11 +53,12 @@ class Planner:
     """SARL / L2B-SARL decision maker around a :class:`ValueNetwork`."""
 
     def __init__(self, net: ValueNetwork, env_cfg: EnvConfig, gamma: float = 0.9, closest_only: bool = False,
-                 bf16: bool = False, meta: dict | None = None):
+                 bf16: bool = False, meta: dict | None = None, predict_beep: bool = True):
         self.net = net.eval()
         self.env_cfg = env_cfg
         self.gamma = gamma
         self.closest_only = closest_only
+        self.predict_beep = predict_beep  # ablation: False = the lookahead ignores the beep's effect
         self.bf16 = bf16
         self.actions = action_table(env_cfg.beep, env_cfg.v_pref)
         self.discount = gamma ** (env_cfg.time_step * env_cfg.v_pref)
@@ -86,7 +87,7 @@ class Planner:
 
     def scores(self, robot: np.ndarray, humans: np.ndarray, mask: np.ndarray, t: np.ndarray) -> np.ndarray:
         """Lookahead value of every action, (B, A)."""
-        look = predict(self.env_cfg, self.actions, robot, humans, mask, t)
+        look = predict(self.env_cfg, self.actions, robot, humans, mask, t, self.predict_beep)
         b, a = look.reward.shape
         n = humans.shape[1]
         v = self.value(look.robot.reshape(b * a, 10), look.humans.reshape(b * a, n, 5),
@@ -128,7 +129,7 @@ class Planner:
     def file_signature(self) -> dict:
         return {"format_version": FORMAT_VERSION, "policy": self.policy, "num_actions": len(self.actions),
                 "feature_layout": FEATURE_LAYOUT, "network": self.net.sizes, "env": self.env_cfg.to_dict(),
-                "gamma": self.gamma, "closest_only": self.closest_only}
+                "gamma": self.gamma, "closest_only": self.closest_only, "predict_beep": self.predict_beep}
 
 
 def _jsonable(x):
@@ -199,4 +200,4 @@ def load_planner(policy: str | None = "l2b_sarl", beta: float | None = 0.2, mode
         raise ModelError(f"model file {path} has weights that do not fit the network ({exc}); "
                          f"re-train with: {how}") from None
     return Planner(net, env_cfg, gamma=meta.get("gamma", 0.9), closest_only=meta.get("closest_only", False),
-                   bf16=bf16, meta=meta)
+                   bf16=bf16, meta=meta, predict_beep=meta.get("predict_beep", True))

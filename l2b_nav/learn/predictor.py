@@ -24,8 +24,10 @@ class Lookahead:
 
 
 def predict(cfg: EnvConfig, actions: np.ndarray, robot: np.ndarray, humans: np.ndarray, mask: np.ndarray,
-            t: np.ndarray) -> Lookahead:
-    """robot (B, 10), humans (B, N, 5), mask (B, N), t (B,) seconds; actions (A, 3) = (vx, vy, beep)."""
+            t: np.ndarray, beep_reaction: bool = True) -> Lookahead:
+    """robot (B, 10), humans (B, N, 5), mask (B, N), t (B,) seconds; actions (A, 3) = (vx, vy, beep).
+
+    ``beep_reaction=False`` (ablation) predicts every human at constant velocity even for beeps."""
     b, a = robot.shape[0], actions.shape[0]
     dt = cfg.time_step
     pos, goal = robot[:, None, 0:2], robot[:, None, 5:7]  # (B, 1, 2)
@@ -33,7 +35,7 @@ def predict(cfg: EnvConfig, actions: np.ndarray, robot: np.ndarray, humans: np.n
     beeps = np.broadcast_to(actions[None, :, 2] > 0.5, (b, a))
     h_pos = np.broadcast_to(humans[:, None, :, 0:2], (b, a) + humans.shape[1:2] + (2,))
     h_vel = np.broadcast_to(humans[:, None, :, 2:4], h_pos.shape)
-    if beeps.any():
+    if beep_reaction and beeps.any():
         front = beep_model.front_direction(v_a, np.broadcast_to(goal - pos, (b, a, 2)))
         h_vel, _ = beep_model.react(h_pos, h_vel, np.broadcast_to(pos, (b, a, 2)), front, beeps,
                                     cfg.beep_range, cfg.reaction, cfg.beep_zone)

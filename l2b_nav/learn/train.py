@@ -70,6 +70,7 @@ class TrainConfig:
     lr_final_fraction: float = 1.0
     closest_only: bool = False
     ema_decay: float = 0.0
+    predict_beep: bool = True
     # validation / checkpoints
     val_every: int = 500
     val_cases: int = 50
@@ -279,7 +280,7 @@ def train(cfg: TrainConfig, out: Path, resume: bool = False, progress: bool = Tr
     (out / "config.json").write_text(json.dumps(dataclasses.asdict(cfg), indent=2) + "\n")
     net = ValueNetwork()
     planner = Planner(net, env_cfg, gamma=cfg.gamma, bf16=cfg.bf16_acting, closest_only=cfg.closest_only,
-                      meta={"policy": cfg.policy, "beta": cfg.beta})
+                      meta={"policy": cfg.policy, "beta": cfg.beta}, predict_beep=cfg.predict_beep)
     state = {"episode": 0, "step": 0, "grad_steps": 0, "best_score": -1e9, "wall_time": 0.0, "il": None}
     ckpt = out / "checkpoint.pt"
     optimizer = torch.optim.Adam(net.parameters(), lr=cfg.rl_lr)
@@ -388,7 +389,7 @@ def train(cfg: TrainConfig, out: Path, resume: bool = False, progress: bool = Tr
             val_next += cfg.val_every
             shipped = ema.module if ema is not None else net
             table = validate(Planner(shipped, env_cfg, gamma=cfg.gamma, bf16=cfg.bf16_acting,
-                                     closest_only=cfg.closest_only), cfg, env_cfg)
+                                     closest_only=cfg.closest_only, predict_beep=cfg.predict_beep), cfg, env_cfg)
             if table["score"] > state["best_score"]:
                 state["best_score"] = table["score"]
                 state["best_episode"] = state["episode"]
