@@ -153,9 +153,14 @@ def bundled_model_path(policy: str, beta: float | None = None) -> Path:
     return MODELS_DIR / f"l2b_sarl_beta{beta:g}.pt"
 
 
-def train_command(policy: str, beta: float | None, path: Path) -> str:
+def train_command(policy: str, beta: float | None, path: Path | None = None) -> str:
+    """The command that makes a model; for a bundled name, also where to copy the result."""
     beta_arg = f" --beta {beta:g}" if policy == "l2b_sarl" and beta is not None else ""
-    return f"python -m l2b_nav train --policy {policy}{beta_arg} --out {path.parent / path.stem}"
+    run = f"runs/{policy}" + (f"_beta{beta:g}" if beta_arg else "")
+    cmd = f"python -m l2b_nav train --policy {policy}{beta_arg} --out {run}"
+    if path is not None:
+        cmd += f", then copy {run}/model.pt and model.json to {path} and {path.with_suffix('.json')}"
+    return cmd
 
 
 def load_planner(policy: str | None = "l2b_sarl", beta: float | None = 0.2, model_path: str | Path | None = None,
@@ -171,7 +176,7 @@ def load_planner(policy: str | None = "l2b_sarl", beta: float | None = 0.2, mode
         path = Path(model_path)
         if path.is_dir():
             path = path / "model.pt"
-    how = train_command(policy or "l2b_sarl", beta, path if model_path is None else Path("runs/model"))
+    how = train_command(policy or "l2b_sarl", beta, path if model_path is None else None)
     if not path.is_file():
         raise ModelError(f"model file {path} does not exist; make it with: {how}")
     try:
