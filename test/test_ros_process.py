@@ -151,6 +151,10 @@ def test_launcher_ctrl_c_stops_children(tmp_path, model):
     finally:
         if launcher.poll() is None:
             launcher.kill()
+        try:  # never leave the nodes behind, even when the test fails
+            os.killpg(launcher.pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
     assert rc == 130 and "Traceback" not in out, out
     assert "interrupted" in out and "success" in out  # the summary of what ran is still printed
     for pid in children:
