@@ -22,6 +22,7 @@ import torch
 import yaml
 
 from .. import PACKAGE_DIR
+from ..cli_args import parse_key_values
 from ..eval.metrics import format_table, summarize
 from ..eval.runner import run_batched
 from ..sim.config import EnvConfig
@@ -135,11 +136,7 @@ def main(args: argparse.Namespace) -> int:
         if not args.config.is_file():
             raise ValueError(f"--config {args.config} does not exist")
         cfg = TrainConfig.load(args.config, **overrides)
-    for item in args.set:
-        key, sep, value = item.partition("=")
-        if not sep:
-            raise ValueError(f"--set {item!r} is invalid: expected KEY=VALUE")
-        value = yaml.safe_load(value)
+    for key, value in parse_key_values(args.set, "--set").items():
         if key.startswith("env."):
             cfg = dataclasses.replace(cfg, env={**cfg.env, key[4:]: value})
         elif key in {f.name for f in dataclasses.fields(TrainConfig)}:
@@ -338,19 +335,27 @@ def train(cfg: TrainConfig, out: Path, resume: bool = False, progress: bool = Tr
     autocast = torch.autocast("cpu", dtype=torch.bfloat16, enabled=cfg.bf16_learning)
     lr_decay = torch.optim.lr_scheduler.LambdaLR(
         optimizer, lambda _: 1.0 - (1.0 - cfg.lr_final_fraction) * min(1.0, state["episode"] / cfg.rl_episodes))
+    idx = vec.active  # the train stream never runs out: every world stays active
+    obs = vec.observe(idx)
+    s = (*rotate(obs[0], obs[1]), obs[2])
     while state["episode"] < cfg.rl_episodes:
         t0 = time.perf_counter()
-        idx = vec.active
-        robot, humans, mask, t = vec.observe(idx)
+        robot, humans, mask, t = obs
         a = planner.act_batch(robot, humans, mask, t, epsilon_at(cfg, state["episode"]), rng)
         results, finished = vec.step(idx, planner.actions[a])
-        robot2, humans2, mask2, _ = vec.observe(idx)
-        s = (*rotate(robot, humans), mask)
-        s2 = (*rotate(robot2, humans2), mask2)
+        obs = vec.observe(idx)
+        s2 = (*rotate(obs[0], obs[1]), obs[2])
         rewards = np.array([r.reward for r in results])
         terminal = np.array([r.outcome in ("success", "collision") for r in results])
         memory.push(s, rewards, s2, terminal)
-        vec.restart_finished(idx)
+        # the next step starts from s2, except in worlds that start a new episode
+        restarted = vec.restart_finished(idx)
+        if restarted:
+            fresh = vec.observe([idx[k] for k in restarted])
+            fresh_s = (*rotate(fresh[0], fresh[1]), fresh[2])
+            for full, part in zip((*obs, *s2), (*fresh, *fresh_s)):
+                full[restarted] = part
+        s = s2
         beeps += int(sum(r.beep for r in results))
         steps += len(results)
         state["step"] += 1

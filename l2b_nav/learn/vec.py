@@ -55,7 +55,11 @@ class VecWorlds:
                 finished.append((self.case_of[i], w.crowd.n, w.metrics))
         return results, finished
 
-    def restart_finished(self, idx: list[int]) -> None:
-        for i in idx:
+    def restart_finished(self, idx: list[int]) -> list[int]:
+        """Restart the finished worlds among ``idx``; returns their positions within ``idx``."""
+        restarted = []
+        for pos, i in enumerate(idx):
             if self.worlds[i] is not None and self.worlds[i].done:
                 self._restart(i)
+                restarted.append(pos)
+        return restarted
