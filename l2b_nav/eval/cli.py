@@ -7,6 +7,7 @@ import time
 from pathlib import Path
 
 from .. import PACKAGE_DIR
+from ..cli_args import parse_key_values
 from ..sim.config import EnvConfig
 from .metrics import format_table, summarize
 from .runner import episode_env, run_case, run_cases
@@ -91,14 +92,7 @@ def evaluate_planner(planner, densities, cases, first_case=0, workers=None) -> d
 
 
 def _parse_env_set(items: list[str]) -> dict:
-    import yaml
-
-    out = {}
-    for item in items:
-        key, sep, value = item.partition("=")
-        if not sep:
-            raise ValueError(f"--env-set {item!r} is invalid: expected KEY=VALUE")
-        out[key] = yaml.safe_load(value)
+    out = parse_key_values(items, "--env-set")
     EnvConfig.from_dict({**EnvConfig().to_dict(), **out})  # validates names and values
     return out
 

@@ -49,6 +49,16 @@ def pad_humans(humans_list: list[np.ndarray], n_max: int | None = None) -> tuple
     return out, mask
 
 
+def epsilon_greedy(scores: np.ndarray, epsilon: float = 0.0, rng: np.random.Generator | None = None) -> np.ndarray:
+    """Best action per row of ``scores`` (B, A); with probability epsilon a uniform random one."""
+    best = np.argmax(scores, axis=1)
+    if epsilon > 0.0:
+        rng = rng or np.random.default_rng()
+        explore = rng.random(len(best)) < epsilon
+        best = np.where(explore, rng.integers(0, scores.shape[1], len(best)), best)
+    return best
+
+
 class Planner:
     """SARL / L2B-SARL decision maker around a :class:`ValueNetwork`."""
 
@@ -96,12 +106,7 @@ class Planner:
 
     def act_batch(self, robot, humans, mask, t, epsilon: float = 0.0, rng: np.random.Generator | None = None):
         """Greedy (or epsilon-greedy, training only) action index per environment."""
-        best = np.argmax(self.scores(robot, humans, mask, t), axis=1)
-        if epsilon > 0.0:
-            rng = rng or np.random.default_rng()
-            explore = rng.random(len(best)) < epsilon
-            best = np.where(explore, rng.integers(0, len(self.actions), len(best)), best)
-        return best
+        return epsilon_greedy(self.scores(robot, humans, mask, t), epsilon, rng)
 
     def decide(self, robot_state: np.ndarray, humans: np.ndarray, t: float = 0.0) -> Decision:
         """One decision for one robot: robot_state (10,), humans (N, 5) with N >= 0."""

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .planner import Decision, Planner, pad_humans
+from .planner import Decision, Planner, epsilon_greedy, pad_humans
 
 
 class QueryEnvPlanner:
@@ -40,12 +40,7 @@ class QueryEnvPlanner:
         return q.reshape(len(worlds), len(self.actions))
 
     def act_worlds(self, worlds, epsilon: float = 0.0, rng: np.random.Generator | None = None) -> np.ndarray:
-        best = np.argmax(self.scores_worlds(worlds), axis=1)
-        if epsilon > 0.0:
-            rng = rng or np.random.default_rng()
-            explore = rng.random(len(best)) < epsilon
-            best = np.where(explore, rng.integers(0, len(self.actions), len(best)), best)
-        return best
+        return epsilon_greedy(self.scores_worlds(worlds), epsilon, rng)
 
     def decide_world(self, world) -> Decision:
         k = int(self.act_worlds([world])[0])

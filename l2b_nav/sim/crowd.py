@@ -21,6 +21,7 @@ class Crowd:
         self.positions = np.asarray(starts, dtype=float).reshape(-1, 2).copy()
         self.velocities = np.zeros_like(self.positions)
         self.n = len(self.positions)
+        self.robot_radius = robot_radius  # None: the robot is invisible to the crowd
         self._sim = pyrvo.RVOSimulator(cfg.time_step, cfg.neighbor_dist, cfg.max_neighbors,
                                        cfg.time_horizon, cfg.time_horizon_obst,
                                        cfg.human_radius + cfg.rvo_radius_margin, cfg.human_v_pref)
@@ -35,9 +36,7 @@ class Crowd:
 
     def clone(self) -> Crowd:
         """An independent copy (same positions, velocities, goals) for privileged lookahead."""
-        twin = Crowd(self.cfg, self.positions, self.goals, self.radii,
-                     robot_radius=None if self._robot_id is None else self._sim.get_agent_radius(self._robot_id)
-                     - self.cfg.rvo_radius_margin)
+        twin = Crowd(self.cfg, self.positions, self.goals, self.radii, robot_radius=self.robot_radius)
         for i, (vx, vy) in enumerate(self.velocities.tolist()):
             twin._sim.set_agent_velocity(i, (vx, vy))
         twin.velocities = self.velocities.copy()
