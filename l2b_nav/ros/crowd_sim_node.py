@@ -46,25 +46,25 @@ from l2b_nav.sim.world import World
 NODE_NAME = "crowd_sim"
 READ_ONLY = ("mode", "real_time_factor", "first_case", "frame_id")
 
+def _qos(depth: int, durability: DurabilityPolicy = DurabilityPolicy.VOLATILE) -> QoSProfile:
+    """A reliable keep-last profile; every topic here differs only in depth and durability."""
+    return QoSProfile(depth=depth, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE,
+                      durability=durability)
+
+
 # QoS, chosen on purpose (see README, "Topics and services"):
 #: observations: reliable so that lockstep never loses one; volatile (stale data is useless); small queue.
-OBS_QOS = QoSProfile(depth=5, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE,
-                     durability=DurabilityPolicy.VOLATILE)
+OBS_QOS = _qos(5)
 #: goal: latched (transient local, depth 1) so late joiners get the current goal.
-LATCHED_QOS = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE,
-                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+LATCHED_QOS = _qos(1, DurabilityPolicy.TRANSIENT_LOCAL)
 #: episode records: reliable + transient local with history, so a late listener still gets recent lines.
-EPISODE_QOS = QoSProfile(depth=100, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE,
-                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+EPISODE_QOS = _qos(100, DurabilityPolicy.TRANSIENT_LOCAL)
 #: /clock: only the latest time matters; reliable publisher also matches best-effort subscribers.
-CLOCK_QOS = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE,
-                       durability=DurabilityPolicy.VOLATILE)
+CLOCK_QOS = _qos(1)
 #: commands: reliable, volatile, depth 10 (the usual cmd_vel profile, compatible with teleop tools).
-CMD_QOS = QoSProfile(depth=10, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE,
-                     durability=DurabilityPolicy.VOLATILE)
+CMD_QOS = _qos(10)
 #: markers: latest only, for RViz (built only while someone subscribes).
-MARKER_QOS = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE,
-                        durability=DurabilityPolicy.VOLATILE)
+MARKER_QOS = _qos(1)
 
 SETTLE_S = 0.3  # lockstep: wall seconds between discovering the policy and the first observation
 GOAL_LEAD_S = 0.01  # lockstep: wall seconds between a new episode's goal and its first observation

@@ -113,29 +113,29 @@ class PolicyNode(Node):
             self._maybe_decide()
 
     def _on_humans(self, msg) -> None:
-        stamp = conv.to_ns(msg.header.stamp)
-        if stamp <= self.answered_ns and not self._time_jumped_back(stamp):
-            return
-        try:
-            self.humans = (stamp, conv.cloud_to_humans(msg))
-        except conv.ObservationError as exc:
-            self.get_logger().error(f"{exc}: observation dropped, robot stopped", throttle_duration_sec=2.0)
-            self._reply_stop(stamp)
-            return
-        self._maybe_decide()
+        got = self._convert(msg, conv.cloud_to_humans)
+        if got is not None:
+            self.humans = got
+            self._maybe_decide()
 
     def _on_odom(self, msg) -> None:
+        got = self._convert(msg, conv.odom_to_robot)
+        if got is not None:
+            stamp, (pos, vel) = got
+            self.odom = (stamp, pos, vel)
+            self._maybe_decide()
+
+    def _convert(self, msg, convert):
+        """(stamp, convert(msg)) for a new observation; None for an old or malformed one (then: stop)."""
         stamp = conv.to_ns(msg.header.stamp)
         if stamp <= self.answered_ns and not self._time_jumped_back(stamp):
-            return
+            return None
         try:
-            pos, vel = conv.odom_to_robot(msg)
+            return stamp, convert(msg)
         except conv.ObservationError as exc:
             self.get_logger().error(f"{exc}: observation dropped, robot stopped", throttle_duration_sec=2.0)
             self._reply_stop(stamp)
-            return
-        self.odom = (stamp, pos, vel)
-        self._maybe_decide()
+            return None
 
     def _time_jumped_back(self, stamp: int) -> bool:
         """Stamps far behind the last answered one: the source restarted (e.g. a new crowd_sim). Start over."""
