@@ -122,3 +122,24 @@ def test_eval_cli_rejects_bad_values(capsys):
 
     assert main(["eval", "--policy", "orca", "--cases", "0"]) == 2
     assert "--cases=0" in capsys.readouterr().err
+
+
+def test_eval_cli_val_stream_is_not_the_test_stream(tmp_path):
+    from l2b_nav.__main__ import main
+    from l2b_nav.eval.cli import _orca
+    from l2b_nav.eval.runner import run_cases
+    from l2b_nav.sim.config import EnvConfig
+
+    outs = {}
+    for stream in ("test", "val"):
+        outs[stream] = tmp_path / f"{stream}.json"
+        assert main(["eval", "--policy", "orca", "--humans", "10", "--cases", "4", "--workers", "1",
+                     "--stream", stream, "--json", str(outs[stream])]) == 0
+    test, val = (json.loads(outs[s].read_text()) for s in ("test", "val"))
+    assert val["stream"] == "val" and test["stream"] == "test"
+    assert test["10"] != val["10"]
+    from l2b_nav import PACKAGE_DIR
+
+    env = EnvConfig.from_yaml(PACKAGE_DIR.parent / "config" / "env.yaml").to_dict()
+    ref = run_cases(_orca, (env,), [10], list(range(4)), "val", 1)[10]
+    assert val["10"]["success"] == sum(e["outcome"] == "success" for e in ref) / 4

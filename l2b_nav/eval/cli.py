@@ -22,6 +22,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--humans", type=int, nargs="+", default=[5, 10, 15, 20], help="densities N")
     p.add_argument("--cases", type=int, default=500, help="test cases per N")
     p.add_argument("--first-case", type=int, default=0, help="index K of the first test case")
+    p.add_argument("--stream", choices=("test", "val"), default="test",
+                   help="case stream: test (reporting) or val (model selection and tuning)")
     p.add_argument("--json", type=Path, default=None, help="write the results here")
     p.add_argument("--workers", type=int, default=None, help="processes (default: all cores)")
     p.add_argument("--plots", type=Path, default=None, help="write trajectory PNGs of chosen cases here")
@@ -71,7 +73,7 @@ def _orca(env_dict):
     return OrcaPolicy(EnvConfig.from_dict(env_dict))
 
 
-def evaluate(loader, loader_args, densities, cases, first_case=0, workers=None) -> dict:
+def evaluate(loader, loader_args, densities, cases, first_case=0, workers=None, stream="test") -> dict:
     if cases < 1:
         raise ValueError(f"--cases={cases} is invalid: expected an integer >= 1")
     if first_case < 0:
@@ -79,7 +81,7 @@ def evaluate(loader, loader_args, densities, cases, first_case=0, workers=None) 
     for n in densities:
         if not 0 <= n <= 50:
             raise ValueError(f"--humans {n} is invalid: expected integers in [0, 50]")
-    eps = run_cases(loader, loader_args, list(densities), list(range(first_case, first_case + cases)), "test",
+    eps = run_cases(loader, loader_args, list(densities), list(range(first_case, first_case + cases)), stream,
                     workers)
     return {str(n): summarize(e) for n, e in eps.items()}
 
@@ -117,13 +119,13 @@ def main(args: argparse.Namespace) -> int:
         from ..learn.planner import bundled_model_path
 
         model = str(args.model) if args.model else str(bundled_model_path(args.policy, args.beta))
-    result = evaluate(loader, largs, args.humans, args.cases, args.first_case, args.workers)
+    result = evaluate(loader, largs, args.humans, args.cases, args.first_case, args.workers, args.stream)
     beta = planner.env_cfg.beta if args.policy == "l2b_sarl" else None
     result.update({"policy": args.policy, "beta": beta, "model": model, "beep_override": args.beep_override,
                    "lookahead": "query_env" if args.query_env else "predictor",
-                   "env_set": args.env_set, "first_case": args.first_case,
+                   "env_set": args.env_set, "stream": args.stream, "first_case": args.first_case,
                    "wall_time_s": round(time.time() - t0, 1)})
-    print(format_table(result, f"{args.policy} (beta={beta}) on test cases {args.first_case}.."
+    print(format_table(result, f"{args.policy} (beta={beta}) on {args.stream} cases {args.first_case}.."
                                f"{args.first_case + args.cases - 1}"))
     print(f"{time.time() - t0:.1f}s")
     if args.json:
@@ -136,7 +138,7 @@ def main(args: argparse.Namespace) -> int:
         for n in args.humans:
             for off in args.plot_cases:
                 k = args.first_case + off
-                world = run_case(planner, episode_env(planner, n), k, "test", record=True)
+                world = run_case(planner, episode_env(planner, n), k, args.stream, record=True)
                 save_png(world, args.plots / f"{args.policy}_N{n}_case{k}.png")
         print(f"wrote figures to {args.plots}")
     return 0
