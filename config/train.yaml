@@ -16,18 +16,18 @@ rl_episodes: 4000         # paper 20000 (budget: <= 15 min on 2 cores)
 rl_lr: 0.001              # paper
 batch_size: 100           # paper
 num_envs: 32              # worlds stepped together (one forward pass for all lookaheads)
-grad_steps_per_step: 2    # TD updates per batched environment step
+grad_steps_per_step: 4    # TD updates per batched environment step (2 -> 4: docs/results.md §4)
 target_update_steps: 500  # gradient steps between target-network copies (fixed target, Mnih 2015)
 replay_capacity: 100000   # CrowdNav capacity
 eps_start: 0.5            # paper
-eps_end: 0.1              # paper
+eps_end: 0.05             # paper 0.1; V-learning learns the epsilon-greedy value: 0.1 -> 2-4 m detours (docs/results.md §4)
 eps_fraction: 0.25        # paper: first 5k of 20k episodes
 curriculum:               # [start fraction, densities]; paper: N=10 then N=20; here all N after half
   - [0.0, [10]]
   - [0.5, [5, 10, 15, 20]]
 bf16_acting: true         # bf16 autocast for the acting forward pass (AMX); updates stay fp32
 val_every: 500            # episodes between validations (val stream, greedy)
-val_cases: 50             # validation cases per density
+val_cases: 100            # validation cases per density
 val_densities: [5, 10, 15, 20]
 checkpoint_every: 1000
 final_eval_cases: 500     # test cases per N for the table in model.json (reporting only)

@@ -143,3 +143,9 @@ def test_eval_cli_val_stream_is_not_the_test_stream(tmp_path):
     env = EnvConfig.from_yaml(PACKAGE_DIR.parent / "config" / "env.yaml").to_dict()
     ref = run_cases(_orca, (env,), [10], list(range(4)), "val", 1)[10]
     assert val["10"]["success"] == sum(e["outcome"] == "success" for e in ref) / 4
+
+
+def test_dataclass_defaults_match_the_training_yaml():
+    from l2b_nav.learn.train import DEFAULT_CONFIG
+
+    assert TrainConfig.load(DEFAULT_CONFIG) == TrainConfig()

@@ -59,22 +59,22 @@ class TrainConfig:
     rl_lr: float = 0.001
     batch_size: int = 100
     num_envs: int = 32
-    grad_steps_per_step: int = 2
+    grad_steps_per_step: int = 4
     target_update_steps: int = 500
     replay_capacity: int = 100000
     eps_start: float = 0.5
-    eps_end: float = 0.1
+    eps_end: float = 0.05
     eps_fraction: float = 0.25
     curriculum: list = field(default_factory=lambda: [[0.0, [10]], [0.5, [5, 10, 15, 20]]])
     bf16_acting: bool = True
     bf16_learning: bool = False
-    lr_final_fraction: float = 1.0
+    lr_final_fraction: float = 0.1
     closest_only: bool = False
     ema_decay: float = 0.0
     predict_beep: bool = True
     # validation / checkpoints
     val_every: int = 500
-    val_cases: int = 50
+    val_cases: int = 100
     val_densities: list = field(default_factory=lambda: [5, 10, 15, 20])
     checkpoint_every: int = 1000
     final_eval_cases: int = 500
