@@ -20,8 +20,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--beta", type=float, default=None, help="pick the bundled L2B-SARL model of this beta")
     p.add_argument("--model", type=Path, default=None, help="model file (overrides the bundled one)")
     p.add_argument("--humans", type=int, nargs="+", default=[5, 10, 15, 20], help="densities N")
-    p.add_argument("--cases", type=int, default=500, help="test cases per N")
-    p.add_argument("--first-case", type=int, default=0, help="index K of the first test case")
+    p.add_argument("--cases", type=int, default=500, help="cases per N")
+    p.add_argument("--first-case", type=int, default=0, help="index K of the first case of the stream")
     p.add_argument("--stream", choices=("test", "val"), default="test",
                    help="case stream: test (reporting) or val (model selection and tuning)")
     p.add_argument("--json", type=Path, default=None, help="write the results here")
