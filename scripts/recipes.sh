@@ -2,14 +2,12 @@
 # Reproduce the training-recipe runs of docs/results.md §4 (L2B-SARL beta=0.2; each run 10-15 min
 # on 2 cores) and compare them on fresh validation cases (val stream 1000..1199, never seen in training).
 # Usage: scripts/recipes.sh [RUNS_DIR]   (default runs/recipes)
-set -euo pipefail
-cd "$(dirname "$0")/.."
+source "$(dirname "$0")/_lib.sh"
 out=${1:-runs/recipes}
-py=.venv/bin/python
 mkdir -p "$out"
 # name -> factors changed from config/train.yaml (gs = grad_steps_per_step, tu = target_update_steps)
 declare -A runs=(
-  [first_recipe]="grad_steps_per_step=2 eps_end=0.1 val_cases=50"
+  [first_recipe]="$FIRST_RECIPE"
   [gs4]="eps_end=0.1"
   [gs4_e6k]="eps_end=0.1 rl_episodes=6000"
   [gs4_tu100]="eps_end=0.1 target_update_steps=100"
@@ -21,8 +19,7 @@ declare -A runs=(
   [e05_s1]="seed=1"
 )
 for name in "${!runs[@]}"; do
-  [ -f "$out/$name/model.pt" ] || $py -m l2b_nav train --policy l2b_sarl --beta 0.2 --out "$out/$name" --quiet \
-      ${runs[$name]:+--set ${runs[$name]}}
+  train_once "$out/$name" ${runs[$name]:+--set ${runs[$name]}}
   $py -m l2b_nav eval --policy l2b_sarl --model "$out/$name/model.pt" --stream val --first-case 1000 \
       --cases 200 --json "$out/$name/val_1000.json"
 done

@@ -1,0 +1,13 @@
+# Shared by the reproduction scripts (source it): repo root, the venv python, and one training run
+# per directory, skipped when that directory already holds a model.
+set -euo pipefail
+cd "$(dirname "${BASH_SOURCE[0]}")/.."
+py=.venv/bin/python
+# the recipe of the first bundled models (2 TD updates per step, eps 0.5 -> 0.1, 50 validation cases)
+FIRST_RECIPE="grad_steps_per_step=2 eps_end=0.1 val_cases=50"
+
+train_once() {  # train_once DIR [--set KEY=VALUE ...]: L2B-SARL beta=0.2 into DIR unless DIR/model.pt exists
+  local dir=$1
+  shift
+  [ -f "$dir/model.pt" ] || $py -m l2b_nav train --policy l2b_sarl --beta 0.2 --out "$dir" --quiet "$@"
+}
