@@ -149,3 +149,26 @@ def test_dataclass_defaults_match_the_training_yaml():
     from l2b_nav.learn.train import DEFAULT_CONFIG
 
     assert TrainConfig.load(DEFAULT_CONFIG) == TrainConfig()
+
+
+def test_staged_episodes_keep_their_rows_after_the_arrays_change():
+    from l2b_nav.learn.replay import EpisodeStaging
+
+    staging = EpisodeStaging(2)
+    s = (np.zeros((2, 6)), np.zeros((2, 3, 7)), np.ones((2, 3), bool))
+    for step in range(3):
+        s[0][:] = step  # the training loop overwrites its arrays in place between steps
+        staging.add(s, np.array([step, -step], float), s, np.array([False, step == 2]))
+    (self_f, _h, _m), r, _s2, term = staging.pop(1)
+    assert self_f[:, 0].tolist() == [0, 1, 2] and r.tolist() == [0, -1, -2] and term.tolist() == [False, False, True]
+    assert staging.rows[1] == [] and len(staging.rows[0]) == 3
+
+
+@pytest.mark.parametrize("replay_timeouts", [True, False])
+def test_timeout_episodes_enter_the_memory_only_when_asked(tmp_path, replay_timeouts):
+    # a 0.5 s time limit: every episode times out, so without timeouts nothing is ever learned
+    cfg = TrainConfig(**{**SMOKE, "env": {"time_limit": 0.5}, "replay_timeouts": replay_timeouts,
+                         "il_episodes": 0, "final_eval_cases": 0, "batch_size": 4})
+    train(cfg, tmp_path, progress=False)
+    meta = json.loads((tmp_path / "model.json").read_text())
+    assert (meta["grad_steps"] > 0) == replay_timeouts

@@ -48,3 +48,23 @@ class ReplayMemory:
         i = torch.randint(0, self.size, (batch,), generator=gen)
         return ((self.s_self[i], self.s_human[i], self.s_mask[i]), self.reward[i],
                 (self.n_self[i], self.n_human[i], self.n_mask[i]), self.terminal[i])
+
+
+class EpisodeStaging:
+    """Holds each world's transitions until its episode ends, so whole episodes can be kept or
+    dropped by outcome (CrowdNav stores only success and collision episodes in its memory)."""
+
+    def __init__(self, num: int):
+        self.rows: list[list[tuple]] = [[] for _ in range(num)]
+
+    def add(self, s, reward: np.ndarray, s_next, terminal: np.ndarray) -> None:
+        """Append one step of every world (arrays as in :meth:`ReplayMemory.push`); rows are copied."""
+        for k in range(len(reward)):
+            self.rows[k].append((s[0][k].copy(), s[1][k].copy(), s[2][k].copy(), reward[k],
+                                 s_next[0][k].copy(), s_next[1][k].copy(), s_next[2][k].copy(), terminal[k]))
+
+    def pop(self, k: int):
+        """World ``k``'s episode as ``(s, reward, s_next, terminal)`` batches; empties its buffer."""
+        cols = [np.stack(c) for c in zip(*self.rows[k])]
+        self.rows[k] = []
+        return (cols[0], cols[1], cols[2]), cols[3], (cols[4], cols[5], cols[6]), cols[7]

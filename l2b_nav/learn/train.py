@@ -32,7 +32,7 @@ from .features import rotate
 from .network import ValueNetwork
 from .orca_policy import OrcaPolicy
 from .planner import POLICIES, Planner, pad_humans
-from .replay import ReplayMemory
+from .replay import EpisodeStaging, ReplayMemory
 from .vec import VecWorlds
 
 DEFAULT_CONFIG = PACKAGE_DIR.parent / "config" / "train.yaml"
@@ -72,6 +72,7 @@ class TrainConfig:
     closest_only: bool = False
     ema_decay: float = 0.0
     predict_beep: bool = True
+    replay_timeouts: bool = True
     # validation / checkpoints
     val_every: int = 500
     val_cases: int = 100
@@ -313,6 +314,7 @@ def train(cfg: TrainConfig, out: Path, resume: bool = False, progress: bool = Tr
 
     # 2) V-learning ------------------------------------------------------------------------------
     memory = ReplayMemory(cfg.replay_capacity, n_max)
+    staging = None if cfg.replay_timeouts else EpisodeStaging(cfg.num_envs)
     log_path = out / "log.csv"
     new_log = not (resume and log_path.is_file())
     log_file = log_path.open("w" if new_log else "a", newline="")
@@ -347,7 +349,15 @@ def train(cfg: TrainConfig, out: Path, resume: bool = False, progress: bool = Tr
         s2 = (*rotate(obs[0], obs[1]), obs[2])
         rewards = np.array([r.reward for r in results])
         terminal = np.array([r.outcome in ("success", "collision") for r in results])
-        memory.push(s, rewards, s2, terminal)
+        if staging is None:
+            memory.push(s, rewards, s2, terminal)
+        else:  # whole episodes enter the memory when they end, timeouts are dropped (CrowdNav)
+            staging.add(s, rewards, s2, terminal)
+            for k, r in enumerate(results):
+                if r.outcome is not None:
+                    episode = staging.pop(k)
+                    if r.outcome != "timeout":
+                        memory.push(*episode)
         # the next step starts from s2, except in worlds that start a new episode
         restarted = vec.restart_finished(idx)
         if restarted:
