@@ -37,4 +37,4 @@ lr_final_fraction: 0.1    # linear learning-rate decay to this fraction of rl_lr
 closest_only: false       # ablation: value net sees only the closest pedestrian (Eq. 11 crowd-agent state)
 ema_decay: 0.0            # Polyak average of the weights for validation and the shipped model (0 = off)
 predict_beep: true        # ablation: false = the lookahead predicts humans at constant velocity even when beeping
-replay_timeouts: true     # false = CrowdNav explorer: only success and collision episodes enter the replay memory
+timeouts: bootstrap       # time-limit transitions: bootstrap (no terminal state) | terminal (y = r, CrowdNav's last state) | drop (CrowdNav's explorer stores only success/collision episodes)

@@ -100,6 +100,8 @@ def test_bad_training_config_is_rejected():
         TrainConfig(policy="dqn")
     with pytest.raises(ValueError, match="num_envs=0"):
         TrainConfig(num_envs=0)
+    with pytest.raises(ValueError, match="timeouts='ignore'.*bootstrap"):
+        TrainConfig(timeouts="ignore")
 
 
 def test_eval_cli_writes_the_contract_json(tmp_path):
@@ -164,11 +166,11 @@ def test_staged_episodes_keep_their_rows_after_the_arrays_change():
     assert staging.rows[1] == [] and len(staging.rows[0]) == 3
 
 
-@pytest.mark.parametrize("replay_timeouts", [True, False])
-def test_timeout_episodes_enter_the_memory_only_when_asked(tmp_path, replay_timeouts):
-    # a 0.5 s time limit: every episode times out, so without timeouts nothing is ever learned
-    cfg = TrainConfig(**{**SMOKE, "env": {"time_limit": 0.5}, "replay_timeouts": replay_timeouts,
+@pytest.mark.parametrize("timeouts", ["bootstrap", "terminal", "drop"])
+def test_timeout_episodes_enter_the_memory_unless_dropped(tmp_path, timeouts):
+    # a 0.5 s time limit: every episode times out, so when timeouts are dropped nothing is learned
+    cfg = TrainConfig(**{**SMOKE, "env": {"time_limit": 0.5}, "timeouts": timeouts,
                          "il_episodes": 0, "final_eval_cases": 0, "batch_size": 4})
     train(cfg, tmp_path, progress=False)
     meta = json.loads((tmp_path / "model.json").read_text())
-    assert (meta["grad_steps"] > 0) == replay_timeouts
+    assert (meta["grad_steps"] > 0) == (timeouts != "drop")

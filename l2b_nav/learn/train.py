@@ -36,6 +36,8 @@ from .replay import EpisodeStaging, ReplayMemory
 from .vec import VecWorlds
 
 DEFAULT_CONFIG = PACKAGE_DIR.parent / "config" / "train.yaml"
+# what a transition that ends an episode at the time limit teaches (TrainConfig.timeouts)
+TIMEOUT_RULES = ("bootstrap", "terminal", "drop")
 
 
 @dataclass
@@ -72,7 +74,7 @@ class TrainConfig:
     closest_only: bool = False
     ema_decay: float = 0.0
     predict_beep: bool = True
-    replay_timeouts: bool = True
+    timeouts: str = "bootstrap"
     # validation / checkpoints
     val_every: int = 500
     val_cases: int = 100
@@ -82,6 +84,8 @@ class TrainConfig:
     final_eval_densities: list = field(default_factory=lambda: [5, 10, 15, 20])
 
     def __post_init__(self):
+        if self.timeouts not in TIMEOUT_RULES:
+            raise ValueError(f"timeouts={self.timeouts!r} is invalid: expected one of {list(TIMEOUT_RULES)}")
         if self.policy not in POLICIES:
             raise ValueError(f"policy={self.policy!r} is invalid: expected one of {list(POLICIES)}")
         for name in ("il_episodes", "rl_episodes", "il_epochs", "final_eval_cases"):
@@ -314,7 +318,9 @@ def train(cfg: TrainConfig, out: Path, resume: bool = False, progress: bool = Tr
 
     # 2) V-learning ------------------------------------------------------------------------------
     memory = ReplayMemory(cfg.replay_capacity, n_max)
-    staging = None if cfg.replay_timeouts else EpisodeStaging(cfg.num_envs)
+    staging = EpisodeStaging(cfg.num_envs) if cfg.timeouts == "drop" else None
+    # outcomes whose transition has no successor value: y = r (time limit too with timeouts=terminal)
+    ends = ("success", "collision", "timeout") if cfg.timeouts == "terminal" else ("success", "collision")
     log_path = out / "log.csv"
     new_log = not (resume and log_path.is_file())
     log_file = log_path.open("w" if new_log else "a", newline="")
@@ -348,7 +354,7 @@ def train(cfg: TrainConfig, out: Path, resume: bool = False, progress: bool = Tr
         obs = vec.observe(idx)
         s2 = (*rotate(obs[0], obs[1]), obs[2])
         rewards = np.array([r.reward for r in results])
-        terminal = np.array([r.outcome in ("success", "collision") for r in results])
+        terminal = np.array([r.outcome in ends for r in results])
         if staging is None:
             memory.push(s, rewards, s2, terminal)
         else:  # whole episodes enter the memory when they end, timeouts are dropped (CrowdNav)
