@@ -5,7 +5,7 @@ import argparse
 import json
 from pathlib import Path
 
-from .metrics import wilson
+from .metrics import selection_score, wilson
 
 #: Paper Table I: N -> (success, collision, timeout, time)
 PAPER = {
@@ -16,8 +16,41 @@ PAPER = {
 }
 
 
+#: The learning issue's quality bar per density, against the paper's L2B-SARL row
+BAR = {"success_min": 0.95, "timeout_max": 0.01, "time_over_paper_max": 1.10}
+
+
+def bar_checks(result: dict) -> dict[str, bool]:
+    """Which quality-bar criteria ``result`` meets: success >= 0.95, collision <= the paper's,
+    timeout <= 0.01 and time <= 1.1 x the paper's, at each density the paper reports."""
+    checks = {}
+    for n, (_s, collision, _t, time) in PAPER["l2b_sarl"].items():
+        row = result.get(n)
+        if row is None:
+            continue
+        checks[f"success@{n}"] = row["success"] >= BAR["success_min"]
+        checks[f"collision@{n}"] = row["collision"] <= collision
+        checks[f"timeout@{n}"] = row["timeout"] <= BAR["timeout_max"]
+        checks[f"time@{n}"] = row["time"] is not None and row["time"] <= BAR["time_over_paper_max"] * time
+    return checks
+
+
+def ranking(results: list[dict], names: list[str]) -> str:
+    """Runs ordered by quality-bar criteria met, then by the validation score (model selection)."""
+    rows = sorted(((sum(bar_checks(r).values()), selection_score(r), name, r) for r, name in zip(results, names)),
+                  key=lambda x: (-x[0], -x[1]))
+    lines = ["| run | bar criteria met | score | missed |", "|---|---|---|---|"]
+    for met, score, name, r in rows:
+        checks = bar_checks(r)
+        missed = ", ".join(k for k, ok in checks.items() if not ok) or "-"
+        lines.append(f"| {name} | {met}/{len(checks)} | {score:.3f} | {missed} |")
+    return "\n".join(lines) + "\n"
+
+
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("results", type=Path, nargs="+", help="JSON files written by `eval --json`")
+    p.add_argument("--rank", action="store_true",
+                   help="rank the files by quality-bar criteria met, then score (select on --stream val files)")
     p.add_argument("--out", type=Path, default=None, help="write the Markdown here (default: print)")
     p.add_argument("--figures", type=Path, default=None, help="write success/beep-frequency PNGs here")
 
@@ -72,7 +105,7 @@ def main(args: argparse.Namespace) -> int:
             results.append(json.loads(path.read_text()))
         except (OSError, json.JSONDecodeError) as exc:
             raise ValueError(f"cannot read evaluation JSON {path}: {exc}") from None
-    text = markdown(results)
+    text = ranking(results, [str(p) for p in args.results]) if args.rank else markdown(results)
     if args.out:
         args.out.parent.mkdir(parents=True, exist_ok=True)
         args.out.write_text(text)

@@ -23,7 +23,7 @@ import yaml
 
 from .. import PACKAGE_DIR
 from ..cli_args import parse_key_values
-from ..eval.metrics import format_table, summarize
+from ..eval.metrics import format_table, selection_score, summarize
 from ..eval.runner import run_batched
 from ..sim.config import EnvConfig
 from ..sim.scenario import case_rng, circle_crossing
@@ -242,9 +242,7 @@ def densities_at(cfg: TrainConfig, episode: int) -> list[int]:
 def validate(planner: Planner, cfg: TrainConfig, env_cfg: EnvConfig) -> dict:
     eps = run_batched(planner, env_cfg, cfg.val_densities, list(range(cfg.val_cases)), stream="val")
     table = {str(n): summarize(e) for n, e in eps.items()}
-    succ = np.mean([t["success"] for t in table.values()])
-    times = [t["time"] for t in table.values() if t["time"] is not None]
-    table["score"] = float(succ - 0.01 * (np.mean(times) if times else 25.0))
+    table["score"] = selection_score(table)
     return table
 
 
