@@ -174,3 +174,20 @@ def test_timeout_episodes_enter_the_memory_unless_dropped(tmp_path, timeouts):
     train(cfg, tmp_path, progress=False)
     meta = json.loads((tmp_path / "model.json").read_text())
     assert (meta["grad_steps"] > 0) == (timeouts != "drop")
+
+
+@pytest.mark.parametrize("il_in_replay", [True, False])
+def test_demonstrations_seed_the_replay_memory_only_when_asked(tmp_path, monkeypatch, il_in_replay):
+    from l2b_nav.learn.replay import ReplayMemory
+
+    pushes = []
+    original = ReplayMemory.push
+    monkeypatch.setattr(ReplayMemory, "push", lambda self, s, r, s2, term: (pushes.append((r.copy(), term.copy())),
+                                                                        original(self, s, r, s2, term))[1])
+    cfg = TrainConfig(**{**SMOKE, "il_in_replay": il_in_replay, "rl_episodes": 4, "final_eval_cases": 0})
+    train(cfg, tmp_path, progress=False)
+    states = json.loads((tmp_path / "model.json").read_text())["imitation"]["states"]
+    first_r, first_term = pushes[0]
+    # demonstrations enter as terminal transitions whose reward is the discounted return
+    assert (len(first_r) == states and first_term.all()) == il_in_replay
+    assert len(first_r) == cfg.num_envs or il_in_replay

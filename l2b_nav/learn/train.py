@@ -28,7 +28,7 @@ from ..eval.runner import run_batched
 from ..sim.config import EnvConfig
 from ..sim.scenario import case_rng, circle_crossing
 from ..sim.world import World
-from .features import rotate
+from .features import rotate, to_tensors
 from .network import ValueNetwork
 from .orca_policy import OrcaPolicy
 from .planner import POLICIES, Planner, pad_humans
@@ -56,6 +56,7 @@ class TrainConfig:
     il_lr: float = 0.01
     il_batch: int = 100
     il_safety_space: float = 0.15
+    il_in_replay: bool = False
     # reinforcement learning
     rl_episodes: int = 4000
     rl_lr: float = 0.001
@@ -196,13 +197,16 @@ def collect_demonstrations(cfg: TrainConfig, env_cfg: EnvConfig, discount: float
     return robots, humans_list, np.array(values), outcomes
 
 
+def demonstration_states(robots, humans_list, n_max: int):
+    """Rotated joint states (self, human, mask) of demonstration steps, padded to ``n_max`` humans."""
+    humans, mask = pad_humans(humans_list, n_max)
+    return (*rotate(np.stack(robots), humans), mask)
+
+
 def fit_values(net: ValueNetwork, robots, humans_list, values, n_max: int, epochs: int, lr: float, batch: int,
                gen: torch.Generator) -> list[float]:
     """Imitation: regress V on demonstration returns (MSE, Adam). Returns the loss per epoch."""
-    humans, mask = pad_humans(humans_list, n_max)
-    self_f, human_f = rotate(np.stack(robots), humans)
-    s, h, m = (torch.tensor(self_f, dtype=torch.float32), torch.tensor(human_f, dtype=torch.float32),
-               torch.tensor(mask))
+    s, h, m = to_tensors(*demonstration_states(robots, humans_list, n_max))
     y = torch.tensor(values, dtype=torch.float32)
     opt = torch.optim.Adam(net.parameters(), lr=lr)
     losses = []
@@ -300,6 +304,7 @@ def train(cfg: TrainConfig, out: Path, resume: bool = False, progress: bool = Tr
         ema.load_state_dict(blob["ema"])
 
     # 1) imitation learning from an ORCA robot --------------------------------------------------
+    memory = ReplayMemory(cfg.replay_capacity, n_max)
     if state["il"] is None:
         t0 = time.time()
         robots, humans_list, values, outcomes = collect_demonstrations(cfg, env_cfg, planner.discount)
@@ -307,6 +312,9 @@ def train(cfg: TrainConfig, out: Path, resume: bool = False, progress: bool = Tr
         losses = fit_values(net, robots, humans_list, values, n_max, cfg.il_epochs, cfg.il_lr, cfg.il_batch, gen) \
             if len(values) else []
         target.load_state_dict(net.state_dict())
+        if cfg.il_in_replay and len(values):  # CrowdNav: RL starts from the imitation memory; y = the return
+            demos = demonstration_states(robots, humans_list, n_max)
+            memory.push(demos, values, demos, np.ones(len(values), dtype=bool))
         state["il"] = {"episodes": cfg.il_episodes, "states": len(values),
                        "orca_success": outcomes.count("success") / max(1, len(outcomes)),
                        "collect_s": round(t1 - t0, 1), "fit_s": round(time.time() - t1, 1), "losses": losses}
@@ -315,7 +323,6 @@ def train(cfg: TrainConfig, out: Path, resume: bool = False, progress: bool = Tr
               f"{time.time() - t0:.0f}s", flush=True)
 
     # 2) V-learning ------------------------------------------------------------------------------
-    memory = ReplayMemory(cfg.replay_capacity, n_max)
     staging = EpisodeStaging(cfg.num_envs) if cfg.timeouts == "drop" else None
     # outcomes whose transition has no successor value: y = r (time limit too with timeouts=terminal)
     ends = ("success", "collision", "timeout") if cfg.timeouts == "terminal" else ("success", "collision")
