@@ -8,10 +8,10 @@ gamma: 0.9                # discount, paper Sec. V-A
 il_episodes: 1000         # paper 3000; 1000 reach the same start here (docs/results.md)
 il_densities: [5, 10, 15, 20]
 il_epochs: 10             # paper 50
-il_lr: 0.01               # paper
+il_lr: 0.001              # paper 0.01; with Adam that leaves 93 % of the embedding units dead and collapses seeds (docs/results.md §4b)
 il_batch: 100             # CrowdNav train.config
 il_safety_space: 0.15     # CrowdNav IL ORCA safety space
-il_in_replay: false       # true = CrowdNav: demonstrations stay in the replay memory (target = their return) until RL overwrites them
+il_in_replay: true        # CrowdNav: demonstrations stay in the replay memory (target = their return) until RL overwrites them
 # V-learning (paper: Adam lr 0.001, batch 100, 20k episodes, eps 0.5->0.1 over the first 5k)
 rl_episodes: 4000         # paper 20000 (budget: <= 15 min on 2 cores)
 rl_lr: 0.001              # paper

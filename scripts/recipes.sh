@@ -1,22 +1,38 @@
 #!/usr/bin/env bash
-# Reproduce the training-recipe runs of docs/results.md §4 (L2B-SARL beta=0.2; each run 10-15 min
+# Reproduce the training-recipe runs of docs/results.md §4 and §4b (L2B-SARL beta=0.2; each run 10-15 min
 # on 2 cores) and compare them on fresh validation cases (val stream 1000..1199, never seen in training).
 # Usage: scripts/recipes.sh [RUNS_DIR]   (default runs/recipes)
 source "$(dirname "$0")/_lib.sh"
 out=${1:-runs/recipes}
 mkdir -p "$out"
-# name -> factors changed from config/train.yaml (gs = grad_steps_per_step, tu = target_update_steps)
+# name -> factors changed from config/train.yaml (gs = grad_steps_per_step, tu = target_update_steps);
+# §4 runs pin the paper's imitation ($PAPER_IL), §4b runs are the stability study and the current recipe
+S2=$SECOND_RECIPE
 declare -A runs=(
   [first_recipe]="$FIRST_RECIPE"
-  [gs4]="eps_end=0.1"
-  [gs4_e6k]="eps_end=0.1 rl_episodes=6000"
-  [gs4_tu100]="eps_end=0.1 target_update_steps=100"
-  [gs4_eps0.02]="eps_end=0.02"
-  [e02_tu100]="eps_end=0.02 target_update_steps=100"
-  [e02_tu250]="eps_end=0.02 target_update_steps=250"
-  [e02_s1]="eps_end=0.02 seed=1"
-  [e05]=""
-  [e05_s1]="seed=1"
+  [gs4]="$S2 eps_end=0.1"
+  [gs4_e6k]="$S2 eps_end=0.1 rl_episodes=6000"
+  [gs4_tu100]="$S2 eps_end=0.1 target_update_steps=100"
+  [gs4_eps0.02]="$S2 eps_end=0.02"
+  [e02_tu100]="$S2 eps_end=0.02 target_update_steps=100"
+  [e02_tu250]="$S2 eps_end=0.02 target_update_steps=250"
+  [e02_s1]="$S2 eps_end=0.02 seed=1"
+  [e05]="$S2"
+  [e05_s1]="$S2 seed=1"
+  # §4b: seeds of the second recipe, CrowdNav's timeout rules, and the fixes
+  [e05_s2]="$S2 seed=2"
+  [e05_s3]="$S2 seed=3"
+  [e05_s4]="$S2 seed=4"
+  [drop_s4]="$S2 seed=4 timeouts=drop"
+  [terminal_s4]="$S2 seed=4 timeouts=terminal"
+  [terminal_s2]="$S2 seed=2 timeouts=terminal"
+  [drop_s2]="$S2 seed=2 timeouts=drop"
+  [ilr_s2]="il_lr=0.01 seed=2"
+  [ilr_s4]="il_lr=0.01 seed=4"
+  [new_s0]=""
+  [new_s1]="seed=1"
+  [new_s2]="seed=2"
+  [new_s4]="seed=4"
 )
 for name in "${!runs[@]}"; do
   train_once "$out/$name" ${runs[$name]:+--set ${runs[$name]}}

@@ -53,10 +53,10 @@ class TrainConfig:
     il_episodes: int = 1000
     il_densities: list = field(default_factory=lambda: [5, 10, 15, 20])
     il_epochs: int = 10
-    il_lr: float = 0.01
+    il_lr: float = 0.001
     il_batch: int = 100
     il_safety_space: float = 0.15
-    il_in_replay: bool = False
+    il_in_replay: bool = True
     # reinforcement learning
     rl_episodes: int = 4000
     rl_lr: float = 0.001
