@@ -8,7 +8,7 @@ PAPER_IL="il_lr=0.01 il_in_replay=false"
 # the recipe of the first bundled models (2 TD updates per step, eps 0.5 -> 0.1, 50 validation cases)
 FIRST_RECIPE="grad_steps_per_step=2 eps_end=0.1 val_cases=50 $PAPER_IL"
 # the second recipe (docs/results.md §4): 4 TD updates per step, eps 0.5 -> 0.05
-SECOND_RECIPE="$PAPER_IL"
+SECOND_RECIPE="grad_steps_per_step=4 eps_end=0.05 $PAPER_IL"
 
 train_once() {  # train_once DIR [--set KEY=VALUE ...]: L2B-SARL beta=0.2 into DIR unless DIR/model.pt exists
   local dir=$1

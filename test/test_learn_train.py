@@ -9,7 +9,14 @@ import torch
 from l2b_nav.eval.cli import evaluate_planner
 from l2b_nav.learn.network import ValueNetwork
 from l2b_nav.learn.planner import ModelError, Planner, load_planner
-from l2b_nav.learn.train import TrainConfig, collect_demonstrations, discounted_values, fit_values, train
+from l2b_nav.learn.train import (
+    TrainConfig,
+    collect_demonstrations,
+    demonstration_states,
+    discounted_values,
+    fit_values,
+    train,
+)
 
 SMOKE = dict(policy="l2b_sarl", il_episodes=6, il_densities=[5], il_epochs=2, rl_episodes=12, num_envs=4,
              curriculum=[[0.0, [5]]], val_every=6, val_cases=2, val_densities=[5], checkpoint_every=6,
@@ -27,7 +34,8 @@ def test_imitation_reduces_the_loss():
     robots, humans, values, outcomes = collect_demonstrations(cfg, env_cfg, planner.discount)
     assert len(values) > 50 and len(outcomes) == 8
     torch.manual_seed(0)
-    losses = fit_values(ValueNetwork(), robots, humans, values, 5, 6, 0.01, 32, torch.Generator().manual_seed(0))
+    states = demonstration_states(robots, humans, 5)
+    losses = fit_values(ValueNetwork(), states, values, 6, 0.01, 32, torch.Generator().manual_seed(0))
     assert losses[-1] < 0.5 * losses[0]
 
 
@@ -166,24 +174,43 @@ def test_staged_episodes_keep_their_rows_after_the_arrays_change():
     assert staging.rows[1] == [] and len(staging.rows[0]) == 3
 
 
+def _spy_pushes(monkeypatch) -> list:
+    """Record (reward, terminal) of every ReplayMemory.push during a run."""
+    from l2b_nav.learn.replay import ReplayMemory
+
+    pushes, original = [], ReplayMemory.push
+    monkeypatch.setattr(ReplayMemory, "push", lambda self, s, r, s2, term: (pushes.append((r.copy(), term.copy())),
+                                                                        original(self, s, r, s2, term))[1])
+    return pushes
+
+
 @pytest.mark.parametrize("timeouts", ["bootstrap", "terminal", "drop"])
-def test_timeout_episodes_enter_the_memory_unless_dropped(tmp_path, timeouts):
-    # a 0.5 s time limit: every episode times out, so when timeouts are dropped nothing is learned
+def test_time_limit_transitions_follow_the_timeouts_rule(tmp_path, monkeypatch, timeouts):
+    # a 0.5 s time limit: every episode times out after two steps
+    pushes = _spy_pushes(monkeypatch)
     cfg = TrainConfig(**{**SMOKE, "env": {"time_limit": 0.5}, "timeouts": timeouts,
                          "il_episodes": 0, "final_eval_cases": 0, "batch_size": 4})
     train(cfg, tmp_path, progress=False)
     meta = json.loads((tmp_path / "model.json").read_text())
-    assert (meta["grad_steps"] > 0) == (timeouts != "drop")
+    terminal = np.concatenate([term for _r, term in pushes]) if pushes else np.zeros(0, bool)
+    if timeouts == "drop":  # nothing ever enters the memory, so nothing is learned
+        assert not pushes and meta["grad_steps"] == 0
+    else:  # every second step ends an episode at the time limit: y = r only under "terminal"
+        assert meta["grad_steps"] > 0 and terminal.mean() == pytest.approx(0.5 if timeouts == "terminal" else 0.0)
+
+
+def test_dropping_timeouts_keeps_whole_finished_episodes(tmp_path, monkeypatch):
+    pushes = _spy_pushes(monkeypatch)
+    # a crowd of 20: the barely imitated robot collides in some of the 12 episodes
+    train(TrainConfig(**{**SMOKE, "timeouts": "drop", "il_in_replay": False, "final_eval_cases": 0,
+                         "curriculum": [[0.0, [20]]]}), tmp_path, progress=False)
+    assert pushes  # success and collision episodes do enter the memory, each as one batch ending terminal
+    assert all(term[-1] and not term[:-1].any() for _r, term in pushes)
 
 
 @pytest.mark.parametrize("il_in_replay", [True, False])
 def test_demonstrations_seed_the_replay_memory_only_when_asked(tmp_path, monkeypatch, il_in_replay):
-    from l2b_nav.learn.replay import ReplayMemory
-
-    pushes = []
-    original = ReplayMemory.push
-    monkeypatch.setattr(ReplayMemory, "push", lambda self, s, r, s2, term: (pushes.append((r.copy(), term.copy())),
-                                                                        original(self, s, r, s2, term))[1])
+    pushes = _spy_pushes(monkeypatch)
     cfg = TrainConfig(**{**SMOKE, "il_in_replay": il_in_replay, "rl_episodes": 4, "final_eval_cases": 0})
     train(cfg, tmp_path, progress=False)
     states = json.loads((tmp_path / "model.json").read_text())["imitation"]["states"]
@@ -191,3 +218,13 @@ def test_demonstrations_seed_the_replay_memory_only_when_asked(tmp_path, monkeyp
     # demonstrations enter as terminal transitions whose reward is the discounted return
     assert (len(first_r) == states and first_term.all()) == il_in_replay
     assert len(first_r) == cfg.num_envs or il_in_replay
+
+
+def test_a_push_larger_than_the_memory_keeps_the_newest_rows():
+    from l2b_nav.learn.replay import ReplayMemory
+
+    memory = ReplayMemory(3, 2)
+    s = (np.arange(5.0)[:, None].repeat(6, 1), np.zeros((5, 2, 7)), np.ones((5, 2), bool))
+    memory.push(s, np.arange(5.0), s, np.zeros(5, bool))
+    assert len(memory) == 3 and sorted(memory.reward.tolist()) == [2.0, 3.0, 4.0]
+    assert sorted(memory.s_self[:, 0].tolist()) == [2.0, 3.0, 4.0]

@@ -30,7 +30,7 @@ def summarize(episodes: list[dict]) -> dict:
 
 def selection_score(table: dict) -> float:
     """Mean success minus 0.01 x mean time (s) over the densities of ``table``: what training
-    validation maximises; a density with no success counts 25 s."""
+    validation maximises. The time is averaged over densities with a success; 25 s if none has."""
     rows = [v for k, v in table.items() if k.isdigit()]
     times = [r["time"] for r in rows if r["time"] is not None]
     return float(np.mean([r["success"] for r in rows]) - 0.01 * (np.mean(times) if times else 25.0))

@@ -36,14 +36,14 @@ def bar_checks(result: dict) -> dict[str, bool]:
 
 
 def ranking(results: list[dict], names: list[str]) -> str:
-    """Runs ordered by quality-bar criteria met, then by the validation score (model selection)."""
-    rows = sorted(((sum(bar_checks(r).values()), selection_score(r), name, r) for r, name in zip(results, names)),
-                  key=lambda x: (-x[0], -x[1]))
+    """Runs ordered by quality-bar criteria missed (fewest first), then by the validation score
+    (model selection)."""
+    rows = [(bar_checks(r), selection_score(r), name) for r, name in zip(results, names)]
+    rows.sort(key=lambda x: (list(x[0].values()).count(False), -x[1]))  # fewest missed, then best score
     lines = ["| run | bar criteria met | score | missed |", "|---|---|---|---|"]
-    for met, score, name, r in rows:
-        checks = bar_checks(r)
+    for checks, score, name in rows:
         missed = ", ".join(k for k, ok in checks.items() if not ok) or "-"
-        lines.append(f"| {name} | {met}/{len(checks)} | {score:.3f} | {missed} |")
+        lines.append(f"| {name} | {sum(checks.values())}/{len(checks)} | {score:.3f} | {missed} |")
     return "\n".join(lines) + "\n"
 
 

@@ -29,6 +29,9 @@ class ReplayMemory:
     def push(self, s, reward: np.ndarray, s_next, terminal: np.ndarray) -> None:
         """Append a batch; s and s_next are (self (K,6), human (K,N,7), mask (K,N)) numpy arrays."""
         k = len(reward)
+        if k > self.capacity:  # only the newest rows fit, as if pushed one batch at a time
+            s, s_next = tuple(a[-self.capacity:] for a in s), tuple(a[-self.capacity:] for a in s_next)
+            reward, terminal, k = reward[-self.capacity:], terminal[-self.capacity:], self.capacity
         idx = (self.pos + np.arange(k)) % self.capacity
         n = s[1].shape[1]
         for dst, src in ((self.s_self, s[0]), (self.n_self, s_next[0])):

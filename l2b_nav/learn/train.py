@@ -158,7 +158,9 @@ def git_commit() -> str:
     try:
         out = subprocess.run(["git", "rev-parse", "HEAD"], cwd=PACKAGE_DIR.parent, capture_output=True,
                              text=True, timeout=5)
-        dirty = subprocess.run(["git", "status", "--porcelain", "--", "l2b_nav", "config"], cwd=PACKAGE_DIR.parent,
+        # code and config only: bundled model files being replaced do not make the code dirty
+        dirty = subprocess.run(["git", "status", "--porcelain", "--", "l2b_nav", "config", ":!l2b_nav/models"],
+                               cwd=PACKAGE_DIR.parent,
                                capture_output=True, text=True, timeout=5).stdout.strip()
         return out.stdout.strip() + ("-dirty" if dirty else "") if out.returncode == 0 else "unknown"
     except (OSError, subprocess.SubprocessError):
@@ -203,10 +205,11 @@ def demonstration_states(robots, humans_list, n_max: int):
     return (*rotate(np.stack(robots), humans), mask)
 
 
-def fit_values(net: ValueNetwork, robots, humans_list, values, n_max: int, epochs: int, lr: float, batch: int,
+def fit_values(net: ValueNetwork, states, values, epochs: int, lr: float, batch: int,
                gen: torch.Generator) -> list[float]:
-    """Imitation: regress V on demonstration returns (MSE, Adam). Returns the loss per epoch."""
-    s, h, m = to_tensors(*demonstration_states(robots, humans_list, n_max))
+    """Imitation: regress V on demonstration returns (MSE, Adam); ``states`` from
+    :func:`demonstration_states`. Returns the loss per epoch."""
+    s, h, m = to_tensors(*states)
     y = torch.tensor(values, dtype=torch.float32)
     opt = torch.optim.Adam(net.parameters(), lr=lr)
     losses = []
@@ -309,11 +312,10 @@ def train(cfg: TrainConfig, out: Path, resume: bool = False, progress: bool = Tr
         t0 = time.time()
         robots, humans_list, values, outcomes = collect_demonstrations(cfg, env_cfg, planner.discount)
         t1 = time.time()
-        losses = fit_values(net, robots, humans_list, values, n_max, cfg.il_epochs, cfg.il_lr, cfg.il_batch, gen) \
-            if len(values) else []
+        demos = demonstration_states(robots, humans_list, n_max) if len(values) else None
+        losses = fit_values(net, demos, values, cfg.il_epochs, cfg.il_lr, cfg.il_batch, gen) if len(values) else []
         target.load_state_dict(net.state_dict())
         if cfg.il_in_replay and len(values):  # CrowdNav: RL starts from the imitation memory; y = the return
-            demos = demonstration_states(robots, humans_list, n_max)
             memory.push(demos, values, demos, np.ones(len(values), dtype=bool))
         state["il"] = {"episodes": cfg.il_episodes, "states": len(values),
                        "orca_success": outcomes.count("success") / max(1, len(outcomes)),
