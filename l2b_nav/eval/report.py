@@ -50,7 +50,7 @@ def ranking(results: list[dict], names: list[str]) -> str:
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("results", type=Path, nargs="+", help="JSON files written by `eval --json`")
     p.add_argument("--rank", action="store_true",
-                   help="rank the files by quality-bar criteria met, then score (select on --stream val files)")
+                   help="rank the files by quality-bar criteria missed, then score (select on --stream val files)")
     p.add_argument("--out", type=Path, default=None, help="write the Markdown here (default: print)")
     p.add_argument("--figures", type=Path, default=None, help="write success/beep-frequency PNGs here")
 

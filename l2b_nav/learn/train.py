@@ -312,11 +312,13 @@ def train(cfg: TrainConfig, out: Path, resume: bool = False, progress: bool = Tr
         t0 = time.time()
         robots, humans_list, values, outcomes = collect_demonstrations(cfg, env_cfg, planner.discount)
         t1 = time.time()
-        demos = demonstration_states(robots, humans_list, n_max) if len(values) else None
-        losses = fit_values(net, demos, values, cfg.il_epochs, cfg.il_lr, cfg.il_batch, gen) if len(values) else []
+        losses = []
+        if len(values):
+            demos = demonstration_states(robots, humans_list, n_max)
+            losses = fit_values(net, demos, values, cfg.il_epochs, cfg.il_lr, cfg.il_batch, gen)
+            if cfg.il_in_replay:  # CrowdNav: RL starts from the imitation memory; y = the return
+                memory.push(demos, values, demos, np.ones(len(values), dtype=bool))
         target.load_state_dict(net.state_dict())
-        if cfg.il_in_replay and len(values):  # CrowdNav: RL starts from the imitation memory; y = the return
-            memory.push(demos, values, demos, np.ones(len(values), dtype=bool))
         state["il"] = {"episodes": cfg.il_episodes, "states": len(values),
                        "orca_success": outcomes.count("success") / max(1, len(outcomes)),
                        "collect_s": round(t1 - t0, 1), "fit_s": round(time.time() - t1, 1), "losses": losses}
