@@ -122,3 +122,36 @@ def test_a_lookahead_blind_to_the_beep_sees_no_reason_to_beep():
     p = _planner(True)
     p.predict_beep = False
     assert not p.decide(robot, humans, 0.0).beep
+
+
+class ConstantValue(nn.Module):
+    """V = 1 everywhere: a time-blind value that overestimates what is left late in an episode."""
+
+    def forward(self, self_f, human_f, mask):
+        return torch.ones(self_f.shape[0])
+
+    def eval(self):
+        return self
+
+
+def test_value_bound_makes_a_time_blind_value_reach_the_goal():
+    """Late in an episode, 0.4 m from the goal with nobody near: without the bound every action that
+    stays out (0 + 0.974 V) outscores arriving (1 - alpha t / t_lim) and the robot circles its goal."""
+    cfg = EnvConfig(beep=True)
+    robot = np.array([0.0, 0.0, 0.0, 0.0, 0.3, 0.0, 0.4, 1.0, 0.0, 1.0])
+    humans = np.array([[5.0, 5.0, 0.0, 0.0, 0.3]])
+    blind = Planner(ConstantValue(), cfg)
+    bounded = Planner(ConstantValue(), cfg, value_bound=True)
+    t = 15.0
+    reach = lambda d: np.hypot(d.vx * cfg.time_step, d.vy * cfg.time_step - 0.4) < 0.3  # noqa: E731
+    assert not reach(blind.decide(robot, humans, t))
+    assert reach(bounded.decide(robot, humans, t))
+
+
+def test_value_bound_is_saved_with_the_model(tmp_path):
+    from l2b_nav.learn.network import ValueNetwork
+    from l2b_nav.learn.planner import load_planner
+
+    p = Planner(ValueNetwork(), EnvConfig(beep=True), value_bound=True, meta={"policy": "l2b_sarl"})
+    p.save(tmp_path / "m.pt")
+    assert load_planner(None, None, tmp_path / "m.pt").value_bound is True

@@ -102,3 +102,48 @@ def test_scalar_reward_equals_the_vectorised_one(cfg):
                 for t in (0.25, 7.75, 25.0):
                     r_e, r_s = reward(d_t, reached, beep, t, cfg)
                     assert reward_scalar(d_t, reached, beep, t, cfg) == (float(r_e), float(r_s))
+
+
+def _discounted_returns(rewards, discount):
+    out, g = [], 0.0
+    for r in reversed(rewards):
+        g = r + discount * g
+        out.append(g)
+    return out[::-1]
+
+
+@pytest.mark.parametrize("n", [5, 10])
+def test_return_bound_is_never_below_a_real_return(n):
+    """Every state of real episodes (ORCA robot, beeping now and then) returns at most the bound."""
+    from l2b_nav.learn.orca_policy import OrcaPolicy
+    from l2b_nav.sim.reward import return_bound
+    from l2b_nav.sim.scenario import case_rng
+    from l2b_nav.sim.world import World
+
+    cfg = EnvConfig(num_humans=n, beep=True, beta=0.2)
+    discount = 0.9 ** (cfg.time_step * cfg.v_pref)
+    orca, checked, tight = OrcaPolicy(cfg, safety_space=0.0), 0, 0
+    for case in range(6):
+        world = World(cfg, rng=case_rng("val", case))
+        d_goal, times, rewards = [], [], []
+        while not world.done:
+            d_goal.append(float(np.hypot(*(world.robot_goal - world.robot_pos))))
+            times.append(world.time)
+            d = orca.decide(world.robot_state(), world.human_states(), world.time)
+            rewards.append(world.step(d.vx, d.vy, beep=world.time % 2.0 < 0.25).reward)
+        bound = return_bound(np.array(d_goal), np.array(times), cfg, discount)
+        returns = np.array(_discounted_returns(rewards, discount))
+        assert (returns <= bound + 1e-9).all()
+        checked += len(returns)
+        tight += int((bound - returns < 0.05).sum())
+    assert checked > 100 and tight > 10  # a bound that is not far above what real episodes get
+
+
+def test_return_bound_next_to_the_goal_is_the_goal_reward():
+    from l2b_nav.sim.reward import return_bound
+
+    cfg = EnvConfig()
+    assert return_bound(0.2, 15.0, cfg, 0.97) == pytest.approx(1.0 - cfg.alpha * 15.25 / cfg.time_limit)
+    far = return_bound(np.array([1.0, 5.0, 9.0]), 0.0, cfg, 0.97)
+    assert far[0] > far[1] > far[2] > 0.0
+    assert return_bound(1.0, 1e6, cfg, 0.97) == 0.0  # the goal reward is gone: nothing positive is left

@@ -34,10 +34,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="ablation: lookahead from a copy of the true simulator (CrowdNav query_env)")
     p.add_argument("--env-set", nargs="*", default=[], metavar="KEY=VALUE",
                    help="ablation: evaluate in a world with these env parameters changed (e.g. reaction=gaussian)")
+    p.add_argument("--value-bound", choices=("on", "off"), default=None,
+                   help="ablation: clip V(s') to the return Eq. 6 still allows (default: as the model was trained)")
     p.add_argument("--env", type=Path, default=None, help="env YAML for the orca baseline (default config/env.yaml)")
 
 
-def _load_trained(policy, beta, model, override=None, env_set=None, query_env=False):
+def _load_trained(policy, beta, model, override=None, env_set=None, query_env=False, value_bound=None):
     from ..learn.planner import load_planner
 
     if query_env and override:
@@ -46,6 +48,9 @@ def _load_trained(policy, beta, model, override=None, env_set=None, query_env=Fa
     if env_set:
         planner.env_cfg = planner.env_cfg.replace(**env_set)
         planner.meta = {**planner.meta, "env_set": env_set}
+    if value_bound is not None:
+        planner.value_bound = value_bound == "on"
+        planner.meta = {**planner.meta, "value_bound": planner.value_bound}
     if query_env:
         from ..learn.query_env import QueryEnvPlanner
 
@@ -64,7 +69,7 @@ def _rebuild(state_dict, meta):
     net = ValueNetwork(**meta["network"])
     net.load_state_dict(state_dict)
     return Planner(net, EnvConfig.from_dict(meta["env"]), gamma=meta["gamma"], closest_only=meta["closest_only"],
-                   meta=meta, predict_beep=meta.get("predict_beep", True))
+                   meta=meta, predict_beep=meta.get("predict_beep", True), value_bound=meta.get("value_bound", False))
 
 
 def _orca(env_dict):
@@ -113,7 +118,7 @@ def main(args: argparse.Namespace) -> int:
         if args.policy == "sarl" and args.beta is not None and args.model is None:
             raise ValueError("--beta selects an L2B-SARL model; SARL has no beep and one bundled model")
         env_set = _parse_env_set(args.env_set)
-        largs = (args.policy, args.beta, args.model, args.beep_override, env_set, args.query_env)
+        largs = (args.policy, args.beta, args.model, args.beep_override, env_set, args.query_env, args.value_bound)
         planner = _load_trained(*largs)
         loader = _load_trained
         from ..learn.planner import bundled_model_path
@@ -121,6 +126,7 @@ def main(args: argparse.Namespace) -> int:
         model = str(args.model) if args.model else str(bundled_model_path(args.policy, args.beta))
     result = evaluate(loader, largs, args.humans, args.cases, args.first_case, args.workers, args.stream)
     beta = planner.env_cfg.beta if args.policy == "l2b_sarl" else None
+    result["value_bound"] = None if args.policy == "orca" else bool(planner.meta.get("value_bound", False))
     result.update({"policy": args.policy, "beta": beta, "model": model, "beep_override": args.beep_override,
                    "lookahead": "query_env" if args.query_env else "predictor",
                    "env_set": args.env_set, "stream": args.stream, "first_case": args.first_case,

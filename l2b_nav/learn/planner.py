@@ -16,6 +16,7 @@ import torch
 from .. import PACKAGE_DIR
 from ..sim.actions import action_table
 from ..sim.config import EnvConfig
+from ..sim.reward import return_bound
 from .features import FEATURE_LAYOUT, closest_only, rotate, to_tensors
 from .network import ValueNetwork
 from .predictor import predict
@@ -63,12 +64,14 @@ class Planner:
     """SARL / L2B-SARL decision maker around a :class:`ValueNetwork`."""
 
     def __init__(self, net: ValueNetwork, env_cfg: EnvConfig, gamma: float = 0.9, closest_only: bool = False,
-                 bf16: bool = False, meta: dict | None = None, predict_beep: bool = True):
+                 bf16: bool = False, meta: dict | None = None, predict_beep: bool = True,
+                 value_bound: bool = False):
         self.net = net.eval()
         self.env_cfg = env_cfg
         self.gamma = gamma
         self.closest_only = closest_only
         self.predict_beep = predict_beep  # ablation: False = the lookahead ignores the beep's effect
+        self.value_bound = value_bound  # clip V(s') to the return Eq. 6 still allows at t' (sim.reward.return_bound)
         self.bf16 = bf16
         self.actions = action_table(env_cfg.beep, env_cfg.v_pref)
         self.discount = gamma ** (env_cfg.time_step * env_cfg.v_pref)
@@ -102,6 +105,9 @@ class Planner:
         n = humans.shape[1]
         v = self.value(look.robot.reshape(b * a, 10), look.humans.reshape(b * a, n, 5),
                        np.broadcast_to(mask[:, None, :], (b, a, n)).reshape(b * a, n)).numpy().reshape(b, a)
+        if self.value_bound:
+            d_goal = np.hypot(look.robot[..., 5] - look.robot[..., 0], look.robot[..., 6] - look.robot[..., 1])
+            v = np.minimum(v, return_bound(d_goal, t[:, None] + self.env_cfg.time_step, self.env_cfg, self.discount))
         return look.reward + np.where(look.terminal, 0.0, self.discount * v)
 
     def act_batch(self, robot, humans, mask, t, epsilon: float = 0.0, rng: np.random.Generator | None = None):
@@ -134,7 +140,8 @@ class Planner:
     def file_signature(self) -> dict:
         return {"format_version": FORMAT_VERSION, "policy": self.policy, "num_actions": len(self.actions),
                 "feature_layout": FEATURE_LAYOUT, "network": self.net.sizes, "env": self.env_cfg.to_dict(),
-                "gamma": self.gamma, "closest_only": self.closest_only, "predict_beep": self.predict_beep}
+                "gamma": self.gamma, "closest_only": self.closest_only, "predict_beep": self.predict_beep,
+                "value_bound": self.value_bound}
 
 
 def _jsonable(x):
@@ -210,4 +217,5 @@ def load_planner(policy: str | None = "l2b_sarl", beta: float | None = 0.2, mode
         raise ModelError(f"model file {path} has weights that do not fit the network ({exc}); "
                          f"re-train with: {how}") from None
     return Planner(net, env_cfg, gamma=meta.get("gamma", 0.9), closest_only=meta.get("closest_only", False),
-                   bf16=bf16, meta=meta, predict_beep=meta.get("predict_beep", True))
+                   bf16=bf16, meta=meta, predict_beep=meta.get("predict_beep", True),
+                   value_bound=meta.get("value_bound", False))

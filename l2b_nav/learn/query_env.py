@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..sim.reward import return_bound
 from .planner import Decision, Planner, epsilon_greedy, pad_humans
 
 
@@ -25,7 +26,7 @@ class QueryEnvPlanner:
         return self.planner.policy
 
     def scores_worlds(self, worlds) -> np.ndarray:
-        robots, humans, rewards, terminal = [], [], [], []
+        robots, humans, rewards, terminal, times = [], [], [], [], []
         for w in worlds:
             for vx, vy, beep in self.actions:
                 twin = w.clone()
@@ -33,9 +34,14 @@ class QueryEnvPlanner:
                 robots.append(twin.robot_state())
                 humans.append(twin.human_states())
                 rewards.append(res.reward)
+                times.append(twin.time)
                 terminal.append(res.outcome in ("success", "collision"))
         h, m = pad_humans(humans)
-        v = self.planner.value(np.stack(robots), h, m).numpy()
+        robots = np.stack(robots)
+        v = self.planner.value(robots, h, m).numpy()
+        if self.planner.value_bound:
+            d_goal = np.hypot(robots[:, 5] - robots[:, 0], robots[:, 6] - robots[:, 1])
+            v = np.minimum(v, return_bound(d_goal, np.array(times), self.env_cfg, self.planner.discount))
         q = np.array(rewards) + np.where(terminal, 0.0, self.planner.discount * v)
         return q.reshape(len(worlds), len(self.actions))
 

@@ -76,6 +76,7 @@ class TrainConfig:
     ema_decay: float = 0.0
     predict_beep: bool = True
     timeouts: str = "bootstrap"
+    value_bound: bool = True
     # validation / checkpoints
     val_every: int = 500
     val_cases: int = 100
@@ -96,6 +97,9 @@ class TrainConfig:
                      "replay_capacity", "target_update_steps"):
             if int(getattr(self, name)) < 1:
                 raise ValueError(f"{name}={getattr(self, name)} is invalid: expected an integer >= 1")
+        for name in ("il_in_replay", "bf16_acting", "bf16_learning", "closest_only", "predict_beep", "value_bound"):
+            if not isinstance(getattr(self, name), bool):
+                raise ValueError(f"{name}={getattr(self, name)!r} is invalid: expected true or false")
         if not 0.0 <= self.beta <= 10.0:
             raise ValueError(f"beta={self.beta} is invalid: expected a number in [0, 10] (paper: 0.1..0.4)")
         if not 0.0 < self.gamma < 1.0:
@@ -287,7 +291,8 @@ def train(cfg: TrainConfig, out: Path, resume: bool = False, progress: bool = Tr
     (out / "config.json").write_text(json.dumps(dataclasses.asdict(cfg), indent=2) + "\n")
     net = ValueNetwork()
     planner = Planner(net, env_cfg, gamma=cfg.gamma, bf16=cfg.bf16_acting, closest_only=cfg.closest_only,
-                      meta={"policy": cfg.policy, "beta": cfg.beta}, predict_beep=cfg.predict_beep)
+                      meta={"policy": cfg.policy, "beta": cfg.beta}, predict_beep=cfg.predict_beep,
+                      value_bound=cfg.value_bound)
     state = {"episode": 0, "step": 0, "grad_steps": 0, "best_score": -1e9, "wall_time": 0.0, "il": None}
     ckpt = out / "checkpoint.pt"
     optimizer = torch.optim.Adam(net.parameters(), lr=cfg.rl_lr)
@@ -419,7 +424,8 @@ def train(cfg: TrainConfig, out: Path, resume: bool = False, progress: bool = Tr
             val_next += cfg.val_every
             shipped = ema.module if ema is not None else net
             table = validate(Planner(shipped, env_cfg, gamma=cfg.gamma, bf16=cfg.bf16_acting,
-                                     closest_only=cfg.closest_only, predict_beep=cfg.predict_beep), cfg, env_cfg)
+                                     closest_only=cfg.closest_only, predict_beep=cfg.predict_beep,
+                                     value_bound=cfg.value_bound), cfg, env_cfg)
             if table["score"] > state["best_score"]:
                 state["best_score"] = table["score"]
                 state["best_episode"] = state["episode"]
