@@ -155,3 +155,18 @@ def test_value_bound_is_saved_with_the_model(tmp_path):
     p = Planner(ValueNetwork(), EnvConfig(beep=True), value_bound=True, meta={"policy": "l2b_sarl"})
     p.save(tmp_path / "m.pt")
     assert load_planner(None, None, tmp_path / "m.pt").value_bound is True
+
+
+def test_value_bound_keeps_ranking_the_actions_it_clips():
+    """Where V exceeds the bound for several actions, the clip does not tie them: V still ranks them."""
+    from l2b_nav.learn.planner import bounded_value
+
+    cfg = EnvConfig()
+    robot_next = np.zeros((3, 10))
+    robot_next[:, 6] = 5.0  # all three next states 5 m from the goal: one bound
+    v = np.array([0.9, 0.95, 0.2])
+    out = bounded_value(v, robot_next, np.full(3, 20.0), cfg, 0.974)
+    assert out[1] > out[0] > out[2] and out[2] == 0.2
+    assert out[1] - out[0] < 1e-6  # the clipped ones sit (just) at the bound
+    late = bounded_value(v, robot_next, np.full(3, 1e4), cfg, 0.974)
+    assert late[0] > 0.0 and np.allclose(late, bounded_value(v, robot_next, np.full(3, 25.0), cfg, 0.974))

@@ -60,6 +60,18 @@ def epsilon_greedy(scores: np.ndarray, epsilon: float = 0.0, rng: np.random.Gene
     return best
 
 
+def bounded_value(v: np.ndarray, robot_next: np.ndarray, t_next: np.ndarray, cfg: EnvConfig,
+                  discount: float) -> np.ndarray:
+    """V(s') clipped to the return Eq. 5-7 still allow from s' at time t' (``sim.reward.return_bound``).
+
+    Above the bound V keeps a slope of 1e-6, so that actions the clip would tie are still ranked
+    by V. Past the time limit (a deployed robot is never stopped) t' counts as t_lim.
+    """
+    d_goal = np.hypot(robot_next[..., 5] - robot_next[..., 0], robot_next[..., 6] - robot_next[..., 1])
+    bound = return_bound(d_goal, np.minimum(t_next, cfg.time_limit), cfg, discount)
+    return np.where(v > bound, bound + 1e-6 * (v - bound), v)
+
+
 class Planner:
     """SARL / L2B-SARL decision maker around a :class:`ValueNetwork`."""
 
@@ -106,8 +118,7 @@ class Planner:
         v = self.value(look.robot.reshape(b * a, 10), look.humans.reshape(b * a, n, 5),
                        np.broadcast_to(mask[:, None, :], (b, a, n)).reshape(b * a, n)).numpy().reshape(b, a)
         if self.value_bound:
-            d_goal = np.hypot(look.robot[..., 5] - look.robot[..., 0], look.robot[..., 6] - look.robot[..., 1])
-            v = np.minimum(v, return_bound(d_goal, t[:, None] + self.env_cfg.time_step, self.env_cfg, self.discount))
+            v = bounded_value(v, look.robot, t[:, None] + self.env_cfg.time_step, self.env_cfg, self.discount)
         return look.reward + np.where(look.terminal, 0.0, self.discount * v)
 
     def act_batch(self, robot, humans, mask, t, epsilon: float = 0.0, rng: np.random.Generator | None = None):

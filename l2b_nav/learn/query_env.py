@@ -7,8 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..sim.reward import return_bound
-from .planner import Decision, Planner, epsilon_greedy, pad_humans
+from .planner import Decision, Planner, bounded_value, epsilon_greedy, pad_humans
 
 
 class QueryEnvPlanner:
@@ -40,8 +39,7 @@ class QueryEnvPlanner:
         robots = np.stack(robots)
         v = self.planner.value(robots, h, m).numpy()
         if self.planner.value_bound:
-            d_goal = np.hypot(robots[:, 5] - robots[:, 0], robots[:, 6] - robots[:, 1])
-            v = np.minimum(v, return_bound(d_goal, np.array(times), self.env_cfg, self.planner.discount))
+            v = bounded_value(v, robots, np.array(times), self.env_cfg, self.planner.discount)
         q = np.array(rewards) + np.where(terminal, 0.0, self.planner.discount * v)
         return q.reshape(len(worlds), len(self.actions))
 
