@@ -32,6 +32,7 @@ demo: $(STAMP)
 
 bench: $(STAMP)
 	$(BIN)/python -m l2b_nav bench sim
+	$(BIN)/python -m l2b_nav bench planner
 
 colcon: $(STAMP)
 	. $(BIN)/activate && colcon build --base-paths . --build-base build --install-base install

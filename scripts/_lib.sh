@@ -3,12 +3,16 @@
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
 py=.venv/bin/python
+# the recipes before the fourth clipped no value: the lookahead used V(s') as the network gives it
+NO_BOUND="value_bound=false"
 # the imitation of the first two recipes: the paper's Adam lr 0.01, demonstrations not kept for RL
-PAPER_IL="il_lr=0.01 il_in_replay=false"
+PAPER_IL="il_lr=0.01 il_in_replay=false $NO_BOUND"
 # the recipe of the first bundled models (2 TD updates per step, eps 0.5 -> 0.1, 50 validation cases)
 FIRST_RECIPE="grad_steps_per_step=2 eps_end=0.1 val_cases=50 $PAPER_IL"
 # the second recipe (docs/results.md §4): 4 TD updates per step, eps 0.5 -> 0.05
 SECOND_RECIPE="grad_steps_per_step=4 eps_end=0.05 $PAPER_IL"
+# the third recipe (§4b, the models bundled before the fourth): Adam lr 0.001 imitation kept in replay
+THIRD_RECIPE="$NO_BOUND"
 
 train_once() {  # train_once DIR [--set KEY=VALUE ...]: L2B-SARL beta=0.2 into DIR unless DIR/model.pt exists
   local dir=$1

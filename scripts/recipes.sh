@@ -6,7 +6,8 @@ source "$(dirname "$0")/_lib.sh"
 out=${1:-runs/recipes}
 mkdir -p "$out"
 # name -> factors changed from config/train.yaml (gs = grad_steps_per_step, tu = target_update_steps);
-# §4 runs pin the paper's imitation ($PAPER_IL), §4b runs are the stability study and the current recipe
+# §4 runs pin the paper's imitation ($PAPER_IL), §4b runs are the stability study and the third recipe,
+# §4c the current recipe
 S2=$SECOND_RECIPE
 declare -A runs=(
   [first_recipe]="$FIRST_RECIPE"
@@ -27,12 +28,17 @@ declare -A runs=(
   [terminal_s4]="$S2 seed=4 timeouts=terminal"
   [terminal_s2]="$S2 seed=2 timeouts=terminal"
   [drop_s2]="$S2 seed=2 timeouts=drop"
-  [ilr_s2]="il_lr=0.01 seed=2"
-  [ilr_s4]="il_lr=0.01 seed=4"
-  [new_s0]=""
-  [new_s1]="seed=1"
-  [new_s2]="seed=2"
-  [new_s4]="seed=4"
+  [ilr_s2]="il_lr=0.01 seed=2 $THIRD_RECIPE"
+  [ilr_s4]="il_lr=0.01 seed=4 $THIRD_RECIPE"
+  [new_s0]="$THIRD_RECIPE"
+  [new_s1]="seed=1 $THIRD_RECIPE"
+  [new_s2]="seed=2 $THIRD_RECIPE"
+  [new_s4]="seed=4 $THIRD_RECIPE"
+  # §4c: the fourth (current) recipe = config/train.yaml, value_bound on
+  [vb_s0]=""
+  [vb_s1]="seed=1"
+  [vb_s2]="seed=2"
+  [vb_s4]="seed=4"
 )
 for name in "${!runs[@]}"; do
   train_once "$out/$name" ${runs[$name]:+--set ${runs[$name]}}

@@ -1,4 +1,4 @@
-"""``python -m l2b_nav bench {sim,train,ros}``: print medians, optionally write JSON."""
+"""``python -m l2b_nav bench {sim,train,ros,planner}``: print medians, optionally write JSON."""
 from __future__ import annotations
 
 import argparse
@@ -6,7 +6,8 @@ import importlib
 import json
 from pathlib import Path
 
-TARGETS = {"sim": "l2b_nav.bench.sim", "train": "l2b_nav.bench.train", "ros": "l2b_nav.bench.ros"}
+TARGETS = {"sim": "l2b_nav.bench.sim", "train": "l2b_nav.bench.train", "ros": "l2b_nav.bench.ros",
+           "planner": "l2b_nav.bench.planner"}
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
