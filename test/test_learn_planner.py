@@ -146,15 +146,45 @@ def test_value_bound_makes_a_time_blind_value_reach_the_goal():
     reach = lambda d: np.hypot(d.vx * cfg.time_step, d.vy * cfg.time_step - 0.4) < 0.3  # noqa: E731
     assert not reach(blind.decide(robot, humans, t))
     assert reach(bounded.decide(robot, humans, t))
+    for late in (40.0, 100.0):  # a deployed robot past the time limit plans as at its last step
+        assert reach(bounded.decide(robot, humans, late))
+
+
+def test_value_bound_in_the_query_env_lookahead():
+    from l2b_nav.learn.query_env import QueryEnvPlanner
+    from l2b_nav.sim import World
+    from l2b_nav.sim.scenario import Scenario
+
+    cfg = EnvConfig(beep=True, num_humans=1)
+    scenario = Scenario(np.array([0.0, -0.4]), np.array([0.0, 0.0]), np.array([[5.0, 5.0]]),
+                        np.array([[5.0, 5.0]]), np.array([0.3]))
+    world = World(cfg, scenario)
+    world.time = 15.0
+    blind = QueryEnvPlanner(Planner(ConstantValue(), cfg))
+    bounded = QueryEnvPlanner(Planner(ConstantValue(), cfg, value_bound=True))
+    outcome = {}
+    for name, planner in (("blind", blind), ("bounded", bounded)):
+        twin = world.clone()
+        d = planner.decide_world(twin)
+        outcome[name] = twin.step(d.vx, d.vy, d.beep).outcome
+    assert outcome == {"blind": None, "bounded": "success"}, outcome
 
 
 def test_value_bound_is_saved_with_the_model(tmp_path):
+    import json
+
     from l2b_nav.learn.network import ValueNetwork
     from l2b_nav.learn.planner import load_planner
 
     p = Planner(ValueNetwork(), EnvConfig(beep=True), value_bound=True, meta={"policy": "l2b_sarl"})
     p.save(tmp_path / "m.pt")
     assert load_planner(None, None, tmp_path / "m.pt").value_bound is True
+    # a model file from before the option loads as it was trained: without the bound
+    blob = torch.load(tmp_path / "m.pt", weights_only=True)
+    meta = json.loads(blob["meta_json"])
+    del meta["value_bound"]
+    torch.save({"state_dict": blob["state_dict"], "meta_json": json.dumps(meta)}, tmp_path / "old.pt")
+    assert load_planner(None, None, tmp_path / "old.pt").value_bound is False
 
 
 def test_value_bound_keeps_ranking_the_actions_it_clips():

@@ -110,6 +110,22 @@ def test_bad_training_config_is_rejected():
         TrainConfig(num_envs=0)
     with pytest.raises(ValueError, match="timeouts='ignore'.*bootstrap"):
         TrainConfig(timeouts="ignore")
+    with pytest.raises(ValueError, match="value_bound='yes'.*true or false"):
+        TrainConfig(value_bound="yes")
+
+
+def test_resuming_a_run_from_before_the_value_bound_keeps_it_off(tmp_path, monkeypatch):
+    """An old run's config.json has no value_bound: its resumed part must not switch the bound on."""
+    import l2b_nav.learn.train as train_mod
+    from l2b_nav.__main__ import main
+
+    cfg = dataclasses.asdict(TrainConfig())
+    del cfg["value_bound"]
+    (tmp_path / "config.json").write_text(json.dumps(cfg))
+    seen = {}
+    monkeypatch.setattr(train_mod, "train", lambda c, out, resume=False, **kw: seen.setdefault("cfg", c))
+    main(["train", "--out", str(tmp_path), "--resume"])
+    assert seen["cfg"].value_bound is False
 
 
 def test_eval_cli_writes_the_contract_json(tmp_path):
@@ -132,6 +148,8 @@ def test_eval_cli_rejects_bad_values(capsys):
 
     assert main(["eval", "--policy", "orca", "--cases", "0"]) == 2
     assert "--cases=0" in capsys.readouterr().err
+    assert main(["eval", "--policy", "orca", "--cases", "1", "--value-bound", "on"]) == 2
+    assert "--value-bound applies to a learned value" in capsys.readouterr().err
 
 
 def test_eval_cli_val_stream_is_not_the_test_stream(tmp_path):

@@ -4,7 +4,9 @@ The bundled L2B-SARL beta=0.2 planner scores all 17 actions of B worlds with N h
 states from the test scenarios: B = 1 is the ROS policy node, B = 32 one batched training
 step). For each (B, N) it times ``Planner.scores`` with the value bound off and on, alternating
 the two within every run so both see the same machine load; each figure is the median of
-``repeats`` runs, and the ratio is on / off. One thread, fp32.
+``repeats`` runs, and the ratio is on / off. One thread, fp32. The states are episode starts at
+t = 12 s, where the clip seldom binds: the bound is computed for every action either way, so its
+cost does not depend on whether it binds.
 """
 from __future__ import annotations
 

@@ -111,6 +111,8 @@ def main(args: argparse.Namespace) -> int:
         env_cfg = EnvConfig.from_yaml(env_path) if Path(env_path).is_file() else EnvConfig()
         if args.beta is not None:
             env_cfg = env_cfg.replace(beta=args.beta)
+        if args.value_bound is not None:
+            raise ValueError("--value-bound applies to a learned value (sarl, l2b_sarl); the orca baseline has none")
         loader, largs = _orca, (env_cfg.to_dict(),)
         planner = _orca(env_cfg.to_dict())
         model = None

@@ -65,10 +65,10 @@ def bounded_value(v: np.ndarray, robot_next: np.ndarray, t_next: np.ndarray, cfg
     """V(s') clipped to the return Eq. 5-7 still allow from s' at time t' (``sim.reward.return_bound``).
 
     Above the bound V keeps a slope of 1e-6, so that actions the clip would tie are still ranked
-    by V. Past the time limit (a deployed robot is never stopped) t' counts as t_lim.
+    by V; t' past the time limit counts as t_lim.
     """
     d_goal = np.hypot(robot_next[..., 5] - robot_next[..., 0], robot_next[..., 6] - robot_next[..., 1])
-    bound = return_bound(d_goal, np.minimum(t_next, cfg.time_limit), cfg, discount)
+    bound = return_bound(d_goal, np.minimum(t_next, cfg.time_limit), cfg, discount, radius=robot_next[..., 4])
     return np.where(v > bound, bound + 1e-6 * (v - bound), v)
 
 
@@ -111,7 +111,12 @@ class Planner:
             return self.net(s, h, m).float()
 
     def scores(self, robot: np.ndarray, humans: np.ndarray, mask: np.ndarray, t: np.ndarray) -> np.ndarray:
-        """Lookahead value of every action, (B, A)."""
+        """Lookahead value of every action, (B, A).
+
+        A deployed robot is never stopped at the time limit: past its last step (t_lim - dt) it
+        plans as at that step, so the goal reward and the value bound stop falling (a no-op in
+        the simulator, whose episodes end at t_lim)."""
+        t = np.minimum(np.asarray(t, dtype=float), self.env_cfg.time_limit - self.env_cfg.time_step)
         look = predict(self.env_cfg, self.actions, robot, humans, mask, t, self.predict_beep)
         b, a = look.reward.shape
         n = humans.shape[1]

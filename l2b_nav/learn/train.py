@@ -141,7 +141,9 @@ def main(args: argparse.Namespace) -> int:
     overrides = {"policy": args.policy, "beta": args.beta, "seed": args.seed, "rl_episodes": args.rl_episodes,
                  "il_episodes": args.il_episodes, "final_eval_cases": args.final_eval_cases}
     if args.resume and (args.out / "config.json").is_file():
-        cfg = TrainConfig(**json.loads((args.out / "config.json").read_text()))
+        saved = json.loads((args.out / "config.json").read_text())
+        saved.setdefault("value_bound", False)  # runs started before the option had no bound
+        cfg = TrainConfig(**saved)
     else:
         if not args.config.is_file():
             raise ValueError(f"--config {args.config} does not exist")

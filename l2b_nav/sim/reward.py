@@ -61,7 +61,7 @@ def reward_scalar(d_t: float, reached: bool, beep: bool, t: float, cfg: EnvConfi
     return float(r_e), float(r_s * cfg.time_step if cfg.rs_time_scaling else r_s)
 
 
-def return_bound(d_goal, t, cfg: EnvConfig, discount: float) -> np.ndarray:
+def return_bound(d_goal, t, cfg: EnvConfig, discount: float, radius=None) -> np.ndarray:
     """Largest discounted return R = R_e + R_s (Eq. 5-7) can still give from a state at time t
     whose robot centre is d_goal from the goal.
 
@@ -69,11 +69,14 @@ def return_bound(d_goal, t, cfg: EnvConfig, discount: float) -> np.ndarray:
     penalty <= 0), the goal reward 1 - alpha t/t_lim (Eq. 6) falls with time, and arrival
     (centre within r_c of the goal) needs at least k = floor((d_goal - r_c) / (v_pref dt)) + 1
     steps, so the return is at most max(0, discount^(k-1) (1 - alpha (t + k dt) / t_lim)).
+    ``radius`` is the robot radius r_c of each state (default: the config's).
     The planner's ``value_bound`` clips V(s') to this: V does not see time (Eq. 10), so near
     the goal late in an episode it overestimates what is left (docs/results.md §1).
     """
     d_goal = np.asarray(d_goal, dtype=float)
+    r_c = cfg.robot_radius if radius is None else np.asarray(radius, dtype=float)
     step = cfg.v_pref * cfg.time_step
-    k = np.floor(np.maximum(d_goal - cfg.robot_radius, 0.0) / step) + 1.0
+    # -1e-9: where d_goal - r_c is a whole number of steps, rounding may let the robot arrive a step early
+    k = np.maximum(np.floor((d_goal - r_c) / step - 1e-9), 0.0) + 1.0
     goal = cfg.success_reward - cfg.alpha * (np.asarray(t, dtype=float) + k * cfg.time_step) / cfg.time_limit
     return np.maximum(0.0, discount ** (k - 1.0) * goal)
