@@ -12,6 +12,6 @@ def test_bench_planner_quick_times_both_settings(tmp_path):
     figures = json.loads(out.read_text())["scores_us"]
     assert sorted(figures) == ["B1_N20", "B1_N5", "B32_N20", "B32_N5"]
     for row in figures.values():
-        assert row["off_us"] > 0 and row["on_us"] > 0
+        assert row["off_us"] > 0 and row["on_us"] > 0 and 0 < row["clip_only_us"] < row["on_us"]
         assert abs(row["ratio"] - row["on_us"] / row["off_us"]) < 2e-3  # one run: the ratio of the two (3 decimals)
     assert "on/off" in proc.stdout

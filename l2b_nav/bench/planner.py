@@ -40,6 +40,22 @@ def _time(planner, args, calls: int) -> float:
     return (clock() - start) / calls * 1e6
 
 
+def _time_bound(planner, args, calls: int) -> float:
+    """Microseconds per ``bounded_value`` call on the lookahead of ``args`` (the clip alone)."""
+    from l2b_nav.learn.planner import bounded_value
+    from l2b_nav.learn.predictor import predict
+
+    robot, humans, mask, t = args
+    look = predict(planner.env_cfg, planner.actions, robot, humans, mask, t)
+    v = np.zeros(look.reward.shape)
+    t_next = t[:, None] + planner.env_cfg.time_step
+    clock = time.perf_counter
+    start = clock()
+    for _ in range(calls):
+        bounded_value(v, look.robot, t_next, planner.env_cfg, planner.discount)
+    return (clock() - start) / calls * 1e6
+
+
 def run(repeats: int = 5, quick: bool = False) -> dict:
     """Median microseconds per ``scores`` call, bound off and on; prints a table, returns the figures."""
     import torch
@@ -60,12 +76,15 @@ def run(repeats: int = 5, quick: bool = False) -> dict:
             off.append(_time(planner, args, calls))
             planner.value_bound = True
             on.append(_time(planner, args, calls))
+        clip = [_time_bound(planner, args, calls * 10) for _ in range(repeats)]
         rows[f"B{batch}_N{n}"] = {"off_us": statistics.median(off), "on_us": statistics.median(on),
-                                  "ratio": statistics.median(b / a for a, b in zip(off, on))}
+                                  "ratio": statistics.median(b / a for a, b in zip(off, on)),
+                                  "clip_only_us": statistics.median(clip)}
     print(f"Planner.scores, 17 actions, {calls} calls per run, median of {repeats} runs (one thread)")
-    print(f"{'case':>8} {'bound off us':>13} {'bound on us':>12} {'on/off':>7}")
+    print("(clip only: the bound and the clip alone, which is all that 'on' adds)")
+    print(f"{'case':>8} {'bound off us':>13} {'bound on us':>12} {'on/off':>7} {'clip only us':>13}")
     for key, r in rows.items():
-        print(f"{key:>8} {r['off_us']:>13.0f} {r['on_us']:>12.0f} {r['ratio']:>7.3f}")
+        print(f"{key:>8} {r['off_us']:>13.0f} {r['on_us']:>12.0f} {r['ratio']:>7.3f} {r['clip_only_us']:>13.1f}")
     return {"scores_us": {k: {kk: round(vv, 3) for kk, vv in r.items()} for k, r in rows.items()},
             "calls_per_run": calls, "repeats": repeats, "quick": quick, "threads": 1,
             "model": "bundled l2b_sarl beta=0.2",
