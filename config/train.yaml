@@ -38,5 +38,5 @@ lr_final_fraction: 0.1    # linear learning-rate decay to this fraction of rl_lr
 closest_only: false       # ablation: value net sees only the closest pedestrian (Eq. 11 crowd-agent state)
 ema_decay: 0.0            # Polyak average of the weights for validation and the shipped model (0 = off)
 predict_beep: true        # ablation: false = the lookahead predicts humans at constant velocity even when beeping
-value_bound: true         # clip V(s') in the lookahead to the return Eq. 6 still allows at t' (V is time-blind; docs/results.md §1)
+value_bound: true         # clip V(s') in the lookahead to the return Eq. 6 still allows at t' (V is time-blind; docs/results.md §4c)
 timeouts: bootstrap       # time-limit transitions: bootstrap (no terminal state) | terminal (y = r, CrowdNav's last state) | drop (CrowdNav's explorer stores only success/collision episodes)
