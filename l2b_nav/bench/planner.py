@@ -32,12 +32,17 @@ def _states(planner, batch: int, n: int, seed: int = 0):
     return robot, humans, mask, np.full(batch, 12.0)
 
 
-def _time(planner, args, calls: int) -> float:
+def _per_call_us(fn, calls: int) -> float:
+    """Microseconds per call of ``fn()``, averaged over ``calls`` calls."""
     clock = time.perf_counter
     start = clock()
     for _ in range(calls):
-        planner.scores(*args)
+        fn()
     return (clock() - start) / calls * 1e6
+
+
+def _time(planner, args, calls: int) -> float:
+    return _per_call_us(lambda: planner.scores(*args), calls)
 
 
 def _time_bound(planner, args, calls: int) -> float:
@@ -49,11 +54,7 @@ def _time_bound(planner, args, calls: int) -> float:
     look = predict(planner.env_cfg, planner.actions, robot, humans, mask, t)
     v = np.zeros(look.reward.shape)
     t_next = t[:, None] + planner.env_cfg.time_step
-    clock = time.perf_counter
-    start = clock()
-    for _ in range(calls):
-        bounded_value(v, look.robot, t_next, planner.env_cfg, planner.discount)
-    return (clock() - start) / calls * 1e6
+    return _per_call_us(lambda: bounded_value(v, look.robot, t_next, planner.env_cfg, planner.discount), calls)
 
 
 def run(repeats: int = 5, quick: bool = False) -> dict:

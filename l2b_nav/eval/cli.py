@@ -68,8 +68,7 @@ def _rebuild(state_dict, meta):
 
     net = ValueNetwork(**meta["network"])
     net.load_state_dict(state_dict)
-    return Planner(net, EnvConfig.from_dict(meta["env"]), gamma=meta["gamma"], closest_only=meta["closest_only"],
-                   meta=meta, predict_beep=meta.get("predict_beep", True), value_bound=meta.get("value_bound", False))
+    return Planner.from_meta(net, meta)
 
 
 def _orca(env_dict):
@@ -128,8 +127,8 @@ def main(args: argparse.Namespace) -> int:
         model = str(args.model) if args.model else str(bundled_model_path(args.policy, args.beta))
     result = evaluate(loader, largs, args.humans, args.cases, args.first_case, args.workers, args.stream)
     beta = planner.env_cfg.beta if args.policy == "l2b_sarl" else None
-    result["value_bound"] = None if args.policy == "orca" else bool(planner.meta.get("value_bound", False))
     result.update({"policy": args.policy, "beta": beta, "model": model, "beep_override": args.beep_override,
+                   "value_bound": None if args.policy == "orca" else bool(planner.meta.get("value_bound", False)),
                    "lookahead": "query_env" if args.query_env else "predictor",
                    "env_set": args.env_set, "stream": args.stream, "first_case": args.first_case,
                    "wall_time_s": round(time.time() - t0, 1)})

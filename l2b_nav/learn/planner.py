@@ -94,6 +94,13 @@ class Planner:
         return "l2b_sarl" if self.env_cfg.beep else "sarl"
 
     @classmethod
+    def from_meta(cls, net: ValueNetwork, meta: dict, bf16: bool = False) -> Planner:
+        """The planner a model's metadata describes (older files lack the newer keys: their defaults)."""
+        return cls(net, EnvConfig.from_dict(meta.get("env", {})), gamma=meta.get("gamma", 0.9),
+                   closest_only=meta.get("closest_only", False), bf16=bf16, meta=meta,
+                   predict_beep=meta.get("predict_beep", True), value_bound=meta.get("value_bound", False))
+
+    @classmethod
     def untrained(cls, policy: str = "l2b_sarl", env_cfg: EnvConfig | None = None, seed: int = 0) -> Planner:
         _check_policy(policy)
         torch.manual_seed(seed)
@@ -232,6 +239,4 @@ def load_planner(policy: str | None = "l2b_sarl", beta: float | None = 0.2, mode
     except Exception as exc:  # noqa: BLE001
         raise ModelError(f"model file {path} has weights that do not fit the network ({exc}); "
                          f"re-train with: {how}") from None
-    return Planner(net, env_cfg, gamma=meta.get("gamma", 0.9), closest_only=meta.get("closest_only", False),
-                   bf16=bf16, meta=meta, predict_beep=meta.get("predict_beep", True),
-                   value_bound=meta.get("value_bound", False))
+    return Planner.from_meta(net, meta, bf16=bf16)

@@ -10,6 +10,7 @@ import argparse
 import copy
 import csv
 import dataclasses
+import functools
 import json
 import subprocess
 import sys
@@ -292,9 +293,11 @@ def train(cfg: TrainConfig, out: Path, resume: bool = False, progress: bool = Tr
     n_max = max([max(d) for _, d in cfg.curriculum] + list(cfg.il_densities) + [1])
     (out / "config.json").write_text(json.dumps(dataclasses.asdict(cfg), indent=2) + "\n")
     net = ValueNetwork()
-    planner = Planner(net, env_cfg, gamma=cfg.gamma, bf16=cfg.bf16_acting, closest_only=cfg.closest_only,
-                      meta={"policy": cfg.policy, "beta": cfg.beta}, predict_beep=cfg.predict_beep,
-                      value_bound=cfg.value_bound)
+    # one planner configuration for acting and validation (the validated net may be the EMA copy)
+    planner_for = functools.partial(Planner, env_cfg=env_cfg, gamma=cfg.gamma, bf16=cfg.bf16_acting,
+                                    closest_only=cfg.closest_only, predict_beep=cfg.predict_beep,
+                                    value_bound=cfg.value_bound)
+    planner = planner_for(net, meta={"policy": cfg.policy, "beta": cfg.beta})
     state = {"episode": 0, "step": 0, "grad_steps": 0, "best_score": -1e9, "wall_time": 0.0, "il": None}
     ckpt = out / "checkpoint.pt"
     optimizer = torch.optim.Adam(net.parameters(), lr=cfg.rl_lr)
@@ -425,9 +428,7 @@ def train(cfg: TrainConfig, out: Path, resume: bool = False, progress: bool = Tr
         if state["episode"] >= val_next or state["episode"] >= cfg.rl_episodes:
             val_next += cfg.val_every
             shipped = ema.module if ema is not None else net
-            table = validate(Planner(shipped, env_cfg, gamma=cfg.gamma, bf16=cfg.bf16_acting,
-                                     closest_only=cfg.closest_only, predict_beep=cfg.predict_beep,
-                                     value_bound=cfg.value_bound), cfg, env_cfg)
+            table = validate(planner_for(shipped), cfg, env_cfg)
             if table["score"] > state["best_score"]:
                 state["best_score"] = table["score"]
                 state["best_episode"] = state["episode"]
