@@ -246,3 +246,22 @@ def test_a_push_larger_than_the_memory_keeps_the_newest_rows():
     memory.push(s, np.arange(5.0), s, np.zeros(5, bool))
     assert len(memory) == 3 and sorted(memory.reward.tolist()) == [2.0, 3.0, 4.0]
     assert sorted(memory.s_self[:, 0].tolist()) == [2.0, 3.0, 4.0]
+
+
+def test_eval_env_set_moves_the_planner_actions_and_discount_with_the_world():
+    from l2b_nav.eval.cli import _load_trained
+
+    base = _load_trained("l2b_sarl", 0.2, None)
+    slow = _load_trained("l2b_sarl", 0.2, None, env_set={"v_pref": 0.5, "time_step": 0.5})
+    speeds = np.hypot(slow.actions[:, 0], slow.actions[:, 1])
+    assert abs(speeds.max() - 0.5) < 1e-9 and abs(np.hypot(base.actions[:, 0], base.actions[:, 1]).max() - 1.0) < 1e-9
+    assert abs(slow.discount - 0.9 ** 0.25) < 1e-12 and abs(base.discount - 0.9 ** 0.25) < 1e-12
+    faster = _load_trained("l2b_sarl", 0.2, None, env_set={"time_step": 0.5})
+    assert abs(faster.discount - 0.9 ** 0.5) < 1e-12 and len(faster.actions) == len(base.actions) == 17
+
+
+def test_eval_env_set_rejects_changing_the_action_set(capsys):
+    from l2b_nav.__main__ import main
+
+    assert main(["eval", "--policy", "l2b_sarl", "--cases", "1", "--env-set", "beep=false"]) == 2
+    assert "--beep-override never" in capsys.readouterr().err

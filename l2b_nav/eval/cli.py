@@ -99,6 +99,9 @@ def evaluate_planner(planner, densities, cases, first_case=0, workers=None) -> d
 
 def _parse_env_set(items: list[str]) -> dict:
     out = parse_key_values(items, "--env-set")
+    if "beep" in out:
+        raise ValueError("--env-set beep=... would change a trained model's action set; "
+                         "use --beep-override never to suppress its beeps")
     EnvConfig.from_dict({**EnvConfig().to_dict(), **out})  # validates names and values
     return out
 

@@ -79,15 +79,24 @@ class Planner:
                  bf16: bool = False, meta: dict | None = None, predict_beep: bool = True,
                  value_bound: bool = False):
         self.net = net.eval()
-        self.env_cfg = env_cfg
         self.gamma = gamma
+        self.env_cfg = env_cfg  # sets the action table and the discount too
         self.closest_only = closest_only
         self.predict_beep = predict_beep  # ablation: False = the lookahead ignores the beep's effect
         self.value_bound = value_bound  # clip V(s') to the return Eq. 6 still allows at t' (sim.reward.return_bound)
         self.bf16 = bf16
-        self.actions = action_table(env_cfg.beep, env_cfg.v_pref)
-        self.discount = gamma ** (env_cfg.time_step * env_cfg.v_pref)
         self.meta = meta or {}
+
+    @property
+    def env_cfg(self) -> EnvConfig:
+        return self._env_cfg
+
+    @env_cfg.setter
+    def env_cfg(self, cfg: EnvConfig) -> None:
+        """The action table (v_pref) and the discount gamma^(dt v_pref) follow every new config."""
+        self._env_cfg = cfg
+        self.actions = action_table(cfg.beep, cfg.v_pref)
+        self.discount = self.gamma ** (cfg.time_step * cfg.v_pref)
 
     @property
     def policy(self) -> str:
