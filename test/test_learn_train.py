@@ -187,7 +187,7 @@ def test_staged_episodes_keep_their_rows_after_the_arrays_change():
     for step in range(3):
         s[0][:] = step  # the training loop overwrites its arrays in place between steps
         staging.add(s, np.array([step, -step], float), s, np.array([False, step == 2]))
-    (self_f, _h, _m), r, _s2, term = staging.pop(1)
+    (self_f, _h, _m), r, _s2, term, ceiling = staging.pop(1)
     assert self_f[:, 0].tolist() == [0, 1, 2] and r.tolist() == [0, -1, -2] and term.tolist() == [False, False, True]
     assert staging.rows[1] == [] and len(staging.rows[0]) == 3
 
@@ -197,8 +197,8 @@ def _spy_pushes(monkeypatch) -> list:
     from l2b_nav.learn.replay import ReplayMemory
 
     pushes, original = [], ReplayMemory.push
-    monkeypatch.setattr(ReplayMemory, "push", lambda self, s, r, s2, term: (pushes.append((r.copy(), term.copy())),
-                                                                        original(self, s, r, s2, term))[1])
+    monkeypatch.setattr(ReplayMemory, "push", lambda self, s, r, s2, term, ceiling=None: (
+        pushes.append((r.copy(), term.copy())), original(self, s, r, s2, term, ceiling))[1])
     return pushes
 
 
@@ -265,3 +265,38 @@ def test_eval_env_set_rejects_changing_the_action_set(capsys):
 
     assert main(["eval", "--policy", "l2b_sarl", "--cases", "1", "--env-set", "beep=false"]) == 2
     assert "--beep-override never" in capsys.readouterr().err
+
+
+def test_replay_memory_keeps_a_ceiling_per_transition():
+    from l2b_nav.learn.replay import ReplayMemory
+
+    memory = ReplayMemory(4, 2)
+    s = (np.zeros((2, 6)), np.zeros((2, 2, 7)), np.ones((2, 2), bool))
+    memory.push(s, np.zeros(2), s, np.zeros(2, bool))  # no ceiling: +inf, the TD target is not clipped
+    memory.push(s, np.ones(2), s, np.zeros(2, bool), np.array([0.5, 0.25]))
+    assert memory.ceiling.tolist() == [float("inf"), float("inf"), 0.5, 0.25]
+    _s, reward, _s2, _term, ceiling = memory.sample(64, torch.Generator().manual_seed(0))
+    assert ((reward == 0) == torch.isinf(ceiling)).all() and set(ceiling.tolist()) == {0.25, 0.5, float("inf")}
+
+
+def test_td_value_bound_clips_the_targets_of_the_run(tmp_path, monkeypatch):
+    from l2b_nav.learn.replay import ReplayMemory
+    from l2b_nav.learn.planner import load_planner
+
+    seen, original = [], ReplayMemory.push
+    monkeypatch.setattr(ReplayMemory, "push", lambda self, s, r, s2, term, ceiling=None: (
+        seen.append(None if ceiling is None else ceiling.copy()), original(self, s, r, s2, term, ceiling))[1])
+    weights = {}
+    for on in (False, True):
+        seen.clear()
+        out = tmp_path / str(on)
+        train(TrainConfig(**{**SMOKE, "td_value_bound": on, "final_eval_cases": 0}), out, progress=False)
+        rl = seen[1:]  # the first push is the imitation memory (terminal, never clipped)
+        if on:
+            c = np.concatenate(rl)
+            assert np.isfinite(c).all() and (c >= 0).all() and (c <= 1).all() and c.min() < 0.9
+        else:
+            assert all(x is None for x in rl)
+        weights[on] = load_planner("l2b_sarl", model_path=out / "model.pt").net.state_dict()
+    # same seed, same episodes until the first clipped target: the clip is what changes the weights
+    assert any(not torch.equal(weights[False][k], weights[True][k]) for k in weights[False])

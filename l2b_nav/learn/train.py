@@ -27,6 +27,7 @@ from ..cli_args import parse_key_values
 from ..eval.metrics import format_table, selection_score, summarize
 from ..eval.runner import run_batched
 from ..sim.config import EnvConfig
+from ..sim.reward import return_bound
 from ..sim.scenario import case_rng, circle_crossing
 from ..sim.world import World
 from .features import rotate, to_tensors
@@ -78,6 +79,7 @@ class TrainConfig:
     predict_beep: bool = True
     timeouts: str = "bootstrap"
     value_bound: bool = True
+    td_value_bound: bool = False
     # validation / checkpoints
     val_every: int = 500
     val_cases: int = 100
@@ -98,7 +100,8 @@ class TrainConfig:
                      "replay_capacity", "target_update_steps"):
             if int(getattr(self, name)) < 1:
                 raise ValueError(f"{name}={getattr(self, name)} is invalid: expected an integer >= 1")
-        for name in ("il_in_replay", "bf16_acting", "bf16_learning", "closest_only", "predict_beep", "value_bound"):
+        for name in ("il_in_replay", "bf16_acting", "bf16_learning", "closest_only", "predict_beep", "value_bound",
+                     "td_value_bound"):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"{name}={getattr(self, name)!r} is invalid: expected true or false")
         if not 0.0 <= self.beta <= 10.0:
@@ -374,10 +377,13 @@ def train(cfg: TrainConfig, out: Path, resume: bool = False, progress: bool = Tr
         s2 = (*rotate(obs[0], obs[1]), obs[2])
         rewards = np.array([r.reward for r in results])
         terminal = np.array([r.outcome in ends for r in results])
+        # TD ceiling of V(s'): the return the reward still allows from s' at t' (same bound as acting)
+        ceiling = (return_bound(s2[0][:, 0], np.minimum(obs[3], env_cfg.time_limit), env_cfg, discount,
+                                radius=s2[0][:, 2]) if cfg.td_value_bound else None)
         if staging is None:
-            memory.push(s, rewards, s2, terminal)
+            memory.push(s, rewards, s2, terminal, ceiling)
         else:  # whole episodes enter the memory when they end, timeouts are dropped (CrowdNav)
-            staging.add(s, rewards, s2, terminal)
+            staging.add(s, rewards, s2, terminal, ceiling)
             for k, r in enumerate(results):
                 if r.outcome is not None:
                     episode = staging.pop(k)
@@ -400,12 +406,16 @@ def train(cfg: TrainConfig, out: Path, resume: bool = False, progress: bool = Tr
         t1 = time.perf_counter()
         t_act += t1 - t0
         # TD updates: y = r + gamma^(dt v_pref) V_target(s') for non-terminal s'
+        # (td_value_bound: V_target(s') clipped to its ceiling, the bound the planner acts with)
         if len(memory) >= cfg.batch_size:
             net.train()
             for _ in range(cfg.grad_steps_per_step):
-                bs, br, bs2, bt = memory.sample(cfg.batch_size, gen)
+                bs, br, bs2, bt, bc = memory.sample(cfg.batch_size, gen)
                 with torch.no_grad(), autocast:
-                    y = br + discount * target(*bs2).float() * (~bt).float()
+                    v2 = target(*bs2).float()
+                    if cfg.td_value_bound:
+                        v2 = torch.minimum(v2, bc)
+                    y = br + discount * v2 * (~bt).float()
                 with autocast:
                     pred = net(*bs).float()
                 loss = torch.nn.functional.mse_loss(pred, y)
