@@ -112,6 +112,8 @@ def test_bad_training_config_is_rejected():
         TrainConfig(timeouts="ignore")
     with pytest.raises(ValueError, match="value_bound='yes'.*true or false"):
         TrainConfig(value_bound="yes")
+    with pytest.raises(ValueError, match="td_value_bound=1.*true or false"):
+        TrainConfig(td_value_bound=1)
 
 
 def test_resuming_a_run_from_before_the_value_bound_keeps_it_off(tmp_path, monkeypatch):
@@ -189,7 +191,10 @@ def test_staged_episodes_keep_their_rows_after_the_arrays_change():
         staging.add(s, np.array([step, -step], float), s, np.array([False, step == 2]))
     (self_f, _h, _m), r, _s2, term, ceiling = staging.pop(1)
     assert self_f[:, 0].tolist() == [0, 1, 2] and r.tolist() == [0, -1, -2] and term.tolist() == [False, False, True]
+    assert np.isinf(ceiling).all()  # no ceiling given: the TD targets are not clipped
     assert staging.rows[1] == [] and len(staging.rows[0]) == 3
+    staging.add(s, np.zeros(2), s, np.zeros(2, bool), np.array([0.5, 0.25]))  # timeouts=drop keeps ceilings
+    assert staging.pop(1)[4].tolist() == [0.25]
 
 
 def _spy_pushes(monkeypatch) -> list:
@@ -243,8 +248,9 @@ def test_a_push_larger_than_the_memory_keeps_the_newest_rows():
 
     memory = ReplayMemory(3, 2)
     s = (np.arange(5.0)[:, None].repeat(6, 1), np.zeros((5, 2, 7)), np.ones((5, 2), bool))
-    memory.push(s, np.arange(5.0), s, np.zeros(5, bool))
+    memory.push(s, np.arange(5.0), s, np.zeros(5, bool), np.arange(5.0) / 10)
     assert len(memory) == 3 and sorted(memory.reward.tolist()) == [2.0, 3.0, 4.0]
+    assert (memory.ceiling * 10).round().tolist() == memory.reward.tolist()  # rows stay aligned
     assert sorted(memory.s_self[:, 0].tolist()) == [2.0, 3.0, 4.0]
 
 
@@ -252,10 +258,10 @@ def test_eval_env_set_moves_the_planner_actions_and_discount_with_the_world():
     from l2b_nav.eval.cli import _load_trained
 
     base = _load_trained("l2b_sarl", 0.2, None)
-    slow = _load_trained("l2b_sarl", 0.2, None, env_set={"v_pref": 0.5, "time_step": 0.5})
+    slow = _load_trained("l2b_sarl", 0.2, None, env_set={"v_pref": 0.5})
     speeds = np.hypot(slow.actions[:, 0], slow.actions[:, 1])
     assert abs(speeds.max() - 0.5) < 1e-9 and abs(np.hypot(base.actions[:, 0], base.actions[:, 1]).max() - 1.0) < 1e-9
-    assert abs(slow.discount - 0.9 ** 0.25) < 1e-12 and abs(base.discount - 0.9 ** 0.25) < 1e-12
+    assert abs(slow.discount - 0.9 ** 0.125) < 1e-12 and abs(base.discount - 0.9 ** 0.25) < 1e-12
     faster = _load_trained("l2b_sarl", 0.2, None, env_set={"time_step": 0.5})
     assert abs(faster.discount - 0.9 ** 0.5) < 1e-12 and len(faster.actions) == len(base.actions) == 17
 
@@ -264,7 +270,8 @@ def test_eval_env_set_rejects_changing_the_action_set(capsys):
     from l2b_nav.__main__ import main
 
     assert main(["eval", "--policy", "l2b_sarl", "--cases", "1", "--env-set", "beep=false"]) == 2
-    assert "--beep-override never" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "--env-set beep=False is invalid" in err and "--beep-override never" in err
 
 
 def test_replay_memory_keeps_a_ceiling_per_transition():
@@ -279,24 +286,56 @@ def test_replay_memory_keeps_a_ceiling_per_transition():
     assert ((reward == 0) == torch.isinf(ceiling)).all() and set(ceiling.tolist()) == {0.25, 0.5, float("inf")}
 
 
-def test_td_value_bound_clips_the_targets_of_the_run(tmp_path, monkeypatch):
+def _spy_ceilings(monkeypatch) -> list:
+    """Record (next self features, ceiling) of every ReplayMemory.push during a run."""
     from l2b_nav.learn.replay import ReplayMemory
-    from l2b_nav.learn.planner import load_planner
 
     seen, original = [], ReplayMemory.push
     monkeypatch.setattr(ReplayMemory, "push", lambda self, s, r, s2, term, ceiling=None: (
-        seen.append(None if ceiling is None else ceiling.copy()), original(self, s, r, s2, term, ceiling))[1])
-    weights = {}
-    for on in (False, True):
-        seen.clear()
-        out = tmp_path / str(on)
-        train(TrainConfig(**{**SMOKE, "td_value_bound": on, "final_eval_cases": 0}), out, progress=False)
-        rl = seen[1:]  # the first push is the imitation memory (terminal, never clipped)
-        if on:
-            c = np.concatenate(rl)
-            assert np.isfinite(c).all() and (c >= 0).all() and (c <= 1).all() and c.min() < 0.9
-        else:
-            assert all(x is None for x in rl)
-        weights[on] = load_planner("l2b_sarl", model_path=out / "model.pt").net.state_dict()
-    # same seed, same episodes until the first clipped target: the clip is what changes the weights
-    assert any(not torch.equal(weights[False][k], weights[True][k]) for k in weights[False])
+        seen.append((s2[0].copy(), None if ceiling is None else ceiling.copy())),
+        original(self, s, r, s2, term, ceiling))[1])
+    return seen
+
+
+def test_td_value_bound_ceilings_are_the_bound_of_each_next_state(tmp_path, monkeypatch):
+    from l2b_nav.learn.planner import value_ceiling
+    from l2b_nav.sim.config import EnvConfig
+
+    seen = _spy_ceilings(monkeypatch)
+    cfg = TrainConfig(**{**SMOKE, "td_value_bound": True, "final_eval_cases": 0})
+    train(cfg, tmp_path, progress=False)
+    env_cfg = cfg.env_config()
+    assert env_cfg == EnvConfig.from_dict(json.loads((tmp_path / "model.json").read_text())["env"])
+    discount = cfg.gamma ** (env_cfg.time_step * env_cfg.v_pref)
+    grid = np.arange(1, int(env_cfg.time_limit / env_cfg.time_step) + 1) * env_cfg.time_step  # every t'
+    rl = seen[1:]  # the first push is the imitation memory: terminal, never clipped
+    assert seen[0][1] is None and rl
+    for self_next, ceiling in rl:
+        # each ceiling is the bound of its own s' (d_g, r_c from the rotated state) at a step time t'
+        table = value_ceiling(self_next[:, :1], self_next[:, 2:3], grid[None, :], env_cfg, discount)
+        assert (np.abs(table - ceiling[:, None]) < 1e-6).any(axis=1).all()
+
+
+def test_td_value_bound_changes_the_weights_only_through_the_ceiling(tmp_path, monkeypatch):
+    import l2b_nav.learn.train as train_mod
+
+    def last_weights(out):
+        return torch.load(out / "checkpoint.pt", weights_only=False)["net"]
+
+    base = dict(SMOKE, final_eval_cases=0)
+    train(TrainConfig(**base), tmp_path / "off", progress=False)
+    train(TrainConfig(**base, td_value_bound=True), tmp_path / "on", progress=False)
+    monkeypatch.setattr(train_mod, "value_ceiling", lambda d_goal, *a: np.full(len(d_goal), np.inf))
+    train(TrainConfig(**base, td_value_bound=True), tmp_path / "inf", progress=False)
+    off, on, inf = (last_weights(tmp_path / k) for k in ("off", "on", "inf"))
+    assert all(torch.equal(off[k], inf[k]) for k in off)  # an infinite ceiling is the default run, bit for bit
+    assert any(not torch.equal(off[k], on[k]) for k in off)  # the real ceiling clips some targets
+
+
+def test_eval_env_set_reaches_the_orca_baseline(tmp_path):
+    from l2b_nav.__main__ import main
+
+    out = tmp_path / "orca.json"
+    assert main(["eval", "--policy", "orca", "--humans", "5", "--cases", "2", "--workers", "1",
+                 "--env-set", "time_limit=1.0", "--json", str(out)]) == 0
+    assert json.loads(out.read_text())["5"]["timeout"] == 1.0  # 8 m cannot be covered in 1 s

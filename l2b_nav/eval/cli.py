@@ -44,6 +44,9 @@ def _load_trained(policy, beta, model, override=None, env_set=None, query_env=Fa
 
     if query_env and override:
         raise ValueError("--query-env and --beep-override cannot be combined")
+    if env_set and "beep" in env_set:
+        raise ValueError(f"--env-set beep={env_set['beep']} is invalid: a trained model's action set is fixed; "
+                         "use --beep-override never to suppress its beeps")
     planner = load_planner(policy, beta, model, num_threads=1)
     if env_set:
         planner.env_cfg = planner.env_cfg.replace(**env_set)
@@ -99,9 +102,6 @@ def evaluate_planner(planner, densities, cases, first_case=0, workers=None) -> d
 
 def _parse_env_set(items: list[str]) -> dict:
     out = parse_key_values(items, "--env-set")
-    if "beep" in out:
-        raise ValueError("--env-set beep=... would change a trained model's action set; "
-                         "use --beep-override never to suppress its beeps")
     EnvConfig.from_dict({**EnvConfig().to_dict(), **out})  # validates names and values
     return out
 
@@ -113,6 +113,7 @@ def main(args: argparse.Namespace) -> int:
         env_cfg = EnvConfig.from_yaml(env_path) if Path(env_path).is_file() else EnvConfig()
         if args.beta is not None:
             env_cfg = env_cfg.replace(beta=args.beta)
+        env_cfg = env_cfg.replace(**_parse_env_set(args.env_set))
         if args.value_bound is not None:
             raise ValueError("--value-bound applies to a learned value (sarl, l2b_sarl); the orca baseline has none")
         loader, largs = _orca, (env_cfg.to_dict(),)

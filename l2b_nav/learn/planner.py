@@ -60,15 +60,18 @@ def epsilon_greedy(scores: np.ndarray, epsilon: float = 0.0, rng: np.random.Gene
     return best
 
 
+def value_ceiling(d_goal, radius, t_next, cfg: EnvConfig, discount: float) -> np.ndarray:
+    """Upper bound of V(s'): the return Eq. 5-7 still allow from s' at time t' (``sim.reward.return_bound``);
+    t' past the time limit counts as t_lim. Used by the lookahead and by ``TrainConfig.td_value_bound``."""
+    return return_bound(d_goal, np.minimum(t_next, cfg.time_limit), cfg, discount, radius=radius)
+
+
 def bounded_value(v: np.ndarray, robot_next: np.ndarray, t_next: np.ndarray, cfg: EnvConfig,
                   discount: float) -> np.ndarray:
-    """V(s') clipped to the return Eq. 5-7 still allow from s' at time t' (``sim.reward.return_bound``).
-
-    Above the bound V keeps a slope of 1e-6, so that actions the clip would tie are still ranked
-    by V; t' past the time limit counts as t_lim.
-    """
+    """V(s') clipped to :func:`value_ceiling`; above it V keeps a slope of 1e-6, so that actions
+    the clip would tie are still ranked by V."""
     d_goal = np.hypot(robot_next[..., 5] - robot_next[..., 0], robot_next[..., 6] - robot_next[..., 1])
-    bound = return_bound(d_goal, np.minimum(t_next, cfg.time_limit), cfg, discount, radius=robot_next[..., 4])
+    bound = value_ceiling(d_goal, robot_next[..., 4], t_next, cfg, discount)
     return np.where(v > bound, bound + 1e-6 * (v - bound), v)
 
 

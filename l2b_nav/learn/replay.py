@@ -7,6 +7,11 @@ import torch
 from .features import HUMAN_DIM, SELF_DIM
 
 
+def no_ceiling(k: int) -> np.ndarray:
+    """Ceilings of k transitions whose TD target is not clipped."""
+    return np.full(k, np.inf)
+
+
 class ReplayMemory:
     """Ring buffer of (s, r, s', terminal, ceiling) with s = (self features, human features, mask);
     ceiling is an upper bound on V(s') for the TD target (+inf = none, ``TrainConfig.td_value_bound``)."""
@@ -29,9 +34,10 @@ class ReplayMemory:
         return self.size
 
     def push(self, s, reward: np.ndarray, s_next, terminal: np.ndarray, ceiling: np.ndarray | None = None) -> None:
-        """Append a batch; s and s_next are (self (K,6), human (K,N,7), mask (K,N)) numpy arrays."""
+        """Append a batch; s and s_next are (self (K,6), human (K,N,7), mask (K,N)) numpy arrays,
+        ceiling (K,) bounds V(s') in the TD target (None: +inf, no clip)."""
         k = len(reward)
-        ceiling = np.full(k, np.inf) if ceiling is None else ceiling
+        ceiling = no_ceiling(k) if ceiling is None else ceiling
         if k > self.capacity:  # only the newest rows fit, as if pushed one batch at a time
             s, s_next = tuple(a[-self.capacity:] for a in s), tuple(a[-self.capacity:] for a in s_next)
             reward, terminal, k = reward[-self.capacity:], terminal[-self.capacity:], self.capacity
@@ -67,7 +73,7 @@ class EpisodeStaging:
 
     def add(self, s, reward: np.ndarray, s_next, terminal: np.ndarray, ceiling: np.ndarray | None = None) -> None:
         """Append one step of every world (arrays as in :meth:`ReplayMemory.push`); rows are copied."""
-        ceiling = np.full(len(reward), np.inf) if ceiling is None else ceiling
+        ceiling = no_ceiling(len(reward)) if ceiling is None else ceiling
         for k in range(len(reward)):
             self.rows[k].append((s[0][k].copy(), s[1][k].copy(), s[2][k].copy(), reward[k],
                                  s_next[0][k].copy(), s_next[1][k].copy(), s_next[2][k].copy(), terminal[k],

@@ -27,13 +27,12 @@ from ..cli_args import parse_key_values
 from ..eval.metrics import format_table, selection_score, summarize
 from ..eval.runner import run_batched
 from ..sim.config import EnvConfig
-from ..sim.reward import return_bound
 from ..sim.scenario import case_rng, circle_crossing
 from ..sim.world import World
 from .features import rotate, to_tensors
 from .network import ValueNetwork
 from .orca_policy import OrcaPolicy
-from .planner import POLICIES, Planner, pad_humans
+from .planner import POLICIES, Planner, pad_humans, value_ceiling
 from .replay import EpisodeStaging, ReplayMemory
 from .vec import VecWorlds
 
@@ -147,6 +146,7 @@ def main(args: argparse.Namespace) -> int:
     if args.resume and (args.out / "config.json").is_file():
         saved = json.loads((args.out / "config.json").read_text())
         saved.setdefault("value_bound", False)  # runs started before the option had no bound
+        saved.setdefault("td_value_bound", False)  # nor clipped TD targets
         cfg = TrainConfig(**saved)
     else:
         if not args.config.is_file():
@@ -378,8 +378,7 @@ def train(cfg: TrainConfig, out: Path, resume: bool = False, progress: bool = Tr
         rewards = np.array([r.reward for r in results])
         terminal = np.array([r.outcome in ends for r in results])
         # TD ceiling of V(s'): the return the reward still allows from s' at t' (same bound as acting)
-        ceiling = (return_bound(s2[0][:, 0], np.minimum(obs[3], env_cfg.time_limit), env_cfg, discount,
-                                radius=s2[0][:, 2]) if cfg.td_value_bound else None)
+        ceiling = value_ceiling(s2[0][:, 0], s2[0][:, 2], obs[3], env_cfg, discount) if cfg.td_value_bound else None
         if staging is None:
             memory.push(s, rewards, s2, terminal, ceiling)
         else:  # whole episodes enter the memory when they end, timeouts are dropped (CrowdNav)
