@@ -39,5 +39,5 @@ closest_only: false       # ablation: value net sees only the closest pedestrian
 ema_decay: 0.0            # Polyak average of the weights for validation and the shipped model (0 = off)
 predict_beep: true        # ablation: false = the lookahead predicts humans at constant velocity even when beeping
 value_bound: true         # clip V(s') in the lookahead to the return Eq. 6 still allows at t' (V is time-blind; docs/results.md §4c)
-td_value_bound: false     # experiment: clip V_target(s') in the TD targets to the same bound (docs/results.md §4d)
+td_value_bound: false     # experiment: also clip V_target(s') in the TD targets; two seeds, no gain (docs/results.md §4d)
 timeouts: bootstrap       # time-limit transitions: bootstrap (no terminal state) | terminal (y = r, CrowdNav's last state) | drop (CrowdNav's explorer stores only success/collision episodes)

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Reproduce the training-recipe runs of docs/results.md §4 and §4b (L2B-SARL beta=0.2; each run 10-15 min
+# Reproduce the training-recipe runs of docs/results.md §4, §4b, §4c and §4d (L2B-SARL beta=0.2; each run 10-15 min
 # on 2 cores) and compare them on fresh validation cases (val stream 1000..1199, never seen in training).
 # Usage: scripts/recipes.sh [RUNS_DIR]   (default runs/recipes)
 source "$(dirname "$0")/_lib.sh"
@@ -39,9 +39,23 @@ declare -A runs=(
   [vb_s1]="seed=1"
   [vb_s2]="seed=2"
   [vb_s4]="seed=4"
+  # §4d: more seeds of the fourth recipe, and the TD-target clip experiment
+  [vb_s3]="seed=3"
+  [vb_s5]="seed=5"
+  [vb_s6]="seed=6"
+  [vb_s7]="seed=7"
+  [td_s0]="td_value_bound=true"
+  [td_s1]="seed=1 td_value_bound=true"
 )
 for name in "${!runs[@]}"; do
   train_once "$out/$name" ${runs[$name]:+--set ${runs[$name]}}
   $py -m l2b_nav eval --policy l2b_sarl --model "$out/$name/model.pt" --stream val --first-case 1000 \
       --cases 200 --json "$out/$name/val_1000.json"
 done
+# §4d selection: every fourth-recipe seed (and the TD-clip runs) on fresh val cases 2000-2499, 500 per N;
+# SARL seeds are `train --policy sarl --seed S` with the defaults, evaluated the same way (--policy sarl)
+for dir in "$out"/vb_s* "$out"/td_s*; do
+  $py -m l2b_nav eval --policy l2b_sarl --model "$dir/model.pt" --stream val --first-case 2000 \
+      --cases 500 --json "$dir/val_2000.json"
+done
+$py -m l2b_nav report --rank "$out"/vb_s*/val_2000.json
