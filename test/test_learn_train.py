@@ -198,12 +198,13 @@ def test_staged_episodes_keep_their_rows_after_the_arrays_change():
 
 
 def _spy_pushes(monkeypatch) -> list:
-    """Record (reward, terminal) of every ReplayMemory.push during a run."""
+    """Record (reward, terminal, next self features, ceiling) of every ReplayMemory.push during a run."""
     from l2b_nav.learn.replay import ReplayMemory
 
     pushes, original = [], ReplayMemory.push
     monkeypatch.setattr(ReplayMemory, "push", lambda self, s, r, s2, term, ceiling=None: (
-        pushes.append((r.copy(), term.copy())), original(self, s, r, s2, term, ceiling))[1])
+        pushes.append((r.copy(), term.copy(), s2[0].copy(), None if ceiling is None else ceiling.copy())),
+        original(self, s, r, s2, term, ceiling))[1])
     return pushes
 
 
@@ -215,7 +216,7 @@ def test_time_limit_transitions_follow_the_timeouts_rule(tmp_path, monkeypatch, 
                          "il_episodes": 0, "final_eval_cases": 0, "batch_size": 4})
     train(cfg, tmp_path, progress=False)
     meta = json.loads((tmp_path / "model.json").read_text())
-    terminal = np.concatenate([term for _r, term in pushes]) if pushes else np.zeros(0, bool)
+    terminal = np.concatenate([term for _r, term, *_ in pushes]) if pushes else np.zeros(0, bool)
     if timeouts == "drop":  # nothing ever enters the memory, so nothing is learned
         assert not pushes and meta["grad_steps"] == 0
     else:  # every second step ends an episode at the time limit: y = r only under "terminal"
@@ -228,7 +229,7 @@ def test_dropping_timeouts_keeps_whole_finished_episodes(tmp_path, monkeypatch):
     train(TrainConfig(**{**SMOKE, "timeouts": "drop", "il_in_replay": False, "final_eval_cases": 0,
                          "curriculum": [[0.0, [20]]]}), tmp_path, progress=False)
     assert pushes  # success and collision episodes do enter the memory, each as one batch ending terminal
-    assert all(term[-1] and not term[:-1].any() for _r, term in pushes)
+    assert all(term[-1] and not term[:-1].any() for _r, term, *_ in pushes)
 
 
 @pytest.mark.parametrize("il_in_replay", [True, False])
@@ -237,7 +238,7 @@ def test_demonstrations_seed_the_replay_memory_only_when_asked(tmp_path, monkeyp
     cfg = TrainConfig(**{**SMOKE, "il_in_replay": il_in_replay, "rl_episodes": 4, "final_eval_cases": 0})
     train(cfg, tmp_path, progress=False)
     states = json.loads((tmp_path / "model.json").read_text())["imitation"]["states"]
-    first_r, first_term = pushes[0]
+    first_r, first_term, *_ = pushes[0]
     # demonstrations enter as terminal transitions whose reward is the discounted return
     assert (len(first_r) == states and first_term.all()) == il_in_replay
     assert len(first_r) == cfg.num_envs or il_in_replay
@@ -286,28 +287,18 @@ def test_replay_memory_keeps_a_ceiling_per_transition():
     assert ((reward == 0) == torch.isinf(ceiling)).all() and set(ceiling.tolist()) == {0.25, 0.5, float("inf")}
 
 
-def _spy_ceilings(monkeypatch) -> list:
-    """Record (next self features, ceiling) of every ReplayMemory.push during a run."""
-    from l2b_nav.learn.replay import ReplayMemory
-
-    seen, original = [], ReplayMemory.push
-    monkeypatch.setattr(ReplayMemory, "push", lambda self, s, r, s2, term, ceiling=None: (
-        seen.append((s2[0].copy(), None if ceiling is None else ceiling.copy())),
-        original(self, s, r, s2, term, ceiling))[1])
-    return seen
-
-
 def test_td_value_bound_ceilings_are_the_bound_of_each_next_state(tmp_path, monkeypatch):
     from l2b_nav.learn.planner import value_ceiling
     from l2b_nav.sim.config import EnvConfig
 
-    seen = _spy_ceilings(monkeypatch)
+    pushes = _spy_pushes(monkeypatch)
     cfg = TrainConfig(**{**SMOKE, "td_value_bound": True, "final_eval_cases": 0})
     train(cfg, tmp_path, progress=False)
     env_cfg = cfg.env_config()
     assert env_cfg == EnvConfig.from_dict(json.loads((tmp_path / "model.json").read_text())["env"])
     discount = cfg.gamma ** (env_cfg.time_step * env_cfg.v_pref)
     grid = np.arange(1, int(env_cfg.time_limit / env_cfg.time_step) + 1) * env_cfg.time_step  # every t'
+    seen = [push[2:] for push in pushes]  # (next self features, ceiling)
     rl = seen[1:]  # the first push is the imitation memory: terminal, never clipped
     assert seen[0][1] is None and rl
     for self_next, ceiling in rl:

@@ -108,12 +108,13 @@ def _parse_env_set(items: list[str]) -> dict:
 
 def main(args: argparse.Namespace) -> int:
     t0 = time.time()
+    env_set = _parse_env_set(args.env_set)
     if args.policy == "orca":
         env_path = args.env or PACKAGE_DIR.parent / "config" / "env.yaml"
         env_cfg = EnvConfig.from_yaml(env_path) if Path(env_path).is_file() else EnvConfig()
         if args.beta is not None:
             env_cfg = env_cfg.replace(beta=args.beta)
-        env_cfg = env_cfg.replace(**_parse_env_set(args.env_set))
+        env_cfg = env_cfg.replace(**env_set)
         if args.value_bound is not None:
             raise ValueError("--value-bound applies to a learned value (sarl, l2b_sarl); the orca baseline has none")
         loader, largs = _orca, (env_cfg.to_dict(),)
@@ -122,7 +123,6 @@ def main(args: argparse.Namespace) -> int:
     else:
         if args.policy == "sarl" and args.beta is not None and args.model is None:
             raise ValueError("--beta selects an L2B-SARL model; SARL has no beep and one bundled model")
-        env_set = _parse_env_set(args.env_set)
         largs = (args.policy, args.beta, args.model, args.beep_override, env_set, args.query_env, args.value_bound)
         planner = _load_trained(*largs)
         loader = _load_trained
