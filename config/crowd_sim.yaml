@@ -31,6 +31,8 @@ crowd_sim:
     eta: 0.5
     rs_time_scaling: true
     reaction: evac
+    compliance: 1.0
+    escape_speed: 1.5
     beep_zone: front
     beep_distance: center
     robot_visible: false

@@ -40,4 +40,13 @@ ema_decay: 0.0            # Polyak average of the weights for validation and the
 predict_beep: true        # ablation: false = the lookahead predicts humans at constant velocity even when beeping
 value_bound: true         # clip V(s') in the lookahead to the return Eq. 6 still allows at t' (V is time-blind; docs/results.md §4c)
 td_value_bound: false     # experiment: also clip V_target(s') in the TD targets; two seeds, no gain (docs/results.md §4d)
+# worlds in which a beep may fail (issue 11; docs/results.md §1): episode k of training and validation case k
+# run in env_mix[k % 4]; the final test table stays in the paper's world (env.yaml: evac, compliance 1.0)
+env_mix:
+  - {}                    # evac, every pedestrian reacts (the paper's world)
+  - {compliance: 0.5}     # evac, half of the pedestrians ignore every beep
+  - {compliance: 0.0}     # nobody reacts
+  - {reaction: steer}     # the push goes through ORCA (pedestrians cannot step into each other), <= escape_speed
+response_tracking: true   # per-pedestrian response estimate from observed velocities after beeps (learn.response)
+compliance_prior: 1.0     # assumed response of a pedestrian not yet beeped; the step's collision check never trusts it
 timeouts: bootstrap       # time-limit transitions: bootstrap (no terminal state) | terminal (y = r, CrowdNav's last state) | drop (CrowdNav's explorer stores only success/collision episodes)

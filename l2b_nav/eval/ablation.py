@@ -23,8 +23,12 @@ class BeepOverride:
         self.meta = {**planner.meta, "beep_override": rule}
         self.policy = getattr(planner, "policy", "l2b_sarl")
 
-    def decide(self, robot_state, humans, t=0.0):
-        d = self.planner.decide(robot_state, humans, t)
+    def reset(self) -> None:
+        if hasattr(self.planner, "reset"):
+            self.planner.reset()
+
+    def decide(self, robot_state, humans, t=0.0, ids=None):
+        d = self.planner.decide(robot_state, humans, t, ids)
         if self.rule == "never":
             d.beep = False
         else:

@@ -25,7 +25,30 @@ def summarize(episodes: list[dict]) -> dict:
         "path_length": float(np.mean([e["path_length"] for e in succ])) if succ else None,
         "cases": n,
         "success_ci95": wilson(rate["success"], n),
+        **crowd_cost(episodes),
     }
+
+
+def crowd_cost(episodes: list[dict]) -> dict:
+    """The crowd's cost per episode: ``human_overlaps`` (pedestrian pairs overlapping, summed over
+    the steps), ``reactions`` (pedestrians reacting to a beep, summed over the steps) and
+    ``crowd_delay`` (mean extra seconds to the pedestrians' goals, ``sim.crowd_cost``), each the mean
+    over episodes, with a normal 95 % interval for the delay. Keys absent from an episode are left out."""
+    out = {}
+    for key in ("human_overlaps", "reactions", "crowd_delay"):
+        values = [e.get(key) for e in episodes]
+        if values and all(v is not None for v in values):
+            out[key] = float(np.mean(values))
+            if key == "crowd_delay":
+                out["crowd_delay_ci95"] = mean_ci(values)
+    return out
+
+
+def mean_ci(values, z: float = 1.96) -> list[float]:
+    """Normal-approximation 95 % interval of the mean of ``values``."""
+    x = np.asarray(values, dtype=float)
+    half = z * float(x.std(ddof=1)) / math.sqrt(len(x)) if len(x) > 1 else 0.0
+    return [round(float(x.mean()) - half, 4), round(float(x.mean()) + half, 4)]
 
 
 def selection_score(table: dict) -> float:
@@ -47,7 +70,9 @@ def wilson(p: float, n: int, z: float = 1.96) -> list[float]:
 def episode_dict(case: int, metrics) -> dict:
     return {"case": case, "outcome": metrics.outcome, "time": metrics.time, "steps": metrics.steps,
             "beeps": metrics.beeps, "discomfort_steps": metrics.discomfort_steps,
-            "min_separation": metrics.min_separation, "path_length": metrics.path_length}
+            "min_separation": metrics.min_separation, "path_length": metrics.path_length,
+            "human_overlaps": metrics.human_overlaps, "reactions": metrics.reactions,
+            "crowd_delay": metrics.crowd_delay}
 
 
 def format_table(result: dict, title: str = "") -> str:

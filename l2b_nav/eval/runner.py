@@ -5,14 +5,20 @@ import os
 from concurrent.futures import ProcessPoolExecutor
 
 from ..sim.config import EnvConfig
+from ..sim.crowd_cost import crowd_delay
 from ..sim.scenario import case_rng, circle_crossing
 from ..sim.world import World
 from .metrics import episode_dict
 
 
-def run_case(planner, env_cfg: EnvConfig, case_index: int, stream: str = "test", record: bool = False):
-    """One episode of ``case_index`` with ``planner.decide`` each step; returns the World."""
+def run_case(planner, env_cfg: EnvConfig, case_index: int, stream: str = "test", record: bool = False,
+             crowd_cost: bool = False):
+    """One episode of ``case_index`` with ``planner.decide`` each step; returns the World.
+
+    ``crowd_cost``: also measure the crowd's delay (``sim.crowd_cost``) into ``world.metrics``."""
     world = World(env_cfg, circle_crossing(env_cfg, case_rng(stream, case_index)), record=record)
+    if hasattr(planner, "reset"):
+        planner.reset()  # a new episode: no pedestrian has been seen to respond to a beep
     privileged = getattr(planner, "query_env", False)
     while not world.done:
         if privileged:
@@ -20,6 +26,8 @@ def run_case(planner, env_cfg: EnvConfig, case_index: int, stream: str = "test",
         else:
             d = planner.decide(world.robot_state(), world.human_states(), world.time)
         world.step(d.vx, d.vy, d.beep)
+    if crowd_cost:
+        world.metrics.crowd_delay = crowd_delay(world)
     return world
 
 
@@ -43,7 +51,7 @@ def _run_chunk(job):
     n, cases, stream = job
     planner = _WORKER["planner"]
     cfg = episode_env(planner, n)
-    return n, [episode_dict(k, run_case(planner, cfg, k, stream).metrics) for k in cases]
+    return n, [episode_dict(k, run_case(planner, cfg, k, stream, crowd_cost=True).metrics) for k in cases]
 
 
 def run_cases(loader, loader_args: tuple, densities: list[int], cases: list[int], stream: str = "test",
@@ -73,18 +81,22 @@ def run_cases(loader, loader_args: tuple, densities: list[int], cases: list[int]
 
 # -- batched evaluation (training-time validation) --------------------------------------------
 def run_batched(planner, base_cfg: EnvConfig, densities: list[int], cases: list[int], stream: str = "val",
-                num_envs: int = 64) -> dict[int, list[dict]]:
-    """Greedy episodes of all (N, case) pairs, many worlds per forward pass (fast, not bit-exact)."""
+                num_envs: int = 64, variant=None) -> dict[int, list[dict]]:
+    """Greedy episodes of all (N, case) pairs, many worlds per forward pass (fast, not bit-exact).
+    ``variant(case)``: environment overrides of a case's world (``VecWorlds``)."""
     from ..learn.vec import VecWorlds
 
     out: dict[int, list[dict]] = {}
+    tracking = getattr(planner, "response_tracking", False) and base_cfg.beep
     for n in densities:
-        vec = VecWorlds(base_cfg, min(num_envs, len(cases)), stream, list(cases), lambda n=n: n, max(n, 1))
+        vec = VecWorlds(base_cfg, min(num_envs, len(cases)), stream, list(cases), lambda n=n: n, max(n, 1),
+                        variant, planner.new_tracker if tracking else None)
         eps = []
         while vec.active:
             idx = vec.active
             robot, humans, mask, t = vec.observe(idx)
-            a = planner.act_batch(robot, humans, mask, t)
+            gain, verified = vec.gains(idx)
+            a = planner.act_batch(robot, humans, mask, t, gain=gain, verified=verified)
             _, finished = vec.step(idx, planner.actions[a])
             eps.extend(episode_dict(k, m) for k, _, m in finished)
             vec.restart_finished(idx)

@@ -20,6 +20,7 @@ from ..sim.reward import return_bound
 from .features import FEATURE_LAYOUT, closest_only, rotate, to_tensors
 from .network import ValueNetwork
 from .predictor import predict
+from .response import ResponseTracker, default_ids
 
 FORMAT_VERSION = 1
 MODELS_DIR = PACKAGE_DIR / "models"
@@ -48,6 +49,13 @@ def pad_humans(humans_list: list[np.ndarray], n_max: int | None = None) -> tuple
         out[i, :len(h)] = h
         mask[i, :len(h)] = True
     return out, mask
+
+
+def pad_humans_rows(values: np.ndarray, n_max: int, fill) -> np.ndarray:
+    """One robot's per-pedestrian values (N,) as a (1, n_max) row padded with ``fill``."""
+    out = np.full((1, n_max), fill, dtype=np.asarray(values).dtype if len(values) else type(fill))
+    out[0, :len(values)] = values
+    return out
 
 
 def epsilon_greedy(scores: np.ndarray, epsilon: float = 0.0, rng: np.random.Generator | None = None) -> np.ndarray:
@@ -80,9 +88,13 @@ class Planner:
 
     def __init__(self, net: ValueNetwork, env_cfg: EnvConfig, gamma: float = 0.9, closest_only: bool = False,
                  bf16: bool = False, meta: dict | None = None, predict_beep: bool = True,
-                 value_bound: bool = False):
+                 value_bound: bool = False, response_tracking: bool = False, compliance_prior: float = 1.0):
         self.net = net.eval()
         self.gamma = gamma
+        # per-pedestrian response estimate (learn.response): scales the predicted beep reaction and
+        # never trusts a beep to clear the way before the pedestrian has been seen to respond
+        self.response_tracking = bool(response_tracking)
+        self._tracker = ResponseTracker(env_cfg, compliance_prior)
         self.env_cfg = env_cfg  # sets the action table and the discount too
         self.closest_only = closest_only
         self.predict_beep = predict_beep  # ablation: False = the lookahead ignores the beep's effect
@@ -100,6 +112,27 @@ class Planner:
         self._env_cfg = cfg
         self.actions = action_table(cfg.beep, cfg.v_pref)
         self.discount = self.gamma ** (cfg.time_step * cfg.v_pref)
+        self._tracker.cfg = cfg
+
+    @property
+    def compliance_prior(self) -> float:
+        """Assumed response of a pedestrian never beeped before (0..1); with response tracking only."""
+        return self._tracker.prior
+
+    @compliance_prior.setter
+    def compliance_prior(self, value: float) -> None:
+        value = float(value)
+        if not 0.0 <= value <= 1.0:
+            raise ValueError(f"compliance_prior={value!r} is invalid: expected a number in [0, 1]")
+        self._tracker.prior = value
+
+    def new_tracker(self) -> ResponseTracker:
+        """An independent response tracker with this planner's settings (one per robot / world)."""
+        return ResponseTracker(self.env_cfg, self.compliance_prior)
+
+    def reset(self) -> None:
+        """A new episode: forget every pedestrian's observed response to beeps."""
+        self._tracker.reset()
 
     @property
     def policy(self) -> str:
@@ -110,7 +143,9 @@ class Planner:
         """The planner a model's metadata describes (older files lack the newer keys: their defaults)."""
         return cls(net, EnvConfig.from_dict(meta.get("env", {})), gamma=meta.get("gamma", 0.9),
                    closest_only=meta.get("closest_only", False), bf16=bf16, meta=meta,
-                   predict_beep=meta.get("predict_beep", True), value_bound=meta.get("value_bound", False))
+                   predict_beep=meta.get("predict_beep", True), value_bound=meta.get("value_bound", False),
+                   response_tracking=meta.get("response_tracking", False),
+                   compliance_prior=meta.get("compliance_prior", 1.0))
 
     @classmethod
     def untrained(cls, policy: str = "l2b_sarl", env_cfg: EnvConfig | None = None, seed: int = 0) -> Planner:
@@ -129,14 +164,15 @@ class Planner:
         with torch.no_grad(), torch.autocast("cpu", dtype=torch.bfloat16, enabled=self.bf16):
             return self.net(s, h, m).float()
 
-    def scores(self, robot: np.ndarray, humans: np.ndarray, mask: np.ndarray, t: np.ndarray) -> np.ndarray:
-        """Lookahead value of every action, (B, A).
+    def scores(self, robot: np.ndarray, humans: np.ndarray, mask: np.ndarray, t: np.ndarray,
+               gain: np.ndarray | None = None, verified: np.ndarray | None = None) -> np.ndarray:
+        """Lookahead value of every action, (B, A); ``gain``/``verified`` (B, N) from response trackers.
 
         A deployed robot is never stopped at the time limit: past its last step (t_lim - dt) it
         plans as at that step, so the goal reward and the value bound stop falling (a no-op in
         the simulator, whose episodes end at t_lim)."""
         t = np.minimum(np.asarray(t, dtype=float), self.env_cfg.time_limit - self.env_cfg.time_step)
-        look = predict(self.env_cfg, self.actions, robot, humans, mask, t, self.predict_beep)
+        look = predict(self.env_cfg, self.actions, robot, humans, mask, t, self.predict_beep, gain, verified)
         b, a = look.reward.shape
         n = humans.shape[1]
         v = self.value(look.robot.reshape(b * a, 10), look.humans.reshape(b * a, n, 5),
@@ -145,19 +181,30 @@ class Planner:
             v = bounded_value(v, look.robot, t[:, None] + self.env_cfg.time_step, self.env_cfg, self.discount)
         return look.reward + np.where(look.terminal, 0.0, self.discount * v)
 
-    def act_batch(self, robot, humans, mask, t, epsilon: float = 0.0, rng: np.random.Generator | None = None):
+    def act_batch(self, robot, humans, mask, t, epsilon: float = 0.0, rng: np.random.Generator | None = None,
+                  gain: np.ndarray | None = None, verified: np.ndarray | None = None):
         """Greedy (or epsilon-greedy, training only) action index per environment."""
-        return epsilon_greedy(self.scores(robot, humans, mask, t), epsilon, rng)
+        return epsilon_greedy(self.scores(robot, humans, mask, t, gain, verified), epsilon, rng)
 
-    def decide(self, robot_state: np.ndarray, humans: np.ndarray, t: float = 0.0) -> Decision:
-        """One decision for one robot: robot_state (10,), humans (N, 5) with N >= 0."""
+    def decide(self, robot_state: np.ndarray, humans: np.ndarray, t: float = 0.0, ids=None) -> Decision:
+        """One decision for one robot: robot_state (10,), humans (N, 5) with N >= 0; ``ids`` (N,)
+        pedestrian ids for response tracking (default: row indices). Call :meth:`reset` at the start
+        of every episode."""
         robot_state = np.asarray(robot_state, dtype=float).reshape(1, 10)
         humans = np.asarray(humans, dtype=float).reshape(-1, 5)
         if not (np.isfinite(robot_state).all() and np.isfinite(humans).all() and math.isfinite(t)):
             raise ValueError("observation contains NaN or infinite values")
         h, m = pad_humans([humans])
-        k = int(self.act_batch(robot_state, h, m, np.array([t]))[0])
+        gain = verified = None
+        if self.response_tracking and self.env_cfg.beep:
+            ids = default_ids(humans, ids)
+            self._tracker.observe(humans, ids)
+            g, ver = self._tracker.gains(ids)
+            gain, verified = pad_humans_rows(g, h.shape[1], 1.0), pad_humans_rows(ver, h.shape[1], True)
+        k = int(self.act_batch(robot_state, h, m, np.array([t]), gain=gain, verified=verified)[0])
         vx, vy, beep = self.actions[k]
+        if gain is not None:
+            self._tracker.record(robot_state[0], humans, ids, float(vx), float(vy), bool(beep > 0.5))
         return Decision(float(vx), float(vy), bool(beep > 0.5), k)
 
     # -- files ----------------------------------------------------------------------------
@@ -176,7 +223,8 @@ class Planner:
         return {"format_version": FORMAT_VERSION, "policy": self.policy, "num_actions": len(self.actions),
                 "feature_layout": FEATURE_LAYOUT, "network": self.net.sizes, "env": self.env_cfg.to_dict(),
                 "gamma": self.gamma, "closest_only": self.closest_only, "predict_beep": self.predict_beep,
-                "value_bound": self.value_bound}
+                "value_bound": self.value_bound, "response_tracking": self.response_tracking,
+                "compliance_prior": self.compliance_prior}
 
 
 def _jsonable(x):

@@ -24,10 +24,19 @@ class Lookahead:
 
 
 def predict(cfg: EnvConfig, actions: np.ndarray, robot: np.ndarray, humans: np.ndarray, mask: np.ndarray,
-            t: np.ndarray, beep_reaction: bool = True) -> Lookahead:
+            t: np.ndarray, beep_reaction: bool = True, gain: np.ndarray | None = None,
+            verified: np.ndarray | None = None) -> Lookahead:
     """robot (B, 10), humans (B, N, 5), mask (B, N), t (B,) seconds; actions (A, 3) = (vx, vy, beep).
 
-    ``beep_reaction=False`` (ablation) predicts every human at constant velocity even for beeps."""
+    Pedestrians keep their velocity; a beep adds the reaction of ``cfg.reaction`` to those it
+    reaches (``sim.beep.react``). Where the simulator's reaction acts on ORCA's output or its
+    preferred velocity, this is an approximation: evac adds the push to ORCA's new velocity in
+    the world but to the current velocity here, and steer's ORCA step (which keeps pedestrians
+    apart) is not modelled. ``beep_reaction=False`` (ablation) predicts every human at constant
+    velocity even for beeps. ``gain`` (B, N) scales each pedestrian's reaction (the response
+    estimate of ``learn.response``); with ``verified`` (B, N) the collision and discomfort
+    distance d_t is the worse of the predicted step and the step in which pedestrians not yet
+    verified do not react (a beep is never trusted to clear the way before it has been seen to)."""
     b, a = robot.shape[0], actions.shape[0]
     dt = cfg.time_step
     pos, goal = robot[:, None, 0:2], robot[:, None, 5:7]  # (B, 1, 2)
@@ -35,14 +44,17 @@ def predict(cfg: EnvConfig, actions: np.ndarray, robot: np.ndarray, humans: np.n
     beeps = np.broadcast_to(actions[None, :, 2] > 0.5, (b, a))
     h_pos = np.broadcast_to(humans[:, None, :, 0:2], (b, a) + humans.shape[1:2] + (2,))
     h_vel = np.broadcast_to(humans[:, None, :, 2:4], h_pos.shape)
+    h_vel_still = h_vel
     if beep_reaction and beeps.any():
         front = beep_model.front_direction(v_a, np.broadcast_to(goal - pos, (b, a, 2)))
         h_vel, _ = beep_model.react(h_pos, h_vel, np.broadcast_to(pos, (b, a, 2)), front, beeps,
-                                    cfg.beep_range, cfg.reaction, cfg.beep_zone)
+                                    cfg.beep_range, cfg.reaction, cfg.beep_zone, cfg.escape_speed,
+                                    None if gain is None else gain[:, None, :])
     radii = humans[:, None, :, 4]
-    centre = closest_distance(h_pos - pos[:, :, None, :], h_vel - v_a[:, :, None, :], dt)
-    surface = np.where(mask[:, None, :], centre - radii - robot[:, None, None, 4], np.inf)
-    d_t = surface.min(axis=-1) if surface.shape[-1] else np.full((b, a), np.inf)
+    d_t = _step_distance(pos, v_a, h_pos, h_vel, radii, robot[:, None, None, 4], mask, dt)
+    if verified is not None and beep_reaction and beeps.any():
+        h_vel_safe = np.where(verified[:, None, :, None], h_vel, h_vel_still)
+        d_t = np.minimum(d_t, _step_distance(pos, v_a, h_pos, h_vel_safe, radii, robot[:, None, None, 4], mask, dt))
     new_pos = pos + v_a * dt
     reached = np.sqrt(((new_pos - goal) ** 2).sum(-1)) < robot[:, None, 4]
     r_e, r_s = reward(d_t, reached, beeps, t[:, None] + dt, cfg)
@@ -50,3 +62,10 @@ def predict(cfg: EnvConfig, actions: np.ndarray, robot: np.ndarray, humans: np.n
     next_humans = np.concatenate([h_pos + h_vel * dt, h_vel, np.broadcast_to(radii, h_pos.shape[:-1])[..., None]],
                                  axis=-1)
     return Lookahead(next_robot, next_humans, r_e + r_s, reached | (d_t < 0))
+
+
+def _step_distance(pos, v_a, h_pos, h_vel, radii, robot_radius, mask, dt) -> np.ndarray:
+    """d_t (B, A): smallest surface distance to any pedestrian during the step (inf with none)."""
+    centre = closest_distance(h_pos - pos[:, :, None, :], h_vel - v_a[:, :, None, :], dt)
+    surface = np.where(mask[:, None, :], centre - radii - robot_radius, np.inf)
+    return surface.min(axis=-1) if surface.shape[-1] else np.full(surface.shape[:2], np.inf)

@@ -79,6 +79,10 @@ class TrainConfig:
     timeouts: str = "bootstrap"
     value_bound: bool = True
     td_value_bound: bool = False
+    # worlds in which a beep may fail: each episode's world is env_mix[case % len] (overrides of env)
+    env_mix: list = field(default_factory=list)
+    response_tracking: bool = False  # per-pedestrian response estimate in the lookahead (learn.response)
+    compliance_prior: float = 1.0  # assumed response of a pedestrian not yet beeped (response_tracking)
     # validation / checkpoints
     val_every: int = 500
     val_cases: int = 100
@@ -100,13 +104,25 @@ class TrainConfig:
             if int(getattr(self, name)) < 1:
                 raise ValueError(f"{name}={getattr(self, name)} is invalid: expected an integer >= 1")
         for name in ("il_in_replay", "bf16_acting", "bf16_learning", "closest_only", "predict_beep", "value_bound",
-                     "td_value_bound"):
+                     "td_value_bound", "response_tracking"):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"{name}={getattr(self, name)!r} is invalid: expected true or false")
         if not 0.0 <= self.beta <= 10.0:
             raise ValueError(f"beta={self.beta} is invalid: expected a number in [0, 10] (paper: 0.1..0.4)")
         if not 0.0 < self.gamma < 1.0:
             raise ValueError(f"gamma={self.gamma} is invalid: expected a number in (0, 1)")
+        if not (isinstance(self.compliance_prior, (int, float)) and 0.0 <= self.compliance_prior <= 1.0):
+            raise ValueError(f"compliance_prior={self.compliance_prior!r} is invalid: expected a number in [0, 1]")
+        if not isinstance(self.env_mix, list) or not all(isinstance(w, dict) for w in self.env_mix):
+            raise ValueError(f"env_mix={self.env_mix!r} is invalid: expected a list of env overrides, "
+                             "e.g. [{compliance: 0.5}, {reaction: steer}]")
+        base = EnvConfig()
+        for world in self.env_mix:  # names and values are checked now, not mid-run
+            base.replace(**{**self.env, **world})
+
+    def world_variant(self, case: int) -> dict:
+        """Environment overrides of the world of ``case`` (``env_mix``; {} without a mix)."""
+        return dict(self.env_mix[case % len(self.env_mix)]) if self.env_mix else {}
 
     @classmethod
     def load(cls, path: Path | None, **overrides) -> TrainConfig:
@@ -257,7 +273,9 @@ def densities_at(cfg: TrainConfig, episode: int) -> list[int]:
 
 
 def validate(planner: Planner, cfg: TrainConfig, env_cfg: EnvConfig) -> dict:
-    eps = run_batched(planner, env_cfg, cfg.val_densities, list(range(cfg.val_cases)), stream="val")
+    """Greedy validation on the val stream, each case in its ``env_mix`` world."""
+    eps = run_batched(planner, env_cfg, cfg.val_densities, list(range(cfg.val_cases)), stream="val",
+                      variant=cfg.world_variant if cfg.env_mix else None)
     table = {str(n): summarize(e) for n, e in eps.items()}
     table["score"] = selection_score(table)
     return table
@@ -299,7 +317,8 @@ def train(cfg: TrainConfig, out: Path, resume: bool = False, progress: bool = Tr
     # one planner configuration for acting and validation (the validated net may be the EMA copy)
     planner_for = functools.partial(Planner, env_cfg=env_cfg, gamma=cfg.gamma, bf16=cfg.bf16_acting,
                                     closest_only=cfg.closest_only, predict_beep=cfg.predict_beep,
-                                    value_bound=cfg.value_bound)
+                                    value_bound=cfg.value_bound, response_tracking=cfg.response_tracking,
+                                    compliance_prior=cfg.compliance_prior)
     planner = planner_for(net, meta={"policy": cfg.policy, "beta": cfg.beta})
     state = {"episode": 0, "step": 0, "grad_steps": 0, "best_score": -1e9, "wall_time": 0.0, "il": None}
     ckpt = out / "checkpoint.pt"
@@ -351,8 +370,10 @@ def train(cfg: TrainConfig, out: Path, resume: bool = False, progress: bool = Tr
         log.writerow(["episode", "step", "grad_steps", "epsilon", "success", "collision", "timeout", "beep_freq",
                       "loss", "val_score", "wall_s"])
     case_counter = iter(range(state["episode"] * 7 + 1, 10**9))  # fresh train cases after a resume
+    tracking = cfg.response_tracking and env_cfg.beep
     vec = VecWorlds(env_cfg, cfg.num_envs, "train", case_counter,
-                    lambda: int(rng.choice(densities_at(cfg, state["episode"]))), n_max)
+                    lambda: int(rng.choice(densities_at(cfg, state["episode"]))), n_max,
+                    cfg.world_variant if cfg.env_mix else None, planner.new_tracker if tracking else None)
     recent: list[str] = []
     beeps = steps = 0
     loss_val = float("nan")
@@ -371,7 +392,8 @@ def train(cfg: TrainConfig, out: Path, resume: bool = False, progress: bool = Tr
     while state["episode"] < cfg.rl_episodes:
         t0 = time.perf_counter()
         robot, humans, mask, t = obs
-        a = planner.act_batch(robot, humans, mask, t, epsilon_at(cfg, state["episode"]), rng)
+        gain, verified = vec.gains(idx)  # response estimates (None without response_tracking)
+        a = planner.act_batch(robot, humans, mask, t, epsilon_at(cfg, state["episode"]), rng, gain, verified)
         results, finished = vec.step(idx, planner.actions[a])
         obs = vec.observe(idx)
         s2 = (*rotate(obs[0], obs[1]), obs[2])

@@ -16,11 +16,17 @@ class VecWorlds:
 
     ``density`` returns the number of humans of each new episode; ``cases`` is an iterator of
     case indices (so train, validation and test episodes come from disjoint, fixed streams).
+    ``variant(case)`` returns environment overrides of that case's world (e.g. a compliance);
+    ``tracker`` makes one :class:`~l2b_nav.learn.response.ResponseTracker` per world (the planner's
+    ``new_tracker``), fed with every decision and observation of its world.
     """
 
-    def __init__(self, cfg: EnvConfig, num: int, stream: str, cases, density: Callable[[], int], n_max: int):
+    def __init__(self, cfg: EnvConfig, num: int, stream: str, cases, density: Callable[[], int], n_max: int,
+                 variant: Callable[[int], dict] | None = None, tracker: Callable | None = None):
         self.cfg, self.stream, self.cases, self.density, self.n_max = cfg, stream, iter(cases), density, n_max
+        self.variant = variant
         self.worlds: list[World | None] = [None] * num
+        self.trackers = [tracker() for _ in range(num)] if tracker is not None else None
         self.case_of = [-1] * num
         for i in range(num):
             self._restart(i)
@@ -30,9 +36,11 @@ class VecWorlds:
         if k is None:
             self.worlds[i] = None
             return
-        cfg = self.cfg.replace(num_humans=int(self.density()))
+        cfg = self.cfg.replace(num_humans=int(self.density()), **(self.variant(k) if self.variant else {}))
         self.worlds[i] = World(cfg, circle_crossing(cfg, case_rng(self.stream, k)))
         self.case_of[i] = k
+        if self.trackers is not None:
+            self.trackers[i].reset()
 
     @property
     def active(self) -> list[int]:
@@ -44,15 +52,33 @@ class VecWorlds:
         humans, mask = pad_humans([w.human_states() for w in ws], self.n_max)
         return np.stack([w.robot_state() for w in ws]), humans, mask, np.array([w.time for w in ws])
 
+    def gains(self, idx: list[int]):
+        """Response estimates (gain, verified), each (B, n_max), of worlds ``idx``; (None, None)
+        without trackers."""
+        if self.trackers is None:
+            return None, None
+        gain = np.ones((len(idx), self.n_max))
+        verified = np.ones((len(idx), self.n_max), dtype=bool)
+        for row, i in enumerate(idx):
+            w = self.worlds[i]
+            g, v = self.trackers[i].gains(np.arange(w.crowd.n))
+            gain[row, :len(g)], verified[row, :len(v)] = g, v
+        return gain, verified
+
     def step(self, idx: list[int], commands: np.ndarray):
         """Step worlds ``idx`` with rows (vx, vy, beep); returns (results, finished metrics list)."""
         results, finished = [], []
         for i, (vx, vy, beep) in zip(idx, commands):
             w = self.worlds[i]
+            tracker = self.trackers[i] if self.trackers is not None else None
+            if tracker is not None:
+                tracker.record(w.robot_state(), w.human_states(), np.arange(w.crowd.n), vx, vy, beep > 0.5)
             res = w.step(vx, vy, beep > 0.5)
             results.append(res)
             if w.done:
                 finished.append((self.case_of[i], w.crowd.n, w.metrics))
+            elif tracker is not None:
+                tracker.observe(w.human_states(), np.arange(w.crowd.n))
         return results, finished
 
     def restart_finished(self, idx: list[int]) -> list[int]:

@@ -93,7 +93,11 @@ ENV_SPECS: dict[str, Spec] = {
     "beta": Spec(float, "path-clearing (beep) penalty factor of the reward, Eq. (7)", 0.0, 10.0),
     "eta": Spec(float, "discomfort penalty factor of the reward, Eq. (7)", 0.0, 10.0),
     "rs_time_scaling": Spec(bool, "multiply R_s by time_step as CrowdNav does for discomfort"),
-    "reaction": Spec(str, "beep reaction: gaussian = Eq. (8)-(9); evac = authors' ERVO push", choices=REACTIONS),
+    "reaction": Spec(str, "beep reaction: gaussian = Eq. (8)-(9); evac = authors' ERVO push (after ORCA, "
+                          "unclipped); steer = push added to the preferred velocity before ORCA", choices=REACTIONS),
+    "compliance": Spec(float, "probability that a pedestrian reacts to beeps at all (drawn per episode from the "
+                              "case seed; 1.0 = everyone, the paper's world)", 0.0, 1.0),
+    "escape_speed": Spec(float, "reaction steer: speed cap [m/s] of a beeped pedestrian for that step", 0.05, 5.0),
     "beep_zone": Spec(str, "front = half-disc ahead of the robot (Fig. 3); full = whole disc", choices=BEEP_ZONES),
     "beep_distance": Spec(str, "d_t of the beta term of Eq. (7): surface or center distance",
                           choices=BEEP_DISTANCES),
@@ -122,25 +126,51 @@ SIM_SPECS: dict[str, Spec] = {
                                "this long for /cmd_vel and /beep, then step with a stop and warn", 0.01, 600.0),
     "frame_id": Spec(str, "fixed frame of all published poses"),
     "plots_dir": Spec(str, "if not empty, write a trajectory figure per episode into this folder"),
+    "cmd_vel_frame": Spec(str, "frame of /cmd_vel linear.x/y: body = the robot's (REP 103, rotated by the "
+                               "robot's yaw), world = frame_id", choices=("body", "world")),
 }
 
 POLICIES = ("l2b_sarl", "sarl")
 
+TRIGGERS = ("auto", "stamp", "rate")
+CMD_FRAMES = ("body", "world")
+
 POLICY_SPECS: dict[str, Spec] = {
-    "policy": Spec(str, "l2b_sarl (17 actions, may beep) or sarl (9 actions)", choices=POLICIES),
-    "beta": Spec(float, "path-clearing penalty the bundled model was trained with (picks the model)", 0.1, 0.4),
-    "model_path": Spec(str, "model file (.pt) to load instead of the bundled one; empty = bundled"),
+    "policy": Spec(str, "l2b_sarl (17 actions, may beep) or sarl (9 actions); changes load the model live",
+                   choices=POLICIES),
+    "beta": Spec(float, "path-clearing penalty the bundled model was trained with (picks the model; changes "
+                        "load it live)", 0.1, 0.4),
+    "model_path": Spec(str, "model file (.pt) to load instead of the bundled one; empty = bundled; changes "
+                            "load it live"),
     "num_threads": Spec(int, "torch intra-op threads for the value network", 1, 64),
-    "observation_timeout": Spec(float, "observations (and decisions) older than this [s, ROS time] are stale: "
-                                       "the robot is stopped", 0.01, 600.0),
+    "observation_timeout": Spec(float, "observations older than this [s, ROS time and wall time since "
+                                       "arrival] are stale, and silence this long stops the robot", 0.01, 600.0),
     "latency_report_period": Spec(float, "log decision latency p50/p99 every this many seconds (wall)",
                                   0.5, 3600.0),
+    "trigger": Spec(str, "what triggers a decision: stamp = each stamp that /humans and /odom share (crowd_sim, "
+                         "lockstep); rate = a timer at control_rate from the latest of each (a robot); auto = "
+                         "stamp while on simulated time (use_sim_time), else rate", choices=TRIGGERS),
+    "control_rate": Spec(float, "decisions per second with trigger rate [Hz, ROS time]; 0 = 1 / time_step of "
+                                "the model", 0.0, 1000.0),
+    "cmd_vel_frame": Spec(str, "frame of /cmd_vel linear.x/y: body = the robot's (REP 103, world velocity "
+                               "rotated by the odometry yaw), world = /odom's header.frame_id", choices=CMD_FRAMES),
+    "default_human_radius": Spec(float, "radius [m] of pedestrians in a /humans cloud without a radius field",
+                                 0.05, 2.0),
+    "max_human_speed": Spec(float, "clouds without vx, vy: fastest plausible pedestrian [m/s] (associates "
+                                   "detections between clouds)", 0.1, 10.0),
 }
 
+#: Declared after the model is loaded: its default is the model's own compliance_prior.
+ASSUMED_COMPLIANCE = Spec(float, "assumed probability that a pedestrian never beeped before responds to a beep "
+                                 "(default: the model's compliance_prior; an explicit value survives a model "
+                                 "switch)", 0.0, 1.0)
+
 BUILTIN_SIM_DEFAULTS = {"mode": "lockstep", "real_time_factor": 1.0, "episodes": 0, "first_case": 0,
-                        "cmd_timeout": 2.0, "frame_id": "map", "plots_dir": ""}
+                        "cmd_timeout": 2.0, "frame_id": "map", "plots_dir": "", "cmd_vel_frame": "body"}
 BUILTIN_POLICY_DEFAULTS = {"policy": "l2b_sarl", "beta": 0.2, "model_path": "", "num_threads": 1,
-                           "observation_timeout": 1.0, "latency_report_period": 30.0}
+                           "observation_timeout": 1.0, "latency_report_period": 30.0, "trigger": "auto",
+                           "control_rate": 0.0, "cmd_vel_frame": "body", "default_human_radius": 0.3,
+                           "max_human_speed": 2.0}
 
 
 def find_config(filename: str) -> Path | None:

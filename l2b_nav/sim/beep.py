@@ -26,6 +26,12 @@ def front_direction(velocity: np.ndarray, to_goal: np.ndarray) -> np.ndarray:
     return np.where(speed > 1e-9, v_unit, g_unit)
 
 
+def capped(v: np.ndarray, max_speed: float) -> np.ndarray:
+    """Velocities (..., 2) scaled down to at most ``max_speed``."""
+    speed = np.linalg.norm(v, axis=-1, keepdims=True)
+    return v * np.minimum(1.0, max_speed / np.maximum(speed, 1e-12))
+
+
 def affected(human_pos: np.ndarray, robot_pos: np.ndarray, front: np.ndarray, beep_range: float,
              zone: str = "front") -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Which humans a beep reaches (Fig. 3) and their escape unit vectors (Eq. 9).
@@ -43,18 +49,28 @@ def affected(human_pos: np.ndarray, robot_pos: np.ndarray, front: np.ndarray, be
 
 
 def react(human_pos: np.ndarray, human_vel: np.ndarray, robot_pos: np.ndarray, front: np.ndarray,
-          beep: np.ndarray | bool, beep_range: float, reaction: str, zone: str) -> tuple[np.ndarray, np.ndarray]:
+          beep: np.ndarray | bool, beep_range: float, reaction: str, zone: str, escape_speed: float = 1.5,
+          gain: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Velocity of each human after a beep.
 
     ``gaussian`` (Eq. 9): v_i <- Gamma(p_i) (p_i - p)/d_i for affected humans.
     ``evac`` (authors' ERVO simulator): v_i <- v_i + (p_i - p)/d_i, not clipped.
+    ``steer``: v_i <- v_i + (p_i - p)/d_i capped at ``escape_speed`` (in the simulator this is the
+    preferred velocity ORCA then makes collision-free; the predictor has no ORCA step).
     ``human_vel`` is what the human would do otherwise (preferred velocity in the simulator,
-    current velocity in the constant-velocity predictor). Returns (velocity, mask).
+    current velocity in the constant-velocity predictor). ``gain`` (..., N) in [0, 1] scales the
+    reaction (the planner's belief that a pedestrian responds; None = the full reaction).
+    Returns (velocity, mask).
     """
     mask, d, unit = affected(human_pos, robot_pos, front, beep_range, zone)
     mask &= np.asarray(beep, dtype=bool)[..., None]
+    push = unit if gain is None else np.asarray(gain, dtype=float)[..., None] * unit
     if reaction == "gaussian":
         new = gaussian_influence(d, beep_range)[..., None] * unit
+        if gain is not None:
+            new = human_vel + np.asarray(gain, dtype=float)[..., None] * (new - human_vel)
+    elif reaction == "steer":
+        new = capped(human_vel + push, escape_speed)
     else:
-        new = human_vel + unit
+        new = human_vel + push
     return np.where(mask[..., None], new, human_vel), mask

@@ -10,7 +10,7 @@ from typing import Any
 
 import yaml
 
-REACTIONS = ("gaussian", "evac")
+REACTIONS = ("gaussian", "evac", "steer")
 BEEP_ZONES = ("front", "full")
 BEEP_DISTANCES = ("surface", "center")
 MAX_HUMANS = 50
@@ -38,6 +38,8 @@ class EnvConfig:
     eta: float = 0.5
     rs_time_scaling: bool = True
     reaction: str = "evac"
+    compliance: float = 1.0
+    escape_speed: float = 1.5
     beep_zone: str = "front"
     beep_distance: str = "center"
     robot_visible: bool = False
@@ -53,11 +55,12 @@ class EnvConfig:
         _check_int(self, "max_neighbors", 1, 1000)
         for name in ("time_step", "time_limit", "circle_radius", "human_radius", "robot_radius",
                      "v_pref", "human_v_pref", "beep_range", "neighbor_dist", "time_horizon",
-                     "time_horizon_obst"):
+                     "time_horizon_obst", "escape_speed"):
             _check_float(self, name, lo=0.0, lo_open=True)
         for name in ("start_noise", "discomfort_dist", "alpha", "beta", "eta", "rvo_radius_margin"):
             _check_float(self, name, lo=0.0)
         _check_float(self, "collision_penalty", hi=0.0)
+        _check_float(self, "compliance", lo=0.0, hi=1.0)
         _check_float(self, "success_reward", lo=0.0, lo_open=True)
         if self.time_step > self.time_limit:
             raise ValueError(f"time_step={self.time_step} must not exceed time_limit={self.time_limit}")

@@ -14,7 +14,7 @@ class Crowd:
     """N ORCA pedestrians walking to their goals; optionally the robot as an extra ORCA agent."""
 
     def __init__(self, cfg: EnvConfig, starts: np.ndarray, goals: np.ndarray, radii: np.ndarray,
-                 robot_radius: float | None = None):
+                 robot_radius: float | None = None, responsive: np.ndarray | None = None):
         self.cfg = cfg
         self.goals = np.asarray(goals, dtype=float).reshape(-1, 2)
         self.radii = np.asarray(radii, dtype=float)
@@ -22,6 +22,8 @@ class Crowd:
         self.velocities = np.zeros_like(self.positions)
         self.n = len(self.positions)
         self.robot_radius = robot_radius  # None: the robot is invisible to the crowd
+        # who reacts to beeps at all (EnvConfig.compliance, drawn per episode); the robot does not observe it
+        self.responsive = np.ones(self.n, dtype=bool) if responsive is None else np.asarray(responsive, bool).copy()
         self._sim = pyrvo.RVOSimulator(cfg.time_step, cfg.neighbor_dist, cfg.max_neighbors,
                                        cfg.time_horizon, cfg.time_horizon_obst,
                                        cfg.human_radius + cfg.rvo_radius_margin, cfg.human_v_pref)
@@ -36,7 +38,8 @@ class Crowd:
 
     def clone(self) -> Crowd:
         """An independent copy (same positions, velocities, goals) for privileged lookahead."""
-        twin = Crowd(self.cfg, self.positions, self.goals, self.radii, robot_radius=self.robot_radius)
+        twin = Crowd(self.cfg, self.positions, self.goals, self.radii, robot_radius=self.robot_radius,
+                     responsive=self.responsive)
         for i, (vx, vy) in enumerate(self.velocities.tolist()):
             twin._sim.set_agent_velocity(i, (vx, vy))
         twin.velocities = self.velocities.copy()
@@ -55,7 +58,10 @@ class Crowd:
         With ``reaction: gaussian`` the Eq. (9) escape velocity replaces the human's preferred
         velocity for this step, so ORCA still keeps humans apart while they flee. With
         ``reaction: evac`` ORCA runs as usual and the unit escape vector is added to the
-        resulting velocity afterwards (not clipped), as in the authors' ERVO simulator.
+        resulting velocity afterwards (not clipped), as in the authors' ERVO simulator. With
+        ``reaction: steer`` the unit escape vector is added to the preferred velocity before ORCA
+        and the pedestrian's speed is capped at ``escape_speed`` for this step, so beeped
+        pedestrians still avoid each other. Unresponsive pedestrians (``responsive``) never react.
         """
         cfg = self.cfg
         pref = self.preferred_velocities()
@@ -63,11 +69,17 @@ class Crowd:
         unit = None
         if beep and self.n:
             mask, _, unit = beep_model.affected(self.positions, robot_pos, front, cfg.beep_range, cfg.beep_zone)
+            mask &= self.responsive
             if cfg.reaction == "gaussian" and mask.any():
                 pref, _ = beep_model.react(self.positions, pref, robot_pos, front, True, cfg.beep_range,
                                            "gaussian", cfg.beep_zone)
         sim = self._sim
         ids = range(self.n)
+        steer = cfg.reaction == "steer" and mask.any()
+        if steer:
+            pref = np.where(mask[:, None], beep_model.capped(pref + unit, cfg.escape_speed), pref)
+            for i in np.flatnonzero(mask):
+                sim.set_agent_max_speed(int(i), cfg.escape_speed)
         for _ in map(sim.set_agent_pref_velocity, ids, pref.tolist()):  # hot path: no per-agent Python frame
             pass
         if self._robot_id is not None:
@@ -77,6 +89,9 @@ class Crowd:
             sim.set_agent_pref_velocity(rid, (float(robot_vel[0]), float(robot_vel[1])))
         sim.do_step()
         vel = np.array(list(map(_to_tuple, map(sim.get_agent_velocity, ids))), dtype=float).reshape(-1, 2)
+        if steer:
+            for i in np.flatnonzero(mask):
+                sim.set_agent_max_speed(int(i), cfg.human_v_pref)
         if cfg.reaction == "evac" and mask.any():
             vel = vel + np.where(mask[:, None], unit, 0.0)
             for i in np.flatnonzero(mask):

@@ -1,6 +1,7 @@
 """Circle-crossing scenarios (paper Sec. V-A, CrowdNav's generator) from disjoint seed streams."""
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -20,6 +21,19 @@ class Scenario:
     human_starts: np.ndarray  # (N, 2)
     human_goals: np.ndarray  # (N, 2)
     human_radii: np.ndarray  # (N,)
+    #: (N,) uniforms in [0, 1) from their own stream: pedestrian i reacts to beeps iff u_i < compliance
+    #: (None: every pedestrian does for any compliance > 0, e.g. in hand-made test scenes)
+    compliance_u: np.ndarray | None = None
+
+
+def compliance_draws(rng: np.random.Generator, n: int) -> np.ndarray:
+    """The responsiveness uniforms of a case: drawn from a child of ``rng``'s seed sequence, so they
+    neither consume nor depend on the layout's stream, and they are nested over compliance levels
+    (the responsive set at compliance 0.5 is a subset of the one at 0.8)."""
+    seed_seq = getattr(rng.bit_generator, "seed_seq", None)
+    if seed_seq is None:  # a generator without a seed sequence: derive one from its state
+        seed_seq = np.random.SeedSequence(int(rng.bit_generator.random_raw()))
+    return np.random.default_rng(seed_seq.spawn(1)[0]).random(n)
 
 
 def case_rng(stream: str, index: int) -> np.random.Generator:
@@ -35,15 +49,18 @@ def circle_crossing(cfg: EnvConfig, rng: np.random.Generator, max_tries: int = 1
                     max_restarts: int = 100) -> Scenario:
     """Humans on a circle with uniform noise, goals opposite; rejection as in CrowdNav.
 
+    Each pedestrian's responsiveness uniform (:func:`compliance_draws`) comes from a separate
+    stream, so a case keeps its layout for every ``compliance``.
     A human is redrawn while it is closer than r_i + r_j + d_disc to any placed agent's start
     or goal. Random sequential placement can jam (about 1 in 4 layouts at N = 20 on the 4 m
     circle), so a jammed layout is restarted from scratch with the same generator: the result
     stays a deterministic function of the seed.
     """
+    u = compliance_draws(rng, cfg.num_humans)
     for _ in range(max_restarts):
         scenario = _place(cfg, rng, max_tries)
         if scenario is not None:
-            return scenario
+            return dataclasses.replace(scenario, compliance_u=u)
     raise RuntimeError(f"could not place num_humans={cfg.num_humans} on a circle of radius "
                        f"{cfg.circle_radius} m; use fewer humans or a larger circle_radius")
 

@@ -41,8 +41,18 @@ class EpisodeMetrics:
     discomfort_steps: int = 0
     min_separation: float = math.inf
     human_overlaps: int = 0
+    reactions: int = 0  # beep reactions (pedestrians that reacted, summed over steps)
+    crowd_delay: float | None = None  # set by sim.crowd_cost.crowd_delay (evaluation only)
     ret: float = 0.0
     trajectory: list = field(default_factory=list, repr=False)
+
+
+def responsive_set(scenario: Scenario, compliance: float) -> np.ndarray:
+    """Pedestrians that react to beeps in this episode: u_i < compliance (``Scenario.compliance_u``)."""
+    n = len(scenario.human_starts)
+    if scenario.compliance_u is None:
+        return np.full(n, compliance > 0.0)
+    return np.asarray(scenario.compliance_u) < compliance
 
 
 class World:
@@ -58,7 +68,9 @@ class World:
         self.robot_goal = scenario.robot_goal.astype(float).copy()
         self.robot_vel = np.zeros(2)
         self.crowd = Crowd(cfg, scenario.human_starts, scenario.human_goals, scenario.human_radii,
-                           robot_radius=cfg.robot_radius if cfg.robot_visible else None)
+                           robot_radius=cfg.robot_radius if cfg.robot_visible else None,
+                           responsive=responsive_set(scenario, cfg.compliance))
+        self.human_arrival = np.full(self.crowd.n, np.nan)  # first time each pedestrian reached its goal
         self.time = 0.0
         self.done = False
         self.record = record
@@ -154,6 +166,7 @@ class World:
         else:
             outcome = None
         overlaps = self._human_overlaps()
+        self._mark_arrivals()
         m = self.metrics
         m.path_length += math.hypot(v[0], v[1]) * dt
         self.robot_pos, self.robot_vel, self.last_beep = new_pos, v, beep
@@ -163,6 +176,7 @@ class World:
         m.discomfort_steps += int(d_t < cfg.discomfort_dist)
         m.min_separation = min(m.min_separation, d_t)
         m.human_overlaps += overlaps
+        m.reactions += int(mask.sum())
         m.ret += r_e + r_s
         if outcome is not None:
             self.done = True
@@ -179,6 +193,14 @@ class World:
         g = self.robot_goal - self.robot_pos
         gnorm = math.sqrt(g[0] * g[0] + g[1] * g[1])
         return g / gnorm if gnorm > 1e-9 else np.zeros(2)
+
+    def _mark_arrivals(self) -> None:
+        """Record the first time each pedestrian is within its radius of its goal (crowd_delay)."""
+        new = np.isnan(self.human_arrival)
+        if new.any():
+            rel = self.human_pos - self.crowd.goals
+            at_goal = (rel * rel).sum(1) < self.human_radii ** 2
+            self.human_arrival[new & at_goal] = self.time
 
     def _human_overlaps(self) -> int:
         n = self.crowd.n

@@ -1,0 +1,94 @@
+"""Who reacts to a beep? A per-pedestrian estimate from what the robot observed after its beeps.
+
+The planner's crowd predictor assumes a beeped pedestrian steps aside (``sim.beep.react``). Real
+people may not: they wear headphones, are slow to turn or are boxed in. After each beep the robot
+compares the velocity it then observes for every pedestrian the beep reached with the velocity
+that pedestrian had before it was beeped, projected on the escape direction, and divides by the
+push the reaction model predicts. That ratio, clipped to [0, 1], is one observation of the
+pedestrian's response; the estimate is their mean with a prior of ``prior`` worth
+``pseudo_count`` observations. The planner scales the predicted reaction by the estimate and,
+with ``safe_beep``, checks the step for collisions as if pedestrians it has not yet seen respond
+did not react at all (``predictor.predict``).
+
+Only observations are used (positions and velocities by pedestrian id), so the same code runs in
+training, in the evaluator and in the ROS policy node (``/humans`` carries ids).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from ..sim import beep as beep_model
+from ..sim.config import EnvConfig
+
+#: predicted pushes below this [m/s] along the escape direction carry no information
+MIN_PUSH = 0.1
+
+
+class ResponseTracker:
+    """Per-id response estimate of one robot's pedestrians over one episode."""
+
+    def __init__(self, cfg: EnvConfig, prior: float = 1.0, pseudo_count: float = 0.25):
+        if not 0.0 <= prior <= 1.0:
+            raise ValueError(f"compliance prior={prior!r} is invalid: expected a number in [0, 1]")
+        self.cfg, self.prior, self.pseudo_count = cfg, float(prior), float(pseudo_count)
+        self.reset()
+
+    def reset(self) -> None:
+        """A new episode: nobody has been observed yet."""
+        self._free: dict[int, np.ndarray] = {}  # id -> last velocity observed after a step without a beep on them
+        self._n: dict[int, int] = {}  # id -> observations of a response
+        self._sum: dict[int, float] = {}  # id -> sum of observed responses in [0, 1]
+        self._pending: list[tuple[int, np.ndarray, np.ndarray, float]] = []  # (id, unit, v_before, full push)
+
+    def observe(self, humans: np.ndarray, ids: np.ndarray) -> None:
+        """A new observation (N, 5) with ids (N,): score the response to the last beep, if any."""
+        vel = {int(i): h[2:4] for i, h in zip(ids, humans)}
+        beeped = set()
+        for pid, unit, v_before, full in self._pending:
+            beeped.add(pid)
+            v = vel.get(pid)
+            if v is None:
+                continue
+            r = float(np.dot(v - v_before, unit)) / full
+            self._n[pid] = self._n.get(pid, 0) + 1
+            self._sum[pid] = self._sum.get(pid, 0.0) + min(1.0, max(0.0, r))
+        self._pending = []
+        for pid, v in vel.items():
+            if pid not in beeped:  # this velocity was not shaped by a beep
+                self._free[pid] = v.copy()
+
+    def gains(self, ids: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(estimate in [0, 1], observed at least once) per id."""
+        k0, p0 = self.pseudo_count, self.prior
+        n = np.array([self._n.get(int(i), 0) for i in ids], dtype=float)
+        s = np.array([self._sum.get(int(i), 0.0) for i in ids], dtype=float)
+        return (k0 * p0 + s) / (k0 + n), n > 0
+
+    def record(self, robot: np.ndarray, humans: np.ndarray, ids: np.ndarray, vx: float, vy: float,
+               beep: bool) -> None:
+        """The decision taken on this observation: remember whom a beep reached, to score them next."""
+        if not beep or len(humans) == 0:
+            return
+        pos, goal = robot[0:2], robot[5:7]
+        front = beep_model.front_direction(np.array([vx, vy]), goal - pos)
+        mask, _, unit = beep_model.affected(humans[:, 0:2], pos, front, self.cfg.beep_range, self.cfg.beep_zone)
+        if not mask.any():
+            return
+        rows = np.flatnonzero(mask)
+        before = np.array([self._free.get(int(ids[i]), humans[i, 2:4]) for i in rows]).reshape(-1, 2)
+        full, _ = beep_model.react(humans[rows, 0:2], before, pos, front, True, self.cfg.beep_range,
+                                   self.cfg.reaction, "full", self.cfg.escape_speed)
+        push = np.einsum("nk,nk->n", full - before, unit[rows])
+        for i, u, b, f in zip(rows, unit[rows], before, push):
+            if f >= MIN_PUSH:
+                self._pending.append((int(ids[i]), u.copy(), b, float(f)))
+
+
+def default_ids(humans: np.ndarray, ids) -> np.ndarray:
+    """Pedestrian ids of an observation: the given ones, else the row indices (simulator order)."""
+    if ids is None:
+        return np.arange(len(humans))
+    ids = np.asarray(ids).reshape(-1)
+    if len(ids) != len(humans):
+        raise ValueError(f"{len(ids)} ids for {len(humans)} pedestrians; expected one id per pedestrian")
+    return ids
