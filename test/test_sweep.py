@@ -1,0 +1,125 @@
+"""`sweep`: the grid, its errors, and a 2-run smoke sweep on a local Ray that resumes without retraining."""
+import json
+from pathlib import Path
+
+import pytest
+
+from l2b_nav.__main__ import VERBS, main
+from l2b_nav.sweep.grid import EvalPlan, RunSpec, expand_grid, file_sha256, run_state, train_command
+
+# a few episodes of everything, short episodes (4 s), TD updates on (batch 16 < the demonstrations)
+TINY = ["il_episodes=2", "il_epochs=1", "rl_episodes=2", "num_envs=2", "grad_steps_per_step=1", "batch_size=16",
+        "val_cases=1", "val_densities=[5]", "final_eval_cases=0", "env.time_limit=4"]
+
+
+def test_grid_is_policy_x_beta_x_seed_x_factor_and_sarl_ignores_beta():
+    specs = expand_grid(["l2b_sarl", "sarl"], [0.1, 0.4], [0, 1], {"env.reaction": ["evac", "gaussian"]},
+                        {"rl_episodes": 100})
+    assert len(specs) == 2 * 2 * 2 + 1 * 2 * 2
+    names = [s.name for s in specs]
+    assert len(set(names)) == len(names)
+    assert "l2b_sarl_b0.1_s1__env.reaction=gaussian" in names and "sarl_s0__env.reaction=evac" in names
+    assert {s.beta for s in specs if s.policy == "sarl"} == {None}
+    cmd = train_command(specs[0], Path("/r"), resume=True)
+    assert cmd[-1] == "--resume" and "--beta" in cmd and "rl_episodes=100" in cmd and "env.reaction=evac" in cmd
+
+
+@pytest.mark.parametrize("factors, fixed, message", [
+    ({"seed": [1, 2]}, {}, "grid axis"),
+    ({}, {"beta": 0.3}, "grid axis"),
+    ({"rl_episodes": 5}, {}, "YAML list"),
+    ({"rl_episodes": [5]}, {"rl_episodes": 6}, "both as --set and as --factor"),
+])
+def test_grid_rejects_axes_in_set_and_bad_factors(factors, fixed, message):
+    with pytest.raises(ValueError, match=message):
+        expand_grid(["l2b_sarl"], [0.2], [0], factors, fixed)
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--address", "my cluster"], "--address 'my cluster' is invalid"),
+    (["--set", "no_such_key=1"], "no_such_key: unknown training parameter"),
+    (["--factor", "env.no_such=[1,2]"], "env.no_such: unknown environment parameter"),
+    (["--val-cases", "0"], "--val-cases 0 is invalid"),
+    (["--humans", "60"], "--humans [60] is invalid"),
+])
+def test_cli_errors_name_the_value(tmp_path, capsys, args, message):
+    assert main(["sweep", "--out", str(tmp_path), "--dry-run", *args]) == 2
+    assert message in capsys.readouterr().err
+
+
+def test_robustness_flag_needs_the_verb(tmp_path, capsys):
+    if "robustness" in VERBS:
+        pytest.skip("this checkout has the robustness verb")
+    assert main(["sweep", "--out", str(tmp_path), "--robustness"]) == 2
+    assert "no `python -m l2b_nav robustness` verb" in capsys.readouterr().err
+
+
+def test_dry_run_lists_the_grid_and_runs_nothing(tmp_path, capsys):
+    assert main(["sweep", "--out", str(tmp_path / "s"), "--beta", "0.1", "0.2", "--seeds", "0", "1", "2",
+                 "--dry-run"]) == 0
+    out = capsys.readouterr().out
+    assert "9 runs, 0 done" in out and "l2b_sarl_b0.2_s2" in out and "sarl_s1" in out
+    assert not (tmp_path / "s").exists()
+
+
+def _sweep(out, capsys):
+    rc = main(["sweep", "--out", str(out), "--policy", "l2b_sarl", "sarl", "--beta", "0.2", "--seeds", "0",
+               "--set", *TINY, "--humans", "5", "--val-cases", "2", "--test-cases", "2", "--num-cpus", "2"])
+    printed = capsys.readouterr().out
+    assert rc == 0, printed
+    return json.loads((out / "sweep.json").read_text()), printed
+
+
+def test_smoke_sweep_on_local_ray_resumes_without_retraining(tmp_path, capsys):
+    out = tmp_path / "sweep"
+    plan = EvalPlan(humans=[5], val_cases=2, test_cases=2)
+    index, _ = _sweep(out, capsys)
+    names = ["l2b_sarl_b0.2_s0", "sarl_s0"]
+    assert [r["name"] for r in index["runs"]] == names
+    first = index["sessions"][-1]
+    assert first["address"] == "local" and first["ray"]["resources"]["CPU"] == 2
+    assert {n: r["status"] for n, r in first["results"].items()} == {n: "trained" for n in names}
+    for run in index["runs"]:
+        run_dir = out / run["dir"]
+        assert run["state"] == "done" and run_state(run_dir, plan) == "done"
+        assert run["model_sha256"] == file_sha256(run_dir / "model.pt")
+        assert run["config"]["rl_episodes"] == 2 and run["config"]["env"] == {"time_limit": 4}
+        assert run["commit"] and run["train_wall_time_s"] is not None and run["sweep_wall_time_s"] > 0
+        for stage, stream, first_case in (("val", "val", 2000), ("test", "test", 0)):
+            data = json.loads((run_dir / f"{stage}.json").read_text())
+            assert data["stream"] == stream and data["first_case"] == first_case and data["5"]["cases"] == 2
+            assert run["tables"][stage]["5"] == data["5"]
+    assert json.loads((out / "l2b_sarl_b0.2_s0" / "model.json").read_text())["beta"] == 0.2
+    mtimes = {n: (out / n / "model.pt").stat().st_mtime_ns for n in names}
+
+    # a second invocation: everything is finished, nothing is trained or evaluated again
+    index, printed = _sweep(out, capsys)
+    assert "2 runs, 2 done (skipped)" in printed
+    assert index["sessions"][-1]["submitted"] == [] and index["sessions"][-1]["skipped"] == names
+    assert {n: (out / n / "model.pt").stat().st_mtime_ns for n in names} == mtimes
+    assert len(index["sessions"]) == 2
+
+    # interrupted runs: one lost its model (training stopped after its checkpoint), one its test table
+    l2b, sarl = out / names[0], out / names[1]
+    (l2b / "model.pt").unlink()
+    (l2b / "model.json").unlink()
+    (sarl / "test.json").unlink()
+    sarl_train_log = (sarl / "train.log").read_text()
+    index, printed = _sweep(out, capsys)
+    results = index["sessions"][-1]["results"]
+    assert results[names[0]]["status"] == "resumed" and "train" in results[names[0]]["stages_s"]
+    assert results[names[1]]["status"] == "evaluated" and set(results[names[1]]["stages_s"]) == {"test"}
+    assert "--resume" in (l2b / "train.log").read_text() and f"resumed {l2b}" in (l2b / "train.log").read_text()
+    assert (sarl / "train.log").read_text() == sarl_train_log  # SARL was not trained again
+    assert (sarl / "model.pt").stat().st_mtime_ns == mtimes[names[1]]
+    assert all(r["state"] == "done" for r in index["runs"])
+
+
+def test_a_changed_set_does_not_reuse_another_points_folder(tmp_path, capsys):
+    run_dir = tmp_path / "l2b_sarl_b0.2_s0"
+    run_dir.mkdir()
+    (run_dir / "sweep_run.json").write_text(json.dumps(
+        {"spec": RunSpec("l2b_sarl", 0.2, 0, {}, {"rl_episodes": 7}).to_dict()}))
+    assert main(["sweep", "--out", str(tmp_path), "--policy", "l2b_sarl", "--beta", "0.2", "--seeds", "0",
+                 "--set", "rl_episodes=8", "--dry-run"]) == 2
+    assert "holds another grid point" in capsys.readouterr().err
