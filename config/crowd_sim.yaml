@@ -12,6 +12,7 @@ crowd_sim:
     cmd_timeout: 2.0          # wall s; realtime: stale command -> stop; lockstep: wait, then step with a stop
     frame_id: map             # fixed frame of poses
     plots_dir: ""             # write a trajectory PNG per episode into this folder ("" = none)
+    cmd_vel_frame: body       # /cmd_vel linear.x/y: body (REP 103, robot frame) | world (frame_id)
     # -- environment (config/env.yaml) --
     num_humans: 5
     time_step: 0.25

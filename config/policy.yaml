@@ -1,11 +1,18 @@
 # policy node parameters (ROS 2 params file: `policy --ros-args --params-file config/policy.yaml`).
-# The node also reads this file (from the source tree or share/l2b_nav/config) for its defaults.
+# The node also reads this file (from the source tree or share/l2b_nav/config) for its defaults
+# (all but use_sim_time, which applies only when the file is given as --params-file).
 policy:
   ros__parameters:
-    policy: l2b_sarl             # l2b_sarl (17 actions, may beep) | sarl (9 actions)
-    beta: 0.2                    # picks the bundled model l2b_nav/models/<policy>_beta<beta>.pt; 0.1 .. 0.4
-    model_path: ""               # a model file to use instead of the bundled one
+    policy: l2b_sarl             # l2b_sarl (17 actions, may beep) | sarl (9 actions); live: loads the model
+    beta: 0.2                    # picks the bundled model l2b_nav/models/<policy>_beta<beta>.pt; 0.1 .. 0.4; live
+    model_path: ""               # a model file to use instead of the bundled one; live
     num_threads: 1               # torch threads
-    observation_timeout: 1.0     # s of ROS time; older observations stop the robot
+    observation_timeout: 1.0     # s (ROS time and wall time): older observations, and silence, stop the robot
     latency_report_period: 30.0  # wall s between decision-latency logs (p50/p99)
+    trigger: auto                # stamp (crowd_sim pairs) | rate (timer, robot) | auto: stamp on sim time, else rate
+    control_rate: 0.0            # Hz of trigger rate; 0.0 = 1 / time_step of the model (4 Hz)
+    cmd_vel_frame: body          # body (REP 103) | world (/odom's header.frame_id)
+    default_human_radius: 0.3    # m, for /humans clouds without a radius field
+    max_human_speed: 2.0         # m/s, clouds without vx, vy: association gate between clouds
+    # assumed_compliance: default = the model's compliance_prior (0.0 .. 1.0); set it to override
     use_sim_time: true           # crowd_sim stamps with simulated time and publishes /clock

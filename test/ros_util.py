@@ -11,6 +11,12 @@ from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
 
+try:  # the ROS tests never skip: without rclpy they fail, and say how to get it
+    import rclpy  # noqa: F401
+except ImportError as exc:
+    raise ImportError(f"the ROS tests need rclpy and the Jazzy message packages ({exc}); run `make venv` "
+                      "(they are never skipped)") from exc
+
 
 def wait_for(predicate, timeout: float, spin=None, what: str = "condition"):
     """Spin (``spin(timeout_sec)``) or poll until ``predicate()`` is true; fail after ``timeout`` s."""

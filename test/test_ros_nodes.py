@@ -3,40 +3,45 @@ from __future__ import annotations
 
 import json
 import math
+import time
 from types import SimpleNamespace
 
 import numpy as np
 import pytest
 import yaml
+from geometry_msgs.msg import Twist  # no importorskip: without rclpy these tests fail
+from rclpy.parameter import Parameter
+from std_msgs.msg import Bool, Header, String
+from std_srvs.srv import Trigger
 
-pytest.importorskip("rclpy")
-from geometry_msgs.msg import Twist  # noqa: E402
-from rclpy.parameter import Parameter  # noqa: E402
-from std_msgs.msg import Bool, Header, String  # noqa: E402
-from std_srvs.srv import Trigger  # noqa: E402
+from l2b_nav.ros import conversions as conv
+from l2b_nav.ros.crowd_sim_node import CMD_QOS, EPISODE_QOS, LATCHED_QOS, OBS_QOS, CrowdSimNode
+from l2b_nav.ros.params import ENV_SPECS, ParameterError
+from l2b_nav.ros.policy_node import PolicyNode
+from l2b_nav.sim.config import EnvConfig
 
-from l2b_nav.ros import conversions as conv  # noqa: E402
-from l2b_nav.ros.crowd_sim_node import CMD_QOS, EPISODE_QOS, LATCHED_QOS, OBS_QOS, CrowdSimNode  # noqa: E402
-from l2b_nav.ros.params import ENV_SPECS, ParameterError  # noqa: E402
-from l2b_nav.ros.policy_node import PolicyNode  # noqa: E402
-from l2b_nav.sim.config import EnvConfig  # noqa: E402
-
-from .ros_util import REPO, ros_context, spinner, wait_for  # noqa: E402
+from .ros_util import REPO, ros_context, spinner, wait_for
 
 
 class StubPlanner:
-    """Planner stand-in: a fixed decision (or a failure), recording what it was asked."""
+    """Planner stand-in: a fixed decision (or a failure), recording what it was asked and when."""
 
     def __init__(self, vx=0.0, vy=1.0, beep=False, fail=False):
         self.env_cfg, self.meta, self.actions = EnvConfig(), {"policy": "stub"}, list(range(17))
         self.vx, self.vy, self.beep, self.fail = vx, vy, beep, fail
         self.calls = []
+        self.resets = 0
+        self.compliance_prior = 1.0
 
-    def decide(self, robot, humans, t):
-        self.calls.append((np.array(robot), np.array(humans), t))
+    def decide(self, robot, humans, t, ids=None):
+        self.calls.append(SimpleNamespace(robot=np.array(robot), humans=np.array(humans), t=t,
+                                          ids=None if ids is None else np.array(ids), wall_ns=time.time_ns()))
         if self.fail:
             raise RuntimeError("boom")
         return SimpleNamespace(vx=self.vx, vy=self.vy, beep=self.beep, action=0)
+
+    def reset(self):
+        self.resets += 1
 
 
 class FakePolicy:
@@ -265,19 +270,29 @@ class FakeSim:
         return (self.humans.get_subscription_count() and self.odom.get_subscription_count()
                 and self.goal.get_subscription_count())
 
-    def observe(self, stamp_ns, humans=None, cloud=None):
-        h = Header(stamp=conv.to_time(stamp_ns), frame_id="map")
-        self.odom.publish(conv.robot_to_odom([0.0, -4.0], [0.0, 0.0], h))
+    def send_odom(self, stamp_ns, frame="map", yaw=0.0, pos=(0.0, -4.0), vel=(0.0, 0.0), msg=None):
+        h = Header(stamp=conv.to_time(stamp_ns), frame_id=frame)
+        self.odom.publish(msg if msg is not None else conv.robot_to_odom(pos, vel, h, yaw))
+
+    def send_humans(self, stamp_ns, humans=None, frame="map", cloud=None):
+        h = Header(stamp=conv.to_time(stamp_ns), frame_id=frame)
         self.humans.publish(cloud if cloud is not None else
                             conv.humans_to_cloud(np.array([[1.0, 0.0, 0.0, 0.0, 0.3]]) if humans is None else
                                                  humans, h))
 
-    def send_goal(self, stamp_ns=0):
-        self.goal.publish(conv.goal_to_pose([0.0, 4.0], Header(stamp=conv.to_time(stamp_ns), frame_id="map")))
+    def observe(self, stamp_ns, humans=None, cloud=None, frame="map", odom_frame="map", yaw=0.0):
+        self.send_odom(stamp_ns, odom_frame, yaw)
+        self.send_humans(stamp_ns, humans, frame, cloud)
+
+    def send_goal(self, stamp_ns=0, frame="map"):
+        self.goal.publish(conv.goal_to_pose([0.0, 4.0], Header(stamp=conv.to_time(stamp_ns), frame_id=frame)))
 
 
 def policy_setup(ctx, ex, planner, **params):
+    """A policy node (stamp trigger and wall time unless given) and a FakeSim talking to it."""
     params.setdefault("use_sim_time", False)
+    params.setdefault("trigger", "stamp")
+    params = {k: v for k, v in params.items() if v is not None}  # None: leave the parameter unset
     node = PolicyNode(planner=planner, context=ctx,
                       parameter_overrides=[Parameter(k, value=v) for k, v in params.items()])
     ex.add_node(node)
@@ -290,6 +305,10 @@ def policy_setup(ctx, ex, planner, **params):
 
 def now_ns(node):
     return node.get_clock().now().nanoseconds
+
+
+def stopped(cmd, beep):
+    return (cmd.linear.x, cmd.linear.y, cmd.angular.z) == (0.0, 0.0, 0.0) and beep is False
 
 
 def test_policy_publishers_exist_before_any_observation():
@@ -317,90 +336,355 @@ def test_missing_or_corrupt_model_names_path_and_train_command(tmp_path):
             assert str(path) in str(info.value) and "\n" not in str(info.value)
 
 
-def test_one_reply_per_stamp_with_goal_time_and_beep():
+def test_one_reply_per_stamp_with_goal_time_ids_and_beep():
     with ros_context() as (ctx, ex):
         planner = StubPlanner(vx=0.5, vy=0.5, beep=True)
-        node, sim, spin = policy_setup(ctx, ex, planner)
+        node, sim, spin = policy_setup(ctx, ex, planner, cmd_vel_frame="world")
         t0 = now_ns(node)
         sim.send_goal(t0)
         wait_for(lambda: node.goal is not None, 5, spin, "goal")
+        resets = planner.resets
         for k in range(3):
             sim.observe(t0 + k * 250_000_000)
             wait_for(lambda k=k: len(sim.cmds) == k + 1 and len(sim.beeps) == k + 1, 5, spin, "one reply")
         spin(0.1)
         assert len(sim.cmds) == 3 and sim.beeps == [True, True, True]
         assert (sim.cmds[0].linear.x, sim.cmds[0].linear.y) == (0.5, 0.5)
-        assert [c[2] for c in planner.calls] == pytest.approx([0.0, 0.25, 0.5])
-        robot = planner.calls[0][0]
-        assert robot.tolist() == [0.0, -4.0, 0.0, 0.0, 0.3, 0.0, 4.0, 1.0, 0.0, 1.0]
+        assert [c.t for c in planner.calls] == pytest.approx([0.0, 0.25, 0.5])
+        assert planner.calls[0].robot.tolist() == [0.0, -4.0, 0.0, 0.0, 0.3, 0.0, 4.0, 1.0, 0.0, 1.0]
+        assert planner.calls[0].ids.tolist() == [0]  # the cloud's id field reaches the planner
         sim.observe(t0)  # an old stamp again: no second reply
         spin(0.2)
         assert len(sim.cmds) == 3
+        assert planner.resets == resets  # one episode: no reset
+        sim.send_goal(t0 + 10**9)  # a new goal: a new episode for the planner
+        wait_for(lambda: planner.resets == resets + 1, 5, spin, "planner reset on a new goal")
+
+
+@pytest.mark.parametrize("yaw", [math.pi / 2, -0.7])
+def test_cmd_vel_is_body_frame_by_default(yaw):
+    with ros_context() as (ctx, ex):
+        planner = StubPlanner(vx=0.0, vy=1.0)  # world frame: +y
+        node, sim, spin = policy_setup(ctx, ex, planner)
+        t = now_ns(node)
+        sim.send_goal(t)
+        wait_for(lambda: node.goal is not None, 5, spin, "goal")
+        sim.observe(t, yaw=yaw)
+        wait_for(lambda: sim.cmds, 5, spin, "a reply")
+        c = sim.cmds[0]
+        # REP 103: the world velocity (0, 1) seen from a robot facing yaw
+        assert (c.linear.x, c.linear.y) == pytest.approx((math.sin(yaw), math.cos(yaw)), abs=1e-12)
 
 
 def test_policy_starts_over_when_stamps_jump_back():
     with ros_context() as (ctx, ex):
-        node, sim, spin = policy_setup(ctx, ex, StubPlanner(), use_sim_time=True)  # ROS time 0: never stale
+        planner = StubPlanner()
+        node, sim, spin = policy_setup(ctx, ex, planner, use_sim_time=True)  # no /clock: ROS time stands at 0
         t = 100 * 10**9
         sim.send_goal(t)
         wait_for(lambda: node.goal is not None, 5, spin, "goal")
         sim.observe(t + 250_000_000)
         wait_for(lambda: len(sim.cmds) == 1 and len(sim.beeps) == 1, 5, spin, "first reply")
         assert sim.cmds[0].linear.y == 1.0
+        resets = planner.resets
         sim.send_goal(0)  # a new simulation: stamps from 0 again
-        wait_for(lambda: node.goal[0] == 0, 5, spin, "new goal")
+        wait_for(lambda: node.goal.stamp == 0, 5, spin, "new goal")
         sim.observe(0)
         wait_for(lambda: len(sim.cmds) == 2 and len(sim.beeps) == 2, 5, spin, "reply after the restart")
-        assert sim.cmds[1].linear.y == 1.0
+        assert sim.cmds[1].linear.y == 1.0 and planner.resets > resets
 
 
 @pytest.mark.parametrize("case", ["no_goal", "bad_cloud", "missing_field", "wrong_datatype", "nan_cloud", "stale",
-                                  "decision_fails"])
-def test_policy_safety_stops(case):
+                                  "decision_fails", "nan_odom", "older_than_goal", "humans_frame", "goal_frame",
+                                  "no_velocities_no_ids_first"])
+def test_policy_safety_stops(case, capfd):
     with ros_context() as (ctx, ex):
         planner = StubPlanner(vx=0.0, vy=1.0, beep=True, fail=case == "decision_fails")
-        node, sim, spin = policy_setup(ctx, ex, planner, observation_timeout=0.5)
+        node, sim, spin = policy_setup(ctx, ex, planner, observation_timeout=0.5, cmd_vel_frame="world")
         t = now_ns(node)
         if case != "no_goal":
-            sim.send_goal(t - 10**9 if case == "stale" else t)
+            sim.send_goal(t - 10**9 if case == "stale" else t + 10**8 if case == "older_than_goal" else t,
+                          frame="odom" if case == "goal_frame" else "map")
             wait_for(lambda: node.goal is not None, 5, spin, "goal")
         cloud = None
+        hdr = Header(stamp=conv.to_time(t), frame_id="map")
         if case == "bad_cloud":
-            cloud = conv.humans_to_cloud(np.zeros((2, 5)) + 0.3, Header(stamp=conv.to_time(t)))
+            cloud = conv.humans_to_cloud(np.zeros((2, 5)) + 0.3, hdr)
             cloud.point_step = 27
         elif case == "missing_field":
-            cloud = conv.humans_to_cloud(np.zeros((2, 5)) + 0.3, Header(stamp=conv.to_time(t)))
-            cloud.fields = [f for f in cloud.fields if f.name != "radius"]
+            cloud = conv.humans_to_cloud(np.zeros((2, 5)) + 0.3, hdr)
+            cloud.fields = [f for f in cloud.fields if f.name != "y"]
         elif case == "wrong_datatype":
-            cloud = conv.humans_to_cloud(np.zeros((2, 5)) + 0.3, Header(stamp=conv.to_time(t)))
+            cloud = conv.humans_to_cloud(np.zeros((2, 5)) + 0.3, hdr)
             cloud.fields[0].datatype = 8  # FLOAT64
         elif case == "nan_cloud":
-            h = np.array([[1.0, math.nan, 0.0, 0.0, 0.3]])
-            cloud = conv.humans_to_cloud(h, Header(stamp=conv.to_time(t)))
-        sim.observe(t - 10**9 if case == "stale" else t, cloud=cloud)
-        wait_for(lambda: sim.cmds and sim.beeps, 5, spin, "a stop")
+            cloud = conv.humans_to_cloud(np.array([[1.0, math.nan, 0.0, 0.0, 0.3]]), hdr)
+        if case == "nan_odom":
+            odom = conv.robot_to_odom([0.0, -4.0], [0.0, 0.0], hdr)
+            odom.twist.twist.linear.x = math.nan
+            sim.send_odom(t, msg=odom)
+            sim.send_humans(t)
+        elif case == "no_velocities_no_ids_first":
+            sim.send_odom(t)  # stamp trigger, a detector cloud: decided with velocities 0 (first sight)
+            sim.humans.publish(conv.detections_to_cloud([[1.0, 0.0]], hdr))
+        else:
+            sim.observe(t - 10**9 if case == "stale" else t, cloud=cloud,
+                        frame="laser" if case == "humans_frame" else "map")
+        wait_for(lambda: sim.cmds and sim.beeps, 5, spin, "a reply")
         c = sim.cmds[0]
-        assert (c.linear.x, c.linear.y) == (0.0, 0.0) and sim.beeps[0] is False
+        if case == "no_velocities_no_ids_first":
+            # accepted, not a stop: a first sight has velocity 0 and the default radius
+            assert c.linear.y == 1.0 and planner.calls[0].humans.tolist() == [[1.0, 0.0, 0.0, 0.0, 0.3]]
+        else:
+            assert stopped(c, sim.beeps[0]), case
         # still alive: a good observation afterwards is decided normally
-        if case not in ("no_goal", "decision_fails"):
+        if case not in ("no_goal", "decision_fails", "older_than_goal", "goal_frame"):
             t2 = now_ns(node)
             sim.observe(t2)
             wait_for(lambda: len(sim.cmds) >= 2 and len(sim.beeps) >= 2, 5, spin, "a decision")
             assert sim.cmds[-1].linear.y == 1.0 and sim.beeps[-1] is True
+    err = capfd.readouterr().err
+    assert "Traceback" not in err
+    expected = {"no_goal": "no goal received", "bad_cloud": "does not fit in point_step=27",
+                "missing_field": "missing field(s) ['y']",
+                "wrong_datatype": "'x' is FLOAT64", "nan_cloud": "NaN or infinite", "stale": "stale observation",
+                "decision_fails": "decision failed (RuntimeError: boom)", "nan_odom": "/odom: NaN",
+                "older_than_goal": "older than the current goal",
+                "humans_frame": "frames differ: /humans is in 'laser' but /odom in 'map'",
+                "goal_frame": "frames differ: /goal is in 'odom' but /odom in 'map'",
+                "no_velocities_no_ids_first": "velocities estimated from consecutive clouds by nearest neighbour"}
+    lines = [line for line in err.splitlines() if expected[case] in line]
+    assert len(lines) == 1, err  # one line (throttled), naming the reason
 
 
-def test_beep_reaches_crowd_sim_end_to_end():
+# -- rate trigger (a robot's asynchronous sensors) --------------------------------------------------
+def test_rate_trigger_latest_inputs_predicted_forward_body_frame():
+    with ros_context() as (ctx, ex):
+        planner = StubPlanner(vx=0.0, vy=1.0)
+        node, sim, spin = policy_setup(ctx, ex, planner, trigger="auto", control_rate=20.0)  # wall time: rate
+        sim.send_goal(0)  # unstamped (ros2 topic pub): the episode starts when it arrives
+        wait_for(lambda: node.goal is not None, 5, spin, "goal")
+        goal_arrival = time.time_ns()
+        t_h = time.time_ns() - 50_000_000  # a cloud 50 ms old, one pedestrian walking at (1, 0.5) m/s
+        sim.send_humans(t_h, np.array([[1.0, 2.0, 1.0, 0.5, 0.3]]))
+        for k in range(5):  # odometry with stamps of its own, never equal to the cloud's
+            sim.send_odom(time.time_ns() - 1_000_000, yaw=math.pi / 2, pos=(0.0, -4.0 + 0.01 * k))
+            spin(0.01)
+        wait_for(lambda: len(planner.calls) >= 3, 5, spin, "decisions at the control rate")
+        for call in planner.calls:
+            dt = (call.wall_ns - t_h) * 1e-9  # ROS time = wall time here
+            x, y = call.humans[0, :2]
+            assert x == pytest.approx(1.0 + dt, abs=0.01) and y == pytest.approx(2.0 + 0.5 * dt, abs=0.01)
+            assert 0.0 <= call.t <= (call.wall_ns - goal_arrival) * 1e-9 + 0.05  # not 1.7e9 s
+        assert planner.calls[-1].robot[1] == pytest.approx(-3.96)  # the latest odometry
+        c = sim.cmds[-1]
+        assert (c.linear.x, c.linear.y) == pytest.approx((1.0, 0.0), abs=1e-12)  # facing +y: (0, 1) is ahead
+
+
+@pytest.mark.parametrize("silent", ["odom", "humans"])
+def test_rate_trigger_each_input_has_its_own_age_check(silent, capfd):
+    with ros_context() as (ctx, ex):
+        planner = StubPlanner(vx=0.0, vy=1.0, beep=True)
+        node, sim, spin = policy_setup(ctx, ex, planner, trigger="rate", control_rate=20.0, observation_timeout=0.3,
+                                       cmd_vel_frame="world")
+        sim.send_goal(time.time_ns())
+        deadline = time.monotonic() + 10
+        moving_seen = stop_seen = False
+        t_silence = None
+        while not stop_seen and time.monotonic() < deadline:
+            now = time.time_ns()
+            if t_silence is None or silent != "odom":
+                sim.send_odom(now)
+            if t_silence is None or silent != "humans":
+                sim.send_humans(now)
+            n = len(sim.cmds)
+            spin(0.03)
+            new = sim.cmds[n:]
+            if t_silence is None and any(c.linear.y == 1.0 for c in new):
+                moving_seen, t_silence = True, time.monotonic()
+            elif t_silence is not None and new and all(c.linear.y == 0.0 for c in new[-1:]):
+                stop_seen = True
+        assert moving_seen and stop_seen
+        assert time.monotonic() - t_silence >= 0.3 * 0.9  # not before observation_timeout
+    err = capfd.readouterr().err
+    assert f"/{silent} arrived" in err or f"/{silent} is" in err, err
+
+
+def test_rate_trigger_estimates_velocities_of_a_detector_cloud():
+    with ros_context() as (ctx, ex):
+        planner = StubPlanner()
+        node, sim, spin = policy_setup(ctx, ex, planner, trigger="rate", control_rate=10.0, default_human_radius=0.25)
+        sim.send_goal(time.time_ns())
+        t0 = time.time_ns()
+        for k in range(6):  # a leg detector: x, y only, no id; two people walking +x and -y at 1 m/s
+            t = t0 + k * 100_000_000
+            xy = [[1.0 + 0.1 * k, 0.0], [-2.0, 3.0 - 0.1 * k]][::1 if k % 2 else -1]  # row order changes
+            sim.humans.publish(conv.detections_to_cloud(xy, Header(stamp=conv.to_time(t), frame_id="map")))
+            sim.send_odom(time.time_ns())
+            wait_for(lambda t=t: time.time_ns() >= t + 100_000_000, 5, spin, "the next detection period")
+        wait_for(lambda: planner.calls, 5, spin, "a decision")
+        h = planner.calls[-1].humans
+        order = np.argsort(h[:, 0])[::-1]  # the +x walker first
+        np.testing.assert_allclose(h[order, 2:4], [[1.0, 0.0], [0.0, -1.0]], atol=1e-3)
+        assert h[:, 4].tolist() == [0.25, 0.25]
+        ids = planner.calls[-1].ids
+        assert ids is not None and len(set(ids.tolist())) == 2  # nearest-neighbour tracks keep ids
+
+
+# -- clocks and silence ------------------------------------------------------------------------------
+def test_policy_follows_clock_only_when_use_sim_time_unset(capfd):
+    from rclpy.node import Node
+    from rosgraph_msgs.msg import Clock as ClockMsg
+
+    with ros_context() as (ctx, ex):
+        follower, _, spin = policy_setup(ctx, ex, StubPlanner(), use_sim_time=None, trigger="auto")
+        pinned = PolicyNode(planner=StubPlanner(), context=ctx,
+                            parameter_overrides=[Parameter("use_sim_time", value=False)])
+        ex.add_node(pinned)
+        spin(0.6)
+        assert follower.get_parameter("use_sim_time").value is False and follower._trigger() == "rate"
+        clock_node = Node("a_clock", context=ctx)
+        ex.add_node(clock_node)
+        pub = clock_node.create_publisher(ClockMsg, "/clock", 1)
+        pub.publish(ClockMsg(clock=conv.to_time(5 * 10**9)))
+        wait_for(lambda: follower.get_parameter("use_sim_time").value, 5, spin, "following /clock")
+        assert follower._trigger() == "stamp"
+        wait_for(lambda: (pub.publish(ClockMsg(clock=conv.to_time(7 * 10**9))) or
+                          follower.get_clock().now().nanoseconds == 7 * 10**9), 5, spin, "simulated time")
+        assert pinned.get_parameter("use_sim_time").value is False  # the user's choice stands
+        clock_node.destroy_publisher(pub)
+        wait_for(lambda: not follower.get_parameter("use_sim_time").value, 5, spin, "back on wall time")
+    err = capfd.readouterr().err
+    assert err.count("a /clock publisher appeared: following /clock") == 1, err
+    assert err.count("back on wall time") == 1, err
+
+
+@pytest.mark.parametrize("clock", ["wall", "sim_no_clock", "sim_clock_stops"])
+def test_silence_stops_the_robot_within_observation_timeout_on_every_clock(clock):
+    from rclpy.node import Node
+    from rosgraph_msgs.msg import Clock as ClockMsg
+
+    with ros_context() as (ctx, ex):
+        planner = StubPlanner(vx=0.0, vy=1.0, beep=True)
+        node, sim, spin = policy_setup(ctx, ex, planner, use_sim_time=clock != "wall", observation_timeout=0.4,
+                                       cmd_vel_frame="world")
+        t = 3 * 10**9 if clock != "wall" else now_ns(node)
+        if clock == "sim_clock_stops":  # a simulator that published its clock, then died
+            clock_node = Node("dying_sim", context=ctx)
+            ex.add_node(clock_node)
+            pub = clock_node.create_publisher(ClockMsg, "/clock", 1)
+            wait_for(lambda: (pub.publish(ClockMsg(clock=conv.to_time(t))) or now_ns(node) == t), 5, spin,
+                     "the simulated clock")
+        sim.send_goal(t)
+        wait_for(lambda: node.goal is not None, 5, spin, "goal")
+        sim.observe(t)
+        wait_for(lambda: len(sim.cmds) == 1 and len(sim.beeps) == 1, 5, spin, "a decision")
+        assert sim.cmds[0].linear.y == 1.0
+        t_reply = time.monotonic()
+        wait_for(lambda: len(sim.cmds) == 2 and len(sim.beeps) == 2, 5, spin, "the watchdog's stop")
+        assert time.monotonic() - t_reply >= 0.4 * 0.9  # not before observation_timeout of wall time
+        assert stopped(sim.cmds[1], sim.beeps[1])
+        spin(0.6)
+        assert len(sim.cmds) == 2  # one stop per silence
+
+
+# -- live model switch ----------------------------------------------------------------------------
+def test_live_beta_and_model_path_switch(tmp_path, model):
+    from l2b_nav.learn.planner import bundled_model_path
+
+    with ros_context() as (ctx, ex):
+        node, sim, spin = policy_setup(ctx, ex, StubPlanner(), beta=0.2)
+        node.planner = None  # replaced below by a real model: policy_setup wants a stub for its calls list
+        node._install(__import__("l2b_nav.learn.planner", fromlist=["load_planner"]).load_planner(
+            "l2b_sarl", 0.2, num_threads=1))
+        old = node.planner
+        assert node.set_parameters([Parameter("beta", value=0.4)])[0].successful
+        assert node.planner is not old and node.planner.meta["beta"] == 0.4 and node.p["beta"] == 0.4
+        # between two decisions: the next observation is decided by the new model
+        t = now_ns(node)
+        sim.send_goal(t)
+        wait_for(lambda: node.goal is not None, 5, spin, "goal")
+        sim.observe(t)
+        wait_for(lambda: sim.cmds, 5, spin, "a decision with the new model")
+        assert node.decisions == 1
+        # a beta without a bundled model: refused with the reason, the old model kept
+        cur = node.planner
+        res = node.set_parameters([Parameter("beta", value=0.3)])[0]
+        assert not res.successful and str(bundled_model_path("l2b_sarl", 0.3)) in res.reason
+        assert "\n" not in res.reason and node.planner is cur and node.get_parameter("beta").value == 0.4
+        # out of range: refused, old setting kept
+        res = node.set_parameters([Parameter("beta", value=0.9)])[0]
+        assert not res.successful and node.get_parameter("beta").value == 0.4
+        res = node.set_parameters([Parameter("beta", value=1)])[0]  # an integer
+        assert not res.successful and node.get_parameter("beta").value == 0.4
+        # model_path: a corrupt file is refused, a good one is loaded
+        bad = tmp_path / "bad.pt"
+        bad.write_bytes(b"junk")
+        res = node.set_parameters([Parameter("model_path", value=str(bad))])[0]
+        assert not res.successful and str(bad) in res.reason and node.planner is cur
+        assert node.set_parameters([Parameter("model_path", value=str(model))])[0].successful
+        assert node.planner is not cur and node.p["model_path"] == str(model)
+        # with model_path set, beta alone cannot pick a bundled model
+        res = node.set_parameters([Parameter("beta", value=0.1)])[0]
+        assert not res.successful and "model_path" in res.reason
+        assert node.set_parameters_atomically([Parameter("model_path", value=""),
+                                               Parameter("beta", value=0.1)]).successful
+        assert node.planner.meta["beta"] == 0.1
+
+
+def test_assumed_compliance_default_override_and_model_switch():
+    from l2b_nav.learn.planner import load_planner
+
+    with ros_context() as (ctx, ex):
+        p02 = load_planner("l2b_sarl", 0.2, num_threads=1)
+        node = PolicyNode(planner=p02, context=ctx, parameter_overrides=[Parameter("use_sim_time", value=False)])
+        ex.add_node(node)
+        model_value = float(getattr(p02, "compliance_prior", 1.0))
+        assert node.get_parameter("assumed_compliance").value == model_value  # default: the model's
+        d = node.describe_parameter("assumed_compliance")
+        assert d.floating_point_range[0].from_value == 0.0 and d.floating_point_range[0].to_value == 1.0
+        assert not node.set_parameters([Parameter("assumed_compliance", value=1.5)])[0].successful
+        assert node.set_parameters([Parameter("beta", value=0.4)])[0].successful  # not set: follows the model
+        new_model_value = float(getattr(node.planner, "compliance_prior", 1.0))
+        assert node.get_parameter("assumed_compliance").value == new_model_value
+        assert node.set_parameters([Parameter("assumed_compliance", value=0.35)])[0].successful
+        if hasattr(node.planner, "compliance_prior"):
+            assert node.planner.compliance_prior == 0.35
+        assert node.set_parameters([Parameter("beta", value=0.2)])[0].successful  # explicit: survives
+        assert node.get_parameter("assumed_compliance").value == 0.35
+        if hasattr(node.planner, "compliance_prior"):
+            assert node.planner.compliance_prior == 0.35
+        explicit = PolicyNode(planner=load_planner("l2b_sarl", 0.2, num_threads=1), context=ctx,
+                              parameter_overrides=[Parameter("assumed_compliance", value=0.6)])
+        ex.add_node(explicit)
+        assert explicit.get_parameter("assumed_compliance").value == 0.6
+        if hasattr(explicit.planner, "compliance_prior"):
+            assert explicit.planner.compliance_prior == 0.6
+
+
+# -- end to end --------------------------------------------------------------------------------------
+def test_beep_reaches_crowd_sim_end_to_end_without_use_sim_time():
+    """The card's commands: crowd_sim + policy with no extra flag (the policy follows /clock)."""
     with ros_context() as (ctx, ex):
         sim_node(ctx, ex, num_humans=5, episodes=1)
-        planner = StubPlanner(vx=0.0, vy=1.0, beep=True)
-        pol = PolicyNode(planner=planner, context=ctx, parameter_overrides=[Parameter("use_sim_time", value=True)])
+        planner = StubPlanner(vx=0.0, vy=1.0, beep=True)  # world +y: straight to the goal
+        pol = PolicyNode(planner=planner, context=ctx)  # no use_sim_time, no trigger
         ex.add_node(pol)
         fake = FakePolicy(ctx, ex)  # only listens (never replies)
         seen = []
         fake.node.create_subscription(Bool, "beep", lambda m: seen.append(m.data), CMD_QOS)
         spin = spinner(ex)
         wait_for(lambda: fake.episodes, 20, spin, "an episode")
-        assert seen and all(seen)
-        assert fake.episodes[0]["beeps"] == fake.episodes[0]["steps"] > 0
-        assert fake.episodes[0]["cmd_timeouts"] == 0
-        assert pol.latency_stats()["decisions"] == fake.episodes[0]["steps"]
+        assert pol.get_parameter("use_sim_time").value is True and pol._trigger() == "stamp"
+        ep = fake.episodes[0]
+        # at most one stop (no beep) while the policy waited on wall time for inputs, then one beep per step
+        assert seen[seen.index(True):] == [True] * ep["steps"] and seen.count(False) <= 1
+        assert ep["beeps"] == ep["steps"] > 0 and ep["cmd_timeouts"] == 0
+        assert pol.latency_stats()["decisions"] == ep["steps"]
+        # /odom (REP 105): facing the goal (+y), the body-frame twist points ahead; the body-frame
+        # commands, read back by crowd_sim in the same convention, drive the robot straight to +y
+        assert all(m.pose.pose.orientation.z == pytest.approx(math.sin(math.pi / 4)) for m in fake.odom)
+        assert all(abs(m.twist.twist.linear.y) < 1e-9 for m in fake.odom)
+        xs = [m.pose.pose.position.x for m in fake.odom]
+        ys = [m.pose.pose.position.y for m in fake.odom]
+        assert max(map(abs, xs)) < 1e-9 and np.diff(ys) == pytest.approx(0.25)

@@ -2,7 +2,10 @@
 
 Publishes  /humans (PointCloud2), /odom (Odometry), /goal (PoseStamped, transient local),
            /crowd_sim/markers (MarkerArray), /clock (simulated time), /crowd_sim/episode (JSON lines).
-Subscribes /cmd_vel (Twist, map-frame linear.x/y), /beep (Bool).  Service /crowd_sim/reset (Trigger).
+Subscribes /cmd_vel (Twist: linear.x/y in the robot's body frame, REP 103, or in frame_id with
+cmd_vel_frame world; angular.z turns the holonomic robot), /beep (Bool).  Service /crowd_sim/reset.
+/odom (REP 105): pose and yaw in frame_id, twist in the body frame; the robot faces its goal at the
+start of every episode and turns only by angular.z.
 
 Modes: ``lockstep`` publishes an observation, then steps once a /cmd_vel and a /beep arrived for it
 (or after ``cmd_timeout`` wall seconds with a stop and a warning): deterministic, equal to the offline
@@ -45,6 +48,7 @@ from l2b_nav.sim.world import World
 
 NODE_NAME = "crowd_sim"
 READ_ONLY = ("mode", "real_time_factor", "first_case", "frame_id")
+BODY_FRAME = "base_link"
 
 def _qos(depth: int, durability: DurabilityPolicy = DurabilityPolicy.VOLATILE) -> QoSProfile:
     """A reliable keep-last profile; every topic here differs only in depth and durability."""
@@ -103,7 +107,9 @@ class CrowdSimNode(Node):
         self.episode_start_ns = 0
         self.obs_ns: int | None = None  # stamp of the observation awaiting a command (lockstep)
         self.obs_wall = 0.0
-        self.cmd = np.zeros(2)
+        self.cmd = np.zeros(2)  # linear.x, linear.y as received (body frame by default)
+        self.cmd_wz = 0.0  # angular.z [rad/s]
+        self.yaw = 0.0  # robot heading in frame_id
         self.cmd_wall = -math.inf
         self.got_cmd = self.got_beep = False
         self.beep = False
@@ -161,6 +167,8 @@ class CrowdSimNode(Node):
                                     "(change the parameters and call crowd_sim/reset)")
             return
         self.world = World(cfg, scenario, record=bool(self.p["plots_dir"]))
+        start, goal = self.world.robot_pos, self.world.robot_goal
+        self.yaw = math.atan2(goal[1] - start[1], goal[0] - start[0])  # facing the goal
         if self.episode > 0:
             self.sim_ns += round(cfg.time_step * 1e9)  # the first observation is strictly after the last
         self.episode_start_ns = self.sim_ns
@@ -182,16 +190,21 @@ class CrowdSimNode(Node):
         self.sim_ns = self.episode_start_ns + round(w.time * 1e9)
         header = self._header(self.sim_ns)
         self.pub_clock.publish(ClockMsg(clock=header.stamp))
-        self.pub_odom.publish(conv.robot_to_odom(w.robot_pos, w.robot_vel, header))
+        self.pub_odom.publish(conv.robot_to_odom(w.robot_pos, w.robot_vel, header, self.yaw, BODY_FRAME))
         self.pub_humans.publish(conv.humans_to_cloud(w.human_states(), header))
         if self.pub_markers.get_subscription_count() > 0:
             self.pub_markers.publish(self._markers(header))
         self.obs_ns, self.obs_wall = self.sim_ns, time.monotonic()
         self.got_cmd = self.got_beep = False
 
-    def _step(self, vx: float, vy: float, beep: bool) -> None:
+    def _step(self, vx: float, vy: float, beep: bool, wz: float = 0.0) -> None:
+        """One simulation step with the command (vx, vy) as received (see cmd_vel_frame) and turn rate wz."""
         w = self.world
+        if self.p["cmd_vel_frame"] == "body":
+            vx, vy = conv.rotate(vx, vy, self.yaw)  # body -> frame_id with the yaw the policy was shown
         res = w.step(vx, vy, beep)
+        if wz:
+            self.yaw = math.remainder(self.yaw + wz * w.cfg.time_step, math.tau)
         self.obs_ns = None
         if res.outcome is None:
             self._publish_observation()
@@ -244,14 +257,15 @@ class CrowdSimNode(Node):
 
     # -- commands ----------------------------------------------------------------------------------
     def _on_cmd(self, msg: Twist) -> None:
-        vx, vy = msg.linear.x, msg.linear.y
-        if not (math.isfinite(vx) and math.isfinite(vy)):
-            self.get_logger().warning(f"ignoring non-finite /cmd_vel ({vx}, {vy}): robot stops",
+        vx, vy, wz = msg.linear.x, msg.linear.y, msg.angular.z
+        if not (math.isfinite(vx) and math.isfinite(vy) and math.isfinite(wz)):
+            self.get_logger().warning(f"ignoring non-finite /cmd_vel (linear {vx}, {vy}, angular {wz}): robot stops",
                                       throttle_duration_sec=2.0)
-            vx = vy = 0.0
+            vx = vy = wz = 0.0
         elif math.hypot(vx, vy) > self.cfg.v_pref + 1e-9:
             self.get_logger().debug(f"/cmd_vel speed {math.hypot(vx, vy):.3f} m/s clipped to v_pref")
         self.cmd = np.array([vx, vy])
+        self.cmd_wz = wz
         self.cmd_wall = time.monotonic()
         self.got_cmd = True
         self._maybe_step_lockstep()
@@ -267,7 +281,7 @@ class CrowdSimNode(Node):
         if self.got_cmd and self.got_beep:
             cmd, beep = self.cmd, self.beep
             self.beep = False
-            self._step(cmd[0], cmd[1], beep)
+            self._step(cmd[0], cmd[1], beep, self.cmd_wz)
 
     def _peers_ready(self) -> bool:
         return (self.pub_humans.get_subscription_count() > 0 and self.pub_odom.get_subscription_count() > 0
@@ -309,11 +323,11 @@ class CrowdSimNode(Node):
             if math.isfinite(age):
                 self.get_logger().warning(f"no /cmd_vel for {age:.2f} s (cmd_timeout={self.p['cmd_timeout']} s): "
                                           "robot stopped", throttle_duration_sec=5.0)
-            vx = vy = 0.0
+            vx = vy = wz = 0.0
         else:
-            vx, vy = self.cmd
+            (vx, vy), wz = self.cmd, self.cmd_wz
         beep, self.beep = self.beep, False
-        self._step(vx, vy, beep)
+        self._step(vx, vy, beep, wz)
 
     # -- markers -----------------------------------------------------------------------------------
     def _markers(self, header: Header) -> MarkerArray:

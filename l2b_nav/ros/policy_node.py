@@ -1,36 +1,94 @@
 """policy: runs a trained (L2B-)SARL planner on observed pedestrians; publishes /cmd_vel and /beep.
 
-Subscribes /humans (PointCloud2), /odom (Odometry), /goal (PoseStamped, transient local). For every
-observation stamp for which it holds both humans and odometry it publishes exactly one /cmd_vel
-(Twist, map-frame linear.x/y) and one /beep (Bool). Without a goal, with a stale or malformed
-observation, or when the decision fails, that reply is a stop and no beep, with a throttled log
-saying why. Episode time for the planner is the observation stamp minus the goal stamp.
+Subscribes /humans (PointCloud2), /odom (Odometry), /goal (PoseStamped, transient local). Two triggers
+(parameter ``trigger``):
+
+- ``stamp`` (crowd_sim): one reply (/cmd_vel + /beep) for every stamp that /humans and /odom share,
+  decided on that pair: exactly the offline evaluator's decisions in lockstep.
+- ``rate`` (a robot): a timer at ``control_rate`` decides from the latest /humans and the latest
+  /odom, each checked for age, pedestrians predicted forward to the decision time.
+- ``auto`` (default): ``stamp`` while the node runs on simulated time (``use_sim_time``), else ``rate``.
+
+When ``use_sim_time`` was not set by the user, the node follows /clock while a publisher of it exists
+(one log line each way), so ``ros2 run l2b_nav policy`` works as typed next to crowd_sim and stays on
+wall time on a robot. /cmd_vel is the body-frame velocity (REP 103) by default. Without a goal, with
+stale, malformed or inconsistent (frames) inputs, or when the decision fails, the reply is a stop
+and no beep, with a throttled log saying why; silence stops the robot within ``observation_timeout``
+of wall time whatever the ROS clock does. ``policy``, ``beta`` and ``model_path`` switch the model
+live (a failed load keeps the old one and answers the set with the reason).
 """
 from __future__ import annotations
 
 import gc
+import inspect
 import sys
 import time
 from collections import deque
+from dataclasses import dataclass
 
 import numpy as np
 from geometry_msgs.msg import Twist
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from std_msgs.msg import Bool
 
 from l2b_nav.ros import conversions as conv
 from l2b_nav.ros.crowd_sim_node import CMD_QOS, LATCHED_QOS, OBS_QOS
-from l2b_nav.ros.params import BUILTIN_POLICY_DEFAULTS, POLICY_SPECS, ParameterError, declare, defaults
+from l2b_nav.ros.params import (
+    ASSUMED_COMPLIANCE,
+    BUILTIN_POLICY_DEFAULTS,
+    POLICY_SPECS,
+    ParameterError,
+    declare,
+    defaults,
+)
 from l2b_nav.ros.spin import run_node
+from l2b_nav.ros.tracking import VelocityEstimator
 
 NODE_NAME = "policy"
-READ_ONLY = ("policy", "beta", "model_path", "num_threads")
+READ_ONLY = ("num_threads", "trigger", "control_rate")
+MODEL_PARAMS = ("policy", "beta", "model_path")
 GOAL_WAIT_S = 0.5  # wall seconds an observation may wait for the first goal before the robot is stopped
+WATCHDOG_PERIOD_S = 0.05  # steady clock: how often silence is checked
+CLOCK_CHECK_S = 0.5  # steady clock: how often the node looks for a /clock publisher (use_sim_time not set)
+CLOCK_GONE_CHECKS = 2  # consecutive checks without a /clock publisher before going back to wall time
+
+
+@dataclass
+class Humans:
+    stamp: int  # ns, header stamp
+    arrival: float  # steady clock [s] when it arrived
+    states: np.ndarray  # (N, 5) px, py, vx, vy, radius at ``stamp``
+    ids: np.ndarray | None
+    frame: str
+
+
+@dataclass
+class Odom:
+    stamp: int
+    arrival: float
+    pos: np.ndarray
+    vel: np.ndarray  # world frame
+    yaw: float
+    frame: str
+
+
+@dataclass
+class Goal:
+    stamp: int
+    start: int  # ns: the episode's start for the planner's time (the stamp; arrival if the stamp is 0)
+    xy: np.ndarray
+    frame: str
+
+
+def _one_line(exc: Exception) -> str:
+    text = str(exc).strip().splitlines()
+    return text[0] if text else exc.__class__.__name__
 
 
 class PolicyNode(Node):
-    """Decision maker: one reply (cmd_vel + beep) per observation stamp."""
+    """Decision maker: /humans + /odom + /goal -> /cmd_vel + /beep."""
 
     def __init__(self, planner=None, **node_kwargs):
         super().__init__(NODE_NAME, **node_kwargs)
@@ -39,39 +97,79 @@ class PolicyNode(Node):
         self.pub_beep = self.create_publisher(Bool, "beep", CMD_QOS)
         values = defaults(NODE_NAME, POLICY_SPECS, BUILTIN_POLICY_DEFAULTS, "policy.yaml")
         self.p = declare(self, POLICY_SPECS, values, read_only=READ_ONLY)
+        overrides = getattr(self, "_parameter_overrides", {})  # -p / --params-file / parameter_overrides
+        self._sim_time_explicit = "use_sim_time" in overrides
+        self._compliance_explicit = "assumed_compliance" in overrides
+        self._auto_clock = False  # True while this node itself changes use_sim_time
+        self._clock_gone = 0
+        self._pending = None  # (model key, planner or None, error) loaded by the pre-set callback
+        self._auto_compliance = False  # the pending set's assumed_compliance came with a model switch
         if planner is None:
-            from l2b_nav.learn.planner import load_planner
-            planner = load_planner(policy=self.p["policy"], beta=self.p["beta"],
-                                   model_path=self.p["model_path"] or None, num_threads=self.p["num_threads"])
-        self.planner = planner
-        cfg = planner.env_cfg
-        self._warm_up()
-        self.robot_radius, self.v_pref, self.r_b = cfg.robot_radius, cfg.v_pref, cfg.beep_range
+            planner = self._load(self.p)
+        self._install(planner)
+        value = declare(self, {"assumed_compliance": ASSUMED_COMPLIANCE},
+                        {"assumed_compliance": float(getattr(planner, "compliance_prior", 1.0))})
+        self._apply_compliance(value["assumed_compliance"])
+        self.add_pre_set_parameters_callback(self._pre_set_parameters)
         self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.add_post_set_parameters_callback(self._post_set_parameters)
 
-        self.humans: tuple[int, np.ndarray] | None = None
-        self.odom: tuple[int, np.ndarray, np.ndarray] | None = None
-        self.goal: tuple[int, np.ndarray] | None = None
-        self.answered_ns = -1  # latest observation stamp answered
-        self.answered_ros_ns: int | None = None  # ROS time when it was answered
+        self.humans: Humans | None = None
+        self.odom: Odom | None = None
+        self.goal: Goal | None = None
+        self.estimator = VelocityEstimator(self.p["max_human_speed"], self.p["observation_timeout"])
+        self.answered_ns = -1  # stamp trigger: latest observation stamp answered
+        self.answered_at: tuple[int, float] | None = None  # (ROS ns, steady s) of the latest reply
         self.latencies: deque[float] = deque(maxlen=10_000)  # seconds, observation complete -> published
         self.decisions = self.stops = self.beeps = 0
         self.waiting_since: float | None = None  # wall time an observation started waiting for a goal
+        self._said_estimating = False
+        self._waiting_stop_sent = False  # rate trigger: the stop for missing inputs went out
+        self.steady = Clock(clock_type=ClockType.STEADY_TIME)
         # The goal subscription first: when a new goal and an observation are ready at once, the
         # executor serves entities in creation order, so the observation is decided with the new goal.
         self.sub_goal = self.create_subscription(conv.PoseStamped, "goal", self._on_goal, LATCHED_QOS)
         self.sub_humans = self.create_subscription(conv.PointCloud2, "humans", self._on_humans, OBS_QOS)
         self.sub_odom = self.create_subscription(conv.Odometry, "odom", self._on_odom, OBS_QOS)
-        self.watchdog = self.create_timer(self.p["observation_timeout"], self._on_watchdog)
-        self.report_timer = self.create_timer(self.p["latency_report_period"], self.report_latency,
-                                              clock=Clock(clock_type=ClockType.STEADY_TIME))
-        self.goal_wait_timer = self.create_timer(0.05, self._on_goal_wait,
-                                                 clock=Clock(clock_type=ClockType.STEADY_TIME))
-        meta = getattr(planner, "meta", {}) or {}
+        rate = self.p["control_rate"] or 1.0 / planner.env_cfg.time_step
+        self.control_rate = rate
+        self.control_timer = None
+        if self.p["trigger"] != "stamp":  # on the node's clock: ROS time (simulated time under use_sim_time)
+            self.control_timer = self.create_timer(1.0 / rate, self._on_control_tick)
+        self.watchdog = self.create_timer(WATCHDOG_PERIOD_S, self._on_watchdog, clock=self.steady)
+        self.report_timer = self.create_timer(self.p["latency_report_period"], self.report_latency, clock=self.steady)
+        self.goal_wait_timer = self.create_timer(0.05, self._on_goal_wait, clock=self.steady)
+        self.clock_timer = None
+        if not self._sim_time_explicit:
+            self.clock_timer = self.create_timer(CLOCK_CHECK_S, self._follow_clock, clock=self.steady)
+        clock = ("simulated time (use_sim_time set)" if self._sim_time() else "wall time (use_sim_time set)") \
+            if self._sim_time_explicit else "wall time, following /clock when a publisher of it appears"
         self.get_logger().info(
-            f"policy={meta.get('policy', self.p['policy'])} beta={meta.get('beta', self.p['beta'])} "
-            f"v_pref={self.v_pref} r_b={self.r_b} actions={len(getattr(planner, 'actions', []))} "
-            f"threads={self.p['num_threads']} model={self.p['model_path'] or 'bundled'}")
+            f"{self._model_line()} trigger={self.p['trigger']} control_rate={rate:g} Hz "
+            f"cmd_vel_frame={self.p['cmd_vel_frame']} threads={self.p['num_threads']} clock: {clock}")
+
+    # -- model -------------------------------------------------------------------------------------
+    def _load(self, p: dict):
+        from l2b_nav.learn.planner import load_planner
+        return load_planner(policy=p["policy"], beta=p["beta"], model_path=p["model_path"] or None,
+                            num_threads=p["num_threads"])
+
+    def _install(self, planner) -> None:
+        self.planner = planner
+        cfg = planner.env_cfg
+        self.robot_radius, self.v_pref, self.r_b = cfg.robot_radius, cfg.v_pref, cfg.beep_range
+        try:
+            self._decide_takes_ids = "ids" in inspect.signature(planner.decide).parameters
+        except (TypeError, ValueError):
+            self._decide_takes_ids = False
+        self._warm_up()
+        self._reset_planner()
+
+    def _model_line(self) -> str:
+        meta = getattr(self.planner, "meta", {}) or {}
+        return (f"policy={meta.get('policy', self.p['policy'])} beta={meta.get('beta', self.p['beta'])} "
+                f"v_pref={self.v_pref} r_b={self.r_b} actions={len(getattr(self.planner, 'actions', []))} "
+                f"model={self.p['model_path'] or 'bundled'}")
 
     def _warm_up(self) -> None:
         """A few throw-away decisions (torch's first calls are slow) so the first real one is on time."""
@@ -86,76 +184,271 @@ class PolicyNode(Node):
         gc.collect()
         gc.freeze()  # long-lived objects out of the collector's way: fewer pauses while deciding
 
+    def _reset_planner(self) -> None:
+        """A new episode (new goal, restarted stream, new model): the planner forgets who responded to beeps."""
+        reset = getattr(self.planner, "reset", None)
+        if callable(reset):
+            reset()
+
+    def _apply_compliance(self, value: float) -> None:
+        if hasattr(self.planner, "compliance_prior"):
+            self.planner.compliance_prior = float(value)
+
+    # -- parameters --------------------------------------------------------------------------------
+    def _pre_set_parameters(self, params: list[Parameter]) -> list[Parameter]:
+        """Load the model a policy/beta/model_path change asks for (before validation, so that the new
+        model's compliance_prior can be set alongside unless the user chose assumed_compliance)."""
+        self._pending, self._auto_compliance = None, False
+        names = {prm.name for prm in params}
+        if not names & set(MODEL_PARAMS):
+            return params
+        new = dict(self.p)
+        try:
+            for prm in params:
+                if prm.name in MODEL_PARAMS:
+                    new[prm.name] = POLICY_SPECS[prm.name].check(prm.name, prm.value)
+        except ParameterError:
+            return params  # rejected by validation (descriptor range or _on_set_parameters)
+        key = tuple(new[k] for k in MODEL_PARAMS)
+        if key == tuple(self.p[k] for k in MODEL_PARAMS):
+            return params
+        if new["model_path"] and "beta" in names and "model_path" not in names:
+            self._pending = (key, None, f"beta={new['beta']!r} picks a bundled model, but model_path="
+                                        f"{new['model_path']!r} is set: set model_path to '' as well")
+            return params
+        try:
+            planner = self._load(new)
+        except Exception as exc:  # noqa: BLE001 - a failed load keeps the old model and says why
+            self._pending = (key, None, f"model not switched: {_one_line(exc)}")
+            return params
+        self._pending = (key, planner, None)
+        if not self._compliance_explicit and "assumed_compliance" not in names \
+                and hasattr(planner, "compliance_prior"):
+            self._auto_compliance = True  # the new model's own value, not the user's choice
+            params = [*params, Parameter("assumed_compliance", value=float(planner.compliance_prior))]
+        return params
+
     def _on_set_parameters(self, params):
         from rcl_interfaces.msg import SetParametersResult
+        specs = {**POLICY_SPECS, "assumed_compliance": ASSUMED_COMPLIANCE}
+        new = dict(self.p)
         for prm in params:
-            if prm.name in POLICY_SPECS:
+            if prm.name in READ_ONLY:
+                return SetParametersResult(successful=False, reason=f"{prm.name} cannot change at run time; "
+                                                                    "restart the node with the new value")
+            if prm.name in specs:
                 try:
-                    POLICY_SPECS[prm.name].check(prm.name, prm.value)
+                    value = specs[prm.name].check(prm.name, prm.value)
                 except ParameterError as exc:
                     return SetParametersResult(successful=False, reason=str(exc))
+                if prm.name in new:
+                    new[prm.name] = value
+        key = tuple(new[k] for k in MODEL_PARAMS)
+        if key != tuple(self.p[k] for k in MODEL_PARAMS):
+            pending = self._pending
+            if pending is None or pending[0] != key:
+                return SetParametersResult(successful=False, reason="model not switched: internal error "
+                                                                    "(no model loaded for this change)")
+            if pending[2] is not None:
+                self.get_logger().error(pending[2])
+                return SetParametersResult(successful=False, reason=pending[2])
+        return SetParametersResult(successful=True)
+
+    def _post_set_parameters(self, params) -> None:
+        names = {prm.name for prm in params}
         for prm in params:
             if prm.name in self.p:
                 self.p[prm.name] = prm.value
-        return SetParametersResult(successful=True)
+        if "use_sim_time" in names and not self._auto_clock:
+            self._sim_time_explicit = True  # the user chose: stop following /clock on our own
+        if names & {"max_human_speed", "observation_timeout"}:
+            self.estimator.max_speed = self.p["max_human_speed"]
+            self.estimator.forget_s = self.p["observation_timeout"]
+        pending, self._pending = self._pending, None
+        auto, self._auto_compliance = self._auto_compliance, False
+        if pending is not None and pending[1] is not None and names & set(MODEL_PARAMS):
+            self._install(pending[1])  # between two decisions: callbacks never run during one
+            self.get_logger().info(f"model switched: {self._model_line()}")
+        if "assumed_compliance" in names and not auto:
+            self._compliance_explicit = True  # the user's value: it survives later model switches
+        self._apply_compliance(self.get_parameter("assumed_compliance").value)
+
+    # -- clock -------------------------------------------------------------------------------------
+    def _sim_time(self) -> bool:
+        return bool(self.get_parameter("use_sim_time").value)
+
+    def _trigger(self) -> str:
+        t = self.p["trigger"]
+        return t if t != "auto" else ("stamp" if self._sim_time() else "rate")
+
+    def _set_sim_time(self, on: bool, why: str) -> None:
+        self._auto_clock = True
+        try:
+            self.set_parameters([Parameter("use_sim_time", value=on)])
+        finally:
+            self._auto_clock = False
+        self.get_logger().info(why)
+
+    def _follow_clock(self, now_check: bool = False) -> None:
+        """use_sim_time not set by the user: follow /clock while a publisher of it exists."""
+        if self._sim_time_explicit:
+            return
+        has_clock = self.count_publishers("/clock") > 0
+        if has_clock and not self._sim_time():
+            self._clock_gone = 0
+            self._set_sim_time(True, "a /clock publisher appeared: following /clock (use_sim_time true, trigger "
+                                     f"{self._trigger()}); run with -p use_sim_time:=false to stay on wall time")
+        elif not has_clock and self._sim_time() and not now_check:
+            self._clock_gone += 1
+            if self._clock_gone >= CLOCK_GONE_CHECKS:
+                self._clock_gone = 0
+                self._set_sim_time(False, "no /clock publisher any more: back on wall time (use_sim_time false, "
+                                          f"trigger {self._trigger()})")
+        elif has_clock:
+            self._clock_gone = 0
 
     # -- inputs ------------------------------------------------------------------------------------
     def _on_goal(self, msg) -> None:
         try:
-            self.goal = (conv.to_ns(msg.header.stamp), conv.pose_to_goal(msg))
+            xy = conv.pose_to_goal(msg)
         except conv.ObservationError as exc:
             self.get_logger().error(f"{exc}: goal ignored", throttle_duration_sec=2.0)
             return
-        self._maybe_decide()
+        stamp, frame = conv.to_ns(msg.header.stamp), msg.header.frame_id
+        g = self.goal
+        if g is not None and g.stamp == stamp and g.frame == frame and np.array_equal(g.xy, xy):
+            return  # the same goal again (latched re-delivery)
+        start = stamp
+        if stamp == 0 and self._trigger() == "rate":  # an unstamped goal (ros2 topic pub): starts on arrival
+            start = self.get_clock().now().nanoseconds
+        self.goal = Goal(stamp, start, xy, frame)
+        self._reset_planner()
+        if self._trigger() == "stamp":
+            self._decide_stamp()
 
     def _on_goal_wait(self) -> None:
         if self.waiting_since is not None and time.monotonic() - self.waiting_since >= GOAL_WAIT_S:
-            self._maybe_decide()
+            self._decide_stamp()
 
     def _on_humans(self, msg) -> None:
-        got = self._convert(msg, conv.cloud_to_humans)
-        if got is not None:
-            self.humans = got
-            self._maybe_decide()
+        stamp = conv.to_ns(msg.header.stamp)
+        if self._old(stamp, self.humans):
+            return
+        try:
+            det = conv.cloud_to_detections(msg)
+        except conv.ObservationError as exc:
+            self._bad_input(stamp, f"{exc}: observation dropped, robot stopped")
+            return
+        ids = det.ids
+        if det.vel is None:
+            if not self._said_estimating:
+                self._said_estimating = True
+                how = "by id" if ids is not None else "by nearest neighbour (no id field)"
+                self.get_logger().info(f"/humans has no vx, vy: velocities estimated from consecutive clouds {how}"
+                                       + ("" if det.radius is not None else
+                                          f", radius {self.p['default_human_radius']} m (no radius field)"))
+            vel, ids = self.estimator.update(stamp * 1e-9, det.xy, ids)
+            det.vel = vel
+        states = det.humans(self.p["default_human_radius"])
+        self.humans = Humans(stamp, time.monotonic(), states, ids, msg.header.frame_id)
+        self._maybe_follow_clock()
+        if self._trigger() == "stamp":
+            self._decide_stamp()
 
     def _on_odom(self, msg) -> None:
-        got = self._convert(msg, conv.odom_to_robot)
-        if got is not None:
-            stamp, (pos, vel) = got
-            self.odom = (stamp, pos, vel)
-            self._maybe_decide()
-
-    def _convert(self, msg, convert):
-        """(stamp, convert(msg)) for a new observation; None for an old or malformed one (then: stop)."""
         stamp = conv.to_ns(msg.header.stamp)
-        if stamp <= self.answered_ns and not self._time_jumped_back(stamp):
-            return None
+        if self._old(stamp, self.odom):
+            return
         try:
-            return stamp, convert(msg)
+            pos, vel, yaw = conv.odom_to_robot(msg)
         except conv.ObservationError as exc:
-            self.get_logger().error(f"{exc}: observation dropped, robot stopped", throttle_duration_sec=2.0)
-            self._reply_stop(stamp)
-            return None
+            self._bad_input(stamp, f"{exc}: observation dropped, robot stopped")
+            return
+        self.odom = Odom(stamp, time.monotonic(), pos, vel, yaw, msg.header.frame_id)
+        self._maybe_follow_clock()
+        if self._trigger() == "stamp":
+            self._decide_stamp()
 
-    def _time_jumped_back(self, stamp: int) -> bool:
-        """Stamps far behind the last answered one: the source restarted (e.g. a new crowd_sim). Start over."""
-        if self.answered_ns - stamp <= self.p["observation_timeout"] * 1e9:
+    def _maybe_follow_clock(self) -> None:
+        if not self._sim_time_explicit and not self._sim_time():
+            self._follow_clock(now_check=True)  # before deciding on this input with the wrong clock
+
+    def _bad_input(self, stamp: int, line: str) -> None:
+        self.get_logger().error(line, throttle_duration_sec=2.0)
+        if self._trigger() == "stamp":
+            self._reply_stop(stamp)
+        else:
+            self.humans = self.odom = None  # no decision on older data until good inputs arrive again
+            self._stop()
+
+    def _old(self, stamp: int, latest) -> bool:
+        """True for an input to ignore: already answered (stamp trigger) or not newer than the latest one
+        of its topic (rate trigger). Stamps far behind mean a restarted source: start over."""
+        if self._trigger() == "stamp":
+            ref = self.answered_ns
+        elif latest is None:
             return False
-        self.get_logger().info(f"observation stamps jumped back by {(self.answered_ns - stamp) * 1e-9:.2f} s "
+        else:
+            ref = latest.stamp
+        if stamp > ref:
+            return False
+        return not self._time_jumped_back(stamp, ref)
+
+    def _time_jumped_back(self, stamp: int, ref: int) -> bool:
+        """Stamps far behind the last ones: the source restarted (e.g. a new crowd_sim). Start over."""
+        if ref - stamp <= self.p["observation_timeout"] * 1e9:
+            return False
+        self.get_logger().info(f"observation stamps jumped back by {(ref - stamp) * 1e-9:.2f} s "
                                "(source restarted?): starting over")
         self.answered_ns, self.humans, self.odom = -1, None, None
-        if self.goal is not None and self.goal[0] > stamp:
+        self.estimator.reset()
+        self._reset_planner()
+        if self.goal is not None and self.goal.stamp > stamp:
             self.goal = None  # from before the restart; the new source publishes its own (latched)
         return True
 
-    # -- decisions ---------------------------------------------------------------------------------
-    def _maybe_decide(self) -> None:
-        if self.humans is None or self.odom is None or self.humans[0] != self.odom[0] \
-                or self.humans[0] <= self.answered_ns:
+    # -- checks shared by both triggers ------------------------------------------------------------
+    def _frames_differ(self, h: Humans, o: Odom, g: Goal) -> str | None:
+        for what, frame in (("/humans", h.frame), ("/goal", g.frame)):
+            if frame != o.frame:
+                return (f"frames differ: {what} is in {frame!r} but /odom in {o.frame!r} (the policy has no TF; "
+                        "publish /humans, /odom and /goal in one frame): robot stopped")
+        return None
+
+    def _stale(self, items, now_ros: int, now_steady: float, future: bool = False) -> str | None:
+        """A reason if any (name, stamp, arrival) input is older than observation_timeout (ROS or wall);
+        with ``future``, also if it is stamped that far ahead of the ROS clock (clocks that disagree)."""
+        limit = self.p["observation_timeout"]
+        for name, stamp, arrival in items:
+            age = (now_ros - stamp) * 1e-9
+            wall = now_steady - arrival
+            if age > limit or (future and age < -limit):
+                hint = "" if self._sim_time() else \
+                    " (with crowd_sim, which stamps with simulated time, run with -p use_sim_time:=true)"
+                return (f"stale observation: {name} is {age:.3g} s old by its stamp (> observation_timeout="
+                        f"{limit} s): robot stopped{hint}" if age > 0 else
+                        f"{name} is stamped {-age:.3g} s in the future (clocks disagree): robot stopped")
+            if wall > limit:
+                return (f"stale observation: {name} arrived {wall:.3g} s ago (wall time, > observation_timeout="
+                        f"{limit} s): robot stopped")
+        return None
+
+    def _decide(self, robot: np.ndarray, humans: np.ndarray, t: float, ids):
+        if self._decide_takes_ids:
+            return self.planner.decide(robot, humans, t, ids=ids)
+        return self.planner.decide(robot, humans, t)
+
+    def _robot(self, o: Odom, g: Goal) -> np.ndarray:
+        return np.array([o.pos[0], o.pos[1], o.vel[0], o.vel[1], self.robot_radius, g.xy[0], g.xy[1],
+                         self.v_pref, 0.0, self.r_b])
+
+    # -- stamp trigger -----------------------------------------------------------------------------
+    def _decide_stamp(self) -> None:
+        h, o = self.humans, self.odom
+        if h is None or o is None or h.stamp != o.stamp or h.stamp <= self.answered_ns:
             return
         t0 = time.perf_counter()
-        stamp, humans = self.humans
-        _, pos, vel = self.odom
+        stamp = h.stamp
         log = self.get_logger()
         if self.goal is None:
             # The goal (latched) may still be on its way at start-up: wait up to GOAL_WAIT_S, then stop.
@@ -166,58 +459,104 @@ class PolicyNode(Node):
             log.warning("no goal received on goal yet: robot stopped", throttle_duration_sec=5.0)
             self._reply_stop(stamp)
             return
-        goal_ns, goal = self.goal
-        if goal_ns > stamp:
-            log.warning("observation is older than the current goal: robot stopped", throttle_duration_sec=5.0)
+        g = self.goal
+        why = self._frames_differ(h, o, g)
+        if why is None and g.stamp > stamp:
+            why = "observation is older than the current goal: robot stopped"
+        if why is None:
+            why = self._stale([("the observation", stamp, min(h.arrival, o.arrival))],
+                              self.get_clock().now().nanoseconds, time.monotonic())
+        if why is not None:
+            log.warning(why, throttle_duration_sec=5.0)
             self._reply_stop(stamp)
             return
-        age = (self.get_clock().now().nanoseconds - stamp) * 1e-9
-        if age > self.p["observation_timeout"]:
-            hint = "" if self.get_parameter("use_sim_time").value else \
-                " (with crowd_sim, which stamps with simulated time, run with -p use_sim_time:=true)"
-            log.warning(f"stale observation ({age:.3g} s old > observation_timeout="
-                        f"{self.p['observation_timeout']} s): robot stopped{hint}", throttle_duration_sec=5.0)
-            self._reply_stop(stamp)
-            return
-        robot = np.array([pos[0], pos[1], vel[0], vel[1], self.robot_radius, goal[0], goal[1], self.v_pref, 0.0,
-                          self.r_b])
         try:
-            d = self.planner.decide(robot, humans, (stamp - goal_ns) * 1e-9)
+            d = self._decide(self._robot(o, g), h.states, (stamp - g.start) * 1e-9, h.ids)
             vx, vy, beep = float(d.vx), float(d.vy), bool(d.beep)
         except Exception as exc:  # noqa: BLE001 - any failure must stop the robot, not the node
-            log.error(f"decision failed ({exc.__class__.__name__}: {exc}): robot stopped",
-                      throttle_duration_sec=5.0)
+            log.error(f"decision failed ({exc.__class__.__name__}: {exc}): robot stopped", throttle_duration_sec=5.0)
             self._reply_stop(stamp)
             return
-        self._publish(stamp, vx, vy, beep)
+        self._publish(vx, vy, beep, o.yaw)
+        self.answered_ns = max(self.answered_ns, stamp)
+        self.waiting_since = None
+        self._count(t0, beep)
+
+    def _reply_stop(self, stamp: int) -> None:
+        self._stop()
+        self.answered_ns = max(self.answered_ns, stamp)
+        self.waiting_since = None
+
+    # -- rate trigger ------------------------------------------------------------------------------
+    def _on_control_tick(self) -> None:
+        if self._trigger() != "rate":
+            return
+        t0 = time.perf_counter()
+        log = self.get_logger()
+        h, o, g = self.humans, self.odom, self.goal
+        missing = [name for name, x in (("/humans", h), ("/odom", o), ("/goal", g)) if x is None]
+        if missing:
+            if not self._waiting_stop_sent:  # one stop per wait (no input at all: nothing to decide on)
+                log.warning(f"waiting for {' and '.join(missing)}: robot stopped", throttle_duration_sec=5.0)
+                self._stop()
+                self._waiting_stop_sent = True
+            return
+        self._waiting_stop_sent = False
+        now_ros, now_steady = self.get_clock().now().nanoseconds, time.monotonic()
+        why = self._frames_differ(h, o, g) or self._stale([("/humans", h.stamp, h.arrival),
+                                                           ("/odom", o.stamp, o.arrival)], now_ros, now_steady,
+                                                          future=True)
+        if why is not None:
+            log.warning(why, throttle_duration_sec=5.0)
+            self._stop()
+            return
+        humans = h.states.copy()
+        dt = max(0.0, (now_ros - h.stamp) * 1e-9)  # pedestrians predicted forward to the decision time
+        humans[:, :2] += humans[:, 2:4] * dt
+        try:
+            d = self._decide(self._robot(o, g), humans, max(0.0, (now_ros - g.start) * 1e-9), h.ids)
+            vx, vy, beep = float(d.vx), float(d.vy), bool(d.beep)
+        except Exception as exc:  # noqa: BLE001 - any failure must stop the robot, not the node
+            log.error(f"decision failed ({exc.__class__.__name__}: {exc}): robot stopped", throttle_duration_sec=5.0)
+            self._stop()
+            return
+        self._publish(vx, vy, beep, o.yaw)
+        self._count(t0, beep)
+
+    # -- outputs -----------------------------------------------------------------------------------
+    def _publish(self, vx: float, vy: float, beep: bool, yaw: float = 0.0) -> None:
+        cmd = Twist()
+        if self.p["cmd_vel_frame"] == "body":
+            vx, vy = conv.rotate(vx, vy, -yaw)  # REP 103: the robot's own frame
+        cmd.linear.x, cmd.linear.y = vx, vy
+        self.pub_cmd.publish(cmd)
+        self.pub_beep.publish(Bool(data=beep))
+        self.answered_at = (self.get_clock().now().nanoseconds, time.monotonic())
+
+    def _stop(self) -> None:
+        self.stops += 1
+        self._publish(0.0, 0.0, False)
+
+    def _count(self, t0: float, beep: bool) -> None:
         self.latencies.append(time.perf_counter() - t0)
         self.decisions += 1
         self.beeps += int(beep)
 
-    def _publish(self, stamp: int, vx: float, vy: float, beep: bool) -> None:
-        cmd = Twist()
-        cmd.linear.x, cmd.linear.y = vx, vy
-        self.pub_cmd.publish(cmd)
-        self.pub_beep.publish(Bool(data=beep))
-        self.answered_ns = max(self.answered_ns, stamp)
-        self.waiting_since = None
-        self.answered_ros_ns = self.get_clock().now().nanoseconds
-
-    def _reply_stop(self, stamp: int) -> None:
-        self.stops += 1
-        self._publish(stamp, 0.0, 0.0, False)
-
     def _on_watchdog(self) -> None:
-        """No fresh observation answered for observation_timeout (ROS time): make sure the robot stands."""
-        if self.answered_ros_ns is None:
+        """No reply for observation_timeout, by ROS time or by wall time: make sure the robot stands."""
+        if self.answered_at is None:
             return
-        now = self.get_clock().now().nanoseconds
-        if (now - self.answered_ros_ns) * 1e-9 > self.p["observation_timeout"]:
-            self.get_logger().warning(f"no observation for more than observation_timeout="
-                                      f"{self.p['observation_timeout']} s: robot stopped", throttle_duration_sec=10.0)
+        ros_ns, steady = self.answered_at
+        limit = self.p["observation_timeout"]
+        ros_silence = (self.get_clock().now().nanoseconds - ros_ns) * 1e-9
+        wall_silence = time.monotonic() - steady
+        if ros_silence > limit or wall_silence > limit:
+            which = f"{wall_silence:.2f} s wall time" if wall_silence > limit else f"{ros_silence:.2f} s ROS time"
+            self.get_logger().warning(f"no observation for {which} (> observation_timeout={limit} s): robot "
+                                      "stopped", throttle_duration_sec=10.0)
             self.pub_cmd.publish(Twist())
             self.pub_beep.publish(Bool(data=False))
-            self.answered_ros_ns = None  # one stop per silence
+            self.answered_at = None  # one stop per silence
 
     # -- latency -----------------------------------------------------------------------------------
     def latency_stats(self) -> dict:
