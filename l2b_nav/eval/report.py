@@ -48,11 +48,15 @@ def ranking(results: list[dict], names: list[str]) -> str:
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("results", type=Path, nargs="+", help="JSON files written by `eval --json`")
+    p.add_argument("results", type=Path, nargs="*", help="JSON files written by `eval --json`")
     p.add_argument("--rank", action="store_true",
                    help="rank the files by quality-bar criteria missed, then score (select on --stream val files)")
-    p.add_argument("--out", type=Path, default=None, help="write the Markdown here (default: print)")
+    p.add_argument("--out", type=Path, default=None,
+                   help="write the Markdown here (default: print); with --paper: the report folder (docs/report)")
     p.add_argument("--figures", type=Path, default=None, help="write success/beep-frequency PNGs here")
+    from .paper import add_arguments as add_paper_arguments  # the paper report (Table I, Fig. 4-6, claims)
+
+    add_paper_arguments(p)
 
 
 def markdown(results: list[dict]) -> str:
@@ -99,6 +103,12 @@ def figures(results: list[dict], out: Path) -> list[Path]:
 
 
 def main(args: argparse.Namespace) -> int:
+    if args.paper is not None:
+        from .paper import main as paper_main
+
+        return paper_main(args)
+    if not args.results:
+        raise ValueError("report needs evaluation JSON files (written by `eval --json`), or --paper SRC")
     results = []
     for path in args.results:
         try:
