@@ -8,17 +8,13 @@ import subprocess
 import sys
 from pathlib import Path
 
-import pytest
-
-pytest.importorskip("rclpy")
-
-from .ros_util import REPO, read_until, stop  # noqa: E402
+from .ros_util import REPO, read_until, stop  # fails (never skips) without rclpy
 
 COLCON = shutil.which("colcon", path=str(Path(sys.executable).parent)) or shutil.which("colcon")
 
 
-@pytest.mark.skipif(COLCON is None, reason="colcon is not installed (pip install colcon-common-extensions)")
 def test_colcon_build_and_installed_executables(tmp_path):
+    assert COLCON is not None, "colcon is not installed: run `make venv` (colcon-common-extensions); never skipped"
     from l2b_nav.learn.planner import Planner
 
     build = subprocess.run([COLCON, "--log-base", str(tmp_path / "log"), "build", "--base-paths", str(REPO),
@@ -43,7 +39,7 @@ def test_colcon_build_and_installed_executables(tmp_path):
 
     # installed crowd_sim reads its defaults from share/l2b_nav/config/crowd_sim.yaml (ament index)
     sim = run("crowd_sim", "-p", "num_humans:=3", "-p", "episodes:=1")
-    pol = run("policy", "-p", f"model_path:={model}", "-p", "use_sim_time:=true")
+    pol = run("policy", "-p", f"model_path:={model}")  # as on the card: follows /clock on its own
     try:
         out_sim = read_until(sim, "finished 1 episode", 90)
         out_pol = read_until(pol, "policy=l2b_sarl", 30)

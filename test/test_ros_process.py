@@ -12,24 +12,7 @@ import sys
 
 import pytest
 
-pytest.importorskip("rclpy")
-
-from .ros_util import REPO, env_with_repo, read_until, start_node, stop  # noqa: E402
-
-
-@pytest.fixture(scope="module")
-def model(tmp_path_factory):
-    """A model file: $L2B_ROS_TEST_MODEL, else the bundled L2B-SARL beta=0.2, else a saved untrained net."""
-    import os
-
-    from l2b_nav.learn.planner import Planner, bundled_model_path
-
-    if os.environ.get("L2B_ROS_TEST_MODEL"):
-        return os.environ["L2B_ROS_TEST_MODEL"]
-    bundled = bundled_model_path("l2b_sarl", 0.2)
-    if bundled.is_file():
-        return bundled
-    return Planner.untrained("l2b_sarl", seed=3).save(tmp_path_factory.mktemp("model") / "untrained.pt")
+from .ros_util import REPO, env_with_repo, read_until, start_node, stop  # fails (never skips) without rclpy
 
 
 def assert_clean(rc, out, what):
@@ -40,11 +23,12 @@ def assert_clean(rc, out, what):
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
 def test_nodes_shut_down_cleanly(sig, model):
     sim = start_node("l2b_nav.ros.crowd_sim_node", ["-p", "num_humans:=5", "-p", "cmd_timeout:=0.5"])
-    pol = start_node("l2b_nav.ros.policy_node", ["-p", f"model_path:={model}", "-p", "use_sim_time:=true",
-                                                 "-p", "latency_report_period:=0.5"])
+    # as on the card: no use_sim_time (the policy follows crowd_sim's /clock)
+    pol = start_node("l2b_nav.ros.policy_node", ["-p", f"model_path:={model}", "-p", "latency_report_period:=0.5"])
     try:
         read_until(sim, "episode 0 case 0", 60)  # both running and talking
-        read_until(pol, "decision latency", 30)
+        out = read_until(pol, "decision latency", 30)
+        assert "following /clock" in out and "stale" not in out, out
     finally:
         rc_pol, out_pol = stop(pol, sig)
         rc_sim, out_sim = stop(sim, sig)
@@ -168,8 +152,11 @@ def test_bench_ros_quick_runs(tmp_path, model):
     out = tmp_path / "bench.json"
     proc = subprocess.run([sys.executable, "-m", "l2b_nav.bench.ros", "--quick", "--repeats", "1", "--model",
                            str(model), "--json", str(out)], capture_output=True, text=True, env=env_with_repo(),
-                          cwd=REPO, timeout=180)
+                          cwd=REPO, timeout=240)
     assert proc.returncode == 0, proc.stdout + proc.stderr
     data = json.loads(out.read_text())
     assert data["latency_p99_ms"] >= data["latency_p50_ms"] > 0 and data["sim_s_per_wall_s"] > 1
     assert data["runs"][0]["cmd_timeouts"] == 0 and data["runs"][0]["decisions"] > 0
+    robot = data["robot"]  # the robot-like feed: rate trigger, one decision per control tick
+    assert robot["latency_p99_ms"] >= robot["latency_p50_ms"] > 0 and robot["control_rate_hz"] == 4.0
+    assert robot["runs"][0]["decisions"] > 0 and robot["cmd_vel_hz"] > 0

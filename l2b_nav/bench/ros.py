@@ -1,15 +1,22 @@
-"""``python -m l2b_nav bench ros``: the policy node's decision latency and lockstep throughput over ROS.
+"""``python -m l2b_nav bench ros``: the policy node's decision latency, lockstep throughput and, fed like
+on a robot, its command rate, over ROS.
 
-One run: crowd_sim as a child process (lockstep, N = 20, episodes from the test cases) and the policy
-node (one torch thread) in this process, with the bundled L2B-SARL beta = 0.2 model (an untrained
-network of the same size when the bundled model is missing, said in the output). Figures, each the
-median of ``repeats`` runs:
+Two modes, each with the bundled L2B-SARL beta = 0.2 model (an untrained network of the same size
+when the bundled model is missing, said in the output), the policy node (one torch thread) in this
+process, N = 20, episodes from the test cases; every figure is the median of ``repeats`` runs:
 
-- ``latency_p50_ms`` / ``latency_p99_ms``: per observation, from the moment the policy node holds
+- **lockstep** (``trigger`` stamp): crowd_sim as a child process in lockstep mode.
+  ``latency_p50_ms`` / ``latency_p99_ms``: per observation, from the moment the policy node holds
   both /humans and /odom of a stamp to the publication of /cmd_vel and /beep (conversion + planner).
-  Target p99 <= 5 ms (the control period is 250 ms).
-- ``sim_s_per_wall_s``: simulated seconds of finished episodes per wall second, from the first
-  decision to the last episode record (start-up excluded). Target >= 20.
+  Target p99 <= 5 ms (the control period is 250 ms). ``sim_s_per_wall_s``: simulated seconds of
+  finished episodes per wall second, from the first decision to the last episode record (start-up
+  excluded). Target >= 20.
+- **robot** (``trigger`` rate, wall time, no /clock): crowd_sim in realtime mode (real_time_factor 1)
+  behind ``sensor_relay`` (both child processes), which re-publishes /odom at 50 Hz and /humans at
+  10 Hz on stamps of their own, without velocities or ids (a leg detector: the policy estimates
+  velocities by nearest neighbour). ``robot.latency_p50_ms`` / ``robot.latency_p99_ms``: per control
+  tick, from the tick to the publication. ``robot.cmd_vel_hz``: /cmd_vel messages per wall second
+  between the first and the last decision, target the control rate (1 / time_step = 4 Hz) +- 10 %.
 
 ``python -m l2b_nav.bench.ros --soak 200`` runs both nodes as child processes for 200 lockstep
 episodes and reports their resident memory after a warm-up and at the end (target growth < 20 MB).
@@ -44,13 +51,19 @@ def _model(tmp: Path, model: Path | None = None) -> tuple[Path, str]:
     return Planner.untrained("l2b_sarl").save(tmp / "untrained.pt"), "UNTRAINED l2b_sarl (bundled model missing)"
 
 
-def _sim_child(tmp: Path, env_cfg, humans: int, episodes: int, first_case: int, log_name: str = "crowd_sim"):
+ROBOT_REMAPS = ["-r", "humans:=sim/humans", "-r", "odom:=sim/odom", "-r", "goal:=sim/goal", "-r",
+                "clock:=sim/clock"]  # crowd_sim behind sensor_relay; its /clock out of the policy's way
+
+
+def _sim_child(tmp: Path, env_cfg, humans: int, episodes: int, first_case: int, log_name: str = "crowd_sim",
+               mode: str = "lockstep", extra: list[str] | None = None):
     from l2b_nav.ros.launcher import Child, crowd_sim_params, node_argv
 
     params = tmp / f"{log_name}_params.yaml"
-    params.write_text(yaml.safe_dump(crowd_sim_params(env_cfg, humans, "lockstep", 1.0, episodes, first_case,
-                                                      20.0, None)))
-    return Child(log_name, node_argv("l2b_nav.ros.crowd_sim_node", ["--params-file", str(params)]), tmp, False)
+    params.write_text(yaml.safe_dump(crowd_sim_params(env_cfg, humans, mode, 1.0, episodes, first_case,
+                                                      20.0 if mode == "lockstep" else 1.0, None)))
+    return Child(log_name, node_argv("l2b_nav.ros.crowd_sim_node", ["--params-file", str(params), *(extra or [])]),
+                 tmp, False)
 
 
 def measure(model: Path, humans: int, episodes: int, first_case: int, tmp: Path) -> dict:
@@ -76,7 +89,8 @@ def measure(model: Path, humans: int, episodes: int, first_case: int, tmp: Path)
         listener.create_subscription(String, "crowd_sim/episode", lambda m: records.append(json.loads(m.data)),
                                      EPISODE_QOS)
         policy = PolicyNode(planner=planner, context=ctx, parameter_overrides=[
-            Parameter("use_sim_time", value=True), Parameter("num_threads", value=1)])
+            Parameter("use_sim_time", value=True), Parameter("num_threads", value=1),
+            Parameter("trigger", value="stamp")])
         ex = SingleThreadedExecutor(context=ctx)
         ex.add_node(listener)
         ex.add_node(policy)
@@ -106,26 +120,105 @@ def measure(model: Path, humans: int, episodes: int, first_case: int, tmp: Path)
             "cmd_timeouts": sum(r.get("cmd_timeouts", 0) for r in records)}
 
 
+def measure_robot(model: Path, humans: int, episodes: int, first_case: int, tmp: Path) -> dict:
+    """One run fed like on a robot (crowd_sim realtime behind sensor_relay, no /clock): latency and rate."""
+    import rclpy
+    from geometry_msgs.msg import Twist
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.node import Node
+    from rclpy.parameter import Parameter
+    from rclpy.signals import SignalHandlerOptions
+    from std_msgs.msg import String
+
+    from l2b_nav.learn.planner import load_planner
+    from l2b_nav.ros.crowd_sim_node import CMD_QOS, EPISODE_QOS
+    from l2b_nav.ros.launcher import Child, node_argv
+    from l2b_nav.ros.policy_node import PolicyNode
+
+    planner = load_planner(policy="l2b_sarl", model_path=model, num_threads=1)
+    sim = _sim_child(tmp, planner.env_cfg, humans, episodes, first_case, "crowd_sim_rt", "realtime", ROBOT_REMAPS)
+    relay = Child("sensor_relay", node_argv("l2b_nav.ros.sensor_relay", ["-p", "velocities:=false", "-p",
+                                                                         "ids:=false"]), tmp, False)
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, signal_handler_options=SignalHandlerOptions.NO)
+    records, cmd_times = [], []
+    try:
+        listener = Node("bench_listener", context=ctx)
+        listener.create_subscription(String, "crowd_sim/episode", lambda m: records.append(json.loads(m.data)),
+                                     EPISODE_QOS)
+        listener.create_subscription(Twist, "cmd_vel", lambda m: cmd_times.append(time.monotonic()), CMD_QOS)
+        policy = PolicyNode(planner=planner, context=ctx, parameter_overrides=[Parameter("num_threads", value=1)])
+        ex = SingleThreadedExecutor(context=ctx)
+        ex.add_node(listener)
+        ex.add_node(policy)
+        deadline = time.monotonic() + 60 + episodes * 40
+        first = last = None
+        while len(records) < episodes:
+            ex.spin_once(timeout_sec=0.1)
+            if policy.decisions:
+                first = first if first is not None else (time.monotonic(), len(cmd_times), policy.decisions)
+                last = (time.monotonic(), len(cmd_times), policy.decisions)
+            for child in (sim, relay):
+                if child.poll() is not None:
+                    raise RuntimeError(f"{child.name} exited with {child.poll()}:\n{child.tail()}")
+            if time.monotonic() > deadline:
+                raise RuntimeError(f"bench ros (robot): timed out after {len(records)} episodes")
+        stats = policy.latency_stats()
+        trigger, rate, sim_time = policy._trigger(), policy.control_rate, policy.get_parameter("use_sim_time").value
+        ex.shutdown()
+        policy.destroy_node()
+        listener.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=ctx)
+        relay.stop()
+        sim.stop()
+    if trigger != "rate" or sim_time:
+        raise RuntimeError(f"bench ros (robot): the policy ran with trigger {trigger}, use_sim_time {sim_time}")
+    window = [t for t in cmd_times if first[0] - 0.5 <= t <= last[0]]  # from the first decision on
+    hz = (len(window) - 1) / (window[-1] - window[0]) if len(window) > 1 else 0.0
+    return {"latency_p50_ms": stats["p50_ms"], "latency_p99_ms": stats["p99_ms"], "latency_max_ms": stats["max_ms"],
+            "decisions": stats["decisions"], "cmd_vel_hz": hz, "control_rate_hz": rate,
+            "wall_s": last[0] - first[0],
+            "outcomes": {k: sum(r["result"] == k for r in records) for k in ("success", "collision", "timeout")}}
+
+
 def run(repeats: int = 5, quick: bool = False, model: Path | None = None) -> dict:
     if repeats < 1:
         raise ValueError(f"repeats={repeats} is invalid: expected an integer >= 1")
     episodes = 3 if quick else 10
+    robot_episodes = 1 if quick else 2
     with tempfile.TemporaryDirectory(prefix="l2b_bench_ros_") as d:
         tmp = Path(d)
         model, what = _model(tmp, model)
         runs = [measure(model, HUMANS, episodes, 1000 + 100 * i, tmp) for i in range(repeats)]
+        robot_runs = [measure_robot(model, HUMANS, robot_episodes, 2000 + 100 * i, tmp) for i in range(repeats)]
     med = {k: statistics.median(r[k] for r in runs) for k in ("latency_p50_ms", "latency_p99_ms",
                                                              "sim_s_per_wall_s")}
+    rmed = {k: statistics.median(r[k] for r in robot_runs) for k in ("latency_p50_ms", "latency_p99_ms",
+                                                                   "cmd_vel_hz")}
+    rate = robot_runs[0]["control_rate_hz"]
     load = os.getloadavg()[0]
     out = {"humans": HUMANS, "episodes_per_run": episodes, "repeats": repeats, "model": what, "threads": 1,
            "cpus": os.cpu_count(), "loadavg_1min_after": load,
-           **med, "runs": runs, "targets": {"latency_p99_ms": TARGET_P99_MS, "sim_s_per_wall_s": TARGET_SPEEDUP}}
-    print(f"bench ros: N={HUMANS}, {episodes} lockstep episodes per run, {repeats} run(s), model: {what}; "
-          f"{os.cpu_count()} CPUs, load average {load:.1f} afterwards (other processes inflate the p99)")
-    print(f"{'figure':<34} {'median':>10} {'target':>10}")
-    print(f"{'decision latency p50 [ms]':<34} {med['latency_p50_ms']:>10.2f} {'':>10}")
-    print(f"{'decision latency p99 [ms]':<34} {med['latency_p99_ms']:>10.2f} {'<= 5':>10}")
-    print(f"{'lockstep sim s per wall s':<34} {med['sim_s_per_wall_s']:>10.1f} {'>= 20':>10}")
+           **med, "runs": runs,
+           "robot": {**rmed, "control_rate_hz": rate, "episodes_per_run": robot_episodes, "runs": robot_runs,
+                     "feed": "crowd_sim realtime (rtf 1) -> sensor_relay: /odom 50 Hz, /humans 10 Hz without "
+                             "velocities and ids, wall stamps, no /clock"},
+           "targets": {"latency_p99_ms": TARGET_P99_MS, "sim_s_per_wall_s": TARGET_SPEEDUP,
+                       "robot.cmd_vel_hz": [0.9 * rate, 1.1 * rate]}}
+    print(f"bench ros: N={HUMANS}, {repeats} run(s) per mode ({episodes} lockstep episodes, {robot_episodes} "
+          f"realtime episodes each), model: {what}; {os.cpu_count()} CPUs, load average {load:.1f} afterwards "
+          "(other processes inflate the p99)")
+    print(f"{'figure':<42} {'median':>10} {'target':>12}")
+    print(f"{'lockstep: decision latency p50 [ms]':<42} {med['latency_p50_ms']:>10.2f} {'':>12}")
+    print(f"{'lockstep: decision latency p99 [ms]':<42} {med['latency_p99_ms']:>10.2f} {'<= 5':>12}")
+    print(f"{'lockstep: sim s per wall s':<42} {med['sim_s_per_wall_s']:>10.1f} {'>= 20':>12}")
+    print(f"{'robot feed: decision latency p50 [ms]':<42} {rmed['latency_p50_ms']:>10.2f} {'':>12}")
+    print(f"{'robot feed: decision latency p99 [ms]':<42} {rmed['latency_p99_ms']:>10.2f} {'<= 5':>12}")
+    print(f"{'robot feed: /cmd_vel rate [Hz]':<42} {rmed['cmd_vel_hz']:>10.2f} "
+          f"{f'{0.9 * rate:.2f}-{1.1 * rate:.2f}':>12}")
+    ok = sum(r["outcomes"]["success"] for r in robot_runs)
+    print(f"robot feed: {ok} of {repeats * robot_episodes} realtime episodes reached the goal")
     return out
 
 
