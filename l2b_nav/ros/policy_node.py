@@ -287,7 +287,7 @@ class PolicyNode(Node):
             self.set_parameters([Parameter("use_sim_time", value=on)])
         finally:
             self._auto_clock = False
-        self.get_logger().info(why)
+        self.get_logger().info(why.format(trigger=self._trigger()))
 
     def _follow_clock(self, now_check: bool = False) -> None:
         """use_sim_time not set by the user: follow /clock while a publisher of it exists."""
@@ -297,13 +297,13 @@ class PolicyNode(Node):
         if has_clock and not self._sim_time():
             self._clock_gone = 0
             self._set_sim_time(True, "a /clock publisher appeared: following /clock (use_sim_time true, trigger "
-                                     f"{self._trigger()}); run with -p use_sim_time:=false to stay on wall time")
+                                     "{trigger}); run with -p use_sim_time:=false to stay on wall time")
         elif not has_clock and self._sim_time() and not now_check:
             self._clock_gone += 1
             if self._clock_gone >= CLOCK_GONE_CHECKS:
                 self._clock_gone = 0
                 self._set_sim_time(False, "no /clock publisher any more: back on wall time (use_sim_time false, "
-                                          f"trigger {self._trigger()})")
+                                          "trigger {trigger})")
         elif has_clock:
             self._clock_gone = 0
 
