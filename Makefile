@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.stamp-install
 
-.PHONY: all venv test lint demo bench colcon clean
+.PHONY: all venv test lint demo bench report colcon clean
 
 all: test
 
@@ -33,6 +33,10 @@ demo: $(STAMP)
 bench: $(STAMP)
 	$(BIN)/python -m l2b_nav bench sim
 	$(BIN)/python -m l2b_nav bench planner
+
+# docs/report/ (Table I, Fig. 4-6, claims) from the bundled evaluations in docs/eval
+report: $(STAMP)
+	$(BIN)/python -m l2b_nav report --paper docs/eval --out docs/report
 
 colcon: $(STAMP)
 	. $(BIN)/activate && colcon build --base-paths . --build-base build --install-base install

@@ -132,7 +132,9 @@ def test_paper_report_from_eval_json_of_the_bundled_models(tmp_path, capsys):
         assert a["case"] == b["case"] and a["model_sha256"] == file_sha256(bundled_model_path("l2b_sarl", 0.2))
         assert b["model_sha256"] == file_sha256(bundled_model_path("sarl")) and b["beeps"] == 0
     fig6 = [e for e in traj["episodes"] if e["figure"].startswith("fig6")]
-    assert [e["beta"] for e in fig6] == [0.1, 0.2] and len(traj["scan"]) == 4
+    assert [e["figure"] for e in fig6] == ["fig6a", "fig6b"] and fig6[1]["beta"] == 0.2 and len(traj["scan"]) == 4
+    assert fig6[0]["beep_fraction"] == max(e["beep_fraction"] for e in traj["scan"]
+                                           if fig6[0]["outcome"] != "collision" or e["outcome"] == "collision")
     assert all(len(e["trajectory"]) == e["steps"] + 1 for e in fig5 + fig6)
 
 
@@ -144,7 +146,8 @@ def test_paper_report_from_a_sweep_folder_without_model_files(tmp_path, capsys):
             (tmp_path / name).mkdir()
             tables = _tables(0.9 + 0.01 * seed + (0.04 if beta == 0.2 else 0.0), 0.3)
             (tmp_path / name / "test.json").write_text(json.dumps(_eval_json("l2b_sarl", beta, tables, "m.pt")))
-            runs.append({"name": name, "dir": name, "seed": seed, "state": "done", "model_sha256": f"{seed:064d}",
+            sha = f"{round(beta * 10)}{seed:063d}"  # one model per run
+            runs.append({"name": name, "dir": name, "seed": seed, "state": "done", "model_sha256": sha,
                          "tables": {"val": {n: _row(0.9) for n in NS}}})
     (tmp_path / "sweep.json").write_text(json.dumps({"format": 1, "runs": runs}))
     out = tmp_path / "report"

@@ -1,5 +1,7 @@
 """`sweep`: the grid, its errors, and a 2-run smoke sweep on a local Ray that resumes without retraining."""
 import json
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -123,3 +125,12 @@ def test_a_changed_set_does_not_reuse_another_points_folder(tmp_path, capsys):
     assert main(["sweep", "--out", str(tmp_path), "--policy", "l2b_sarl", "--beta", "0.2", "--seeds", "0",
                  "--set", "rl_episodes=8", "--dry-run"]) == 2
     assert "holds another grid point" in capsys.readouterr().err
+
+
+def test_ray_stays_out_of_the_core_and_the_nodes():
+    code = ("import sys, l2b_nav.sim, l2b_nav.learn.train, l2b_nav.eval.cli, l2b_nav.eval.report, "
+            "l2b_nav.eval.paper, l2b_nav.sweep.grid, l2b_nav.ros.policy_node, l2b_nav.ros.crowd_sim_node; "
+            "print(sorted(m for m in sys.modules if m == 'ray' or m.startswith('ray.')))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "[]"

@@ -182,7 +182,7 @@ def load_source(src: Path) -> tuple[list[Record], list[tuple[str, str]], str]:
                 records += recs
                 if why:
                     excluded.append((str(path.relative_to(src)), why))
-        return records, excluded, "a sweep"
+        return _unique(records), excluded, "a sweep"
     if not src.is_dir():
         raise ValueError(f"--paper {src} is not a folder: give a sweep folder or a folder of eval JSON files")
     for path in sorted(src.glob("*.json")):
@@ -198,7 +198,18 @@ def load_source(src: Path) -> tuple[list[Record], list[tuple[str, str]], str]:
         records += [r for r in recs if r.stream == "test"]
         if why or not any(r.stream == "test" for r in recs):
             excluded.append((path.name, why or "validation stream (model selection, not reporting)"))
-    return records, excluded, "a folder of eval JSON"
+    return _unique(records), excluded, "a folder of eval JSON"
+
+
+def _unique(records: list[Record]) -> list[Record]:
+    """One table per model and world: a robustness run's paper world repeats the eval table of the
+    same model (the eval table is kept), and must not count as a second seed."""
+    seen, out = set(), []
+    for r in sorted(records, key=lambda r: "robustness_world" in r.extra):
+        if (r.sha, r.world, r.stream) not in seen:
+            seen.add((r.sha, r.world, r.stream))
+            out.append(r)
+    return out
 
 
 # -- statistics ---------------------------------------------------------------------------------------
@@ -310,23 +321,23 @@ def pick_fig5(l2b: Record, sarl: Record, search: int) -> list[dict]:
 
 def scan_fig6(high: Record, balanced: Record, cases: int) -> tuple[list[dict], list[dict]]:
     """N = 20 test cases 0..cases-1 with the lowest-beta model and the beta = 0.2 model. (a) high APC:
-    among the lowest-beta episodes in the top quarter of beep fraction, the collision with the most
-    beeps (the episode with the most beeps when none collided); (b) balanced: the beta = 0.2 success
-    with beeps whose beep fraction is nearest the median of those successes."""
+    among the episodes of both models in the top quarter of beep fraction, the collision with the
+    most beeps (the episode with the most beeps when none collided); (b) balanced: the beta = 0.2
+    success with beeps whose beep fraction is nearest the median of those successes."""
     scan = []
     for rec in [high] + ([balanced] if balanced.sha != high.sha else []):
         planner = _planner(rec)
         scan += [{**episode(rec, planner, 20, k, False), "model": rec.source} for k in range(cases)]
-    hi = [e for e in scan if e["model_sha256"] == high.sha]
-    top = np.quantile([e["beep_fraction"] for e in hi], 0.75)
-    hi = [e for e in hi if e["beep_fraction"] >= top]
+    top = np.quantile([e["beep_fraction"] for e in scan], 0.75)
+    hi = [e for e in scan if e["beep_fraction"] >= top]
     coll = [e for e in hi if e["outcome"] == "collision"]
     a = max(coll or hi, key=lambda e: e["beep_fraction"])
     ok = [e for e in scan if e["model_sha256"] == balanced.sha and e["outcome"] == "success" and e["beeps"] > 0]
     median = float(np.median([e["beep_fraction"] for e in ok])) if ok else 0.0
     b = min(ok, key=lambda e: abs(e["beep_fraction"] - median)) if ok else scan[-1]
     picked = []
-    for tag, e, rec in (("fig6a", a, high), ("fig6b", b, balanced)):
+    by_sha = {high.sha: high, balanced.sha: balanced}
+    for tag, e, rec in (("fig6a", a, by_sha[a["model_sha256"]]), ("fig6b", b, balanced)):
         picked.append({**episode(rec, _planner(rec), 20, e["case"], True), "figure": tag})
     return picked, scan
 
