@@ -9,6 +9,7 @@ import sys
 VERBS = {
     "train": ("l2b_nav.learn.train", "train SARL / L2B-SARL (imitation, then V-learning)"),
     "eval": ("l2b_nav.eval.cli", "evaluate a policy on the test cases (paper Table I)"),
+    "robustness": ("l2b_nav.eval.robustness", "one model over worlds in which a beep may fail (compliance, steer)"),
     "report": ("l2b_nav.eval.report", "tables and figures from evaluation JSON files"),
     "sweep": ("l2b_nav.sweep.cli", "train + evaluate a policy x beta x seed grid on Ray (resumable)"),
     "bench": ("l2b_nav.bench.cli", "benchmarks: sim, train, ros"),

@@ -330,3 +330,34 @@ def test_eval_env_set_reaches_the_orca_baseline(tmp_path):
     assert main(["eval", "--policy", "orca", "--humans", "5", "--cases", "2", "--workers", "1",
                  "--env-set", "time_limit=1.0", "--json", str(out)]) == 0
     assert json.loads(out.read_text())["5"]["timeout"] == 1.0  # 8 m cannot be covered in 1 s
+
+
+def test_env_mix_worlds_and_response_tracking_reach_training_and_the_model(tmp_path):
+    cfg = TrainConfig(**{**SMOKE, "env_mix": [{"compliance": 0.0}, {"reaction": "steer", "compliance": 0.5}]})
+    assert cfg.world_variant(4) == {"compliance": 0.0} and cfg.world_variant(7)["reaction"] == "steer"
+    path = train(cfg, tmp_path, progress=False)
+    meta = json.loads(path.with_suffix(".json").read_text())
+    assert meta["response_tracking"] is True and meta["compliance_prior"] == 1.0
+    assert meta["config"]["env_mix"] == cfg.env_mix
+    assert meta["env"]["compliance"] == 1.0  # the model's own world stays the paper's
+    planner = load_planner("l2b_sarl", model_path=path)
+    assert planner.response_tracking and planner.compliance_prior == 1.0
+
+
+@pytest.mark.parametrize(("change", "word"), [({"env_mix": [{"compliance": 2.0}]}, "compliance=2.0"),
+                                              ({"env_mix": [{"loudness": 1}]}, "loudness"),
+                                              ({"env_mix": {"compliance": 0.5}}, "env_mix="),
+                                              ({"compliance_prior": 1.5}, "compliance_prior=1.5"),
+                                              ({"response_tracking": "yes"}, "response_tracking='yes'")])
+def test_bad_robustness_settings_are_rejected(change, word):
+    with pytest.raises(ValueError, match=word):
+        TrainConfig(**{**SMOKE, **change})
+
+
+def test_vec_worlds_apply_the_variant_of_each_case():
+    from l2b_nav.learn.vec import VecWorlds
+    from l2b_nav.sim.config import EnvConfig
+
+    vec = VecWorlds(EnvConfig(), 3, "val", [0, 1, 2], lambda: 5, 5, lambda k: {"compliance": k / 2})
+    assert [w.cfg.compliance for w in vec.worlds] == [0.0, 0.5, 1.0]
+    assert not vec.worlds[0].crowd.responsive.any() and vec.worlds[2].crowd.responsive.all()

@@ -23,6 +23,14 @@ class BeepOverride:
         self.meta = {**planner.meta, "beep_override": rule}
         self.policy = getattr(planner, "policy", "l2b_sarl")
 
+    @property
+    def response_tracking(self) -> bool:
+        return getattr(self.planner, "response_tracking", False)
+
+    @property
+    def compliance_prior(self):
+        return getattr(self.planner, "compliance_prior", None)
+
     def reset(self) -> None:
         if hasattr(self.planner, "reset"):
             self.planner.reset()

@@ -36,10 +36,15 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="ablation: evaluate in a world with these env parameters changed (e.g. reaction=gaussian)")
     p.add_argument("--value-bound", choices=("on", "off"), default=None,
                    help="ablation: clip V(s') to the return Eq. 6 still allows (default: as the model was trained)")
+    p.add_argument("--response-tracking", choices=("on", "off"), default=None,
+                   help="ablation: per-pedestrian beep-response estimate in the lookahead (default: as trained)")
+    p.add_argument("--compliance-prior", type=float, default=None,
+                   help="assumed response [0, 1] of a pedestrian not yet beeped (default: the model's)")
     p.add_argument("--env", type=Path, default=None, help="env YAML for the orca baseline (default config/env.yaml)")
 
 
-def _load_trained(policy, beta, model, override=None, env_set=None, query_env=False, value_bound=None):
+def _load_trained(policy, beta, model, override=None, env_set=None, query_env=False, value_bound=None,
+                  response_tracking=None, compliance_prior=None):
     from ..learn.planner import load_planner
 
     if query_env and override:
@@ -54,6 +59,10 @@ def _load_trained(policy, beta, model, override=None, env_set=None, query_env=Fa
     if value_bound is not None:
         planner.value_bound = value_bound == "on"
         planner.meta = {**planner.meta, "value_bound": planner.value_bound}
+    if response_tracking is not None:
+        planner.response_tracking = response_tracking == "on"
+    if compliance_prior is not None:
+        planner.compliance_prior = compliance_prior
     if query_env:
         from ..learn.query_env import QueryEnvPlanner
 
@@ -100,6 +109,28 @@ def evaluate_planner(planner, densities, cases, first_case=0, workers=None) -> d
                     cases, first_case, workers)
 
 
+def file_sha256(path) -> str | None:
+    """sha256 of a model file (None when there is no file), recorded beside its path in eval JSON."""
+    import hashlib
+
+    path = Path(path)
+    if not path.is_file():
+        return None
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def provenance(model: str | None) -> dict:
+    """What an eval JSON names: the model file's sha256 and the code's commit."""
+    from ..learn.train import git_commit
+
+    return {"model_sha256": file_sha256(model) if model else None, "commit": git_commit()}
+
+
+def check_compliance_prior(value) -> None:
+    if value is not None and not 0.0 <= value <= 1.0:
+        raise ValueError(f"--compliance-prior={value} is invalid: expected a number in [0, 1]")
+
+
 def _parse_env_set(items: list[str]) -> dict:
     out = parse_key_values(items, "--env-set")
     EnvConfig.from_dict({**EnvConfig().to_dict(), **out})  # validates names and values
@@ -115,24 +146,32 @@ def main(args: argparse.Namespace) -> int:
         if args.beta is not None:
             env_cfg = env_cfg.replace(beta=args.beta)
         env_cfg = env_cfg.replace(**env_set)
-        if args.value_bound is not None:
-            raise ValueError("--value-bound applies to a learned value (sarl, l2b_sarl); the orca baseline has none")
+        if args.value_bound is not None or args.response_tracking is not None or args.compliance_prior is not None:
+            raise ValueError("--value-bound applies to a learned value (sarl, l2b_sarl), and so do "
+                             "--response-tracking and --compliance-prior; the orca baseline has none")
         loader, largs = _orca, (env_cfg.to_dict(),)
         planner = _orca(env_cfg.to_dict())
         model = None
     else:
         if args.policy == "sarl" and args.beta is not None and args.model is None:
             raise ValueError("--beta selects an L2B-SARL model; SARL has no beep and one bundled model")
-        largs = (args.policy, args.beta, args.model, args.beep_override, env_set, args.query_env, args.value_bound)
+        check_compliance_prior(args.compliance_prior)
+        largs = (args.policy, args.beta, args.model, args.beep_override, env_set, args.query_env, args.value_bound,
+                 args.response_tracking, args.compliance_prior)
         planner = _load_trained(*largs)
         loader = _load_trained
         from ..learn.planner import bundled_model_path
 
         model = str(args.model) if args.model else str(bundled_model_path(args.policy, args.beta))
+        if model and Path(model).is_dir():
+            model = str(Path(model) / "model.pt")
     result = evaluate(loader, largs, args.humans, args.cases, args.first_case, args.workers, args.stream)
     beta = planner.env_cfg.beta if args.policy == "l2b_sarl" else None
-    result.update({"policy": args.policy, "beta": beta, "model": model, "beep_override": args.beep_override,
+    result.update({"policy": args.policy, "beta": beta, "model": model, **provenance(model),
+                   "beep_override": args.beep_override,
                    "value_bound": None if args.policy == "orca" else bool(planner.meta.get("value_bound", False)),
+                   "response_tracking": bool(getattr(planner, "response_tracking", False)),
+                   "compliance_prior": getattr(planner, "compliance_prior", None),
                    "lookahead": "query_env" if args.query_env else "predictor",
                    "env_set": args.env_set, "stream": args.stream, "first_case": args.first_case,
                    "wall_time_s": round(time.time() - t0, 1)})

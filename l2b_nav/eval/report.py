@@ -61,8 +61,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def markdown(results: list[dict]) -> str:
     lines = ["| policy | β | N | success (95% CI) | collision | timeout | time (s) | beep % | discomfort % | "
-             "paper S / C / T / time |",
-             "|---|---|---|---|---|---|---|---|---|---|"]
+             "crowd: reactions / overlaps / delay (s) | paper S / C / T / time |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in results:
         for n in sorted((k for k in r if k.isdigit()), key=int, reverse=True):
             row = r[n]
@@ -73,8 +73,15 @@ def markdown(results: list[dict]) -> str:
             lines.append(f"| {r.get('policy')} | {r.get('beta') if r.get('beta') is not None else '-'} | {n} | "
                          f"{row['success']:.3f} ({lo:.3f}–{hi:.3f}) | {row['collision']:.3f} | "
                          f"{row['timeout']:.3f} | {t} | {100 * row['beep_frequency']:.2f} | "
-                         f"{100 * row['discomfort_frequency']:.2f} | {paper_s} |")
+                         f"{100 * row['discomfort_frequency']:.2f} | {crowd_cell(row)} | {paper_s} |")
     return "\n".join(lines) + "\n"
+
+
+def crowd_cell(row: dict) -> str:
+    """The crowd's cost of a table row (per episode), '-' for files written before it was measured."""
+    if "crowd_delay" not in row:
+        return "-"
+    return f"{row['reactions']:.1f} / {row['human_overlaps']:.1f} / {row['crowd_delay']:.2f}"
 
 
 def figures(results: list[dict], out: Path) -> list[Path]:

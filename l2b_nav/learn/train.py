@@ -80,8 +80,9 @@ class TrainConfig:
     value_bound: bool = True
     td_value_bound: bool = False
     # worlds in which a beep may fail: each episode's world is env_mix[case % len] (overrides of env)
-    env_mix: list = field(default_factory=list)
-    response_tracking: bool = False  # per-pedestrian response estimate in the lookahead (learn.response)
+    env_mix: list = field(default_factory=lambda: [{}, {"compliance": 0.5}, {"compliance": 0.0},
+                                                   {"reaction": "steer"}])
+    response_tracking: bool = True  # per-pedestrian response estimate in the lookahead (learn.response)
     compliance_prior: float = 1.0  # assumed response of a pedestrian not yet beeped (response_tracking)
     # validation / checkpoints
     val_every: int = 500
@@ -116,9 +117,9 @@ class TrainConfig:
         if not isinstance(self.env_mix, list) or not all(isinstance(w, dict) for w in self.env_mix):
             raise ValueError(f"env_mix={self.env_mix!r} is invalid: expected a list of env overrides, "
                              "e.g. [{compliance: 0.5}, {reaction: steer}]")
-        base = EnvConfig()
+        base = EnvConfig().to_dict()
         for world in self.env_mix:  # names and values are checked now, not mid-run
-            base.replace(**{**self.env, **world})
+            EnvConfig.from_dict({**base, **self.env, **world})
 
     def world_variant(self, case: int) -> dict:
         """Environment overrides of the world of ``case`` (``env_mix``; {} without a mix)."""
@@ -163,6 +164,8 @@ def main(args: argparse.Namespace) -> int:
         saved = json.loads((args.out / "config.json").read_text())
         saved.setdefault("value_bound", False)  # runs started before the option had no bound
         saved.setdefault("td_value_bound", False)  # nor clipped TD targets
+        saved.setdefault("env_mix", [])  # nor worlds in which a beep may fail
+        saved.setdefault("response_tracking", False)
         cfg = TrainConfig(**saved)
     else:
         if not args.config.is_file():

@@ -1,0 +1,135 @@
+"""``python -m l2b_nav robustness``: one model over a grid of worlds in which a beep may fail.
+
+Every world is the model's own environment with a few parameters changed (``eval --env-set``):
+who reacts to beeps at all (``compliance``) and how (``reaction``). The first four worlds are the
+robustness issue's bar; the ``held_out`` ones are in no training mix of this project (the robust
+recipe trains in evac with compliance 1.0 / 0.5 / 0.0 and steer with 1.0). Every world runs the
+same test cases, so rows compare case by case. One JSON, one table.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+from .cli import _load_trained, _parse_env_set, check_compliance_prior, evaluate, provenance
+from .metrics import wilson
+
+#: name -> (env overrides, held out of the training mix)
+WORLDS: dict[str, tuple[dict, bool]] = {
+    "evac_c1.0": ({"reaction": "evac", "compliance": 1.0}, False),  # the paper's world
+    "evac_c0.5": ({"reaction": "evac", "compliance": 0.5}, False),
+    "steer_c1.0": ({"reaction": "steer", "compliance": 1.0}, False),
+    "nobody_c0.0": ({"reaction": "evac", "compliance": 0.0}, False),
+    "evac_c0.25": ({"reaction": "evac", "compliance": 0.25}, True),
+    "steer_c0.5": ({"reaction": "steer", "compliance": 0.5}, True),
+    "gaussian_c1.0": ({"reaction": "gaussian", "compliance": 1.0}, True),
+}
+BAR_WORLDS = ["evac_c1.0", "evac_c0.5", "steer_c1.0", "nobody_c0.0"]
+#: parameters that only matter when the robot beeps (a policy without beeps meets one world in all)
+BEEP_ONLY = ("reaction", "compliance", "escape_speed")
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--policy", choices=("l2b_sarl", "sarl"), required=True)
+    p.add_argument("--beta", type=float, default=None, help="pick the bundled L2B-SARL model of this beta")
+    p.add_argument("--model", type=Path, default=None, help="model file (overrides the bundled one)")
+    p.add_argument("--worlds", nargs="+", default=list(WORLDS), metavar="NAME",
+                   help=f"worlds of the grid (default: all): {', '.join(WORLDS)}; 'bar' = {', '.join(BAR_WORLDS)}")
+    p.add_argument("--humans", type=int, nargs="+", default=[5, 10, 15, 20], help="densities N")
+    p.add_argument("--cases", type=int, default=500, help="cases per N and world")
+    p.add_argument("--first-case", type=int, default=0, help="index K of the first case of the stream")
+    p.add_argument("--stream", choices=("test", "val"), default="test",
+                   help="case stream: test (reporting) or val (model selection and tuning)")
+    p.add_argument("--env-set", nargs="*", default=[], metavar="KEY=VALUE",
+                   help="more env changes applied to every world (e.g. escape_speed=1.0)")
+    p.add_argument("--response-tracking", choices=("on", "off"), default=None,
+                   help="ablation: per-pedestrian beep-response estimate (default: as trained)")
+    p.add_argument("--compliance-prior", type=float, default=None,
+                   help="assumed response [0, 1] of a pedestrian not yet beeped (default: the model's)")
+    p.add_argument("--beep-override", choices=("never", "front"), default=None,
+                   help="ablation: suppress every beep, or beep whenever someone is in the front half-disc")
+    p.add_argument("--workers", type=int, default=None, help="processes (default: all cores)")
+    p.add_argument("--json", type=Path, default=None, help="write the grid here")
+
+
+def resolve_worlds(names: list[str]) -> list[str]:
+    out = []
+    for name in names:
+        for n in (BAR_WORLDS if name == "bar" else [name]):
+            if n not in WORLDS:
+                raise ValueError(f"--worlds {n} is invalid: expected 'bar' or names from {list(WORLDS)}")
+            if n not in out:
+                out.append(n)
+    return out
+
+
+def world_key(env_set: dict, beeps: bool) -> tuple:
+    """What makes two worlds differ for a policy: without beeps, the beep reaction does not matter."""
+    return tuple(sorted((k, v) for k, v in env_set.items() if beeps or k not in BEEP_ONLY))
+
+
+def main(args: argparse.Namespace) -> int:
+    t0 = time.time()
+    names = resolve_worlds(args.worlds)
+    extra = _parse_env_set(args.env_set)
+    if "beep" in extra:
+        raise ValueError(f"--env-set beep={extra['beep']} is invalid: use --beep-override never to suppress beeps")
+    check_compliance_prior(args.compliance_prior)
+    if args.policy == "sarl" and args.beta is not None and args.model is None:
+        raise ValueError("--beta selects an L2B-SARL model; SARL has no beep and one bundled model")
+    from ..learn.planner import bundled_model_path
+
+    model = args.model if args.model else bundled_model_path(args.policy, args.beta)
+    model = model / "model.pt" if Path(model).is_dir() else model
+    base = _load_trained(args.policy, args.beta, args.model, args.beep_override, None, False, None,
+                         args.response_tracking, args.compliance_prior)
+    beeps = base.env_cfg.beep and args.beep_override != "never"
+    out = {"policy": args.policy, "beta": base.env_cfg.beta if args.policy == "l2b_sarl" else None,
+           "model": str(model), **provenance(str(model)), "stream": args.stream, "first_case": args.first_case,
+           "cases": args.cases, "beep_override": args.beep_override,
+           "response_tracking": bool(getattr(base, "response_tracking", False)),
+           "compliance_prior": getattr(base, "compliance_prior", None), "worlds": {}}
+    done: dict[tuple, dict] = {}
+    for name in names:
+        env_set = {**WORLDS[name][0], **extra}
+        key = world_key(env_set, beeps)
+        t1 = time.time()
+        if key in done:  # same world for this policy (it never beeps): same episodes
+            table = {k: v for k, v in done[key].items() if k.isdigit()}
+            note = f"same episodes as {done[key]['name']} (the policy never beeps)"
+        else:
+            largs = (args.policy, args.beta, args.model, args.beep_override, env_set, False, None,
+                     args.response_tracking, args.compliance_prior)
+            table = evaluate(_load_trained, largs, args.humans, args.cases, args.first_case, args.workers,
+                             args.stream)
+            note = None
+            done[key] = {**table, "name": name}
+        out["worlds"][name] = {"env_set": env_set, "held_out": WORLDS[name][1], **table,
+                               **({"note": note} if note else {}), "wall_time_s": round(time.time() - t1, 1)}
+        print(format_grid({"worlds": {name: out["worlds"][name]}}, header=name == names[0]), flush=True)
+    out["wall_time_s"] = round(time.time() - t0, 1)
+    if args.json:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(out, indent=2) + "\n")
+        print(f"wrote {args.json}")
+    return 0
+
+
+def format_grid(grid: dict, header: bool = True) -> str:
+    """Text table: world x N with success (95 % CI), collision, timeout, time, beeps and crowd cost."""
+    lines = []
+    if header:
+        lines.append(f"{'world':<14} {'N':>3} {'success (95% CI)':>22} {'coll':>6} {'tout':>6} {'time':>6} "
+                     f"{'beep%':>6} {'react':>6} {'overl':>6} {'delay':>6}")
+    for name, w in grid["worlds"].items():
+        for n in sorted((k for k in w if k.isdigit()), key=int, reverse=True):
+            r = w[n]
+            lo, hi = r.get("success_ci95") or wilson(r["success"], r["cases"])
+            t = f"{r['time']:.2f}" if r["time"] is not None else "-"
+            lines.append(f"{name:<14} {n:>3} {r['success']:8.3f} ({lo:.3f}-{hi:.3f}) {r['collision']:6.3f} "
+                         f"{r['timeout']:6.3f} {t:>6} {100 * r['beep_frequency']:6.2f} "
+                         f"{r.get('reactions', float('nan')):6.2f} {r.get('human_overlaps', float('nan')):6.2f} "
+                         f"{r.get('crowd_delay', float('nan')):6.2f}")
+    return "\n".join(lines)

@@ -1,0 +1,141 @@
+"""The lookahead's crowd predictor against World.step, and the per-pedestrian response tracker."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from l2b_nav.learn.planner import Planner, pad_humans
+from l2b_nav.learn.predictor import predict
+from l2b_nav.learn.response import ResponseTracker, default_ids
+from l2b_nav.sim.actions import action_table
+from l2b_nav.sim.config import EnvConfig
+from l2b_nav.sim.scenario import Scenario
+from l2b_nav.sim.world import World
+
+
+def moving_world(cfg: EnvConfig) -> World:
+    """Robot at the origin heading for (0, 4); pedestrians beyond ORCA's neighbor_dist of each other walking along +x
+    with distant goals, one of them 0.9 m ahead of the robot (inside r_b, front half-disc). After one
+    step every pedestrian walks at its preferred velocity, which ORCA then keeps: the constant-velocity
+    prediction is exact there."""
+    starts = np.array([[-0.25, 0.9], [-12.0, -3.0], [12.0, 3.0]])  # more than neighbor_dist apart
+    goals = starts + np.array([30.0, 0.0])
+    sc = Scenario(np.array([0.0, -0.25]), np.array([0.0, 4.0]), starts, goals, np.full(3, cfg.human_radius))
+    w = World(cfg.replace(num_humans=3), sc)
+    w.step(0.0, 1.0, False)  # velocities become the preferred ones; robot now at (0, 0)
+    np.testing.assert_allclose(w.human_vel, [[1.0, 0.0]] * 3, atol=1e-12)
+    return w
+
+
+@pytest.mark.parametrize("reaction", ["evac", "gaussian", "steer"])
+@pytest.mark.parametrize("action", [2, 10, 16])  # +y without beep, +y with beep, stop
+def test_one_predicted_step_equals_the_world_where_it_should_be_exact(reaction, action):
+    cfg = EnvConfig(reaction=reaction)
+    w = moving_world(cfg)
+    actions = action_table(True, cfg.v_pref)
+    robot, humans = w.robot_state()[None], w.human_states()[None]
+    mask = np.ones((1, 3), dtype=bool)
+    look = predict(w.cfg, actions, robot, humans, mask, np.array([w.time]))
+    vx, vy, beep = actions[action]
+    twin = w.clone()
+    res = twin.step(vx, vy, beep > 0.5)
+    if beep > 0.5:
+        assert res.reacted == 1  # the pedestrian ahead, only
+    np.testing.assert_allclose(look.humans[0, action, :, 0:2], twin.human_pos, atol=1e-9)
+    np.testing.assert_allclose(look.humans[0, action, :, 2:4], twin.human_vel, atol=1e-9)
+    np.testing.assert_allclose(look.robot[0, action, 0:2], twin.robot_pos, atol=1e-12)
+    assert look.reward[0, action] == pytest.approx(res.reward, abs=1e-9)
+    assert bool(look.terminal[0, action]) == (res.outcome in ("success", "collision"))
+
+
+def test_evac_prediction_is_an_approximation_when_orca_changes_the_velocity():
+    """In the world the evac push is added to ORCA's new velocity; the predictor adds it to the current
+    one. A pedestrian starting from rest (ORCA accelerates it to its preferred velocity) shows the gap."""
+    cfg = EnvConfig(reaction="evac")
+    sc = Scenario(np.array([0.0, 0.0]), np.array([0.0, 4.0]), np.array([[0.0, 0.9]]), np.array([[10.0, 0.9]]),
+                  np.array([0.3]))
+    w = World(cfg.replace(num_humans=1), sc)
+    look = predict(w.cfg, action_table(True), w.robot_state()[None], w.human_states()[None],
+                   np.ones((1, 1), bool), np.array([0.0]))
+    w.step(0.0, 1.0, True)
+    gap = np.abs(look.humans[0, 10, 0, 2:4] - w.human_vel[0]).max()
+    assert gap == pytest.approx(1.0, abs=1e-6)  # the walk ORCA started, which the predictor cannot know
+
+
+def test_gain_scales_the_reaction_and_unverified_pedestrians_are_not_trusted():
+    cfg = EnvConfig(reaction="evac")
+    w = moving_world(cfg)
+    actions = action_table(True)
+    robot, humans = w.robot_state()[None], w.human_states()[None]
+    mask = np.ones((1, 3), bool)
+    t = np.array([w.time])
+    full = predict(cfg, actions, robot, humans, mask, t)
+    none = predict(cfg, actions, robot, humans, mask, t, gain=np.zeros((1, 3)))
+    half = predict(cfg, actions, robot, humans, mask, t, gain=np.full((1, 3), 0.5))
+    v0 = humans[0, 0, 2:4]
+    np.testing.assert_allclose(none.humans[0, 10, 0, 2:4], v0)
+    np.testing.assert_allclose(half.humans[0, 10, 0, 2:4] - v0, 0.5 * (full.humans[0, 10, 0, 2:4] - v0))
+    # the robot drives at the pedestrian 0.9 m ahead: trusting the beep the step looks safer than not
+    trusted = predict(cfg, actions, robot, humans, mask, t, gain=np.ones((1, 3)), verified=np.ones((1, 3), bool))
+    unsure = predict(cfg, actions, robot, humans, mask, t, gain=np.ones((1, 3)), verified=np.zeros((1, 3), bool))
+    np.testing.assert_array_equal(trusted.reward, full.reward)
+    assert unsure.reward[0, 10] <= trusted.reward[0, 10]
+    np.testing.assert_array_equal(unsure.reward[0, :8], full.reward[0, :8])  # no beep: nothing to distrust
+    np.testing.assert_array_equal(unsure.humans, full.humans)  # the next state keeps the estimate
+
+
+def tracker_after_one_beep(compliance: float, reaction: str = "evac") -> tuple[ResponseTracker, World]:
+    cfg = EnvConfig(reaction=reaction, compliance=compliance)
+    w = moving_world(cfg)
+    tr = ResponseTracker(cfg, prior=1.0)
+    ids = np.arange(3)
+    tr.observe(w.human_states(), ids)
+    robot, humans = w.robot_state(), w.human_states()
+    tr.record(robot, humans, ids, 0.0, 1.0, True)
+    w.step(0.0, 1.0, True)
+    tr.observe(w.human_states(), ids)
+    return tr, w
+
+
+def test_tracker_learns_who_responds():
+    heard, _ = tracker_after_one_beep(1.0)
+    g, ver = heard.gains(np.arange(3))
+    assert ver.tolist() == [True, False, False]  # only the pedestrian the beep reached was observed
+    assert g[0] == pytest.approx(1.0, abs=1e-6) and g[1] == g[2] == 1.0
+    deaf, _ = tracker_after_one_beep(0.0)
+    g, ver = deaf.gains(np.arange(3))
+    assert ver[0] and g[0] == pytest.approx(0.2, abs=1e-6)  # prior 1 worth 0.25 observations, observed 0
+    deaf.reset()
+    g, ver = deaf.gains(np.arange(3))
+    assert not ver.any() and (g == 1.0).all()
+
+
+def test_tracker_follows_ids_not_rows():
+    tr, w = tracker_after_one_beep(0.0)
+    g, ver = tr.gains(np.array([2, 0, 1]))
+    assert ver.tolist() == [False, True, False] and g[1] == pytest.approx(0.2, abs=1e-6)
+    with pytest.raises(ValueError, match="2 ids for 3 pedestrians"):
+        default_ids(w.human_states(), [0, 1])
+
+
+def test_planner_with_tracking_stops_trusting_a_deaf_pedestrian():
+    """Same observation, two histories: after a beep that moved nobody the planner's beep actions
+    predict no reaction for that pedestrian."""
+    planner = Planner.untrained("l2b_sarl")
+    planner.response_tracking = True
+    tr, w = tracker_after_one_beep(0.0)
+    h, m = pad_humans([w.human_states()])
+    g, ver = tr.gains(np.arange(3))
+    deaf = planner.scores(w.robot_state()[None], h, m, np.array([w.time]), g[None], ver[None])
+    trusting = planner.scores(w.robot_state()[None], h, m, np.array([w.time]), np.ones((1, 3)),
+                              np.ones((1, 3), bool))
+    np.testing.assert_array_equal(deaf[0, :8], trusting[0, :8])
+    assert not np.array_equal(deaf[0, 8:16], trusting[0, 8:16])
+
+
+def test_decide_without_tracking_is_unchanged_by_history():
+    planner = Planner.untrained("l2b_sarl")
+    w = moving_world(EnvConfig())
+    a = planner.decide(w.robot_state(), w.human_states(), w.time)
+    planner.decide(w.robot_state(), w.human_states(), w.time)
+    assert planner.decide(w.robot_state(), w.human_states(), w.time) == a
