@@ -7,7 +7,16 @@ from pathlib import Path
 import pytest
 
 from l2b_nav.__main__ import VERBS, main
-from l2b_nav.sweep.grid import EvalPlan, RunSpec, expand_grid, file_sha256, run_state, train_command
+from l2b_nav.sweep.grid import (
+    EvalPlan,
+    RunSpec,
+    expand_grid,
+    file_sha256,
+    run_state,
+    stage_command,
+    stage_done,
+    train_command,
+)
 
 # a few episodes of everything, short episodes (4 s), TD updates on (batch 16 < the demonstrations)
 TINY = ["il_episodes=2", "il_epochs=1", "rl_episodes=2", "num_envs=2", "grad_steps_per_step=1", "batch_size=16",
@@ -49,11 +58,29 @@ def test_cli_errors_name_the_value(tmp_path, capsys, args, message):
     assert message in capsys.readouterr().err
 
 
-def test_robustness_flag_needs_the_verb(tmp_path, capsys):
-    if "robustness" in VERBS:
-        pytest.skip("this checkout has the robustness verb")
-    assert main(["sweep", "--out", str(tmp_path), "--robustness"]) == 2
+def test_robustness_flag_needs_the_verb(tmp_path, capsys, monkeypatch):
+    monkeypatch.delitem(VERBS, "robustness", raising=False)
+    assert main(["sweep", "--out", str(tmp_path), "--robustness", "--dry-run"]) == 2
     assert "no `python -m l2b_nav robustness` verb" in capsys.readouterr().err
+
+
+def test_stage_commands_and_stale_evaluations(tmp_path):
+    spec = RunSpec("sarl", None, 3)
+    plan = EvalPlan(humans=[5, 20], val_cases=7, test_cases=9, robustness=True, robustness_args=["--cases", "4"],
+                    workers=2)
+    val = stage_command("val", spec, tmp_path, plan)
+    assert val[3:] == ["eval", "--policy", "sarl", "--model", str(tmp_path / "model.pt"), "--stream", "val",
+                       "--first-case", "2000", "--cases", "7", "--humans", "5", "20", "--workers", "2", "--json",
+                       str(tmp_path / "val.json")]
+    rob = stage_command("robustness", spec, tmp_path, plan)
+    assert rob[3:5] == ["robustness", "--policy"] and rob[-2:] == ["--cases", "4"] and "--workers" in rob
+    rows = {n: {"cases": 7} for n in ("5", "20")}
+    (tmp_path / "val.json").write_text(json.dumps({**rows, "stream": "val", "first_case": 2000,
+                                                   "model_sha256": "a" * 64}))
+    assert stage_done("val", tmp_path, plan, "a" * 64)
+    assert not stage_done("val", tmp_path, plan, "b" * 64)  # measured on another model file
+    assert not stage_done("val", tmp_path, EvalPlan(humans=[5, 20], val_cases=8), "a" * 64)  # other cases
+    assert not stage_done("test", tmp_path, plan, "a" * 64)  # missing
 
 
 def test_dry_run_lists_the_grid_and_runs_nothing(tmp_path, capsys):
@@ -66,7 +93,8 @@ def test_dry_run_lists_the_grid_and_runs_nothing(tmp_path, capsys):
 
 def _sweep(out, capsys):
     rc = main(["sweep", "--out", str(out), "--policy", "l2b_sarl", "sarl", "--beta", "0.2", "--seeds", "0",
-               "--set", *TINY, "--humans", "5", "--val-cases", "2", "--test-cases", "2", "--num-cpus", "2"])
+               "--set", *TINY, "--humans", "5", "--val-cases", "2", "--test-cases", "2", "--num-cpus", "2",
+               "--robustness", "--robustness-args=--cases 1 --humans 5 --worlds nobody_c0.0"])
     printed = capsys.readouterr().out
     assert rc == 0, printed
     return json.loads((out / "sweep.json").read_text()), printed
@@ -74,7 +102,7 @@ def _sweep(out, capsys):
 
 def test_smoke_sweep_on_local_ray_resumes_without_retraining(tmp_path, capsys):
     out = tmp_path / "sweep"
-    plan = EvalPlan(humans=[5], val_cases=2, test_cases=2)
+    plan = EvalPlan(humans=[5], val_cases=2, test_cases=2, robustness=True)
     index, _ = _sweep(out, capsys)
     names = ["l2b_sarl_b0.2_s0", "sarl_s0"]
     assert [r["name"] for r in index["runs"]] == names
@@ -91,6 +119,8 @@ def test_smoke_sweep_on_local_ray_resumes_without_retraining(tmp_path, capsys):
             data = json.loads((run_dir / f"{stage}.json").read_text())
             assert data["stream"] == stream and data["first_case"] == first_case and data["5"]["cases"] == 2
             assert run["tables"][stage]["5"] == data["5"]
+        robust = json.loads((run_dir / "robustness.json").read_text())
+        assert list(robust["worlds"]) == ["nobody_c0.0"] and robust["model_sha256"] == run["model_sha256"]
     assert json.loads((out / "l2b_sarl_b0.2_s0" / "model.json").read_text())["beta"] == 0.2
     mtimes = {n: (out / n / "model.pt").stat().st_mtime_ns for n in names}
 
