@@ -13,6 +13,7 @@ crowd_sim:
     frame_id: map             # fixed frame of poses
     plots_dir: ""             # write a trajectory PNG per episode into this folder ("" = none)
     cmd_vel_frame: body       # /cmd_vel linear.x/y: body (REP 103, robot frame) | world (frame_id)
+    substeps: 1               # realtime: world steps per time_step (finer motion; a beep lasts time_step)
     # -- environment (config/env.yaml) --
     num_humans: 5
     time_step: 0.25

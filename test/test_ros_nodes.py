@@ -250,6 +250,21 @@ def test_realtime_mode_steps_on_a_timer():
         assert sim.world is not None
 
 
+def test_realtime_substeps_move_the_world_in_finer_steps_and_a_beep_lasts_time_step():
+    with ros_context() as (ctx, ex):
+        sim = sim_node(ctx, ex, num_humans=2, mode="realtime", real_time_factor=10.0, substeps=5, cmd_timeout=5.0)
+        fake = FakePolicy(ctx, ex)
+        spin = spinner(ex)
+        wait_for(lambda: len(fake.odom) >= 3, 10, spin, "timer steps")
+        stamps = [conv.to_ns(m.header.stamp) for m in fake.odom[-3:]]
+        assert np.diff(stamps).tolist() == [50_000_000, 50_000_000]  # time_step 0.25 / 5
+        beeps0 = sim.world.metrics.beeps
+        fake.reply(0.0, 1.0, beep=True)  # one beep message
+        n0 = len(fake.odom)
+        wait_for(lambda: len(fake.odom) >= n0 + 8, 10, spin, "more steps")
+        assert sim.world.metrics.beeps - beeps0 == 5  # it lasted one time_step: 5 substeps
+
+
 # -- policy ----------------------------------------------------------------------------------------
 class FakeSim:
     """A test node on the crowd_sim side of the policy: publishes observations, records replies."""

@@ -20,6 +20,7 @@ from .ros_util import ros_context, spinner, wait_for
 SIM_REMAPS = ["--ros-args", "-r", "humans:=sim/humans", "-r", "odom:=sim/odom", "-r", "goal:=sim/goal",
               "-r", "clock:=sim/clock"]
 FIRST_CASE = int(os.environ.get("L2B_ROBOT_TEST_CASE", "3"))  # other cases: for trying, not for CI
+SUBSTEPS = int(os.environ.get("L2B_ROBOT_TEST_SUBSTEPS", "5"))  # the world moves in 0.05 s steps
 
 
 def test_robot_like_feed_reaches_the_goal(model):
@@ -31,7 +32,7 @@ def test_robot_like_feed_reaches_the_goal(model):
         sim = CrowdSimNode(context=ctx, cli_args=SIM_REMAPS, parameter_overrides=[
             *(Parameter(k, value=v) for k, v in env.to_dict().items()), Parameter("mode", value="realtime"),
             Parameter("episodes", value=1), Parameter("first_case", value=FIRST_CASE),
-            Parameter("cmd_timeout", value=1.0)])
+            Parameter("cmd_timeout", value=1.0), Parameter("substeps", value=SUBSTEPS)])
         relay = SensorRelay(context=ctx, parameter_overrides=[Parameter("velocities", value=False),
                                                               Parameter("ids", value=False)])
         policy = PolicyNode(planner=planner, context=ctx)  # as on a robot: no use_sim_time, no trigger
@@ -47,6 +48,6 @@ def test_robot_like_feed_reaches_the_goal(model):
         ep = records[0]
         assert policy.get_parameter("use_sim_time").value is False and policy._trigger() == "rate"
         assert relay.published["humans"] > 0 and relay.published["odom"] > 4 * relay.published["humans"]
-        assert policy.decisions > 0.8 * ep["steps"]  # about one decision per simulated step at 4 Hz each
+        assert policy.decisions > 0.8 * ep["steps"] / SUBSTEPS  # about one decision per time_step (4 Hz)
         assert cmd_count[0] >= policy.decisions
         assert ep["result"] == "success", ep

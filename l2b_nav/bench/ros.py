@@ -11,7 +11,7 @@ process, N = 20, episodes from the test cases; every figure is the median of ``r
   Target p99 <= 5 ms (the control period is 250 ms). ``sim_s_per_wall_s``: simulated seconds of
   finished episodes per wall second, from the first decision to the last episode record (start-up
   excluded). Target >= 20.
-- **robot** (``trigger`` rate, wall time, no /clock): crowd_sim in realtime mode (real_time_factor 1)
+- **robot** (``trigger`` rate, wall time, no /clock): crowd_sim in realtime mode (real_time_factor 1, substeps 5)
   behind ``sensor_relay`` (both child processes), which re-publishes /odom at 50 Hz and /humans at
   10 Hz on stamps of their own, without velocities or ids (a leg detector: the policy estimates
   velocities by nearest neighbour). ``robot.latency_p50_ms`` / ``robot.latency_p99_ms``: per control
@@ -53,6 +53,7 @@ def _model(tmp: Path, model: Path | None = None) -> tuple[Path, str]:
 
 ROBOT_REMAPS = ["-r", "humans:=sim/humans", "-r", "odom:=sim/odom", "-r", "goal:=sim/goal", "-r",
                 "clock:=sim/clock"]  # crowd_sim behind sensor_relay; its /clock out of the policy's way
+ROBOT_SUBSTEPS = 5  # crowd_sim realtime moves the world in 0.05 s steps: closer to a robot's continuous motion
 
 
 def _sim_child(tmp: Path, env_cfg, humans: int, episodes: int, first_case: int, log_name: str = "crowd_sim",
@@ -120,7 +121,9 @@ def measure(model: Path, humans: int, episodes: int, first_case: int, tmp: Path)
             "cmd_timeouts": sum(r.get("cmd_timeouts", 0) for r in records)}
 
 
-def measure_robot(model: Path, humans: int, episodes: int, first_case: int, tmp: Path) -> dict:
+def measure_robot(model: Path, humans: int, episodes: int, first_case: int, tmp: Path,
+                  relay_args: tuple[str, ...] = ("-p", "velocities:=false", "-p", "ids:=false"),
+                  policy_params: dict | None = None, substeps: int = ROBOT_SUBSTEPS) -> dict:
     """One run fed like on a robot (crowd_sim realtime behind sensor_relay, no /clock): latency and rate."""
     import rclpy
     from geometry_msgs.msg import Twist
@@ -136,9 +139,9 @@ def measure_robot(model: Path, humans: int, episodes: int, first_case: int, tmp:
     from l2b_nav.ros.policy_node import PolicyNode
 
     planner = load_planner(policy="l2b_sarl", model_path=model, num_threads=1)
-    sim = _sim_child(tmp, planner.env_cfg, humans, episodes, first_case, "crowd_sim_rt", "realtime", ROBOT_REMAPS)
-    relay = Child("sensor_relay", node_argv("l2b_nav.ros.sensor_relay", ["-p", "velocities:=false", "-p",
-                                                                         "ids:=false"]), tmp, False)
+    sim = _sim_child(tmp, planner.env_cfg, humans, episodes, first_case, "crowd_sim_rt", "realtime",
+                     [*ROBOT_REMAPS, "-p", f"substeps:={substeps}"])
+    relay = Child("sensor_relay", node_argv("l2b_nav.ros.sensor_relay", list(relay_args)), tmp, False)
     ctx = rclpy.Context()
     rclpy.init(context=ctx, signal_handler_options=SignalHandlerOptions.NO)
     records, cmd_times = [], []
@@ -147,7 +150,8 @@ def measure_robot(model: Path, humans: int, episodes: int, first_case: int, tmp:
         listener.create_subscription(String, "crowd_sim/episode", lambda m: records.append(json.loads(m.data)),
                                      EPISODE_QOS)
         listener.create_subscription(Twist, "cmd_vel", lambda m: cmd_times.append(time.monotonic()), CMD_QOS)
-        policy = PolicyNode(planner=planner, context=ctx, parameter_overrides=[Parameter("num_threads", value=1)])
+        policy = PolicyNode(planner=planner, context=ctx, parameter_overrides=[
+            Parameter("num_threads", value=1), *(Parameter(k, value=v) for k, v in (policy_params or {}).items())])
         ex = SingleThreadedExecutor(context=ctx)
         ex.add_node(listener)
         ex.add_node(policy)
@@ -179,7 +183,8 @@ def measure_robot(model: Path, humans: int, episodes: int, first_case: int, tmp:
     return {"latency_p50_ms": stats["p50_ms"], "latency_p99_ms": stats["p99_ms"], "latency_max_ms": stats["max_ms"],
             "decisions": stats["decisions"], "cmd_vel_hz": hz, "control_rate_hz": rate,
             "wall_s": last[0] - first[0],
-            "outcomes": {k: sum(r["result"] == k for r in records) for k in ("success", "collision", "timeout")}}
+            "outcomes": {k: sum(r["result"] == k for r in records) for k in ("success", "collision", "timeout")},
+            "substeps": substeps}
 
 
 def run(repeats: int = 5, quick: bool = False, model: Path | None = None) -> dict:

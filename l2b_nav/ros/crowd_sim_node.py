@@ -10,6 +10,7 @@ start of every episode and turns only by angular.z.
 Modes: ``lockstep`` publishes an observation, then steps once a /cmd_vel and a /beep arrived for it
 (or after ``cmd_timeout`` wall seconds with a stop and a warning): deterministic, equal to the offline
 evaluator case by case. ``realtime`` steps on a wall-clock timer at real_time_factor / time_step Hz
+(times ``substeps``: the world then moves in time_step / substeps steps and a beep lasts time_step)
 with the latest command; a command older than ``cmd_timeout`` stops the robot.
 """
 from __future__ import annotations
@@ -47,7 +48,7 @@ from l2b_nav.sim.scenario import case_rng, circle_crossing
 from l2b_nav.sim.world import World
 
 NODE_NAME = "crowd_sim"
-READ_ONLY = ("mode", "real_time_factor", "first_case", "frame_id")
+READ_ONLY = ("mode", "real_time_factor", "first_case", "frame_id", "substeps")
 BODY_FRAME = "base_link"
 
 def _qos(depth: int, durability: DurabilityPolicy = DurabilityPolicy.VOLATILE) -> QoSProfile:
@@ -113,6 +114,7 @@ class CrowdSimNode(Node):
         self.cmd_wall = -math.inf
         self.got_cmd = self.got_beep = False
         self.beep = False
+        self.beep_left = 0  # realtime: substeps the latest beep still lasts
         self.timeouts = 0
         self.markers_cleared = False
         self.wall_clock = Clock(clock_type=ClockType.STEADY_TIME)
@@ -123,13 +125,14 @@ class CrowdSimNode(Node):
         if self.p["mode"] == "lockstep":
             self.timer = self.create_timer(0.005, self._lockstep_tick, clock=self.wall_clock)
         else:
-            period = self.cfg.time_step / self.p["real_time_factor"]
+            period = self.cfg.time_step / self.p["substeps"] / self.p["real_time_factor"]
             self.timer = self.create_timer(period, self._realtime_tick, clock=self.wall_clock)
             self._start_next()
         self.get_logger().info(
             f"mode={self.p['mode']} N={self.cfg.num_humans} time_step={self.cfg.time_step} "
             f"episodes={self.p['episodes'] or 'forever'} first_case={self.p['first_case']}"
-            + (f" real_time_factor={self.p['real_time_factor']}" if self.p["mode"] == "realtime" else ""))
+            + (f" real_time_factor={self.p['real_time_factor']} substeps={self.p['substeps']}"
+               if self.p["mode"] == "realtime" else ""))
 
     # -- parameters --------------------------------------------------------------------------------
     def _on_set_parameters(self, params) -> SetParametersResult:
@@ -166,7 +169,10 @@ class CrowdSimNode(Node):
             self.get_logger().error(f"cannot start episode {self.episode} (case {self.case}): {exc}; idle "
                                     "(change the parameters and call crowd_sim/reset)")
             return
-        self.world = World(cfg, scenario, record=bool(self.p["plots_dir"]))
+        world_cfg = cfg
+        if self.p["mode"] == "realtime" and self.p["substeps"] > 1:  # finer world steps, same scenario
+            world_cfg = cfg.replace(time_step=cfg.time_step / self.p["substeps"])
+        self.world = World(world_cfg, scenario, record=bool(self.p["plots_dir"]))
         start, goal = self.world.robot_pos, self.world.robot_goal
         self.yaw = math.atan2(goal[1] - start[1], goal[0] - start[0])  # facing the goal
         if self.episode > 0:
@@ -272,6 +278,7 @@ class CrowdSimNode(Node):
 
     def _on_beep(self, msg: Bool) -> None:
         self.beep = bool(msg.data)
+        self.beep_left = self.p["substeps"] if msg.data else 0  # realtime: a beep lasts one time_step
         self.got_beep = True
         self._maybe_step_lockstep()
 
@@ -326,7 +333,8 @@ class CrowdSimNode(Node):
             vx = vy = wz = 0.0
         else:
             (vx, vy), wz = self.cmd, self.cmd_wz
-        beep, self.beep = self.beep, False
+        beep = self.beep_left > 0
+        self.beep_left = max(0, self.beep_left - 1)
         self._step(vx, vy, beep, wz)
 
     # -- markers -----------------------------------------------------------------------------------

@@ -128,6 +128,8 @@ SIM_SPECS: dict[str, Spec] = {
     "plots_dir": Spec(str, "if not empty, write a trajectory figure per episode into this folder"),
     "cmd_vel_frame": Spec(str, "frame of /cmd_vel linear.x/y: body = the robot's (REP 103, rotated by the "
                                "robot's yaw), world = frame_id", choices=("body", "world")),
+    "substeps": Spec(int, "realtime mode: world steps per time_step (the crowd and the robot move in finer "
+                          "steps with the latest command; a beep lasts one time_step); lockstep ignores it", 1, 100),
 }
 
 POLICIES = ("l2b_sarl", "sarl")
@@ -166,7 +168,8 @@ ASSUMED_COMPLIANCE = Spec(float, "assumed probability that a pedestrian never be
                                  "switch)", 0.0, 1.0)
 
 BUILTIN_SIM_DEFAULTS = {"mode": "lockstep", "real_time_factor": 1.0, "episodes": 0, "first_case": 0,
-                        "cmd_timeout": 2.0, "frame_id": "map", "plots_dir": "", "cmd_vel_frame": "body"}
+                        "cmd_timeout": 2.0, "frame_id": "map", "plots_dir": "", "cmd_vel_frame": "body",
+                        "substeps": 1}
 BUILTIN_POLICY_DEFAULTS = {"policy": "l2b_sarl", "beta": 0.2, "model_path": "", "num_threads": 1,
                            "observation_timeout": 1.0, "latency_report_period": 30.0, "trigger": "auto",
                            "control_rate": 0.0, "cmd_vel_frame": "body", "default_human_radius": 0.3,

@@ -536,6 +536,7 @@ class PolicyNode(Node):
     def _stop(self) -> None:
         self.stops += 1
         self._publish(0.0, 0.0, False)
+        self.answered_at = None  # the robot stands: nothing left for the watchdog to stop
 
     def _count(self, t0: float, beep: bool) -> None:
         self.latencies.append(time.perf_counter() - t0)

@@ -22,6 +22,7 @@ import time
 
 import numpy as np
 from rclpy.clock import Clock, ClockType
+from rclpy.duration import Duration
 from rclpy.node import Node
 
 from l2b_nav.ros import conversions as conv
@@ -38,11 +39,14 @@ SPECS: dict[str, Spec] = {
     "ids": Spec(bool, "publish an id per pedestrian (false: the policy associates by nearest neighbour)"),
     "radius": Spec(bool, "publish a radius per pedestrian (false: the policy's default_human_radius)"),
     "frame_id": Spec(str, "relabel odom, humans and goal to this frame ('' = keep crowd_sim's)"),
+    "extrapolate": Spec(bool, "move positions forward from crowd_sim's last step to the publication time at "
+                              "their velocities, stamped now (false: the step's positions, stamped with the wall "
+                              "time they arrived)"),
     "input_timeout": Spec(float, "wall seconds after which crowd_sim's last message is no longer re-published",
                           0.01, 60.0),
 }
 DEFAULTS = {"odom_rate": 50.0, "humans_rate": 10.0, "velocities": True, "ids": True, "radius": True,
-            "frame_id": "", "input_timeout": 0.5}
+            "frame_id": "", "extrapolate": True, "input_timeout": 0.5}
 
 
 class SensorRelay(Node):
@@ -68,8 +72,11 @@ class SensorRelay(Node):
     def _frame(self, frame: str) -> str:
         return self.p["frame_id"] or frame
 
-    def _header(self, frame: str):
-        return conv.Header(stamp=self.get_clock().now().to_msg(), frame_id=self._frame(frame))
+    def _header(self, frame: str, arrival: float | None = None):
+        now = self.get_clock().now()
+        if arrival is not None and not self.p["extrapolate"]:  # stamped with the time the data was current
+            now = now - Duration(nanoseconds=int((time.monotonic() - arrival) * 1e9))
+        return conv.Header(stamp=now.to_msg(), frame_id=self._frame(frame))
 
     def _on_humans(self, msg) -> None:
         det = conv.cloud_to_detections(msg)  # crowd_sim's own clouds: well-formed
@@ -94,18 +101,22 @@ class SensorRelay(Node):
         age = self._fresh(self.sim_odom)
         if age is None:
             return
-        _, (pos, vel, yaw), frame = self.sim_odom
-        self.pub_odom.publish(conv.robot_to_odom(pos + vel * age, vel, self._header(frame), yaw, BODY_FRAME))
+        arrival, (pos, vel, yaw), frame = self.sim_odom
+        if not self.p["extrapolate"]:
+            age = 0.0
+        self.pub_odom.publish(conv.robot_to_odom(pos + vel * age, vel, self._header(frame, arrival), yaw, BODY_FRAME))
         self.published["odom"] += 1
 
     def _publish_humans(self) -> None:
         age = self._fresh(self.sim_humans)
         if age is None:
             return
-        _, det, frame = self.sim_humans
+        arrival, det, frame = self.sim_humans
         vel = det.vel if det.vel is not None else np.zeros_like(det.xy)
+        if not self.p["extrapolate"]:
+            age = 0.0
         self.pub_humans.publish(conv.detections_to_cloud(
-            det.xy + vel * age, self._header(frame), vel=vel if self.p["velocities"] else None,
+            det.xy + vel * age, self._header(frame, arrival), vel=vel if self.p["velocities"] else None,
             radius=det.radius if self.p["radius"] else None, ids=det.ids if self.p["ids"] else None))
         self.published["humans"] += 1
 
