@@ -48,5 +48,6 @@ env_mix:
   - {compliance: 0.0}     # nobody reacts
   - {reaction: steer}     # the push goes through ORCA (pedestrians cannot step into each other), <= escape_speed
 response_tracking: true   # per-pedestrian response estimate from observed velocities after beeps (learn.response)
+response_feature: true    # the value network sees each pedestrian's estimate and whether it was observed (learn.features)
 compliance_prior: 1.0     # assumed response of a pedestrian not yet beeped; the step's collision check never trusts it
 timeouts: bootstrap       # time-limit transitions: bootstrap (no terminal state) | terminal (y = r, CrowdNav's last state) | drop (CrowdNav's explorer stores only success/collision episodes)

@@ -15,3 +15,8 @@ def test_bench_planner_quick_times_both_settings(tmp_path):
         assert row["off_us"] > 0 and row["on_us"] > 0 and 0 < row["clip_only_us"] < row["on_us"]
         assert abs(row["ratio"] - row["on_us"] / row["off_us"]) < 2e-3  # one run: the ratio of the two (3 decimals)
     assert "on/off" in proc.stdout
+    decide = json.loads(out.read_text())["decide_us"]
+    assert sorted(decide) == ["N20", "N5"]
+    for row in decide.values():
+        assert row["tracking_off_us"] > 0 and row["tracking_on_us"] > 0
+    assert "response tracking off / on" in proc.stdout

@@ -7,6 +7,11 @@ the two within every run so both see the same machine load; each figure is the m
 ``repeats`` runs, and the ratio is on / off. One thread, fp32. The states are episode starts at
 t = 12 s, where the clip seldom binds: the bound is computed for every action either way, so its
 cost does not depend on whether it binds.
+
+It also times one whole ``Planner.decide`` (B = 1, what the ROS node calls) with the per-pedestrian
+response tracking off and on (``learn.response``: observe, estimate, record), alternating likewise,
+on the first observation of the robot's episode with the robot moved next to the crowd so that its
+beeps reach someone.
 """
 from __future__ import annotations
 
@@ -57,6 +62,23 @@ def _time_bound(planner, args, calls: int) -> float:
     return _per_call_us(lambda: bounded_value(v, look.robot, t_next, planner.env_cfg, planner.discount), calls)
 
 
+def _time_decide(planner, n: int, tracking: bool, calls: int) -> float:
+    """Microseconds per ``decide`` of one robot among n humans, response tracking on or off."""
+    from l2b_nav.sim.scenario import case_rng
+    from l2b_nav.sim.world import World
+
+    world = World(planner.env_cfg.replace(num_humans=n), rng=case_rng("test", 0))
+    robot = world.robot_state()
+    robot[0:2] = world.human_pos[0] - np.array([0.0, 0.7])  # someone within r_b, ahead
+    humans = world.human_states()
+    planner.response_tracking = tracking
+    planner.reset()
+    try:
+        return _per_call_us(lambda: planner.decide(robot, humans, 12.0), calls)
+    finally:
+        planner.response_tracking = True
+
+
 def run(repeats: int = 5, quick: bool = False) -> dict:
     """Median microseconds per ``scores`` call, bound off and on; prints a table, returns the figures."""
     import torch
@@ -81,12 +103,25 @@ def run(repeats: int = 5, quick: bool = False) -> dict:
         rows[f"B{batch}_N{n}"] = {"off_us": statistics.median(off), "on_us": statistics.median(on),
                                   "ratio": statistics.median(b / a for a, b in zip(off, on)),
                                   "clip_only_us": statistics.median(clip)}
+    decide = {}
+    for n in (5, 20):
+        off, on = [], []
+        for _ in range(repeats):
+            off.append(_time_decide(planner, n, False, calls))
+            on.append(_time_decide(planner, n, True, calls))
+        decide[f"N{n}"] = {"tracking_off_us": statistics.median(off), "tracking_on_us": statistics.median(on),
+                           "ratio": statistics.median(b / a for a, b in zip(off, on))}
     print(f"Planner.scores, 17 actions, {calls} calls per run, median of {repeats} runs (one thread)")
     print("(clip only: the bound and the clip alone, which is all that 'on' adds)")
     print(f"{'case':>8} {'bound off us':>13} {'bound on us':>12} {'on/off':>7} {'clip only us':>13}")
     for key, r in rows.items():
         print(f"{key:>8} {r['off_us']:>13.0f} {r['on_us']:>12.0f} {r['ratio']:>7.3f} {r['clip_only_us']:>13.1f}")
+    print(f"Planner.decide (B = 1), response tracking off / on, {calls} calls per run, median of {repeats} runs")
+    print(f"{'case':>8} {'tracking off us':>16} {'tracking on us':>15} {'on/off':>7}")
+    for key, r in decide.items():
+        print(f"{key:>8} {r['tracking_off_us']:>16.0f} {r['tracking_on_us']:>15.0f} {r['ratio']:>7.3f}")
     return {"scores_us": {k: {kk: round(vv, 3) for kk, vv in r.items()} for k, r in rows.items()},
+            "decide_us": {k: {kk: round(vv, 3) for kk, vv in r.items()} for k, r in decide.items()},
             "calls_per_run": calls, "repeats": repeats, "quick": quick, "threads": 1,
             "model": "bundled l2b_sarl beta=0.2",
             "machine": {"python": platform.python_version(), "numpy": np.__version__, "torch": torch.__version__,

@@ -2,6 +2,9 @@
 
 Self features  (6): d_g, v_pref, r_c, v_x, v_y, r_b      (Eq. 10 with r_b added)
 Human features (7): p_x, p_y, v_x, v_y, r_i, d_i, r_c + r_i  (relative to the robot)
+Response features (2, models with ``response_feature``): the robot's estimate that pedestrian i
+reacts to a beep and whether it has been observed yet (``learn.response``); they are the robot's
+belief, not the world's state, so V can learn that a pedestrian who ignored a beep stays in the way.
 """
 from __future__ import annotations
 
@@ -12,10 +15,15 @@ SELF_FIELDS = ("d_g", "v_pref", "radius", "vx", "vy", "r_b")
 HUMAN_FIELDS = ("px", "py", "vx", "vy", "radius", "d", "radius_sum")
 FEATURE_LAYOUT = "self:" + ",".join(SELF_FIELDS) + ";human:" + ",".join(HUMAN_FIELDS)
 SELF_DIM, HUMAN_DIM = len(SELF_FIELDS), len(HUMAN_FIELDS)
+RESPONSE_FIELDS = ("response", "observed")
+FEATURE_LAYOUT_RESPONSE = FEATURE_LAYOUT + "," + ",".join(RESPONSE_FIELDS)
+LAYOUTS = {FEATURE_LAYOUT: HUMAN_DIM, FEATURE_LAYOUT_RESPONSE: HUMAN_DIM + len(RESPONSE_FIELDS)}
 
 
-def rotate(robot: np.ndarray, humans: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Robot full states (..., 10) and human states (..., N, 5) -> (self (..., 6), human (..., N, 7))."""
+def rotate(robot: np.ndarray, humans: np.ndarray, response: tuple[np.ndarray, np.ndarray] | None = None
+           ) -> tuple[np.ndarray, np.ndarray]:
+    """Robot full states (..., 10) and human states (..., N, 5) -> (self (..., 6), human (..., N, 7));
+    with ``response`` = (estimate, observed), each (..., N), human features get those 2 columns too."""
     px, py, vx, vy, rc, gx, gy, vpref, _theta, rb = np.moveaxis(robot, -1, 0)
     dx, dy = gx - px, gy - py
     dg = np.sqrt(dx * dx + dy * dy)
@@ -27,6 +35,10 @@ def rotate(robot: np.ndarray, humans: np.ndarray) -> tuple[np.ndarray, np.ndarra
     hvx, hvy, hr = humans[..., 2], humans[..., 3], humans[..., 4]
     human_f = np.stack([rx * c + ry * s, ry * c - rx * s, hvx * c + hvy * s, hvy * c - hvx * s, hr,
                         np.sqrt(rx * rx + ry * ry), hr + rc[..., None]], axis=-1)
+    if response is not None:
+        gain, observed = response
+        human_f = np.concatenate([human_f, np.broadcast_to(gain, human_f.shape[:-1])[..., None],
+                                  np.broadcast_to(observed, human_f.shape[:-1])[..., None].astype(float)], axis=-1)
     return self_f, human_f
 
 

@@ -23,10 +23,14 @@ class ValueNetwork(nn.Module):
     mean, so padding never changes the value. With no human the crowd feature is zero.
     """
 
-    def __init__(self, mlp1=(150, 100), mlp2=(100, 50), attention=(100, 100), mlp3=(150, 100, 100)):
+    def __init__(self, mlp1=(150, 100), mlp2=(100, 50), attention=(100, 100), mlp3=(150, 100, 100),
+                 human_dim: int = HUMAN_DIM):
         super().__init__()
         self.sizes = {"mlp1": list(mlp1), "mlp2": list(mlp2), "attention": list(attention), "mlp3": list(mlp3)}
-        d_in = SELF_DIM + HUMAN_DIM
+        if human_dim != HUMAN_DIM:  # response features (learn.features); older files have no such key
+            self.sizes["human_dim"] = int(human_dim)
+        self.human_dim = int(human_dim)
+        d_in = SELF_DIM + human_dim
         self.mlp1 = mlp([d_in, *mlp1], last_relu=True)
         self.mlp2 = mlp([mlp1[-1], *mlp2])
         self.attention = mlp([2 * mlp1[-1], *attention, 1])

@@ -17,7 +17,7 @@ from .. import PACKAGE_DIR
 from ..sim.actions import action_table
 from ..sim.config import EnvConfig
 from ..sim.reward import return_bound
-from .features import FEATURE_LAYOUT, closest_only, rotate, to_tensors
+from .features import FEATURE_LAYOUT, FEATURE_LAYOUT_RESPONSE, HUMAN_DIM, LAYOUTS, closest_only, rotate, to_tensors
 from .network import ValueNetwork
 from .predictor import predict
 from .response import ResponseTracker, default_ids
@@ -154,10 +154,25 @@ class Planner:
         cfg = (env_cfg or EnvConfig()).replace(beep=policy == "l2b_sarl")
         return cls(ValueNetwork(), cfg, meta={"policy": policy, "untrained": True})
 
+    @property
+    def response_feature(self) -> bool:
+        """The value network sees the response estimate of every pedestrian (learn.features)."""
+        return getattr(self.net, "human_dim", HUMAN_DIM) > HUMAN_DIM
+
+    def default_response(self, mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Response features of pedestrians nobody has beeped yet: (prior, not observed)."""
+        return np.full(mask.shape, self.compliance_prior), np.zeros(mask.shape, dtype=bool)
+
     # -- values ---------------------------------------------------------------------------
-    def value(self, robot: np.ndarray, humans: np.ndarray, mask: np.ndarray) -> torch.Tensor:
-        """V of joint states: robot (B, 10), humans (B, N, 5), mask (B, N)."""
-        self_f, human_f = rotate(robot, humans)
+    def value(self, robot: np.ndarray, humans: np.ndarray, mask: np.ndarray,
+              response: tuple[np.ndarray, np.ndarray] | None = None) -> torch.Tensor:
+        """V of joint states: robot (B, 10), humans (B, N, 5), mask (B, N); ``response`` = (estimate,
+        observed) (B, N) for networks with the response features (default: nobody beeped yet)."""
+        if self.response_feature:
+            response = self.default_response(mask) if response is None else response
+        else:
+            response = None
+        self_f, human_f = rotate(robot, humans, response)
         if self.closest_only:
             mask = closest_only(human_f, mask)
         s, h, m = to_tensors(self_f, human_f, mask)
@@ -175,8 +190,12 @@ class Planner:
         look = predict(self.env_cfg, self.actions, robot, humans, mask, t, self.predict_beep, gain, verified)
         b, a = look.reward.shape
         n = humans.shape[1]
+        response = None
+        if self.response_feature:  # s'_a keeps the current estimates (the next observation updates them)
+            g, ver = self.default_response(mask) if gain is None else (gain, verified)
+            response = tuple(np.broadcast_to(x[:, None, :], (b, a, n)).reshape(b * a, n) for x in (g, ver))
         v = self.value(look.robot.reshape(b * a, 10), look.humans.reshape(b * a, n, 5),
-                       np.broadcast_to(mask[:, None, :], (b, a, n)).reshape(b * a, n)).numpy().reshape(b, a)
+                       np.broadcast_to(mask[:, None, :], (b, a, n)).reshape(b * a, n), response).numpy().reshape(b, a)
         if self.value_bound:
             v = bounded_value(v, look.robot, t[:, None] + self.env_cfg.time_step, self.env_cfg, self.discount)
         return look.reward + np.where(look.terminal, 0.0, self.discount * v)
@@ -221,7 +240,8 @@ class Planner:
 
     def file_signature(self) -> dict:
         return {"format_version": FORMAT_VERSION, "policy": self.policy, "num_actions": len(self.actions),
-                "feature_layout": FEATURE_LAYOUT, "network": self.net.sizes, "env": self.env_cfg.to_dict(),
+                "feature_layout": FEATURE_LAYOUT_RESPONSE if self.response_feature else FEATURE_LAYOUT,
+                "network": self.net.sizes, "env": self.env_cfg.to_dict(),
                 "gamma": self.gamma, "closest_only": self.closest_only, "predict_beep": self.predict_beep,
                 "value_bound": self.value_bound, "response_tracking": self.response_tracking,
                 "compliance_prior": self.compliance_prior}
@@ -283,8 +303,10 @@ def load_planner(policy: str | None = "l2b_sarl", beta: float | None = 0.2, mode
     problems = []
     if meta.get("format_version") != FORMAT_VERSION:
         problems.append(f"format_version {meta.get('format_version')} != {FORMAT_VERSION}")
-    if meta.get("feature_layout") != FEATURE_LAYOUT:
+    if meta.get("feature_layout") not in LAYOUTS:
         problems.append("feature layout differs from this code")
+    elif LAYOUTS[meta["feature_layout"]] != meta.get("network", {}).get("human_dim", HUMAN_DIM):
+        problems.append("feature layout and network input size disagree")
     if policy is not None and meta.get("policy") != policy:
         problems.append(f"policy {meta.get('policy')!r} != requested {policy!r}")
     env_cfg = EnvConfig.from_dict(meta.get("env", {}))

@@ -16,10 +16,10 @@ class ReplayMemory:
     """Ring buffer of (s, r, s', terminal, ceiling) with s = (self features, human features, mask);
     ceiling is an upper bound on V(s') for the TD target (+inf = none, ``TrainConfig.td_value_bound``)."""
 
-    def __init__(self, capacity: int, n_max: int):
+    def __init__(self, capacity: int, n_max: int, human_dim: int = HUMAN_DIM):
         self.capacity, self.n_max = capacity, n_max
         self.s_self = torch.zeros(capacity, SELF_DIM)
-        self.s_human = torch.zeros(capacity, n_max, HUMAN_DIM)
+        self.s_human = torch.zeros(capacity, n_max, human_dim)
         self.s_mask = torch.zeros(capacity, n_max, dtype=torch.bool)
         self.n_self = torch.zeros_like(self.s_self)
         self.n_human = torch.zeros_like(self.s_human)

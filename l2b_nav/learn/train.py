@@ -29,7 +29,7 @@ from ..eval.runner import run_batched
 from ..sim.config import EnvConfig
 from ..sim.scenario import case_rng, circle_crossing
 from ..sim.world import World
-from .features import rotate, to_tensors
+from .features import HUMAN_DIM, RESPONSE_FIELDS, rotate, to_tensors
 from .network import ValueNetwork
 from .orca_policy import OrcaPolicy
 from .planner import POLICIES, Planner, pad_humans, value_ceiling
@@ -83,6 +83,7 @@ class TrainConfig:
     env_mix: list = field(default_factory=lambda: [{}, {"compliance": 0.5}, {"compliance": 0.0},
                                                    {"reaction": "steer"}])
     response_tracking: bool = True  # per-pedestrian response estimate in the lookahead (learn.response)
+    response_feature: bool = True  # the value network sees each estimate too (learn.features; with tracking)
     compliance_prior: float = 1.0  # assumed response of a pedestrian not yet beeped (response_tracking)
     # validation / checkpoints
     val_every: int = 500
@@ -105,7 +106,7 @@ class TrainConfig:
             if int(getattr(self, name)) < 1:
                 raise ValueError(f"{name}={getattr(self, name)} is invalid: expected an integer >= 1")
         for name in ("il_in_replay", "bf16_acting", "bf16_learning", "closest_only", "predict_beep", "value_bound",
-                     "td_value_bound", "response_tracking"):
+                     "td_value_bound", "response_tracking", "response_feature"):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"{name}={getattr(self, name)!r} is invalid: expected true or false")
         if not 0.0 <= self.beta <= 10.0:
@@ -166,6 +167,7 @@ def main(args: argparse.Namespace) -> int:
         saved.setdefault("td_value_bound", False)  # nor clipped TD targets
         saved.setdefault("env_mix", [])  # nor worlds in which a beep may fail
         saved.setdefault("response_tracking", False)
+        saved.setdefault("response_feature", False)
         cfg = TrainConfig(**saved)
     else:
         if not args.config.is_file():
@@ -228,10 +230,12 @@ def collect_demonstrations(cfg: TrainConfig, env_cfg: EnvConfig, discount: float
     return robots, humans_list, np.array(values), outcomes
 
 
-def demonstration_states(robots, humans_list, n_max: int):
-    """Rotated joint states (self, human, mask) of demonstration steps, padded to ``n_max`` humans."""
+def demonstration_states(robots, humans_list, n_max: int, prior: float | None = None):
+    """Rotated joint states (self, human, mask) of demonstration steps, padded to ``n_max`` humans;
+    ``prior``: with response features, every pedestrian at (prior, not observed) (ORCA never beeps)."""
     humans, mask = pad_humans(humans_list, n_max)
-    return (*rotate(np.stack(robots), humans), mask)
+    response = None if prior is None else (np.full(mask.shape, prior), np.zeros(mask.shape, dtype=bool))
+    return (*rotate(np.stack(robots), humans, response), mask)
 
 
 def fit_values(net: ValueNetwork, states, values, epochs: int, lr: float, batch: int,
@@ -316,7 +320,9 @@ def train(cfg: TrainConfig, out: Path, resume: bool = False, progress: bool = Tr
     env_cfg = cfg.env_config()
     n_max = max([max(d) for _, d in cfg.curriculum] + list(cfg.il_densities) + [1])
     (out / "config.json").write_text(json.dumps(dataclasses.asdict(cfg), indent=2) + "\n")
-    net = ValueNetwork()
+    # the value network sees the robot's response estimates only where it tracks them (L2B-SARL)
+    response_feature = cfg.response_feature and cfg.response_tracking and env_cfg.beep
+    net = ValueNetwork(human_dim=HUMAN_DIM + len(RESPONSE_FIELDS) if response_feature else HUMAN_DIM)
     # one planner configuration for acting and validation (the validated net may be the EMA copy)
     planner_for = functools.partial(Planner, env_cfg=env_cfg, gamma=cfg.gamma, bf16=cfg.bf16_acting,
                                     closest_only=cfg.closest_only, predict_beep=cfg.predict_beep,
@@ -342,14 +348,14 @@ def train(cfg: TrainConfig, out: Path, resume: bool = False, progress: bool = Tr
         ema.load_state_dict(blob["ema"])
 
     # 1) imitation learning from an ORCA robot --------------------------------------------------
-    memory = ReplayMemory(cfg.replay_capacity, n_max)
+    memory = ReplayMemory(cfg.replay_capacity, n_max, net.human_dim)
     if state["il"] is None:
         t0 = time.time()
         robots, humans_list, values, outcomes = collect_demonstrations(cfg, env_cfg, planner.discount)
         t1 = time.time()
         losses = []
         if len(values):
-            demos = demonstration_states(robots, humans_list, n_max)
+            demos = demonstration_states(robots, humans_list, n_max, cfg.compliance_prior if response_feature else None)
             losses = fit_values(net, demos, values, cfg.il_epochs, cfg.il_lr, cfg.il_batch, gen)
             if cfg.il_in_replay:  # CrowdNav: RL starts from the imitation memory; y = the return
                 memory.push(demos, values, demos, np.ones(len(values), dtype=bool))
@@ -391,7 +397,11 @@ def train(cfg: TrainConfig, out: Path, resume: bool = False, progress: bool = Tr
         optimizer, lambda _: 1.0 - (1.0 - cfg.lr_final_fraction) * min(1.0, state["episode"] / cfg.rl_episodes))
     idx = vec.active  # the train stream never runs out: every world stays active
     obs = vec.observe(idx)
-    s = (*rotate(obs[0], obs[1]), obs[2])
+
+    def response(rows):  # the value network's response features of worlds ``rows`` (None without them)
+        return vec.gains(rows) if response_feature else None
+
+    s = (*rotate(obs[0], obs[1], response(idx)), obs[2])
     while state["episode"] < cfg.rl_episodes:
         t0 = time.perf_counter()
         robot, humans, mask, t = obs
@@ -399,7 +409,7 @@ def train(cfg: TrainConfig, out: Path, resume: bool = False, progress: bool = Tr
         a = planner.act_batch(robot, humans, mask, t, epsilon_at(cfg, state["episode"]), rng, gain, verified)
         results, finished = vec.step(idx, planner.actions[a])
         obs = vec.observe(idx)
-        s2 = (*rotate(obs[0], obs[1]), obs[2])
+        s2 = (*rotate(obs[0], obs[1], response(idx)), obs[2])
         rewards = np.array([r.reward for r in results])
         terminal = np.array([r.outcome in ends for r in results])
         # TD ceiling of V(s'): the return the reward still allows from s' at t' (same bound as acting)
@@ -417,7 +427,7 @@ def train(cfg: TrainConfig, out: Path, resume: bool = False, progress: bool = Tr
         restarted = vec.restart_finished(idx)
         if restarted:
             fresh = vec.observe([idx[k] for k in restarted])
-            fresh_s = (*rotate(fresh[0], fresh[1]), fresh[2])
+            fresh_s = (*rotate(fresh[0], fresh[1], response([idx[k] for k in restarted])), fresh[2])
             for full, part in zip((*obs, *s2), (*fresh, *fresh_s)):
                 full[restarted] = part
         s = s2
