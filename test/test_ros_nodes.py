@@ -481,7 +481,8 @@ def test_rate_trigger_latest_inputs_predicted_forward_body_frame():
         wait_for(lambda: node.goal is not None, 5, spin, "goal")
         goal_arrival = time.time_ns()
         t_h = time.time_ns() - 50_000_000  # a cloud 50 ms old, one pedestrian walking at (1, 0.5) m/s
-        sim.send_humans(t_h, np.array([[1.0, 2.0, 1.0, 0.5, 0.3]]))
+        sim.humans.publish(conv.detections_to_cloud(  # a tracker's cloud with velocities but no id field
+            [[1.0, 2.0]], Header(stamp=conv.to_time(t_h), frame_id="map"), vel=[[1.0, 0.5]], radius=0.3))
         for k in range(5):  # odometry with stamps of its own, never equal to the cloud's
             sim.send_odom(time.time_ns() - 1_000_000, yaw=math.pi / 2, pos=(0.0, -4.0 + 0.01 * k))
             spin(0.01)
@@ -492,6 +493,7 @@ def test_rate_trigger_latest_inputs_predicted_forward_body_frame():
             assert x == pytest.approx(1.0 + dt, abs=0.01) and y == pytest.approx(2.0 + 0.5 * dt, abs=0.01)
             assert 0.0 <= call.t <= (call.wall_ns - goal_arrival) * 1e-9 + 0.05  # not 1.7e9 s
         assert planner.calls[-1].robot[1] == pytest.approx(-3.96)  # the latest odometry
+        assert planner.calls[-1].ids is not None and len(planner.calls[-1].ids) == 1  # a track id without an id field
         c = sim.cmds[-1]
         assert (c.linear.x, c.linear.y) == pytest.approx((1.0, 0.0), abs=1e-12)  # facing +y: (0, 1) is ahead
 

@@ -349,6 +349,8 @@ class PolicyNode(Node):
                                           f", radius {self.p['default_human_radius']} m (no radius field)"))
             vel, ids = self.estimator.update(stamp * 1e-9, det.xy, ids)
             det.vel = vel
+        elif ids is None:  # velocities but no ids: nearest-neighbour tracks still tell pedestrians apart
+            _, ids = self.estimator.update(stamp * 1e-9, det.xy)
         states = det.humans(self.p["default_human_radius"])
         self.humans = Humans(stamp, time.monotonic(), states, ids, msg.header.frame_id)
         self._maybe_follow_clock()
