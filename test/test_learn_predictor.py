@@ -139,3 +139,49 @@ def test_decide_without_tracking_is_unchanged_by_history():
     a = planner.decide(w.robot_state(), w.human_states(), w.time)
     planner.decide(w.robot_state(), w.human_states(), w.time)
     assert planner.decide(w.robot_state(), w.human_states(), w.time) == a
+
+
+def test_response_features_reach_the_value_network():
+    """A network with the response features values the same joint state differently when a pedestrian is
+    known to ignore beeps; its layout is saved and checked on load."""
+    import torch
+
+    from l2b_nav.learn.features import FEATURE_LAYOUT_RESPONSE, HUMAN_DIM, rotate
+    from l2b_nav.learn.network import ValueNetwork
+
+    torch.manual_seed(0)
+    planner = Planner(ValueNetwork(human_dim=HUMAN_DIM + 2), EnvConfig(), response_tracking=True)
+    assert planner.response_feature
+    w = moving_world(EnvConfig())
+    h, m = pad_humans([w.human_states()])
+    robot = w.robot_state()[None]
+    unknown = planner.value(robot, h, m)  # default: (prior, not observed)
+    np.testing.assert_array_equal(unknown, planner.value(robot, h, m, (np.ones((1, 3)), np.zeros((1, 3), bool))))
+    deaf = planner.value(robot, h, m, (np.array([[0.2, 1.0, 1.0]]), np.array([[True, False, False]])))
+    assert float(deaf) != float(unknown)
+    _, hf = rotate(robot, h, (np.array([[0.2, 1.0, 1.0]]), np.array([[True, False, False]])))
+    assert hf.shape[-1] == HUMAN_DIM + 2 and hf[0, 0, -2:].tolist() == [0.2, 1.0]
+    assert planner.file_signature()["feature_layout"] == FEATURE_LAYOUT_RESPONSE
+    assert planner.file_signature()["network"]["human_dim"] == HUMAN_DIM + 2
+
+
+def test_response_model_round_trip_and_layout_check(tmp_path):
+    import torch
+
+    from l2b_nav.learn.features import HUMAN_DIM
+    from l2b_nav.learn.network import ValueNetwork
+    from l2b_nav.learn.planner import ModelError, load_planner
+
+    planner = Planner(ValueNetwork(human_dim=HUMAN_DIM + 2), EnvConfig(), response_tracking=True,
+                      compliance_prior=0.5, meta={"policy": "l2b_sarl"})
+    path = planner.save(tmp_path / "m.pt")
+    back = load_planner("l2b_sarl", model_path=path)
+    assert back.response_feature and back.response_tracking and back.compliance_prior == 0.5
+    blob = torch.load(path, weights_only=True)
+    meta = back.meta
+    meta["network"] = {k: v for k, v in meta["network"].items() if k != "human_dim"}
+    import json
+
+    torch.save({"state_dict": blob["state_dict"], "meta_json": json.dumps(meta)}, tmp_path / "bad.pt")
+    with pytest.raises(ModelError, match="feature layout and network input size disagree"):
+        load_planner("l2b_sarl", model_path=tmp_path / "bad.pt")
