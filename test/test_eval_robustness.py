@@ -63,3 +63,37 @@ def test_eval_env_set_compliance_is_one_line(capsys):
     assert main(["eval", "--policy", "l2b_sarl", "--env-set", "compliance=1.5", "--cases", "1"]) == 2
     err = capsys.readouterr().err
     assert "compliance=1.5 is invalid" in err and err.count("\n") == 1
+
+
+def _row(success, time=10.0, collision=None):
+    collision = 1.0 - success if collision is None else collision
+    return {"success": success, "collision": collision, "timeout": 1.0 - success - collision, "time": time,
+            "beep_frequency": 0.1, "cases": 500, "crowd_delay": 0.1, "crowd_delay_ci95": [0.0, 0.2],
+            "reactions": 1.0, "human_overlaps": 2.0}
+
+
+def _grid(policy, rows):
+    return {"policy": policy, "worlds": {w: {"env_set": WORLDS[w][0], **{n: r for n, r in per_n.items()}}
+                                         for w, per_n in rows.items()}}
+
+
+def test_robustness_bar_against_sarl():
+    from l2b_nav.eval.robustness import bar_checks, grid_markdown
+
+    sarl = _grid("sarl", {w: {"20": _row(0.93, 14.0), "15": _row(0.98, 13.0)} for w in BAR_WORLDS})
+    good = _grid("l2b_sarl", {"evac_c1.0": {"20": _row(0.96, 12.0), "15": _row(0.99, 11.0)},
+                              "evac_c0.5": {"20": _row(0.95), "15": _row(0.97)},
+                              "steer_c1.0": {"20": _row(0.91), "15": _row(0.96)},
+                              "nobody_c0.0": {"20": _row(0.92), "15": _row(0.99)}})
+    checks = bar_checks(good, sarl)
+    assert all(checks.values()), checks
+    assert len(checks) == 2 * 4 + 2 + 2 * 2 + 2
+    slow = _grid("l2b_sarl", {**{w: good["worlds"][w] for w in BAR_WORLDS},
+                              "evac_c1.0": {"env_set": {}, "20": _row(0.96, 12.6), "15": _row(0.99, 11.0)}})
+    assert not bar_checks(slow, sarl)["time@20@evac_c1.0<=sarl-1.5"]
+    weak = _grid("l2b_sarl", {**{w: good["worlds"][w] for w in BAR_WORLDS},
+                              "steer_c1.0": {"env_set": {}, "20": _row(0.90), "15": _row(0.96)}})
+    assert not bar_checks(weak, sarl)["success@20@steer_c1.0>=sarl-0.02"]
+    text = grid_markdown([weak, good, sarl], ["weak", "good", "sarl"], rank=True)
+    assert "**steer_c1.0**" in text and "| good | 16/16 |" in text
+    assert text.index("| good | 16/16") < text.index("| weak | 15/16")  # ranked by criteria missed

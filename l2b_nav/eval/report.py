@@ -122,7 +122,14 @@ def main(args: argparse.Namespace) -> int:
             results.append(json.loads(path.read_text()))
         except (OSError, json.JSONDecodeError) as exc:
             raise ValueError(f"cannot read evaluation JSON {path}: {exc}") from None
-    text = ranking(results, [str(p) for p in args.results]) if args.rank else markdown(results)
+    from .robustness import grid_markdown, is_grid
+
+    if all(is_grid(r) for r in results):  # robustness grids: one table per world, the robustness bar
+        text = grid_markdown(results, [str(p) for p in args.results], rank=args.rank)
+    elif any(is_grid(r) for r in results):
+        raise ValueError("mix of robustness grids and eval files: report them separately")
+    else:
+        text = ranking(results, [str(p) for p in args.results]) if args.rank else markdown(results)
     if args.out:
         args.out.parent.mkdir(parents=True, exist_ok=True)
         args.out.write_text(text)

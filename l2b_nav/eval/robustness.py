@@ -133,3 +133,78 @@ def format_grid(grid: dict, header: bool = True) -> str:
                          f"{r.get('reactions', float('nan')):6.2f} {r.get('human_overlaps', float('nan')):6.2f} "
                          f"{r.get('crowd_delay', float('nan')):6.2f}")
     return "\n".join(lines)
+
+
+# -- the robustness bar and Markdown (``python -m l2b_nav report GRID.json ... [--rank]``) ------------
+def is_grid(result: dict) -> bool:
+    return isinstance(result.get("worlds"), dict)
+
+
+def bar_checks(grid: dict, sarl: dict | None) -> dict[str, bool]:
+    """The robustness issue's bar for one L2B-SARL grid, against SARL's grid on the same cases:
+    paper world: success >= 0.95, collision <= the paper's, timeout <= 0.01, time <= 1.1 x the paper's;
+    evac compliance 0.5: success >= 0.95; steer and compliance 0: success >= SARL's - 0.02; the beep
+    pays: at N = 15 and 20 in the paper world, time >= 1.5 s below SARL's. Criteria need their worlds."""
+    from .report import PAPER
+    from .report import bar_checks as paper_bar
+
+    worlds = grid["worlds"]
+    checks = {}
+    if "evac_c1.0" in worlds:
+        checks.update({f"{k}@evac_c1.0": ok for k, ok in paper_bar(worlds["evac_c1.0"]).items()})
+    for n in PAPER["l2b_sarl"]:
+        if n in worlds.get("evac_c0.5", {}):
+            checks[f"success@{n}@evac_c0.5"] = worlds["evac_c0.5"][n]["success"] >= 0.95
+        if sarl is None:
+            continue
+        for w in ("steer_c1.0", "nobody_c0.0"):
+            if n in worlds.get(w, {}) and n in sarl["worlds"].get(w, {}):
+                floor = sarl["worlds"][w][n]["success"] - 0.02
+                checks[f"success@{n}@{w}>=sarl-0.02"] = worlds[w][n]["success"] >= floor
+        if n in ("15", "20") and n in worlds.get("evac_c1.0", {}) and n in sarl["worlds"].get("evac_c1.0", {}):
+            mine, theirs = worlds["evac_c1.0"][n]["time"], sarl["worlds"]["evac_c1.0"][n]["time"]
+            checks[f"time@{n}@evac_c1.0<=sarl-1.5"] = mine is not None and theirs is not None and mine <= theirs - 1.5
+    return checks
+
+
+def grid_score(grid: dict) -> float:
+    """Mean success over every world and density of a grid (ties of the bar ranking)."""
+    rows = [r for w in grid["worlds"].values() for k, r in w.items() if k.isdigit()]
+    return sum(r["success"] for r in rows) / max(1, len(rows))
+
+
+def grid_markdown(grids: list[dict], names: list[str], rank: bool = False) -> str:
+    """One table per world (rows: N x file), then the bar of every L2B-SARL grid against the SARL grid."""
+    sarl = next((g for g in grids if g.get("policy") == "sarl"), None)
+    lines = []
+    worlds = [w for w in WORLDS if any(w in g["worlds"] for g in grids)]
+    for w in worlds:
+        env = next(g["worlds"][w]["env_set"] for g in grids if w in g["worlds"])
+        held = " (held out of the training mix)" if WORLDS[w][1] else ""
+        lines += [f"**{w}** `{' '.join(f'{k}={v}' for k, v in env.items())}`{held}", "",
+                  "| N | model | success (95% CI) | collision | timeout | time (s) | beep % | reactions | "
+                  "overlaps | crowd delay (s) |", "|---|---|---|---|---|---|---|---|---|---|"]
+        for n in ("20", "15", "10", "5"):
+            for g, name in zip(grids, names):
+                r = g["worlds"].get(w, {}).get(n)
+                if r is None:
+                    continue
+                lo, hi = r.get("success_ci95") or wilson(r["success"], r["cases"])
+                t = f"{r['time']:.2f}" if r["time"] is not None else "-"
+                d = r.get("crowd_delay")
+                d = "-" if d is None else f"{d:.2f} ({r['crowd_delay_ci95'][0]:.2f}–{r['crowd_delay_ci95'][1]:.2f})"
+                lines.append(f"| {n} | {name} | {r['success']:.3f} ({lo:.3f}–{hi:.3f}) | {r['collision']:.3f} | "
+                             f"{r['timeout']:.3f} | {t} | {100 * r['beep_frequency']:.1f} | "
+                             f"{r.get('reactions', float('nan')):.2f} | {r.get('human_overlaps', float('nan')):.2f} | "
+                             f"{d} |")
+        lines.append("")
+    rows = [(bar_checks(g, sarl), grid_score(g), name) for g, name in zip(grids, names)
+            if g.get("policy") == "l2b_sarl"]
+    if rank:
+        rows.sort(key=lambda x: (list(x[0].values()).count(False), -x[1]))
+    if rows:
+        lines += ["| model | robustness bar met | mean success | missed |", "|---|---|---|---|"]
+        for checks, score, name in rows:
+            missed = ", ".join(k for k, ok in checks.items() if not ok) or "-"
+            lines.append(f"| {name} | {sum(checks.values())}/{len(checks)} | {score:.3f} | {missed} |")
+    return "\n".join(lines) + "\n"
