@@ -3,8 +3,13 @@
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
 py=.venv/bin/python
+# every recipe before the robust one trained in the paper's world alone (evac, every pedestrian reacts)
+# with a beep-trusting lookahead (docs/results.md §R)
+PAPER_WORLD="env_mix=[] response_tracking=false response_feature=false"
+# the fourth recipe (§4c/§4d, the paper-world model l2b_sarl_beta0.2_paperworld.pt)
+FOURTH_RECIPE="$PAPER_WORLD"
 # the recipes before the fourth clipped no value: the lookahead used V(s') as the network gives it
-NO_BOUND="value_bound=false"
+NO_BOUND="value_bound=false $PAPER_WORLD"
 # the imitation of the first two recipes: the paper's Adam lr 0.01, demonstrations not kept for RL
 PAPER_IL="il_lr=0.01 il_in_replay=false $NO_BOUND"
 # the recipe of the first bundled models (2 TD updates per step, eps 0.5 -> 0.1, 50 validation cases)

@@ -34,18 +34,18 @@ declare -A runs=(
   [new_s1]="seed=1 $THIRD_RECIPE"
   [new_s2]="seed=2 $THIRD_RECIPE"
   [new_s4]="seed=4 $THIRD_RECIPE"
-  # §4c: the fourth (current) recipe = config/train.yaml, value_bound on
-  [vb_s0]=""
-  [vb_s1]="seed=1"
-  [vb_s2]="seed=2"
-  [vb_s4]="seed=4"
+  # §4c: the fourth recipe (config/train.yaml before the robust recipe), value_bound on
+  [vb_s0]="$FOURTH_RECIPE"
+  [vb_s1]="seed=1 $FOURTH_RECIPE"
+  [vb_s2]="seed=2 $FOURTH_RECIPE"
+  [vb_s4]="seed=4 $FOURTH_RECIPE"
   # §4d: more seeds of the fourth recipe, and the TD-target clip experiment
-  [vb_s3]="seed=3"
-  [vb_s5]="seed=5"
-  [vb_s6]="seed=6"
-  [vb_s7]="seed=7"
-  [td_s0]="td_value_bound=true"
-  [td_s1]="seed=1 td_value_bound=true"
+  [vb_s3]="seed=3 $FOURTH_RECIPE"
+  [vb_s5]="seed=5 $FOURTH_RECIPE"
+  [vb_s6]="seed=6 $FOURTH_RECIPE"
+  [vb_s7]="seed=7 $FOURTH_RECIPE"
+  [td_s0]="td_value_bound=true $FOURTH_RECIPE"
+  [td_s1]="seed=1 td_value_bound=true $FOURTH_RECIPE"
 )
 for name in "${!runs[@]}"; do
   train_once "$out/$name" ${runs[$name]:+--set ${runs[$name]}}
