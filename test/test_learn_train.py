@@ -22,6 +22,9 @@ SMOKE = dict(policy="l2b_sarl", il_episodes=6, il_densities=[5], il_epochs=2, rl
              curriculum=[[0.0, [5]]], val_every=6, val_cases=2, val_densities=[5], checkpoint_every=6,
              final_eval_cases=2, final_eval_densities=[5], batch_size=16)
 
+# the paper's world alone, beep-trusting lookahead (the recipes before the robust one; scripts/_lib.sh)
+PAPER_WORLD = dict(env_mix=[], response_tracking=False, response_feature=False)
+
 
 def test_discounted_values():
     assert discounted_values([0.0, 0.0, 1.0], 0.5) == pytest.approx([0.25, 0.5, 1.0])
@@ -226,7 +229,7 @@ def test_time_limit_transitions_follow_the_timeouts_rule(tmp_path, monkeypatch, 
 def test_dropping_timeouts_keeps_whole_finished_episodes(tmp_path, monkeypatch):
     pushes = _spy_pushes(monkeypatch)
     # a crowd of 20: the barely imitated robot collides in some of the 12 episodes
-    train(TrainConfig(**{**SMOKE, "timeouts": "drop", "il_in_replay": False, "final_eval_cases": 0,
+    train(TrainConfig(**{**SMOKE, **PAPER_WORLD, "timeouts": "drop", "il_in_replay": False, "final_eval_cases": 0,
                          "curriculum": [[0.0, [20]]]}), tmp_path, progress=False)
     assert pushes  # success and collision episodes do enter the memory, each as one batch ending terminal
     assert all(term[-1] and not term[:-1].any() for _r, term, *_ in pushes)
@@ -313,7 +316,7 @@ def test_td_value_bound_changes_the_weights_only_through_the_ceiling(tmp_path, m
     def last_weights(out):
         return torch.load(out / "checkpoint.pt", weights_only=False)["net"]
 
-    base = dict(SMOKE, final_eval_cases=0)
+    base = dict(SMOKE, **PAPER_WORLD, final_eval_cases=0)
     train(TrainConfig(**base), tmp_path / "off", progress=False)
     train(TrainConfig(**base, td_value_bound=True), tmp_path / "on", progress=False)
     monkeypatch.setattr(train_mod, "value_ceiling", lambda d_goal, *a: np.full(len(d_goal), np.inf))
