@@ -97,3 +97,33 @@ def test_robustness_bar_against_sarl():
     text = grid_markdown([weak, good, sarl], ["weak", "good", "sarl"], rank=True)
     assert "**steer_c1.0**" in text and "| good | 16/16 |" in text
     assert text.index("| good | 16/16") < text.index("| weak | 15/16")  # ranked by criteria missed
+
+
+def test_world_only_env_set_changes_the_world_not_the_planner():
+    from l2b_nav.eval.cli import _load_trained
+    from l2b_nav.eval.runner import episode_env
+
+    planner = _load_trained("l2b_sarl", 0.2, None, env_set={"reaction": "steer", "compliance": 0.5,
+                                                             "time_limit": 30.0})
+    assert planner.env_cfg.reaction == "evac" and planner.env_cfg.compliance == 1.0  # what it was trained on
+    assert planner.env_cfg.time_limit == 30.0  # other keys still reach the planner
+    world = episode_env(planner, 10)
+    assert (world.reaction, world.compliance, world.time_limit, world.num_humans) == ("steer", 0.5, 30.0, 10)
+    wrapped = _load_trained("l2b_sarl", 0.2, None, override="never", env_set={"compliance": 0.0})
+    assert episode_env(wrapped, 5).compliance == 0.0 and wrapped.planner.env_cfg.compliance == 1.0
+
+
+def test_beep_override_tells_the_tracker_the_beep_actually_sent():
+    import numpy as np
+
+    from l2b_nav.eval.ablation import BeepOverride
+    from l2b_nav.eval.runner import run_case
+    from l2b_nav.learn.planner import load_planner
+
+    planner = load_planner("l2b_sarl", 0.2, num_threads=1)
+    planner.response_tracking = True
+    never = BeepOverride(planner, "never")
+    world = run_case(never, planner.env_cfg.replace(num_humans=10), 0)
+    assert world.metrics.beeps == 0
+    g, observed = planner._tracker.gains(np.arange(10))
+    assert not observed.any() and (g == planner.compliance_prior).all()  # no beep was sent: nobody was scored

@@ -164,3 +164,32 @@ def test_bad_values_name_the_value(change, word):
         EnvConfig(**change)
     msg = str(exc.value)
     assert word in msg and "\n" not in msg
+
+
+def test_gaussian_reaction_spares_unresponsive_pedestrians():
+    cfg = EnvConfig(reaction="gaussian", beep_zone="full", compliance=0.5)
+    w = make_world(cfg, [[0.0, 0.6], [0.6, 0.0]], u=[0.1, 0.9])  # both within r_b; only the first responds
+    res = w.step(0.0, 0.0, True)
+    assert res.reacted == 1
+    assert np.linalg.norm(w.human_vel[0]) > 0.0  # fled
+    np.testing.assert_array_equal(w.human_vel[1], [0.0, 0.0])  # stands still at its goal, as without a beep
+
+
+def test_clone_keeps_its_own_arrival_times():
+    cfg = EnvConfig()
+    w = make_world(cfg, [[0.0, 0.6]], goals=[[0.0, 0.8]])
+    twin = w.clone()
+    twin.step(0.0, 0.0, False)
+    assert not np.isnan(twin.human_arrival).any() and np.isnan(w.human_arrival).all()
+
+
+def test_crowd_delay_counts_the_cap_for_a_pushed_pedestrian():
+    cfg = EnvConfig(beep_range=1.5, time_limit=1.0)
+    start, goal = [[0.7, 1.0]], [[0.7, -1.0]]
+    w = make_world(cfg, start, goals=goal)
+    for _ in range(4):  # pushed back for the whole episode
+        w.step(0.0, 0.0, True)
+    # the undisturbed walk of 2 m takes ~2 s; with a cap of 2 s the pushed one has not arrived: delay = cap - arrival
+    undisturbed = crowd_delay(make_world(cfg, start, goals=goal), cap=10.0)
+    assert undisturbed == 0.0
+    assert crowd_delay(w, cap=2.25) == pytest.approx(2.25 - 2.0, abs=0.26)

@@ -31,12 +31,16 @@ class BeepOverride:
     def compliance_prior(self):
         return getattr(self.planner, "compliance_prior", None)
 
+    @compliance_prior.setter
+    def compliance_prior(self, value) -> None:
+        self.planner.compliance_prior = value
+
     def reset(self) -> None:
         if hasattr(self.planner, "reset"):
             self.planner.reset()
 
-    def decide(self, robot_state, humans, t=0.0, ids=None):
-        d = self.planner.decide(robot_state, humans, t, ids)
+    def decide(self, robot_state, humans, t=0.0, ids=None, observe=True):
+        d = self.planner.decide(robot_state, humans, t, ids, observe=observe, record=False)
         if self.rule == "never":
             d.beep = False
         else:
@@ -45,4 +49,5 @@ class BeepOverride:
             front = beep_model.front_direction(vel, goal - pos)
             mask, _, _ = beep_model.affected(np.asarray(humans)[:, :2], pos, front, cfg.beep_range, cfg.beep_zone)
             d.beep = bool(mask.any())
+        self.planner.record(robot_state, humans, d.vx, d.vy, d.beep, ids)  # the beep actually sent
         return d

@@ -13,6 +13,9 @@ from .metrics import format_table, summarize
 from .runner import episode_env, run_case, run_cases
 
 POLICY_CHOICES = ("l2b_sarl", "sarl", "orca")
+#: --env-set keys that change only the world (how pedestrians answer a beep), never what a trained planner
+#: assumes: its predictor and response tracker keep the reaction model of the model's metadata
+WORLD_ONLY = ("reaction", "compliance", "escape_speed")
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -33,7 +36,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--query-env", action="store_true",
                    help="ablation: lookahead from a copy of the true simulator (CrowdNav query_env)")
     p.add_argument("--env-set", nargs="*", default=[], metavar="KEY=VALUE",
-                   help="ablation: evaluate in a world with these env parameters changed (e.g. reaction=gaussian)")
+                   help="evaluate in a world with these env parameters changed (e.g. compliance=0.5 reaction=steer; "
+                        f"{', '.join(WORLD_ONLY)} change the world only, not what a trained planner assumes)")
     p.add_argument("--value-bound", choices=("on", "off"), default=None,
                    help="ablation: clip V(s') to the return Eq. 6 still allows (default: as the model was trained)")
     p.add_argument("--response-tracking", choices=("on", "off"), default=None,
@@ -53,9 +57,13 @@ def _load_trained(policy, beta, model, override=None, env_set=None, query_env=Fa
         raise ValueError(f"--env-set beep={env_set['beep']} is invalid: a trained model's action set is fixed; "
                          "use --beep-override never to suppress its beeps")
     planner = load_planner(policy, beta, model, num_threads=1)
+    env_set = dict(env_set or {})
+    # how pedestrians answer a beep is the world's business: the planner keeps what it was trained to assume
+    world_set = {k: env_set.pop(k) for k in WORLD_ONLY if k in env_set}
     if env_set:
         planner.env_cfg = planner.env_cfg.replace(**env_set)
-        planner.meta = {**planner.meta, "env_set": env_set}
+    if env_set or world_set:
+        planner.meta = {**planner.meta, "env_set": {**env_set, **world_set}}
     if value_bound is not None:
         planner.value_bound = value_bound == "on"
         planner.meta = {**planner.meta, "value_bound": planner.value_bound}
@@ -71,6 +79,7 @@ def _load_trained(policy, beta, model, override=None, env_set=None, query_env=Fa
         from .ablation import BeepOverride
 
         planner = BeepOverride(planner, override)
+    planner.world_set = world_set  # runner.episode_env builds the evaluation world with these
     return planner
 
 

@@ -32,8 +32,9 @@ def run_case(planner, env_cfg: EnvConfig, case_index: int, stream: str = "test",
 
 
 def episode_env(planner, num_humans: int) -> EnvConfig:
-    """The evaluation world: the planner's own environment parameters at density N."""
-    return planner.env_cfg.replace(num_humans=num_humans)
+    """The evaluation world: the planner's own environment parameters at density N, with the
+    world-only changes of ``planner.world_set`` (``eval --env-set reaction=... compliance=...``)."""
+    return planner.env_cfg.replace(num_humans=num_humans, **getattr(planner, "world_set", {}))
 
 
 # -- parallel exact evaluation ----------------------------------------------------------------

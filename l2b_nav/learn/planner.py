@@ -205,10 +205,13 @@ class Planner:
         """Greedy (or epsilon-greedy, training only) action index per environment."""
         return epsilon_greedy(self.scores(robot, humans, mask, t, gain, verified), epsilon, rng)
 
-    def decide(self, robot_state: np.ndarray, humans: np.ndarray, t: float = 0.0, ids=None) -> Decision:
+    def decide(self, robot_state: np.ndarray, humans: np.ndarray, t: float = 0.0, ids=None, observe: bool = True,
+               record: bool = True) -> Decision:
         """One decision for one robot: robot_state (10,), humans (N, 5) with N >= 0; ``ids`` (N,)
         pedestrian ids for response tracking (default: row indices). Call :meth:`reset` at the start
-        of every episode."""
+        of every episode. ``observe=False``: ``humans`` is no new observation (a controller deciding
+        faster than its detector), so it scores no response; ``record=False``: the caller sends another
+        beep than the one decided and reports it with :meth:`record`."""
         robot_state = np.asarray(robot_state, dtype=float).reshape(1, 10)
         humans = np.asarray(humans, dtype=float).reshape(-1, 5)
         if not (np.isfinite(robot_state).all() and np.isfinite(humans).all() and math.isfinite(t)):
@@ -217,14 +220,22 @@ class Planner:
         gain = verified = None
         if self.response_tracking and self.env_cfg.beep:
             ids = default_ids(humans, ids)
-            self._tracker.observe(humans, ids)
+            if observe:
+                self._tracker.observe(humans, ids)
             g, ver = self._tracker.gains(ids)
             gain, verified = pad_humans_rows(g, h.shape[1], 1.0), pad_humans_rows(ver, h.shape[1], True)
         k = int(self.act_batch(robot_state, h, m, np.array([t]), gain=gain, verified=verified)[0])
         vx, vy, beep = self.actions[k]
-        if gain is not None:
+        if gain is not None and record:
             self._tracker.record(robot_state[0], humans, ids, float(vx), float(vy), bool(beep > 0.5))
         return Decision(float(vx), float(vy), bool(beep > 0.5), k)
+
+    def record(self, robot_state: np.ndarray, humans: np.ndarray, vx: float, vy: float, beep: bool, ids=None) -> None:
+        """The command actually sent after ``decide(..., record=False)``: whom its beep reached."""
+        if self.response_tracking and self.env_cfg.beep:
+            humans = np.asarray(humans, dtype=float).reshape(-1, 5)
+            self._tracker.record(np.asarray(robot_state, dtype=float).reshape(10), humans,
+                                 default_ids(humans, ids), float(vx), float(vy), bool(beep))
 
     # -- files ----------------------------------------------------------------------------
     def save(self, path: str | Path, meta: dict | None = None) -> Path:

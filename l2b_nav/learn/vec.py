@@ -75,10 +75,10 @@ class VecWorlds:
                 tracker.record(w.robot_state(), w.human_states(), np.arange(w.crowd.n), vx, vy, beep > 0.5)
             res = w.step(vx, vy, beep > 0.5)
             results.append(res)
+            if tracker is not None:  # the final state too: its response features enter s' of the transition
+                tracker.observe(w.human_states(), np.arange(w.crowd.n))
             if w.done:
                 finished.append((self.case_of[i], w.crowd.n, w.metrics))
-            elif tracker is not None:
-                tracker.observe(w.human_states(), np.arange(w.crowd.n))
         return results, finished
 
     def restart_finished(self, idx: list[int]) -> list[int]:

@@ -125,6 +125,7 @@ class PolicyNode(Node):
         self.waiting_since: float | None = None  # wall time an observation started waiting for a goal
         self._said_estimating = False
         self._waiting_stop_sent = False  # rate trigger: the stop for missing inputs went out
+        self._observed_stamp = None  # rate trigger: stamp of the last /humans cloud the planner observed
         self.steady = Clock(clock_type=ClockType.STEADY_TIME)
         # The goal subscription first: when a new goal and an observation are ready at once, the
         # executor serves entities in creation order, so the observation is decided with the new goal.
@@ -159,9 +160,10 @@ class PolicyNode(Node):
         cfg = planner.env_cfg
         self.robot_radius, self.v_pref, self.r_b = cfg.robot_radius, cfg.v_pref, cfg.beep_range
         try:
-            self._decide_takes_ids = "ids" in inspect.signature(planner.decide).parameters
+            params = inspect.signature(planner.decide).parameters
+            self._decide_takes_ids, self._decide_takes_observe = "ids" in params, "observe" in params
         except (TypeError, ValueError):
-            self._decide_takes_ids = False
+            self._decide_takes_ids = self._decide_takes_observe = False
         self._warm_up()
         self._reset_planner()
 
@@ -435,7 +437,11 @@ class PolicyNode(Node):
                         f"{limit} s): robot stopped")
         return None
 
-    def _decide(self, robot: np.ndarray, humans: np.ndarray, t: float, ids):
+    def _decide(self, robot: np.ndarray, humans: np.ndarray, t: float, ids, observe: bool = True):
+        """``observe``: the cloud is new since the last decision (only then does the planner score the
+        pedestrians' response to its last beep; a rate trigger may decide twice on one cloud)."""
+        if self._decide_takes_observe:
+            return self.planner.decide(robot, humans, t, ids=ids, observe=observe)
         if self._decide_takes_ids:
             return self.planner.decide(robot, humans, t, ids=ids)
         return self.planner.decide(robot, humans, t)
@@ -516,7 +522,9 @@ class PolicyNode(Node):
         dt = max(0.0, (now_ros - h.stamp) * 1e-9)  # pedestrians predicted forward to the decision time
         humans[:, :2] += humans[:, 2:4] * dt
         try:
-            d = self._decide(self._robot(o, g), humans, max(0.0, (now_ros - g.start) * 1e-9), h.ids)
+            fresh = h.stamp != self._observed_stamp
+            self._observed_stamp = h.stamp
+            d = self._decide(self._robot(o, g), humans, max(0.0, (now_ros - g.start) * 1e-9), h.ids, fresh)
             vx, vy, beep = float(d.vx), float(d.vy), bool(d.beep)
         except Exception as exc:  # noqa: BLE001 - any failure must stop the robot, not the node
             log.error(f"decision failed ({exc.__class__.__name__}: {exc}): robot stopped", throttle_duration_sec=5.0)

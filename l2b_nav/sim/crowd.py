@@ -71,8 +71,9 @@ class Crowd:
             mask, _, unit = beep_model.affected(self.positions, robot_pos, front, cfg.beep_range, cfg.beep_zone)
             mask &= self.responsive
             if cfg.reaction == "gaussian" and mask.any():
-                pref, _ = beep_model.react(self.positions, pref, robot_pos, front, True, cfg.beep_range,
-                                           "gaussian", cfg.beep_zone)
+                escape, _ = beep_model.react(self.positions, pref, robot_pos, front, True, cfg.beep_range,
+                                             "gaussian", cfg.beep_zone)
+                pref = np.where(mask[:, None], escape, pref)  # unresponsive pedestrians keep their way
         sim = self._sim
         ids = range(self.n)
         steer = cfg.reaction == "steer" and mask.any()

@@ -37,8 +37,8 @@ def arrival_times(crowd: Crowd, t0: float, arrived: np.ndarray, cap: float) -> n
 def crowd_delay(world: World, cap: float | None = None) -> float:
     """Mean extra seconds the pedestrians of a finished episode need to reach their goals, against
     the same case without beeps (0.0 with no pedestrians)."""
-    if world.crowd.n == 0:
-        return 0.0
+    if world.crowd.n == 0 or (world.metrics.reactions == 0 and not world.cfg.robot_visible):
+        return 0.0  # nobody reacted and the robot is invisible: this crowd is the undisturbed one
     cap = CAP_TIME_LIMITS * world.cfg.time_limit if cap is None else float(cap)
     sc = world.scenario
     actual = arrival_times(world.crowd.clone(), world.time, world.human_arrival, cap)

@@ -122,6 +122,7 @@ class World:
         twin = copy.copy(self)
         twin.crowd = self.crowd.clone()
         twin.robot_pos, twin.robot_vel = self.robot_pos.copy(), self.robot_vel.copy()
+        twin.human_arrival = self.human_arrival.copy()
         twin.metrics = dataclasses.replace(self.metrics, trajectory=[])
         twin.record = False
         return twin
