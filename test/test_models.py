@@ -42,3 +42,14 @@ def test_l2b_regression_guard_at_n20():
     assert outcomes.count("success") >= 17, outcomes
     assert outcomes.count("timeout") <= 1, outcomes
     assert sum(w.metrics.beeps for w in worlds) > 0  # L2B-SARL still uses its path-clearing action
+
+
+def test_bundled_l2b_model_is_the_robust_recipe_and_the_paper_world_model_stays():
+    robust = load_planner("l2b_sarl", 0.2)
+    assert robust.response_tracking and robust.response_feature
+    assert robust.meta["config"]["env_mix"]  # trained in worlds where a beep may fail
+    assert robust.env_cfg.compliance == 1.0 and robust.env_cfg.reaction == "evac"  # what it assumes
+    paper = load_planner("l2b_sarl", model_path=MODELS_DIR / "l2b_sarl_beta0.2_paperworld.pt")
+    assert not paper.response_tracking and not paper.response_feature
+    meta = json.loads((MODELS_DIR / "l2b_sarl_beta0.2_paperworld.json").read_text())
+    assert meta["evaluation"]["20"]["cases"] == 500 and meta["commit"]
