@@ -47,7 +47,8 @@ def test_robot_like_feed_reaches_the_goal(model):
         wait_for(lambda: records, 60, spinner(ex), "the episode record")
         ep = records[0]
         assert policy.get_parameter("use_sim_time").value is False and policy._trigger() == "rate"
-        assert relay.published["humans"] > 0 and relay.published["odom"] > 4 * relay.published["humans"]
+        # odometry comes faster than pedestrians (50 vs 10 Hz nominal; a loaded machine slips the fast timer)
+        assert relay.published["humans"] > 0 and relay.published["odom"] > 2 * relay.published["humans"]
         assert policy.decisions > 0.8 * ep["steps"] / SUBSTEPS  # about one decision per time_step (4 Hz)
         assert cmd_count[0] >= policy.decisions
         assert ep["result"] == "success", ep
