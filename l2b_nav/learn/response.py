@@ -35,33 +35,37 @@ class ResponseTracker:
 
     def reset(self) -> None:
         """A new episode: nobody has been observed yet."""
-        self._free: dict[int, np.ndarray] = {}  # id -> last velocity observed after a step without a beep on them
+        self._free: dict[int, tuple] = {}  # id -> last velocity (vx, vy) observed after a step without a beep on them
         self._n: dict[int, int] = {}  # id -> observations of a response
         self._sum: dict[int, float] = {}  # id -> sum of observed responses in [0, 1]
-        self._pending: list[tuple[int, np.ndarray, np.ndarray, float]] = []  # (id, unit, v_before, full push)
+        self._pending: list[tuple[int, tuple, tuple, float]] = []  # (id, unit, v_before, full push)
 
     def observe(self, humans: np.ndarray, ids: np.ndarray) -> None:
         """A new observation (N, 5) with ids (N,): score the response to the last beep, if any."""
-        vel = {int(i): h[2:4] for i, h in zip(ids, humans)}
+        # plain Python floats: a decision allocates no small arrays here (the ROS node's latency tail)
+        vel = dict(zip(np.asarray(ids).tolist(), zip(humans[:, 2].tolist(), humans[:, 3].tolist())))
         beeped = set()
         for pid, unit, v_before, full in self._pending:
             beeped.add(pid)
             v = vel.get(pid)
             if v is None:
                 continue
-            r = float(np.dot(v - v_before, unit)) / full
+            r = ((v[0] - v_before[0]) * unit[0] + (v[1] - v_before[1]) * unit[1]) / full
             self._n[pid] = self._n.get(pid, 0) + 1
             self._sum[pid] = self._sum.get(pid, 0.0) + min(1.0, max(0.0, r))
         self._pending = []
-        for pid, v in vel.items():
-            if pid not in beeped:  # this velocity was not shaped by a beep
-                self._free[pid] = v.copy()
+        if beeped:
+            vel = {pid: v for pid, v in vel.items() if pid not in beeped}  # those were shaped by a beep
+        self._free.update(vel)
 
     def gains(self, ids: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(estimate in [0, 1], observed at least once) per id."""
         k0, p0 = self.pseudo_count, self.prior
-        n = np.array([self._n.get(int(i), 0) for i in ids], dtype=float)
-        s = np.array([self._sum.get(int(i), 0.0) for i in ids], dtype=float)
+        ids = np.asarray(ids).tolist()
+        if not self._n:  # nobody scored yet (most decisions): everyone at the prior
+            return np.full(len(ids), (k0 * p0) / k0), np.zeros(len(ids), dtype=bool)
+        n = np.array([self._n.get(i, 0) for i in ids], dtype=float)
+        s = np.array([self._sum.get(i, 0.0) for i in ids], dtype=float)
         return (k0 * p0 + s) / (k0 + n), n > 0
 
     def record(self, robot: np.ndarray, humans: np.ndarray, ids: np.ndarray, vx: float, vy: float,
@@ -75,13 +79,14 @@ class ResponseTracker:
         if not mask.any():
             return
         rows = np.flatnonzero(mask)
-        before = np.array([self._free.get(int(ids[i]), humans[i, 2:4]) for i in rows]).reshape(-1, 2)
+        before = np.array([self._free.get(int(ids[i]), tuple(humans[i, 2:4])) for i in rows],
+                          dtype=float).reshape(-1, 2)
         full, _ = beep_model.react(humans[rows, 0:2], before, pos, front, True, self.cfg.beep_range,
                                    self.cfg.reaction, "full", self.cfg.escape_speed)
         push = np.einsum("nk,nk->n", full - before, unit[rows])
-        for i, u, b, f in zip(rows, unit[rows], before, push):
+        for i, u, b, f in zip(rows.tolist(), unit[rows].tolist(), before.tolist(), push.tolist()):
             if f >= MIN_PUSH:
-                self._pending.append((int(ids[i]), u.copy(), b, float(f)))
+                self._pending.append((int(ids[i]), u, b, f))
 
 
 def default_ids(humans: np.ndarray, ids) -> np.ndarray:
