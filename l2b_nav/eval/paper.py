@@ -397,11 +397,7 @@ def fig4(records: list[Record], worlds: list[str], betas: list[float], out: Path
             ax.set_title(f"{label}\nworld: {world}", fontsize=9)
             ax.grid(alpha=0.3)
             ax.legend(fontsize=7)
-    fig.tight_layout()
-    path = out / "fig4_beta.png"
-    fig.savefig(path, bbox_inches="tight")
-    plt.close(fig)
-    return path
+    return _save(fig, out / "fig4_beta.png")
 
 
 def draw_episodes(episodes: list[dict], ncols: int, path: Path, titles: list[str]) -> Path:
@@ -416,6 +412,12 @@ def draw_episodes(episodes: list[dict], ncols: int, path: Path, titles: list[str
         ax.set_ylabel("")
     for ax in list(axes.flat)[len(episodes):]:
         ax.axis("off")
+    return _save(fig, path)
+
+
+def _save(fig, path: Path) -> Path:
+    """Lay out, write and close one figure."""
+    plt = _plt()
     fig.tight_layout()
     fig.savefig(path, bbox_inches="tight")
     plt.close(fig)
@@ -442,11 +444,7 @@ def crowd_cost_figure(records: list[Record], betas: list[float], out: Path) -> P
         ax.set_title(label, fontsize=9)
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7)
-    fig.tight_layout()
-    path = out / "crowd_cost.png"
-    fig.savefig(path, bbox_inches="tight")
-    plt.close(fig)
-    return path
+    return _save(fig, out / "crowd_cost.png")
 
 
 # -- claims ---------------------------------------------------------------------------------------------
