@@ -185,3 +185,62 @@ def test_response_model_round_trip_and_layout_check(tmp_path):
     torch.save({"state_dict": blob["state_dict"], "meta_json": json.dumps(meta)}, tmp_path / "bad.pt")
     with pytest.raises(ModelError, match="feature layout and network input size disagree"):
         load_planner("l2b_sarl", model_path=tmp_path / "bad.pt")
+
+
+def _two_pass_d_t(cfg, actions, robot, humans, mask, gain, verified):
+    """The predictor's d_t written the long way: every action once as predicted and once with the
+    unverified pedestrians ignoring the beep (the definition the shortcut must reproduce)."""
+    from l2b_nav.sim import beep as beep_model
+    from l2b_nav.sim.geometry import closest_distance
+
+    b, a = robot.shape[0], actions.shape[0]
+    pos, goal = robot[:, None, 0:2], robot[:, None, 5:7]
+    v_a = np.broadcast_to(actions[None, :, :2], (b, a, 2))
+    beeps = np.broadcast_to(actions[None, :, 2] > 0.5, (b, a))
+    h_pos = np.broadcast_to(humans[:, None, :, 0:2], (b, a, humans.shape[1], 2))
+    still = np.broadcast_to(humans[:, None, :, 2:4], h_pos.shape)
+    front = beep_model.front_direction(v_a, np.broadcast_to(goal - pos, (b, a, 2)))
+    reacted, _ = beep_model.react(h_pos, still, np.broadcast_to(pos, (b, a, 2)), front, beeps, cfg.beep_range,
+                                  cfg.reaction, cfg.beep_zone, cfg.escape_speed, gain[:, None, :])
+
+    def d(vel):
+        centre = closest_distance(h_pos - pos[:, :, None, :], vel - v_a[:, :, None, :], cfg.time_step)
+        surface = np.where(mask[:, None, :], centre - humans[:, None, :, 4] - robot[:, None, None, 4], np.inf)
+        return surface.min(-1)
+
+    return np.minimum(d(reacted), d(np.where(verified[:, None, :, None], reacted, still)))
+
+
+@pytest.mark.parametrize("reaction", ["evac", "gaussian", "steer"])
+@pytest.mark.parametrize("extra_beep", [False, True])  # True: a beeping action that no silent action moves like
+def test_unverified_collision_check_equals_the_two_pass_definition(reaction, extra_beep):
+    cfg = EnvConfig(reaction=reaction)
+    actions = action_table(True, cfg.v_pref)
+    if extra_beep:
+        actions = np.concatenate([actions, [[0.3, -0.6, 1.0]]])
+    rng = np.random.default_rng(3)
+    b, n = 6, 7
+    robot = np.zeros((b, 10))
+    robot[:, 0:2] = rng.uniform(-1, 1, (b, 2))
+    robot[:, 4], robot[:, 5:7], robot[:, 7], robot[:, 9] = 0.3, [0.0, 4.0], 1.0, cfg.beep_range
+    humans = np.zeros((b, n, 5))
+    humans[..., 0:2] = robot[:, None, 0:2] + rng.uniform(-1.5, 1.5, (b, n, 2))
+    humans[..., 2:4] = rng.uniform(-1, 1, (b, n, 2))
+    humans[..., 4] = 0.3
+    mask = rng.random((b, n)) < 0.85
+    gain = rng.uniform(0.0, 1.0, (b, n))
+    verified = rng.random((b, n)) < 0.5
+    look = predict(cfg, actions, robot, humans, mask, np.zeros(b), gain=gain, verified=verified)
+    expected = _two_pass_d_t(cfg, actions, robot, humans, mask, gain, verified)
+    plain = predict(cfg, actions, robot, humans, mask, np.zeros(b), gain=gain)
+    # the unverified check can only make steps look closer; it must change some step in this scene
+    assert (expected <= _two_pass_d_t(cfg, actions, robot, humans, mask, gain, np.ones((b, n), bool))).all()
+    from l2b_nav.sim.reward import reward
+
+    reached = np.sqrt(((robot[:, None, 0:2] + actions[None, :, :2] * cfg.time_step - robot[:, None, 5:7]) ** 2)
+                      .sum(-1)) < robot[:, None, 4]
+    r_e, r_s = reward(expected, reached, np.broadcast_to(actions[None, :, 2] > 0.5, expected.shape),
+                      np.full((b, 1), cfg.time_step), cfg)
+    np.testing.assert_allclose(look.reward, r_e + r_s, atol=1e-12)
+    np.testing.assert_array_equal(look.terminal, reached | (expected < 0))
+    assert not np.allclose(look.reward, plain.reward)

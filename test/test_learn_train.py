@@ -318,12 +318,15 @@ def test_td_value_bound_changes_the_weights_only_through_the_ceiling(tmp_path, m
 
     base = dict(SMOKE, **PAPER_WORLD, final_eval_cases=0)
     train(TrainConfig(**base), tmp_path / "off", progress=False)
+    # whether the real ceiling binds in a run this short depends on its trajectory: a ceiling of 0
+    # binds wherever V_target(s') > 0, so it must reach the weights
+    monkeypatch.setattr(train_mod, "value_ceiling", lambda d_goal, *a: np.zeros(len(d_goal)))
     train(TrainConfig(**base, td_value_bound=True), tmp_path / "on", progress=False)
     monkeypatch.setattr(train_mod, "value_ceiling", lambda d_goal, *a: np.full(len(d_goal), np.inf))
     train(TrainConfig(**base, td_value_bound=True), tmp_path / "inf", progress=False)
     off, on, inf = (last_weights(tmp_path / k) for k in ("off", "on", "inf"))
     assert all(torch.equal(off[k], inf[k]) for k in off)  # an infinite ceiling is the default run, bit for bit
-    assert any(not torch.equal(off[k], on[k]) for k in off)  # the real ceiling clips some targets
+    assert any(not torch.equal(off[k], on[k]) for k in off)  # a binding ceiling clips targets
 
 
 def test_eval_env_set_reaches_the_orca_baseline(tmp_path):

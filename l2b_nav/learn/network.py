@@ -37,9 +37,11 @@ class ValueNetwork(nn.Module):
         self.mlp3 = mlp([SELF_DIM + mlp2[-1], *mlp3, 1])
 
     def forward(self, self_f: torch.Tensor, human_f: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
-        b, n, _ = human_f.shape
-        joint = torch.cat([self_f[:, None, :].expand(b, n, self_f.shape[-1]), human_f], dim=-1)
-        e = self.mlp1(joint)  # (B, N, 100)
+        # mlp1's first layer on the joint state [s, h_i]: its robot part is computed once per state
+        first, d_self = self.mlp1[0], self_f.shape[-1]
+        e = (torch.nn.functional.linear(human_f, first.weight[:, d_self:])
+             + torch.nn.functional.linear(self_f, first.weight[:, :d_self], first.bias)[:, None, :])
+        e = self.mlp1[1:](e)  # (B, N, 100)
         h = self.mlp2(e)  # (B, N, 50)
         m = mask.to(e.dtype)[..., None]
         count = m.sum(1).clamp(min=1.0)

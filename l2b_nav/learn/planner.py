@@ -176,7 +176,7 @@ class Planner:
         if self.closest_only:
             mask = closest_only(human_f, mask)
         s, h, m = to_tensors(self_f, human_f, mask)
-        with torch.no_grad(), torch.autocast("cpu", dtype=torch.bfloat16, enabled=self.bf16):
+        with torch.inference_mode(), torch.autocast("cpu", dtype=torch.bfloat16, enabled=self.bf16):
             return self.net(s, h, m).float()
 
     def scores(self, robot: np.ndarray, humans: np.ndarray, mask: np.ndarray, t: np.ndarray,

@@ -5,6 +5,7 @@ reward R(s, a) with the environment's own reward code (``l2b_nav.sim.reward``).
 """
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -51,10 +52,11 @@ def predict(cfg: EnvConfig, actions: np.ndarray, robot: np.ndarray, humans: np.n
                                     cfg.beep_range, cfg.reaction, cfg.beep_zone, cfg.escape_speed,
                                     None if gain is None else gain[:, None, :])
     radii = humans[:, None, :, 4]
-    d_t = _step_distance(pos, v_a, h_pos, h_vel, radii, robot[:, None, None, 4], mask, dt)
-    if verified is not None and beep_reaction and beeps.any():
-        h_vel_safe = np.where(verified[:, None, :, None], h_vel, h_vel_still)
-        d_t = np.minimum(d_t, _step_distance(pos, v_a, h_pos, h_vel_safe, radii, robot[:, None, None, 4], mask, dt))
+    surface = _surface(pos, v_a, h_pos, h_vel, radii, robot[:, None, None, 4], mask, dt)  # (B, A, N)
+    if verified is not None and beep_reaction and beeps.any() and not verified[mask].all():
+        surface = np.minimum(surface, _unreacted_surface(surface, actions, verified, pos, v_a, h_pos, h_vel_still,
+                                                         radii, robot[:, None, None, 4], mask, dt))
+    d_t = surface.min(axis=-1) if surface.shape[-1] else np.full(surface.shape[:2], np.inf)
     new_pos = pos + v_a * dt
     reached = np.sqrt(((new_pos - goal) ** 2).sum(-1)) < robot[:, None, 4]
     r_e, r_s = reward(d_t, reached, beeps, t[:, None] + dt, cfg)
@@ -64,8 +66,37 @@ def predict(cfg: EnvConfig, actions: np.ndarray, robot: np.ndarray, humans: np.n
     return Lookahead(next_robot, next_humans, r_e + r_s, reached | (d_t < 0))
 
 
-def _step_distance(pos, v_a, h_pos, h_vel, radii, robot_radius, mask, dt) -> np.ndarray:
-    """d_t (B, A): smallest surface distance to any pedestrian during the step (inf with none)."""
+def _surface(pos, v_a, h_pos, h_vel, radii, robot_radius, mask, dt) -> np.ndarray:
+    """(B, A, N) smallest surface distance to each pedestrian during the step (inf for padding)."""
     centre = closest_distance(h_pos - pos[:, :, None, :], h_vel - v_a[:, :, None, :], dt)
-    surface = np.where(mask[:, None, :], centre - radii - robot_radius, np.inf)
-    return surface.min(axis=-1) if surface.shape[-1] else np.full(surface.shape[:2], np.inf)
+    return np.where(mask[:, None, :], centre - radii - robot_radius, np.inf)
+
+
+@functools.lru_cache(maxsize=8)
+def _silent_twins(table: bytes, shape: tuple) -> np.ndarray:
+    """Per action, the first silent action with the same velocity (-1: none); ``table`` is the (A, 3) action table."""
+    actions = np.frombuffer(table).reshape(shape)
+    silent = np.flatnonzero(actions[:, 2] <= 0.5)
+    twins = np.full(len(actions), -1)
+    for a in range(len(actions)):
+        match = silent[np.all(actions[silent, :2] == actions[a, :2], axis=1)]
+        twins[a] = match[0] if len(match) else -1
+    return twins
+
+
+def _unreacted_surface(surface, actions, verified, pos, v_a, h_pos, h_vel_still, radii, robot_radius, mask, dt):
+    """(B, A, N) surface distances in the step where pedestrians not yet verified ignore the beep.
+
+    Verified pedestrians keep ``surface``. A beeping action moving like a silent action of the
+    set (17-set: action k + 8 moves like action k) takes the unverified pedestrians' distances from
+    that silent action's column, where nobody reacts; other actions compute them afresh."""
+    still = surface.copy()
+    twins = _silent_twins(actions.tobytes(), actions.shape)
+    beeping = np.flatnonzero(actions[:, 2] > 0.5)
+    paired = twins[beeping] >= 0
+    still[:, beeping[paired]] = surface[:, twins[beeping[paired]]]
+    fresh = beeping[~paired]
+    if len(fresh):
+        still[:, fresh] = _surface(pos, v_a[:, fresh], h_pos[:, fresh], h_vel_still[:, fresh], radii, robot_radius,
+                                   mask, dt)
+    return np.where(verified[:, None, :], surface, still)

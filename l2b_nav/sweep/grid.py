@@ -91,7 +91,7 @@ def _cli_value(value) -> str:
 
 def expand_grid(policies: list[str], betas: list[float], seeds: list[int], factors: dict[str, list],
                 fixed: dict, config: str | None = None) -> list[RunSpec]:
-    """policy x beta x seed x every factor; SARL gets one point per seed and factor level."""
+    """policy x beta x seed x every factor, seed by seed; SARL gets one point per seed and factor level."""
     for key in list(factors) + list(fixed):
         if key in AXES:
             raise ValueError(f"{key!r} is a grid axis: give it with --{key if key != 'seed' else 'seeds'}, "
@@ -106,9 +106,10 @@ def expand_grid(policies: list[str], betas: list[float], seeds: list[int], facto
         raise ValueError(f"--seeds {seeds} / --beta {betas}: each value once")
     keys = sorted(factors)
     specs = []
-    for policy in dict.fromkeys(policies):
-        for beta in (betas if policy == "l2b_sarl" else [None]):
-            for seed in seeds:
+    # seed-major: an interrupted sweep has every policy, beta and factor level at its first seeds
+    for seed in seeds:
+        for policy in dict.fromkeys(policies):
+            for beta in (betas if policy == "l2b_sarl" else [None]):
                 for levels in itertools.product(*(factors[k] for k in keys)):
                     specs.append(RunSpec(policy, None if beta is None else float(beta), int(seed),
                                          dict(zip(keys, levels)), dict(fixed), config))
@@ -232,6 +233,25 @@ def _run(cmd: list[str], log: Path, threads: int) -> float:
     return round(time.time() - t0, 1)
 
 
+def reuse_final_evaluation(run_dir: Path, plan: EvalPlan, model_sha: str) -> bool:
+    """Write ``test.json`` from the final evaluation ``train`` stored in ``model.json`` when it holds the
+    planned test cases (the test stream from case 0, the planned N and cases per N): that table is
+    what ``eval --stream test`` would measure again, the same code on the same cases. False otherwise."""
+    meta = read_json(run_dir / "model.json") or {}
+    final = meta.get("evaluation") or {}
+    rows = {k: v for k, v in final.items() if k.isdigit()}
+    want = plan.stages()["test"]
+    if (want["first_case"] != 0 or sorted(map(int, rows)) != sorted(plan.humans)
+            or any(r.get("cases") != want["cases"] for r in rows.values())):
+        return False
+    out = {**rows, "policy": meta.get("policy"), "beta": meta.get("beta"), "model": str(run_dir / "model.pt"),
+           "model_sha256": model_sha, "commit": meta.get("commit"), "stream": "test", "first_case": 0,
+           "source": "model.json evaluation (train's final table on these cases)",
+           "wall_time_s": meta.get("final_eval_s")}
+    (run_dir / "test.json").write_text(json.dumps(out, indent=2) + "\n")
+    return stage_done("test", run_dir, plan, model_sha)
+
+
 def run_point(spec: RunSpec, run_dir: Path, plan: EvalPlan) -> dict:
     """Train (or resume) and evaluate one grid point in ``run_dir``; returns what this session did."""
     run_dir.mkdir(parents=True, exist_ok=True)
@@ -247,6 +267,8 @@ def run_point(spec: RunSpec, run_dir: Path, plan: EvalPlan) -> dict:
             session["stages_s"]["train"] = _run(train_command(spec, run_dir, resume), run_dir / "train.log",
                                                 plan.workers)
         sha = file_sha256(run_dir / "model.pt")
+        if not stage_done("test", run_dir, plan, sha) and reuse_final_evaluation(run_dir, plan, sha):
+            session["stages_s"]["test"] = 0.0  # train's own final table: the same cases, nothing re-run
         for stage in plan.stages():
             if not stage_done(stage, run_dir, plan, sha):
                 cmd = stage_command(stage, spec, run_dir, plan)
