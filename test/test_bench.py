@@ -20,3 +20,11 @@ def test_bench_planner_quick_times_both_settings(tmp_path):
     for row in decide.values():
         assert row["tracking_off_us"] > 0 and row["tracking_on_us"] > 0
     assert "response tracking off / on" in proc.stdout
+
+
+def test_bench_train_td_step_times_the_shipped_and_the_reference_network():
+    from l2b_nav.bench.train import td_step
+
+    out = td_step(repeats=2, steps=2)
+    assert out["shipped_ms"] > 0 and out["joint_reference_ms"] > 0 and out["speedup"] > 0
+    assert [len(v) for v in out["runs"].values()] == [2, 2]

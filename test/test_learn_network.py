@@ -4,7 +4,7 @@ import pytest
 import torch
 
 from l2b_nav.learn.features import closest_only, rotate, to_tensors
-from l2b_nav.learn.network import ValueNetwork
+from l2b_nav.learn.network import ValueNetwork, joint_forward
 from l2b_nav.learn.planner import pad_humans
 
 
@@ -94,3 +94,16 @@ def test_closest_only_keeps_one_valid_human():
     assert keep.sum() == 1
     surface = np.linalg.norm(humans[:, :2] - robot[:2], axis=1) - 0.6
     assert keep[0, int(np.argmin(surface))]
+
+
+def test_forward_equals_the_joint_state_reference_with_gradients():
+    torch.manual_seed(1)
+    net = ValueNetwork(human_dim=9)
+    s, h = torch.randn(7, 6), torch.randn(7, 5, 9)
+    mask = torch.arange(5)[None] < torch.tensor([5, 3, 1, 0, 5, 2, 4])[:, None]  # one state without humans
+    fast, ref = net(s, h, mask), joint_forward(net, s, h, mask)
+    torch.testing.assert_close(fast, ref, atol=1e-6, rtol=1e-5)
+    g_fast = torch.autograd.grad(fast.sum(), list(net.parameters()))
+    g_ref = torch.autograd.grad(ref.sum(), list(net.parameters()))
+    for a, b in zip(g_fast, g_ref):
+        torch.testing.assert_close(a, b, atol=1e-5, rtol=1e-4)

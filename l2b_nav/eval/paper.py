@@ -67,6 +67,7 @@ class Record:
     model_path: Path | None = None  # a file on this machine with that sha256 (for trajectories)
     val_score: float | None = None  # selection score on the sweep's validation cases
     extra: dict = field(default_factory=dict)
+    recipe: dict | None = None  # the training config without seed, beta, final table (None: unknown)
 
 
 def sha256_of(path: Path) -> str | None:
@@ -123,6 +124,68 @@ def _seed_label(model_file: Path | None, sha: str | None) -> str:
     return f"model {sha[:8]}" if sha else "?"
 
 
+# keys of a training config that do not make another recipe: the grid's own axes and the final table
+NOT_RECIPE = ("seed", "beta", "policy", "final_eval_cases", "final_eval_densities")
+# without beeps these change nothing a SARL robot sees or learns (no beep: no reaction, no response)
+BEEP_ONLY = ("env_mix", "response_tracking", "response_feature", "compliance_prior", "predict_beep")
+
+
+def recipe_of(config: dict | None, policy: str) -> dict | None:
+    """The training recipe of a config: every key but :data:`NOT_RECIPE` (and, for SARL, :data:`BEEP_ONLY`)."""
+    if not config:
+        return None
+    skip = NOT_RECIPE + (BEEP_ONLY if policy == "sarl" else ())
+    return {k: v for k, v in config.items() if k not in skip}
+
+
+def recipe_difference(a: dict, b: dict) -> list[str]:
+    return sorted(k for k in set(a) | set(b) if a.get(k) != b.get(k))
+
+
+def _model_config(model_file: Path | None) -> dict | None:
+    meta = model_file.with_suffix(".json") if model_file is not None else None
+    return json.loads(meta.read_text()).get("config") if meta is not None and meta.is_file() else None
+
+
+def report_recipes(records: list[Record]) -> dict[str, dict | None]:
+    """Per policy, the recipe the report stands on: the bundled default model's (l2b_sarl beta 0.2, sarl)
+    when a record has it, else the recipe of most records."""
+    from ..learn.planner import bundled_model_path
+
+    out = {}
+    for policy in ("l2b_sarl", "sarl"):
+        recs = [r for r in records if r.policy == policy and r.recipe is not None]
+        if not recs:
+            out[policy] = None
+            continue
+        bundled = recipe_of(_model_config(bundled_model_path(policy, 0.2 if policy == "l2b_sarl" else None)), policy)
+        if bundled is not None and any(r.recipe == bundled for r in recs):
+            out[policy] = bundled
+        else:
+            keys = [json.dumps(r.recipe, sort_keys=True) for r in recs]
+            out[policy] = json.loads(max(set(keys), key=keys.count))
+    return out
+
+
+def one_recipe(records: list[Record], excluded: list[tuple[str, str]]) -> list[Record]:
+    """Only the records of each policy's report recipe (:func:`report_recipes`): models of another
+    recipe are no further seeds of the same experiment. The others go to ``excluded`` with the keys
+    in which their recipe differs."""
+    want = report_recipes(records)
+    kept, dropped = [], {}
+    for r in records:
+        target = want.get(r.policy)
+        if r.recipe is None:
+            dropped.setdefault(r.source, "training recipe unknown (no model.json config for its sha256)")
+        elif r.recipe != target:
+            dropped.setdefault(r.source, "another training recipe than the report's (differs in: "
+                                         + ", ".join(recipe_difference(r.recipe, target)) + ")")
+        else:
+            kept.append(r)
+    excluded += sorted(dropped.items())
+    return kept
+
+
 def _default_env() -> dict:
     from ..sim.config import EnvConfig
 
@@ -131,7 +194,7 @@ def _default_env() -> dict:
 
 
 def records_from_json(data: dict, source: str, base: Path, seed: str | None = None,
-                      val_score: float | None = None) -> tuple[list[Record], str | None]:
+                      val_score: float | None = None, config: dict | None = None) -> tuple[list[Record], str | None]:
     """Records of one eval or robustness JSON, or ([], why it is not used)."""
     policy = data.get("policy")
     if policy not in ("l2b_sarl", "sarl"):
@@ -144,8 +207,10 @@ def records_from_json(data: dict, source: str, base: Path, seed: str | None = No
     if sha is None:
         return [], how
     seed = seed or _seed_label(model_file, sha)
+    config = config if config is not None else _model_config(model_file)
     common = dict(policy=policy, beta=data.get("beta") if policy == "l2b_sarl" else None, sha=sha, source=source,
-                  provenance=how, seed=seed, commit=data.get("commit"), model_path=model_file, val_score=val_score)
+                  provenance=how, seed=seed, commit=data.get("commit"), model_path=model_file, val_score=val_score,
+                  recipe=recipe_of(config, policy))
     if "worlds" in data:  # robustness JSON: one record per world
         default = _default_env()
         out = []
@@ -178,11 +243,11 @@ def load_source(src: Path) -> tuple[list[Record], list[tuple[str, str]], str]:
                 data = json.loads(path.read_text())
                 data.setdefault("model_sha256", run.get("model_sha256"))  # the sweep hashed the file it evaluated
                 recs, why = records_from_json(data, str(path.relative_to(src)), src / run["dir"],
-                                              f"seed {run['seed']}", score)
+                                              f"seed {run['seed']}", score, run.get("config"))
                 records += recs
                 if why:
                     excluded.append((str(path.relative_to(src)), why))
-        return _unique(records), excluded, "a sweep"
+        return one_recipe(_unique(records), excluded), excluded, "a sweep"
     if not src.is_dir():
         raise ValueError(f"--paper {src} is not a folder: give a sweep folder or a folder of eval JSON files")
     for path in sorted(src.glob("*.json")):
@@ -198,7 +263,7 @@ def load_source(src: Path) -> tuple[list[Record], list[tuple[str, str]], str]:
         records += [r for r in recs if r.stream == "test"]
         if why or not any(r.stream == "test" for r in recs):
             excluded.append((path.name, why or "validation stream (model selection, not reporting)"))
-    return _unique(records), excluded, "a folder of eval JSON"
+    return one_recipe(_unique(records), excluded), excluded, "a folder of eval JSON"
 
 
 def _unique(records: list[Record]) -> list[Record]:

@@ -56,3 +56,17 @@ class ValueNetwork(nn.Module):
         weights = torch.nan_to_num(weights, nan=0.0)  # rows with no human at all
         crowd = (weights[..., None] * h).sum(1)  # (B, 50)
         return self.mlp3(torch.cat([self_f, crowd], dim=-1)).squeeze(-1)
+
+
+def joint_forward(net: ValueNetwork, self_f: torch.Tensor, human_f: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+    """The same V(s^jn) with mlp1 applied to the concatenated joint state [s, h_i] of every human
+    (CrowdNav's form): the reference that tests compare :meth:`ValueNetwork.forward` with and that
+    ``bench train`` times it against."""
+    b, n, _ = human_f.shape
+    e = net.mlp1(torch.cat([self_f[:, None, :].expand(b, n, self_f.shape[-1]), human_f], dim=-1))
+    h = net.mlp2(e)
+    m = mask.to(e.dtype)[..., None]
+    mean = (e * m).sum(1) / m.sum(1).clamp(min=1.0)
+    scores = net.attention(torch.cat([e, mean[:, None, :].expand_as(e)], dim=-1)).squeeze(-1)
+    weights = torch.nan_to_num(torch.softmax(scores.masked_fill(~mask, float("-inf")), dim=1), nan=0.0)
+    return net.mlp3(torch.cat([self_f, (weights[..., None] * h).sum(1)], dim=-1)).squeeze(-1)
