@@ -64,3 +64,26 @@ def test_crowd_cost_means_and_interval():
     # a key missing in one episode is left out rather than averaged over the others
     assert "crowd_delay" not in crowd_cost(eps + [ep("success", 9, 36, human_overlaps=0, reactions=0)])
     assert mean_ci([1.0]) == [1.0, 1.0]
+
+
+def test_eval_stored_writes_the_models_own_table_with_its_sha256(tmp_path, capsys):
+    import json
+
+    from l2b_nav.__main__ import main
+    from l2b_nav.eval.cli import file_sha256
+    from l2b_nav.learn.planner import bundled_model_path
+
+    out = tmp_path / "sarl.json"
+    assert main(["eval", "--policy", "sarl", "--stored", "--json", str(out)]) == 0
+    data = json.loads(out.read_text())
+    meta = json.loads(bundled_model_path("sarl").with_suffix(".json").read_text())
+    assert data["model_sha256"] == file_sha256(bundled_model_path("sarl")) and data["commit"] == meta["commit"]
+    assert data["20"] == meta["evaluation"]["20"] and data["stream"] == "test" and data["first_case"] == 0
+    for extra, word in ((["--cases", "100"], "with [500] test cases"), (["--env-set", "compliance=0.5"], "--env-set"),
+                        (["--policy", "l2b_sarl"], "is a sarl model")):
+        args = ["eval", "--policy", "sarl", "--stored", *extra]
+        if extra[0] == "--policy":
+            args = ["eval", *extra, "--model", str(bundled_model_path("sarl")), "--stored"]
+        assert main(args) == 2
+        err = capsys.readouterr().err
+        assert word in err and "Traceback" not in err

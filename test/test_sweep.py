@@ -169,19 +169,22 @@ def test_ray_stays_out_of_the_core_and_the_nodes():
 
 def test_test_stage_reuses_trains_final_table_only_when_it_holds_the_planned_cases(tmp_path):
     row = {"success": 0.9, "collision": 0.1, "timeout": 0.0, "time": 11.0, "cases": 3}
+    (tmp_path / "model.pt").write_bytes(b"weights")
+    sha = file_sha256(tmp_path / "model.pt")
     (tmp_path / "model.json").write_text(json.dumps({
         "policy": "l2b_sarl", "beta": 0.2, "commit": "abc", "final_eval_s": 1.5,
         "evaluation": {"5": row, "10": {**row, "success": 0.8}, "score": 0.85}}))
-    assert not reuse_final_evaluation(tmp_path, EvalPlan(humans=[5, 10], test_cases=4), "sha")  # 3 cases, not 4
-    assert not reuse_final_evaluation(tmp_path, EvalPlan(humans=[5, 10, 15], test_cases=3), "sha")  # no N = 15
-    assert not reuse_final_evaluation(tmp_path, EvalPlan(humans=[5, 10], test_cases=3, test_first_case=7), "sha")
+    assert not reuse_final_evaluation(tmp_path, EvalPlan(humans=[5, 10], test_cases=4), sha)  # 3 cases, not 4
+    assert not reuse_final_evaluation(tmp_path, EvalPlan(humans=[5, 10, 15], test_cases=3), sha)  # no N = 15
+    assert not reuse_final_evaluation(tmp_path, EvalPlan(humans=[5, 10], test_cases=3, test_first_case=7), sha)
+    assert not reuse_final_evaluation(tmp_path, EvalPlan(humans=[5, 10], test_cases=3), "another file's sha")
     assert not (tmp_path / "test.json").exists()
     plan = EvalPlan(humans=[5, 10], test_cases=3)
-    assert reuse_final_evaluation(tmp_path, plan, "sha")
+    assert reuse_final_evaluation(tmp_path, plan, sha)
     data = json.loads((tmp_path / "test.json").read_text())
-    assert data["10"]["success"] == 0.8 and data["model_sha256"] == "sha" and data["commit"] == "abc"
+    assert data["10"]["success"] == 0.8 and data["model_sha256"] == sha and data["commit"] == "abc"
     assert data["stream"] == "test" and data["first_case"] == 0 and "score" not in data
-    assert stage_done("test", tmp_path, plan, "sha") and not stage_done("test", tmp_path, plan, "other")
+    assert stage_done("test", tmp_path, plan, sha) and not stage_done("test", tmp_path, plan, "other")
 
 
 def test_grid_runs_seed_by_seed():

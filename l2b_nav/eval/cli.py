@@ -45,6 +45,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--compliance-prior", type=float, default=None,
                    help="assumed response [0, 1] of a pedestrian not yet beeped (default: the model's)")
     p.add_argument("--env", type=Path, default=None, help="env YAML for the orca baseline (default config/env.yaml)")
+    p.add_argument("--stored", action="store_true",
+                   help="write the model's own final test table (measured by train on test cases 0..cases-1, kept "
+                        "in its .json) with its sha256 instead of running it again; the request must match that table")
 
 
 def _load_trained(policy, beta, model, override=None, env_set=None, query_env=False, value_bound=None,
@@ -135,6 +138,49 @@ def provenance(model: str | None) -> dict:
     return {"model_sha256": file_sha256(model) if model else None, "commit": git_commit()}
 
 
+def _main_stored(args: argparse.Namespace) -> int:
+    changed = [flag for flag, on in (("--env-set", args.env_set), ("--beep-override", args.beep_override),
+                                     ("--query-env", args.query_env), ("--value-bound", args.value_bound),
+                                     ("--response-tracking", args.response_tracking),
+                                     ("--compliance-prior", args.compliance_prior is not None),
+                                     ("--stream val", args.stream != "test"), ("--first-case", args.first_case != 0),
+                                     ("--policy orca", args.policy == "orca"), ("--plots", args.plots)) if on]
+    if changed:
+        raise ValueError(f"--stored gives the model's own test table as trained; {', '.join(changed)} asks for "
+                         "another evaluation: run it without --stored")
+    from ..learn.planner import bundled_model_path
+
+    model = args.model if args.model else bundled_model_path(args.policy, args.beta)
+    model = model / "model.pt" if model.is_dir() else model
+    result = stored_table(model, args.humans, args.cases)
+    if result["policy"] != args.policy:
+        raise ValueError(f"--stored: {model} is a {result['policy']} model, not --policy {args.policy}")
+    print(format_table(result, f"{args.policy} (beta={result['beta']}) stored test table of {model}"))
+    if args.json:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(result, indent=2) + "\n")
+        print(f"wrote {args.json}")
+    return 0
+
+
+def stored_table(model: Path, humans: list[int], cases: int) -> dict:
+    """The final test table ``train`` stored in ``model``'s metadata, as eval JSON (sha256, commit of the
+    training run), for test cases 0..cases-1 at densities ``humans``; ValueError when it holds other cases."""
+    meta_path = Path(model).with_suffix(".json")
+    if not meta_path.is_file():
+        raise ValueError(f"--stored: {meta_path} does not exist: a model written by train has it")
+    meta = json.loads(meta_path.read_text())
+    rows = {k: v for k, v in (meta.get("evaluation") or {}).items() if k.isdigit()}
+    held = sorted(map(int, rows)), sorted({r.get("cases") for r in rows.values()})
+    if held != (sorted(humans), [cases]):
+        raise ValueError(f"--stored: {meta_path} holds N={held[0]} with {held[1]} test cases per N, not N={sorted(humans)} "
+                         f"with {cases}: pass those --humans/--cases, or run the evaluation without --stored")
+    return {**rows, "policy": meta.get("policy"), "beta": meta.get("beta"), "model": str(model),
+            "model_sha256": file_sha256(model), "commit": meta.get("commit"), "stream": "test", "first_case": 0,
+            "source": "the model's metadata (evaluation: train's final table on these cases)",
+            "wall_time_s": meta.get("final_eval_s")}
+
+
 def check_compliance_prior(value) -> None:
     if value is not None and not 0.0 <= value <= 1.0:
         raise ValueError(f"--compliance-prior={value} is invalid: expected a number in [0, 1]")
@@ -148,6 +194,8 @@ def _parse_env_set(items: list[str]) -> dict:
 
 def main(args: argparse.Namespace) -> int:
     t0 = time.time()
+    if getattr(args, "stored", False):
+        return _main_stored(args)
     env_set = _parse_env_set(args.env_set)
     if args.policy == "orca":
         env_path = args.env or PACKAGE_DIR.parent / "config" / "env.yaml"

@@ -234,20 +234,20 @@ def _run(cmd: list[str], log: Path, threads: int) -> float:
 
 
 def reuse_final_evaluation(run_dir: Path, plan: EvalPlan, model_sha: str) -> bool:
-    """Write ``test.json`` from the final evaluation ``train`` stored in ``model.json`` when it holds the
-    planned test cases (the test stream from case 0, the planned N and cases per N): that table is
-    what ``eval --stream test`` would measure again, the same code on the same cases. False otherwise."""
-    meta = read_json(run_dir / "model.json") or {}
-    final = meta.get("evaluation") or {}
-    rows = {k: v for k, v in final.items() if k.isdigit()}
+    """Write ``test.json`` from the final evaluation ``train`` stored in ``model.json`` (``eval --stored``)
+    when it holds the planned test cases (the test stream from case 0, the planned N and cases per N):
+    that table is what ``eval --stream test`` would measure again. False otherwise."""
+    from ..eval.cli import stored_table  # no Ray, no torch: plain JSON
+
     want = plan.stages()["test"]
-    if (want["first_case"] != 0 or sorted(map(int, rows)) != sorted(plan.humans)
-            or any(r.get("cases") != want["cases"] for r in rows.values())):
+    if want["first_case"] != 0:
         return False
-    out = {**rows, "policy": meta.get("policy"), "beta": meta.get("beta"), "model": str(run_dir / "model.pt"),
-           "model_sha256": model_sha, "commit": meta.get("commit"), "stream": "test", "first_case": 0,
-           "source": "model.json evaluation (train's final table on these cases)",
-           "wall_time_s": meta.get("final_eval_s")}
+    try:
+        out = stored_table(run_dir / "model.pt", plan.humans, want["cases"])
+    except ValueError:
+        return False
+    if out["model_sha256"] != model_sha:
+        return False
     (run_dir / "test.json").write_text(json.dumps(out, indent=2) + "\n")
     return stage_done("test", run_dir, plan, model_sha)
 
