@@ -147,6 +147,22 @@ def test_smoke_sweep_on_local_ray_resumes_without_retraining(tmp_path, capsys):
     assert (sarl / "model.pt").stat().st_mtime_ns == mtimes[names[1]]
     assert all(r["state"] == "done" for r in index["runs"])
 
+    # publishing: the tables without the weights, and the bundling rule on the finished runs
+    from l2b_nav.sweep import publish
+
+    docs = tmp_path / "docs_sweep"
+    written = publish.export(out, docs)
+    assert (docs / "sweep.json").is_file() and (docs / names[0] / "test.json").is_file()
+    assert not list(docs.rglob("*.pt")) and all(p.is_file() for p in written)
+    models = tmp_path / "models"
+    models.mkdir()
+    chosen = publish.bundle(out, [0.2], models, tmp_path / "selection.json")["betas"]["0.2"]
+    assert chosen["chosen"]["run"] == names[0] and len(chosen["candidates"]) == 1
+    assert file_sha256(models / "l2b_sarl_beta0.2.pt") == file_sha256(l2b / "model.pt")
+    assert json.loads((tmp_path / "selection.json").read_text())["betas"]["0.2"]["chosen"]["seed"] == 0
+    with pytest.raises(ValueError, match="no finished L2B-SARL run at beta 0.3"):
+        publish.bundle(out, [0.3], models)
+
 
 def test_a_changed_set_does_not_reuse_another_points_folder(tmp_path, capsys):
     run_dir = tmp_path / "l2b_sarl_b0.2_s0"

@@ -61,6 +61,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--cpus-per-run", type=int, default=1,
                    help="cores one run holds (its training is single-threaded; evals use this many workers)")
     p.add_argument("--dry-run", action="store_true", help="print the grid and what each run still needs; run nothing")
+    p.add_argument("--export", type=Path, default=None, metavar="DIR",
+                   help="copy the sweep's index and every run's tables (no weights) to DIR, e.g. docs/sweep; "
+                        "trains nothing")
+    p.add_argument("--bundle", type=float, nargs="+", default=None, metavar="BETA",
+                   help="install the chosen L2B-SARL run of each BETA as l2b_nav/models/l2b_sarl_beta<BETA>.pt "
+                        "(rule: the highest training validation score; sweep/publish.py); trains nothing")
+    p.add_argument("--bundle-record", type=Path, default=None, metavar="JSON",
+                   help="--bundle: also write the candidates and the choice per beta here")
 
 
 def check_address(address: str | None) -> str | None:
@@ -148,8 +156,32 @@ def run_on_ray(ray, points: list, plan: EvalPlan, on_result) -> None:
             on_result(result)
 
 
+def publish(args: argparse.Namespace) -> int:
+    from . import publish as pub
+
+    sweep_dir = args.out.resolve()
+    if args.bundle is not None:
+        from ..learn.planner import MODELS_DIR
+
+        bad = [b for b in args.bundle if not 0.0 < b <= 1.0]
+        if bad:
+            raise ValueError(f"--bundle {bad} is invalid: expected beta values in (0, 1]")
+        out = pub.bundle(sweep_dir, args.bundle, MODELS_DIR, args.bundle_record)
+        print(f"rule: {out['rule']}")
+        for beta, c in out["betas"].items():
+            ranks = ", ".join(f"seed {x['seed']} {x['score']:.4f}" for x in c["candidates"])
+            print(f"beta {beta}: {c['chosen']['run']} -> l2b_nav/models/l2b_sarl_beta{beta}.pt "
+                  f"(sha256 {c['chosen']['model_sha256'][:12]}; candidates: {ranks})")
+    if args.export is not None:
+        files = pub.export(sweep_dir, args.export)
+        print(f"exported {len(files)} files to {args.export}")
+    return 0
+
+
 def main(args: argparse.Namespace) -> int:
     t0 = time.time()
+    if args.export is not None or args.bundle is not None:
+        return publish(args)
     address = check_address(args.address)
     plan = plan_from_args(args)
     fixed = parse_key_values(args.set, "--set")

@@ -1,0 +1,95 @@
+"""What leaves a sweep folder: its tables for docs/ (``--export``) and the bundled models (``--bundle``).
+
+Neither needs Ray: both read the folder a sweep wrote (``sweep.json`` and the run folders).
+
+**The bundling rule** (one per beta, written before any model was chosen): among the finished runs
+of L2B-SARL at that beta, the one with the highest *training validation score*, i.e.
+``model.json["validation"]["score"]``. That is the score (``eval.metrics.selection_score``) each run chose
+its own checkpoint with, on validation cases 0..val_cases-1 per N spread over the recipe's training
+worlds (``env_mix``: a beep that always works, half of the pedestrians deaf, nobody reacting,
+the push through ORCA). Ties go to the lower seed. Test cases play no part.
+"""
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+from .grid import INDEX, RUN_FILE, file_sha256, read_json
+
+#: per-run files copied by --export: the spec and sessions, the metadata (config, commit, wall time, the
+#: tables of training), the evaluations and the learning curve; never the weights
+EXPORTED = (RUN_FILE, "model.json", "val.json", "test.json", "robustness.json", "log.csv")
+RULE = ("highest training validation score (model.json validation.score: the selection score each run chose "
+        "its checkpoint with, validation cases over the training worlds); ties to the lower seed")
+
+
+def _index(sweep_dir: Path) -> dict:
+    index = read_json(sweep_dir / INDEX)
+    if index is None:
+        raise ValueError(f"{sweep_dir / INDEX} does not exist: give the --out folder of a sweep")
+    return index
+
+
+def export(sweep_dir: Path, dest: Path) -> list[Path]:
+    """Copy ``sweep.json`` and each run's :data:`EXPORTED` files (no weights) to ``dest``; the index keeps
+    every model's sha256, so each table there still names the file it measured."""
+    index = _index(sweep_dir)
+    if dest.resolve() == sweep_dir.resolve():
+        raise ValueError(f"--export {dest} is the sweep folder itself: give another folder (e.g. docs/sweep)")
+    written = []
+    dest.mkdir(parents=True, exist_ok=True)
+    for run in index["runs"]:
+        for name in EXPORTED:
+            src = sweep_dir / run["dir"] / name
+            if src.is_file():
+                (dest / run["dir"]).mkdir(exist_ok=True)
+                shutil.copyfile(src, dest / run["dir"] / name)
+                written.append(dest / run["dir"] / name)
+    shutil.copyfile(sweep_dir / INDEX, dest / INDEX)
+    return written + [dest / INDEX]
+
+
+def candidates(sweep_dir: Path, beta: float) -> list[dict]:
+    """Finished L2B-SARL runs at ``beta``, each with its training validation score, best first."""
+    out = []
+    for run in _index(sweep_dir)["runs"]:
+        if run["policy"] != "l2b_sarl" or run["beta"] is None or abs(run["beta"] - beta) > 1e-9:
+            continue
+        meta = read_json(sweep_dir / run["dir"] / "model.json")
+        if run.get("state") != "done" or meta is None or not (sweep_dir / run["dir"] / "model.pt").is_file():
+            continue
+        score = (meta.get("validation") or {}).get("score")
+        if score is not None:
+            out.append({"run": run["dir"], "seed": run["seed"], "score": float(score),
+                        "model_sha256": file_sha256(sweep_dir / run["dir"] / "model.pt")})
+    return sorted(out, key=lambda c: (-c["score"], c["seed"]))
+
+
+def bundle(sweep_dir: Path, betas: list[float], models_dir: Path, record: Path | None = None) -> dict:
+    """Install each beta's chosen run as ``models_dir/l2b_sarl_beta<beta>.pt`` (+ .json) by :data:`RULE`;
+    returns (and writes to ``record``) the candidates and the choice per beta."""
+    from ..learn.planner import bundled_model_path
+
+    chosen = {}
+    for beta in betas:
+        ranked = candidates(sweep_dir, beta)
+        if not ranked:
+            raise ValueError(f"--bundle {beta:g}: no finished L2B-SARL run at beta {beta:g} in {sweep_dir}")
+        chosen[f"{beta:g}"] = {"chosen": ranked[0], "candidates": ranked}
+    for beta in betas:
+        best = chosen[f"{beta:g}"]["chosen"]
+        target = models_dir / bundled_model_path("l2b_sarl", beta).name
+        shutil.copyfile(sweep_dir / best["run"] / "model.pt", target)
+        shutil.copyfile(sweep_dir / best["run"] / "model.json", target.with_suffix(".json"))
+        if file_sha256(target) != best["model_sha256"]:
+            raise RuntimeError(f"{target}: the copy's sha256 differs from {best['run']}/model.pt")
+    out = {"rule": RULE, "sweep": str(sweep_dir), "betas": chosen}
+    if record is not None:
+        old = read_json(record) or {}
+        old.setdefault("rule", RULE)
+        old.setdefault("betas", {}).update(chosen)
+        old["sweep"] = str(sweep_dir)
+        record.parent.mkdir(parents=True, exist_ok=True)
+        record.write_text(json.dumps(old, indent=2) + "\n")
+    return out
