@@ -173,8 +173,9 @@ def stored_table(model: Path, humans: list[int], cases: int) -> dict:
     rows = {k: v for k, v in (meta.get("evaluation") or {}).items() if k.isdigit()}
     held = sorted(map(int, rows)), sorted({r.get("cases") for r in rows.values()})
     if held != (sorted(humans), [cases]):
-        raise ValueError(f"--stored: {meta_path} holds N={held[0]} with {held[1]} test cases per N, not N={sorted(humans)} "
-                         f"with {cases}: pass those --humans/--cases, or run the evaluation without --stored")
+        raise ValueError(f"--stored: {meta_path} holds N={held[0]} with {held[1]} test cases per N, "
+                         f"not N={sorted(humans)} with {cases}: pass those --humans/--cases, or run the "
+                         "evaluation without --stored")
     return {**rows, "policy": meta.get("policy"), "beta": meta.get("beta"), "model": str(model),
             "model_sha256": file_sha256(model), "commit": meta.get("commit"), "stream": "test", "first_case": 0,
             "source": "the model's metadata (evaluation: train's final table on these cases)",
