@@ -8,7 +8,7 @@ from l2b_nav.__main__ import main
 from l2b_nav.eval.metrics import wilson
 from l2b_nav.eval.paper import Record, claims, compare_rates, load_source, stat, verdict
 from l2b_nav.eval.report import PAPER
-from l2b_nav.learn.planner import bundled_model_path
+from l2b_nav.learn.planner import MODELS_DIR, bundled_model_path
 from l2b_nav.sweep.grid import file_sha256
 
 NS = ["5", "10", "15", "20"]
@@ -163,3 +163,14 @@ def test_paper_report_from_a_sweep_folder_without_model_files(tmp_path, capsys):
 def test_report_without_files_or_paper_is_an_error(capsys):
     assert main(["report"]) == 2
     assert "--paper SRC" in capsys.readouterr().err
+
+
+def test_models_of_another_training_recipe_are_not_pooled_as_seeds(tmp_path):
+    robust, paperworld = bundled_model_path("l2b_sarl", 0.2), MODELS_DIR / "l2b_sarl_beta0.2_paperworld.pt"
+    for name, model in (("robust.json", robust), ("paperworld.json", paperworld)):
+        (tmp_path / name).write_text(json.dumps(_eval_json("l2b_sarl", 0.2, _tables(0.9, 0.3), model,
+                                                           model_sha256=file_sha256(model))))
+    records, excluded, _ = load_source(tmp_path)
+    assert [r.source for r in records] == ["robust.json"]  # the bundled default's recipe
+    why = dict(excluded)["paperworld.json"]
+    assert "another training recipe" in why and "env_mix" in why and "seed" not in why

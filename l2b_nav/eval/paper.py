@@ -91,9 +91,15 @@ def _model_candidates(model: str | None, base: Path) -> list[Path]:
 
 
 def locate_model(model: str | None, sha: str | None, base: Path) -> Path | None:
+    """The model file named by a table, here: its path, else (by sha256) a bundled file, e.g. a sweep
+    run installed by ``sweep --bundle`` after its folder is gone."""
     for cand in _model_candidates(model, base):
         if cand.is_file() and (sha is None or sha256_of(cand) == sha):
             return cand.resolve()
+    if sha is not None:
+        for cand in sorted((REPO_ROOT / "l2b_nav" / "models").glob("*.pt")):
+            if sha256_of(cand) == sha:
+                return cand.resolve()
     return None
 
 
@@ -170,14 +176,13 @@ def report_recipes(records: list[Record]) -> dict[str, dict | None]:
 def one_recipe(records: list[Record], excluded: list[tuple[str, str]]) -> list[Record]:
     """Only the records of each policy's report recipe (:func:`report_recipes`): models of another
     recipe are no further seeds of the same experiment. The others go to ``excluded`` with the keys
-    in which their recipe differs."""
+    in which their recipe differs. A record whose config is not here (no model file or run config
+    for its sha256) cannot be told apart and is kept."""
     want = report_recipes(records)
     kept, dropped = [], {}
     for r in records:
         target = want.get(r.policy)
-        if r.recipe is None:
-            dropped.setdefault(r.source, "training recipe unknown (no model.json config for its sha256)")
-        elif r.recipe != target:
+        if r.recipe is not None and target is not None and r.recipe != target:
             dropped.setdefault(r.source, "another training recipe than the report's (differs in: "
                                          + ", ".join(recipe_difference(r.recipe, target)) + ")")
         else:
