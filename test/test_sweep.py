@@ -110,6 +110,7 @@ def test_smoke_sweep_on_local_ray_resumes_without_retraining(tmp_path, capsys):
     first = index["sessions"][-1]
     assert first["address"] == "local" and first["ray"]["resources"]["CPU"] == 2
     assert {n: r["status"] for n, r in first["results"].items()} == {n: "trained" for n in names}
+    assert all(r["stages_cpu_s"]["train"] > 0 for r in first["results"].values())  # the training's own CPU time
     for run in index["runs"]:
         run_dir = out / run["dir"]
         assert run["state"] == "done" and run_state(run_dir, plan) == "done"

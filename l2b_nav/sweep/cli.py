@@ -230,8 +230,8 @@ def main(args: argparse.Namespace) -> int:
         def on_result(result):
             nonlocal finished
             finished += 1
-            session["results"][result["name"]] = {k: result.get(k) for k in ("status", "stages_s", "wall_time_s",
-                                                                              "host", "error")}
+            session["results"][result["name"]] = {k: result.get(k) for k in ("status", "stages_s", "stages_cpu_s",
+                                                                              "wall_time_s", "host", "error")}
             stages = result.get("stages_s") or {}
             print(f"[{finished}/{len(todo)}] {result['name']}: {result['status']} ({result.get('wall_time_s')} s"
                   + "".join(f", {k} {v} s" for k, v in stages.items()) + ")", flush=True)

@@ -16,6 +16,7 @@ import itertools
 import json
 import os
 import re
+import resource
 import signal
 import subprocess
 import sys
@@ -219,9 +220,12 @@ def _die_with_parent() -> None:  # pragma: no cover - runs in the child between 
     _PRCTL(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
 
 
-def _run(cmd: list[str], log: Path, threads: int) -> float:
+def _run(cmd: list[str], log: Path, threads: int) -> tuple[float, float]:
+    """Run one stage; (wall seconds, CPU seconds of the stage and its worker processes). A one-thread
+    training's CPU seconds are about its wall time alone on an idle core, whatever shared the machine."""
     env = {**os.environ, "OMP_NUM_THREADS": str(threads), "MKL_NUM_THREADS": str(threads)}
     t0 = time.time()
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     with open(log, "a") as f:
         f.write(f"\n$ {' '.join(cmd)}\n")
         f.flush()
@@ -230,7 +234,9 @@ def _run(cmd: list[str], log: Path, threads: int) -> float:
     if rc != 0:
         tail = "".join(log.read_text().splitlines(keepends=True)[-15:])
         raise StageError(f"exit status {rc} of: {' '.join(cmd)}\n(last lines of {log}):\n{tail}")
-    return round(time.time() - t0, 1)
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    return round(time.time() - t0, 1), round(cpu, 1)
 
 
 def reuse_final_evaluation(run_dir: Path, plan: EvalPlan, model_sha: str) -> bool:
@@ -257,22 +263,23 @@ def run_point(spec: RunSpec, run_dir: Path, plan: EvalPlan) -> dict:
     run_dir.mkdir(parents=True, exist_ok=True)
     saved = read_json(run_dir / RUN_FILE) or {}
     session = {"started": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), "host": os.uname().nodename,
-               "state_before": run_state(run_dir, plan), "stages_s": {}}
+               "state_before": run_state(run_dir, plan), "stages_s": {}, "stages_cpu_s": {}}
     record = {"spec": spec.to_dict(), "sessions": saved.get("sessions", []) + [session]}
     (run_dir / RUN_FILE).write_text(json.dumps(record, indent=2) + "\n")
     status = {"new": "trained", "resume": "resumed", "eval": "evaluated", "done": "skipped"}[session["state_before"]]
     try:
         if not trained(run_dir):
             resume = (run_dir / "config.json").is_file()
-            session["stages_s"]["train"] = _run(train_command(spec, run_dir, resume), run_dir / "train.log",
-                                                plan.workers)
+            session["stages_s"]["train"], session["stages_cpu_s"]["train"] = _run(
+                train_command(spec, run_dir, resume), run_dir / "train.log", plan.workers)
         sha = file_sha256(run_dir / "model.pt")
         if not stage_done("test", run_dir, plan, sha) and reuse_final_evaluation(run_dir, plan, sha):
             session["stages_s"]["test"] = 0.0  # train's own final table: the same cases, nothing re-run
         for stage in plan.stages():
             if not stage_done(stage, run_dir, plan, sha):
                 cmd = stage_command(stage, spec, run_dir, plan)
-                session["stages_s"][stage] = _run(cmd, run_dir / f"{stage}.log", plan.workers)
+                session["stages_s"][stage], session["stages_cpu_s"][stage] = _run(cmd, run_dir / f"{stage}.log",
+                                                                                  plan.workers)
                 if not stage_done(stage, run_dir, plan, sha):
                     raise StageError(f"{stage}: {' '.join(cmd)} exited 0 but {run_dir / (stage + '.json')} "
                                      "does not hold the planned evaluation")
