@@ -6,7 +6,8 @@ import pytest
 from l2b_nav.eval.runner import episode_env, run_case
 from l2b_nav.learn.planner import MODELS_DIR, ModelError, bundled_model_path, load_planner
 
-BUNDLED = [("sarl", None, 9), ("l2b_sarl", 0.2, 17), ("l2b_sarl", 0.1, 17), ("l2b_sarl", 0.4, 17)]
+BUNDLED = [("sarl", None, 9), ("l2b_sarl", 0.2, 17), ("l2b_sarl", 0.1, 17), ("l2b_sarl", 0.3, 17),
+           ("l2b_sarl", 0.4, 17)]
 
 
 @pytest.mark.parametrize("policy,beta,actions", BUNDLED)
@@ -31,6 +32,36 @@ def test_bundled_model_loads_by_name(policy, beta, actions):
 def test_unknown_beta_names_the_train_command():
     with pytest.raises(ModelError, match=r"l2b_sarl_beta0.35.pt does not exist.*--beta 0.35"):
         load_planner("l2b_sarl", 0.35)
+
+
+def test_bundled_l2b_models_share_one_training_recipe():
+    from l2b_nav.eval.paper import recipe_of
+
+    recipes = [recipe_of(json.loads(bundled_model_path("l2b_sarl", b).with_suffix(".json").read_text())["config"],
+                         "l2b_sarl") for b in (0.1, 0.2, 0.3, 0.4)]
+    assert all(r == recipes[0] for r in recipes), "the bundled beta models were trained with different recipes"
+
+
+def test_every_eval_json_under_docs_names_a_bundled_model_or_a_sweep_run():
+    """Issue 13: a table in docs/ names the model it measured by sha256, and that model is a bundled file
+    or a run of the committed sweep index (the orca baseline has no model file)."""
+    from l2b_nav import PACKAGE_DIR
+    from l2b_nav.sweep.grid import file_sha256
+
+    docs = PACKAGE_DIR.parent / "docs"
+    known = {file_sha256(p) for p in MODELS_DIR.glob("*.pt")}
+    for index in docs.rglob("sweep.json"):
+        known |= {r["model_sha256"] for r in json.loads(index.read_text())["runs"] if r.get("model_sha256")}
+    bad = []
+    for path in sorted(docs.rglob("*.json")):
+        data = json.loads(path.read_text())
+        if not isinstance(data, dict) or not (any(k.isdigit() for k in data) or "worlds" in data):
+            continue  # not an eval / robustness table (bench figures, sweep index, claims, trajectories)
+        if data.get("policy") == "orca":
+            continue
+        if data.get("model_sha256") not in known:
+            bad.append(f"{path.relative_to(docs)}: {data.get('model_sha256')}")
+    assert not bad, bad
 
 
 def test_l2b_regression_guard_at_n20():
