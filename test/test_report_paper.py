@@ -48,6 +48,9 @@ def test_seed_statistics_use_the_spread_over_seeds():
     assert s["ci"][0] < 0.90 < 0.96 < s["ci"][1]  # t interval over 4 seeds is wider than their range here
     one = stat(recs[:1], "20", "success")
     assert one["ci"] == wilson(0.90, 500)  # one seed: Wilson on its 500 cases
+    two = stat([_rec("l2b_sarl", 0.2, {"20": _row(s)}, f"seed {i}") for i, s in enumerate([0.95, 0.99])], "20",
+               "success")
+    assert two["ci"][1] == 1.0 and two["ci"][0] < 0.95  # t over 2 seeds would pass 1: a rate stays in [0, 1]
     other = [_rec("l2b_sarl", 0.1, {"20": _row(s)}, f"seed {i}") for i, s in enumerate([0.80, 0.81, 0.79, 0.80])]
     c = compare_rates(other, recs, ["20"], "success")
     assert c["significant"] and c["diff"] == pytest.approx(-0.13) and "Welch" in c["test"]

@@ -626,8 +626,8 @@ def test_live_beta_and_model_path_switch(tmp_path, model):
         assert node.decisions == 1
         # a beta without a bundled model: refused with the reason, the old model kept
         cur = node.planner
-        res = node.set_parameters([Parameter("beta", value=0.3)])[0]
-        assert not res.successful and str(bundled_model_path("l2b_sarl", 0.3)) in res.reason
+        res = node.set_parameters([Parameter("beta", value=0.35)])[0]
+        assert not res.successful and str(bundled_model_path("l2b_sarl", 0.35)) in res.reason
         assert "\n" not in res.reason and node.planner is cur and node.get_parameter("beta").value == 0.4
         # out of range: refused, old setting kept
         res = node.set_parameters([Parameter("beta", value=0.9)])[0]

@@ -307,6 +307,8 @@ def stat(recs: list[Record], n: str, key: str) -> dict | None:
     elif len(vals) > 1:
         half = t95(len(vals) - 1) * float(np.std(vals, ddof=1)) / math.sqrt(len(vals))
         out["ci"] = [mean - half, mean + half]
+        if key in ("success", "collision", "timeout"):  # a rate's interval stays inside [0, 1]
+            out["ci"] = [max(0.0, out["ci"][0]), min(1.0, out["ci"][1])]
     return out
 
 
