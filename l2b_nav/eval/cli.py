@@ -8,6 +8,7 @@ from pathlib import Path
 
 from .. import PACKAGE_DIR
 from ..cli_args import parse_key_values
+from ..provenance import file_sha256
 from ..sim.config import EnvConfig
 from .metrics import format_table, summarize
 from .runner import episode_env, run_case, run_cases
@@ -119,16 +120,6 @@ def evaluate_planner(planner, densities, cases, first_case=0, workers=None) -> d
     meta = {**planner.meta, **planner.file_signature()}
     return evaluate(_rebuild, ({k: v.clone() for k, v in planner.net.state_dict().items()}, meta), densities,
                     cases, first_case, workers)
-
-
-def file_sha256(path) -> str | None:
-    """sha256 of a model file (None when there is no file), recorded beside its path in eval JSON."""
-    import hashlib
-
-    path = Path(path)
-    if not path.is_file():
-        return None
-    return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
 def provenance(model: str | None) -> dict:

@@ -18,6 +18,7 @@ the table names, written to ``trajectories.json`` and drawn from that file.
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import math
 import time
@@ -27,6 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from .. import PACKAGE_DIR
+from ..provenance import file_sha256
 from .metrics import selection_score, wilson
 from .report import PAPER
 
@@ -70,10 +72,6 @@ class Record:
     recipe: dict | None = None  # the training config without seed, beta, final table (None: unknown)
 
 
-def sha256_of(path: Path) -> str | None:
-    from ..sweep.grid import file_sha256  # plain hashlib (importing it imports no Ray)
-
-    return file_sha256(path) if path.is_file() else None
 
 
 def _rows(data: dict) -> dict:
@@ -94,13 +92,19 @@ def locate_model(model: str | None, sha: str | None, base: Path) -> Path | None:
     """The model file named by a table, here: its path, else (by sha256) a bundled file, e.g. a sweep
     run installed by ``sweep --bundle`` after its folder is gone."""
     for cand in _model_candidates(model, base):
-        if cand.is_file() and (sha is None or sha256_of(cand) == sha):
+        if cand.is_file() and (sha is None or file_sha256(cand) == sha):
             return cand.resolve()
     if sha is not None:
-        for cand in sorted((REPO_ROOT / "l2b_nav" / "models").glob("*.pt")):
-            if sha256_of(cand) == sha:
-                return cand.resolve()
+        models = REPO_ROOT / "l2b_nav" / "models"
+        listing = tuple((p.name, p.stat().st_size, p.stat().st_mtime_ns) for p in sorted(models.glob("*.pt")))
+        return _bundled_by_sha(models, listing).get(sha)
     return None
+
+
+@functools.lru_cache(maxsize=4)
+def _bundled_by_sha(models: Path, listing: tuple) -> dict[str, Path]:
+    """sha256 -> bundled file, hashed once per state of the folder (``listing``: name, size, mtime)."""
+    return {file_sha256(models / name): (models / name).resolve() for name, _, _ in listing}
 
 
 def verify(data: dict, base: Path) -> tuple[str | None, str, Path | None]:
@@ -116,7 +120,7 @@ def verify(data: dict, base: Path) -> tuple[str | None, str, Path | None]:
         own = _rows(meta.get("evaluation") or {})
         if (own and own == _rows(data) and data.get("stream", "test") == "test" and data.get("first_case", 0) == 0
                 and not data.get("env_set") and not data.get("beep_override")):
-            return sha256_of(cand), "its table is the model file's own test table (model.json evaluation)", \
+            return file_sha256(cand), "its table is the model file's own test table (model.json evaluation)", \
                 cand.resolve()
     return None, ("names no model_sha256 and is not the model file's own test table: re-run the command that "
                   "wrote it (eval JSON now records model_sha256)"), None

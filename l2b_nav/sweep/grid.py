@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import ctypes
 import dataclasses
-import hashlib
 import itertools
 import json
 import os
@@ -25,6 +24,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from .. import PACKAGE_DIR
+from ..provenance import file_sha256
 
 INDEX = "sweep.json"  # the sweep's index, in SWEEP_DIR
 RUN_FILE = "sweep_run.json"  # a grid point's spec and the sweep sessions that worked on it
@@ -145,14 +145,6 @@ def stage_command(stage: str, spec: RunSpec, run_dir: Path, plan: EvalPlan) -> l
 
 
 # -- what a run folder already holds -------------------------------------------------------------
-def file_sha256(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
-
-
 def read_json(path: Path) -> dict | None:
     try:
         return json.loads(path.read_text())
