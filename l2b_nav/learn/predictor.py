@@ -54,8 +54,12 @@ def predict(cfg: EnvConfig, actions: np.ndarray, robot: np.ndarray, humans: np.n
     radii = humans[:, None, :, 4]
     surface = _surface(pos, v_a, h_pos, h_vel, radii, robot[:, None, None, 4], mask, dt)  # (B, A, N)
     if verified is not None and beep_reaction and beeps.any() and not verified[mask].all():
-        surface = np.minimum(surface, _unreacted_surface(surface, actions, verified, pos, v_a, h_pos, h_vel_still,
-                                                         radii, robot[:, None, None, 4], mask, dt))
+        # silent actions push nobody: only the beeping columns change, and only for unverified pedestrians
+        beeping = np.flatnonzero(actions[:, 2] > 0.5)
+        loud = surface[:, beeping]
+        still = _unreacted_surface(surface, actions, beeping, pos, v_a, h_pos, h_vel_still, radii,
+                                   robot[:, None, None, 4], mask, dt)
+        surface[:, beeping] = np.where(verified[:, None, :], loud, np.minimum(loud, still))
     d_t = surface.min(axis=-1) if surface.shape[-1] else np.full(surface.shape[:2], np.inf)
     new_pos = pos + v_a * dt
     reached = np.sqrt(((new_pos - goal) ** 2).sum(-1)) < robot[:, None, 4]
@@ -84,19 +88,18 @@ def _silent_twins(table: bytes, shape: tuple) -> np.ndarray:
     return twins
 
 
-def _unreacted_surface(surface, actions, verified, pos, v_a, h_pos, h_vel_still, radii, robot_radius, mask, dt):
-    """(B, A, N) surface distances in the step where pedestrians not yet verified ignore the beep.
+def _unreacted_surface(surface, actions, beeping, pos, v_a, h_pos, h_vel_still, radii, robot_radius, mask, dt):
+    """(B, len(beeping), N) surface distances of the ``beeping`` actions in the step where nobody reacts.
 
-    Verified pedestrians keep ``surface``. A beeping action moving like a silent action of the
-    set (17-set: action k + 8 moves like action k) takes the unverified pedestrians' distances from
-    that silent action's column, where nobody reacts; other actions compute them afresh."""
-    still = surface.copy()
-    twins = _silent_twins(actions.tobytes(), actions.shape)
-    beeping = np.flatnonzero(actions[:, 2] > 0.5)
-    paired = twins[beeping] >= 0
-    still[:, beeping[paired]] = surface[:, twins[beeping[paired]]]
-    fresh = beeping[~paired]
-    if len(fresh):
-        still[:, fresh] = _surface(pos, v_a[:, fresh], h_pos[:, fresh], h_vel_still[:, fresh], radii, robot_radius,
-                                   mask, dt)
-    return np.where(verified[:, None, :], surface, still)
+    A beeping action moving like a silent action of the set (17-set: action k + 8 moves like action
+    k) takes that silent action's column of ``surface``, where nobody reacts; other actions compute
+    theirs afresh."""
+    twins = _silent_twins(actions.tobytes(), actions.shape)[beeping]
+    paired = twins >= 0
+    still = np.empty(surface.shape[:1] + (len(beeping),) + surface.shape[2:])
+    still[:, paired] = surface[:, twins[paired]]
+    if not paired.all():
+        fresh = beeping[~paired]
+        still[:, ~paired] = _surface(pos, v_a[:, fresh], h_pos[:, fresh], h_vel_still[:, fresh], radii, robot_radius,
+                                     mask, dt)
+    return still
