@@ -10,7 +10,7 @@ from .. import PACKAGE_DIR
 from ..cli_args import parse_key_values
 from ..provenance import file_sha256
 from ..sim.config import EnvConfig
-from .metrics import format_table, summarize
+from .metrics import density_rows, format_table, summarize
 from .runner import episode_env, run_case, run_cases
 
 POLICY_CHOICES = ("l2b_sarl", "sarl", "orca")
@@ -129,6 +129,14 @@ def provenance(model: str | None) -> dict:
     return {"model_sha256": file_sha256(model) if model else None, "commit": git_commit()}
 
 
+def _model_file(args: argparse.Namespace) -> Path:
+    """The model file an evaluation names: --model (a run folder means its model.pt), else the bundled one."""
+    from ..learn.planner import bundled_model_path
+
+    model = Path(args.model) if args.model else bundled_model_path(args.policy, args.beta)
+    return model / "model.pt" if model.is_dir() else model
+
+
 def _main_stored(args: argparse.Namespace) -> int:
     changed = [flag for flag, on in (("--env-set", args.env_set), ("--beep-override", args.beep_override),
                                      ("--query-env", args.query_env), ("--value-bound", args.value_bound),
@@ -139,10 +147,7 @@ def _main_stored(args: argparse.Namespace) -> int:
     if changed:
         raise ValueError(f"--stored gives the model's own test table as trained; {', '.join(changed)} asks for "
                          "another evaluation: run it without --stored")
-    from ..learn.planner import bundled_model_path
-
-    model = args.model if args.model else bundled_model_path(args.policy, args.beta)
-    model = model / "model.pt" if model.is_dir() else model
+    model = _model_file(args)
     result = stored_table(model, args.humans, args.cases)
     if result["policy"] != args.policy:
         raise ValueError(f"--stored: {model} is a {result['policy']} model, not --policy {args.policy}")
@@ -161,7 +166,7 @@ def stored_table(model: Path, humans: list[int], cases: int) -> dict:
     if not meta_path.is_file():
         raise ValueError(f"--stored: {meta_path} does not exist: a model written by train has it")
     meta = json.loads(meta_path.read_text())
-    rows = {k: v for k, v in (meta.get("evaluation") or {}).items() if k.isdigit()}
+    rows = density_rows(meta.get("evaluation") or {})
     held = sorted(map(int, rows)), sorted({r.get("cases") for r in rows.values()})
     if held != (sorted(humans), [cases]):
         raise ValueError(f"--stored: {meta_path} holds N={held[0]} with {held[1]} test cases per N, "
@@ -209,11 +214,7 @@ def main(args: argparse.Namespace) -> int:
                  args.response_tracking, args.compliance_prior)
         planner = _load_trained(*largs)
         loader = _load_trained
-        from ..learn.planner import bundled_model_path
-
-        model = str(args.model) if args.model else str(bundled_model_path(args.policy, args.beta))
-        if model and Path(model).is_dir():
-            model = str(Path(model) / "model.pt")
+        model = str(_model_file(args))
     result = evaluate(loader, largs, args.humans, args.cases, args.first_case, args.workers, args.stream)
     beta = planner.env_cfg.beta if args.policy == "l2b_sarl" else None
     result.update({"policy": args.policy, "beta": beta, "model": model, **provenance(model),

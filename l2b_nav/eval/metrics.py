@@ -51,10 +51,15 @@ def mean_ci(values, z: float = 1.96) -> list[float]:
     return [round(float(x.mean()) - half, 4), round(float(x.mean()) + half, 4)]
 
 
+def density_rows(table: dict) -> dict:
+    """The per-density rows of an eval table (keys "5", "10", ...), without its other keys."""
+    return {k: v for k, v in table.items() if k.isdigit()}
+
+
 def selection_score(table: dict) -> float:
     """Mean success minus 0.01 x mean time (s) over the densities of ``table``: what training
     validation maximises. The time is averaged over densities with a success; 25 s if none has."""
-    rows = [v for k, v in table.items() if k.isdigit()]
+    rows = list(density_rows(table).values())
     times = [r["time"] for r in rows if r["time"] is not None]
     return float(np.mean([r["success"] for r in rows]) - 0.01 * (np.mean(times) if times else 25.0))
 

@@ -29,7 +29,7 @@ import numpy as np
 
 from .. import PACKAGE_DIR
 from ..provenance import file_sha256
-from .metrics import selection_score, wilson
+from .metrics import density_rows, selection_score, wilson
 from .report import PAPER
 
 REPO_ROOT = PACKAGE_DIR.parent
@@ -74,10 +74,6 @@ class Record:
 
 
 
-def _rows(data: dict) -> dict:
-    return {k: v for k, v in data.items() if k.isdigit()}
-
-
 def _model_candidates(model: str | None, base: Path) -> list[Path]:
     if not model:
         return []
@@ -117,8 +113,9 @@ def verify(data: dict, base: Path) -> tuple[str | None, str, Path | None]:
         if not (cand.is_file() and meta_path.is_file()):
             continue
         meta = json.loads(meta_path.read_text())
-        own = _rows(meta.get("evaluation") or {})
-        if (own and own == _rows(data) and data.get("stream", "test") == "test" and data.get("first_case", 0) == 0
+        own = density_rows(meta.get("evaluation") or {})
+        if (own and own == density_rows(data) and data.get("stream", "test") == "test"
+                and data.get("first_case", 0) == 0
                 and not data.get("env_set") and not data.get("beep_override")):
             return file_sha256(cand), "its table is the model file's own test table (model.json evaluation)", \
                 cand.resolve()
@@ -226,10 +223,10 @@ def records_from_json(data: dict, source: str, base: Path, seed: str | None = No
         for name, w in data["worlds"].items():
             same = all(default.get(k) == v for k, v in (w.get("env_set") or {}).items())
             out.append(Record(world=PAPER_WORLD if same else name, stream=data.get("stream", "test"),
-                              rows=_rows(w), extra={"robustness_world": name}, **common))
+                              rows=density_rows(w), extra={"robustness_world": name}, **common))
         return out, None
     world = ",".join(sorted(data.get("env_set") or [])) or PAPER_WORLD
-    return [Record(world=world, stream=data.get("stream") or "test", rows=_rows(data), **common)], None
+    return [Record(world=world, stream=data.get("stream") or "test", rows=density_rows(data), **common)], None
 
 
 def load_source(src: Path) -> tuple[list[Record], list[tuple[str, str]], str]:
@@ -242,7 +239,7 @@ def load_source(src: Path) -> tuple[list[Record], list[tuple[str, str]], str]:
         index = json.loads((src / "sweep.json").read_text())
         for run in index.get("runs", []):
             val = (run.get("tables") or {}).get("val")
-            score = selection_score(val) if val and _rows(val) else None
+            score = selection_score(val) if val and density_rows(val) else None
             for stage in ("test", "robustness"):
                 path = src / run["dir"] / f"{stage}.json"
                 if not path.is_file():
@@ -265,7 +262,7 @@ def load_source(src: Path) -> tuple[list[Record], list[tuple[str, str]], str]:
         except json.JSONDecodeError as exc:
             excluded.append((path.name, f"not JSON ({exc})"))
             continue
-        if not isinstance(data, dict) or not (_rows(data) or "worlds" in data):
+        if not isinstance(data, dict) or not (density_rows(data) or "worlds" in data):
             excluded.append((path.name, "not an eval or robustness table"))
             continue
         recs, why = records_from_json(data, path.name, src)

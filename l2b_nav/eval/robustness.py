@@ -14,7 +14,7 @@ import time
 from pathlib import Path
 
 from .cli import _load_trained, _parse_env_set, check_compliance_prior, evaluate, provenance
-from .metrics import wilson
+from .metrics import density_rows, wilson
 
 #: name -> (env overrides, held out of the training mix)
 WORLDS: dict[str, tuple[dict, bool]] = {
@@ -97,7 +97,7 @@ def main(args: argparse.Namespace) -> int:
         key = world_key(env_set, beeps)
         t1 = time.time()
         if key in done:  # same world for this policy (it never beeps): same episodes
-            table = {k: v for k, v in done[key].items() if k.isdigit()}
+            table = density_rows(done[key])
             note = f"same episodes as {done[key]['name']} (the policy never beeps)"
         else:
             largs = (args.policy, args.beta, args.model, args.beep_override, env_set, False, None,

@@ -24,6 +24,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from .. import PACKAGE_DIR
+from ..eval.metrics import density_rows
 from ..provenance import file_sha256
 
 INDEX = "sweep.json"  # the sweep's index, in SWEEP_DIR
@@ -167,7 +168,7 @@ def stage_done(stage: str, run_dir: Path, plan: EvalPlan, model_sha: str | None 
     want = plan.stages()[stage]
     if not want:
         return True
-    rows = {k: v for k, v in data.items() if k.isdigit()}
+    rows = density_rows(data)
     return (data.get("stream") == want["stream"] and data.get("first_case") == want["first_case"]
             and sorted(map(int, rows)) == sorted(plan.humans)
             and all(r.get("cases") == want["cases"] for r in rows.values()))
