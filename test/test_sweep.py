@@ -133,6 +133,23 @@ def test_smoke_sweep_on_local_ray_resumes_without_retraining(tmp_path, capsys):
     assert {n: (out / n / "model.pt").stat().st_mtime_ns for n in names} == mtimes
     assert len(index["sessions"]) == 2
 
+    # --reindex: the index follows the grid asked for, from the folders, without Ray or training
+    def reindex(*policies):
+        assert main(["sweep", "--out", str(out), "--policy", *policies, "--beta", "0.2", "--seeds", "0",
+                     "--set", *TINY, "--humans", "5", "--val-cases", "2", "--test-cases", "2", "--robustness",
+                     "--robustness-args=--cases 1 --humans 5 --worlds nobody_c0.0", "--reindex"]) == 0
+        printed = capsys.readouterr()
+        assert "Started a local Ray" not in printed.out + printed.err
+        return json.loads((out / "sweep.json").read_text())
+
+    assert [r["name"] for r in reindex("l2b_sarl")["runs"]] == names[:1]
+    index = reindex("l2b_sarl", "sarl")
+    assert [r["name"] for r in index["runs"]] == names and all(r["state"] == "done" for r in index["runs"])
+    assert index["sessions"][-1]["reindex"] and index["sessions"][-1]["results"] == {}
+    assert "ray" not in index["sessions"][-1] and "ray" in index["sessions"][0]  # Ray was not started
+    assert {n: (out / n / "model.pt").stat().st_mtime_ns for n in names} == mtimes
+    assert len(index["sessions"]) == 4
+
     # interrupted runs: one lost its model (training stopped after its checkpoint), one its test table
     l2b, sarl = out / names[0], out / names[1]
     (l2b / "model.pt").unlink()

@@ -61,6 +61,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--cpus-per-run", type=int, default=1,
                    help="cores one run holds (its training is single-threaded; evals use this many workers)")
     p.add_argument("--dry-run", action="store_true", help="print the grid and what each run still needs; run nothing")
+    p.add_argument("--reindex", action="store_true",
+                   help="rewrite sweep.json for this grid from what its run folders hold (e.g. after a sweep of "
+                        "part of the grid); trains and evaluates nothing, starts no Ray")
     p.add_argument("--export", type=Path, default=None, metavar="DIR",
                    help="copy the sweep's index and every run's tables (no weights) to DIR, e.g. docs/sweep; "
                         "trains nothing")
@@ -204,13 +207,16 @@ def main(args: argparse.Namespace) -> int:
         print(f"  {name:<40} {state}")
     if args.dry_run:
         return 0
+    if args.reindex:
+        todo = []
 
     from ..learn.train import git_commit
 
     sweep_dir.mkdir(parents=True, exist_ok=True)
     old = json.loads((sweep_dir / "sweep.json").read_text()) if (sweep_dir / "sweep.json").is_file() else {}
     session = {"started": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), "argv": sys.argv[1:],
-               "commit": git_commit(), "address": address or "local", "submitted": [s.name for s, _ in todo],
+               "commit": git_commit(), "address": address or "local",
+               "reindex": bool(args.reindex), "submitted": [s.name for s, _ in todo],
                "skipped": [s.name for s, _ in points if states[s.name] == "done"], "results": {}}
     index = {"format": 1, "grid": {"policy": args.policy, "beta": args.beta, "seeds": args.seeds,
                                    "factors": factors, "set": fixed, "config": config},
