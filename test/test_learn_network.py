@@ -107,3 +107,34 @@ def test_forward_equals_the_joint_state_reference_with_gradients():
     g_ref = torch.autograd.grad(ref.sum(), list(net.parameters()))
     for a, b in zip(g_fast, g_ref):
         torch.testing.assert_close(a, b, atol=1e-5, rtol=1e-4)
+
+
+def _sequential_forward(net, s, h, mask):
+    """The forward pass as it was written before the functional calls, through the nn.Sequential
+    modules: the bundled models' tables were measured with it, so it must stay equal bit for bit."""
+    first, d_self = net.mlp1[0], s.shape[-1]
+    e = net.mlp1[1:](torch.nn.functional.linear(h, first.weight[:, d_self:])
+                     + torch.nn.functional.linear(s, first.weight[:, :d_self], first.bias)[:, None, :])
+    hh = net.mlp2(e)
+    m = mask.to(e.dtype)[..., None]
+    mean = (e * m).sum(1) / m.sum(1).clamp(min=1.0)
+    first = net.attention[0]
+    a = (torch.nn.functional.linear(e, first.weight[:, :e.shape[-1]])
+         + torch.nn.functional.linear(mean, first.weight[:, e.shape[-1]:], first.bias)[:, None, :])
+    scores = net.attention[1:](a).squeeze(-1).masked_fill(~mask, float("-inf"))
+    weights = torch.nan_to_num(torch.softmax(scores, dim=1), nan=0.0)
+    return net.mlp3(torch.cat([s, (weights[..., None] * hh).sum(1)], dim=-1)).squeeze(-1)
+
+
+@pytest.mark.parametrize("human_dim", [7, 9])
+def test_forward_equals_the_sequential_modules_bit_for_bit(human_dim):
+    torch.manual_seed(2)
+    net = ValueNetwork(human_dim=human_dim)
+    for b, n in ((17, 20), (1, 1), (40, 6), (3, 0)):
+        s, h = torch.randn(b, 6), torch.randn(b, n, human_dim)
+        mask = torch.rand(b, n) > 0.2
+        new, old = net(s, h, mask), _sequential_forward(net, s, h, mask)
+        assert torch.equal(new, old)
+        for a, c in zip(torch.autograd.grad(new.sum(), list(net.parameters())),
+                        torch.autograd.grad(old.sum(), list(net.parameters()))):
+            assert torch.equal(a, c)

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import torch
 from torch import nn
+from torch.nn import functional as F
 
 from .features import HUMAN_DIM, SELF_DIM
 
@@ -37,25 +38,43 @@ class ValueNetwork(nn.Module):
         self.mlp3 = mlp([SELF_DIM + mlp2[-1], *mlp3, 1])
 
     def forward(self, self_f: torch.Tensor, human_f: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+        # The layers are applied with functional calls instead of through nn.Sequential: the same
+        # operations in the same order (bit for bit, tested), without the per-module call overhead,
+        # which at decision time (17 actions x 20 pedestrians) is a sixth of the forward pass.
+        mlp1, mlp2, attention, mlp3 = self._linears
         # mlp1's first layer on the joint state [s, h_i]: its robot part is computed once per state
-        first, d_self = self.mlp1[0], self_f.shape[-1]
-        e = (torch.nn.functional.linear(human_f, first.weight[:, d_self:])
-             + torch.nn.functional.linear(self_f, first.weight[:, :d_self], first.bias)[:, None, :])
-        e = self.mlp1[1:](e)  # (B, N, 100)
-        h = self.mlp2(e)  # (B, N, 50)
+        first, d_self = mlp1[0], self_f.shape[-1]
+        e = torch.relu(F.linear(human_f, first.weight[:, d_self:])
+                       + F.linear(self_f, first.weight[:, :d_self], first.bias)[:, None, :])
+        e = _dense(mlp1[1:], e, last_relu=True)  # (B, N, 100)
+        h = _dense(mlp2, e)  # (B, N, 50)
         m = mask.to(e.dtype)[..., None]
         count = m.sum(1).clamp(min=1.0)
         mean = (e * m).sum(1) / count  # (B, 100)
         # attention([e_i, mean(e)]): the first layer is split so the mean part is computed once per state
-        first = self.attention[0]
-        w_e, w_m = first.weight[:, :e.shape[-1]], first.weight[:, e.shape[-1]:]
-        a = torch.nn.functional.linear(e, w_e) + torch.nn.functional.linear(mean, w_m, first.bias)[:, None, :]
-        scores = self.attention[1:](a).squeeze(-1)
+        first, d_e = attention[0], e.shape[-1]
+        a = F.linear(e, first.weight[:, :d_e]) + F.linear(mean, first.weight[:, d_e:], first.bias)[:, None, :]
+        scores = _dense(attention[1:], torch.relu(a)).squeeze(-1)
         scores = scores.masked_fill(~mask, float("-inf"))
         weights = torch.softmax(scores, dim=1)
         weights = torch.nan_to_num(weights, nan=0.0)  # rows with no human at all
         crowd = (weights[..., None] * h).sum(1)  # (B, 50)
-        return self.mlp3(torch.cat([self_f, crowd], dim=-1)).squeeze(-1)
+        return _dense(mlp3, torch.cat([self_f, crowd], dim=-1)).squeeze(-1)
+
+    @property
+    def _linears(self) -> tuple[tuple[nn.Linear, ...], ...]:
+        return tuple(tuple(m for m in seq if isinstance(m, nn.Linear))
+                     for seq in (self.mlp1, self.mlp2, self.attention, self.mlp3))
+
+
+def _dense(layers, x: torch.Tensor, last_relu: bool = False) -> torch.Tensor:
+    """``x`` through Linear ``layers`` with a ReLU between two of them (and after the last with
+    ``last_relu``): what the nn.Sequential of :func:`mlp` computes."""
+    for i, layer in enumerate(layers):
+        x = F.linear(x, layer.weight, layer.bias)
+        if last_relu or i < len(layers) - 1:
+            x = torch.relu(x)
+    return x
 
 
 def joint_forward(net: ValueNetwork, self_f: torch.Tensor, human_f: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
