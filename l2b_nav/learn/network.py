@@ -39,8 +39,7 @@ class ValueNetwork(nn.Module):
 
     def forward(self, self_f: torch.Tensor, human_f: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
         # The layers are applied with functional calls instead of through nn.Sequential: the same
-        # operations in the same order (bit for bit, tested), without the per-module call overhead,
-        # which at decision time (17 actions x 20 pedestrians) is a sixth of the forward pass.
+        # operations in the same order (bit for bit, tested), without the per-module call overhead.
         mlp1, mlp2, attention, mlp3 = self._linears
         # mlp1's first layer on the joint state [s, h_i]: its robot part is computed once per state
         first, d_self = mlp1[0], self_f.shape[-1]
