@@ -138,3 +138,18 @@ def test_forward_equals_the_sequential_modules_bit_for_bit(human_dim):
         for a, c in zip(torch.autograd.grad(new.sum(), list(net.parameters())),
                         torch.autograd.grad(old.sum(), list(net.parameters()))):
             assert torch.equal(a, c)
+
+
+def test_a_copied_network_computes_with_its_own_layers():
+    """The training's target network is a deepcopy: its forward pass must use the copy's weights."""
+    import copy
+
+    torch.manual_seed(3)
+    net = ValueNetwork()
+    target = copy.deepcopy(net)
+    assert target._linears[0][0] is target.mlp1[0] and target._linears[3][-1] is target.mlp3[-1]
+    s, h, mask = torch.randn(4, 6), torch.randn(4, 3, 7), torch.ones(4, 3, dtype=torch.bool)
+    before = target(s, h, mask)
+    with torch.no_grad():
+        net.mlp3[-1].bias += 1.0
+    assert torch.equal(target(s, h, mask), before) and not torch.equal(net(s, h, mask), before)

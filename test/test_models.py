@@ -46,7 +46,8 @@ def test_every_eval_json_under_docs_names_a_bundled_model_or_a_sweep_run():
     """Issue 13: a table in docs/ names the model it measured by sha256, and that model is a bundled file
     or a run of the committed sweep index (the orca baseline has no model file)."""
     from l2b_nav import PACKAGE_DIR
-    from l2b_nav.sweep.grid import file_sha256
+    from l2b_nav.eval.metrics import density_rows
+    from l2b_nav.provenance import file_sha256
 
     docs = PACKAGE_DIR.parent / "docs"
     known = {file_sha256(p) for p in MODELS_DIR.glob("*.pt")}
@@ -55,7 +56,7 @@ def test_every_eval_json_under_docs_names_a_bundled_model_or_a_sweep_run():
     bad = []
     for path in sorted(docs.rglob("*.json")):
         data = json.loads(path.read_text())
-        if not isinstance(data, dict) or not (any(k.isdigit() for k in data) or "worlds" in data):
+        if not isinstance(data, dict) or not (density_rows(data) or "worlds" in data):
             continue  # not an eval / robustness table (bench figures, sweep index, claims, trajectories)
         if data.get("policy") == "orca":
             continue

@@ -72,8 +72,6 @@ class Record:
     recipe: dict | None = None  # the training config without seed, beta, final table (None: unknown)
 
 
-
-
 def _model_candidates(model: str | None, base: Path) -> list[Path]:
     if not model:
         return []
@@ -92,7 +90,8 @@ def locate_model(model: str | None, sha: str | None, base: Path) -> Path | None:
             return cand.resolve()
     if sha is not None:
         models = REPO_ROOT / "l2b_nav" / "models"
-        listing = tuple((p.name, p.stat().st_size, p.stat().st_mtime_ns) for p in sorted(models.glob("*.pt")))
+        stats = [(p.name, p.stat()) for p in sorted(models.glob("*.pt"))]
+        listing = tuple((name, st.st_size, st.st_mtime_ns) for name, st in stats)
         return _bundled_by_sha(models, listing).get(sha)
     return None
 

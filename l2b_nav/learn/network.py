@@ -36,6 +36,9 @@ class ValueNetwork(nn.Module):
         self.mlp2 = mlp([mlp1[-1], *mlp2])
         self.attention = mlp([2 * mlp1[-1], *attention, 1])
         self.mlp3 = mlp([SELF_DIM + mlp2[-1], *mlp3, 1])
+        # the Linear layers of each MLP, for the functional forward pass (the same module objects)
+        self._linears = tuple(tuple(m for m in seq if isinstance(m, nn.Linear))
+                              for seq in (self.mlp1, self.mlp2, self.attention, self.mlp3))
 
     def forward(self, self_f: torch.Tensor, human_f: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
         # The layers are applied with functional calls instead of through nn.Sequential: the same
@@ -59,11 +62,6 @@ class ValueNetwork(nn.Module):
         weights = torch.nan_to_num(weights, nan=0.0)  # rows with no human at all
         crowd = (weights[..., None] * h).sum(1)  # (B, 50)
         return _dense(mlp3, torch.cat([self_f, crowd], dim=-1)).squeeze(-1)
-
-    @property
-    def _linears(self) -> tuple[tuple[nn.Linear, ...], ...]:
-        return tuple(tuple(m for m in seq if isinstance(m, nn.Linear))
-                     for seq in (self.mlp1, self.mlp2, self.attention, self.mlp3))
 
 
 def _dense(layers, x: torch.Tensor, last_relu: bool = False) -> torch.Tensor:
