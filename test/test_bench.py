@@ -20,6 +20,33 @@ def test_bench_planner_quick_times_both_settings(tmp_path):
     for row in decide.values():
         assert row["tracking_off_us"] > 0 and row["tracking_on_us"] > 0
     assert "response tracking off / on" in proc.stdout
+    idle = json.loads(out.read_text())["decide_idle"]
+    assert idle["humans"] == 20 and idle["decisions_per_run"] == 12 and idle["after_idle"]["idle_s"] == 0.25
+    for mode in ("back_to_back", "after_idle"):
+        assert 0 < idle[mode]["p50_ms"] <= idle[mode]["p99_ms"] <= idle[mode]["max_ms"]
+        assert len(idle["runs"][mode]) == 1
+    assert abs(idle["p50_ratio"] - idle["after_idle"]["p50_ms"] / idle["back_to_back"]["p50_ms"]) < 1e-9
+    assert "after 0.25 s idle" in proc.stdout
+
+
+def test_idle_decisions_follow_the_planners_own_episode(monkeypatch):
+    """The idle benchmark replays the planner's own episode: its first state is case 0's start, and the
+    sleep before each decision is the requested one."""
+    from l2b_nav.bench import planner as bench
+    from l2b_nav.eval.runner import episode_env
+    from l2b_nav.learn.planner import load_planner
+    from l2b_nav.sim.scenario import case_rng, circle_crossing
+    from l2b_nav.sim.world import World
+
+    planner = load_planner("l2b_sarl", 0.2)
+    states = bench._episode_states(planner, 5, 7)
+    start = World(episode_env(planner, 5), circle_crossing(episode_env(planner, 5), case_rng("test", 0)))
+    assert len(states) == 7 and states[0][2] == 0.0 and states[1][2] == planner.env_cfg.time_step
+    assert (states[0][0] == start.robot_state()).all() and (states[0][1] == start.human_states()).all()
+    slept = []
+    monkeypatch.setattr(bench.time, "sleep", slept.append)
+    lat = bench._decide_latencies_ms(planner, states, 0.25)
+    assert slept == [0.25] * 7 and len(lat) == 7 and min(lat) > 0
 
 
 def test_bench_train_td_step_times_the_shipped_and_the_reference_network():

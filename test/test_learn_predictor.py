@@ -244,3 +244,37 @@ def test_unverified_collision_check_equals_the_two_pass_definition(reaction, ext
     np.testing.assert_allclose(look.reward, r_e + r_s, atol=1e-12)
     np.testing.assert_array_equal(look.terminal, reached | (expected < 0))
     assert not np.allclose(look.reward, plain.reward)
+
+
+@pytest.mark.parametrize("reaction", ["evac", "gaussian", "steer"])
+@pytest.mark.parametrize("with_gain", [False, True])
+def test_reaction_computed_once_per_robot_equals_the_reaction_per_action(reaction, with_gain):
+    """predict computes the beep's distances once per robot and only the front per action: the predicted
+    velocities are bit for bit those of ``react`` on every (robot, action) pair broadcast in full."""
+    from l2b_nav.sim import beep as beep_model
+
+    cfg = EnvConfig(reaction=reaction)
+    actions = action_table(True, cfg.v_pref)
+    rng = np.random.default_rng(11)
+    b, n, a = 5, 9, len(actions)
+    robot = np.zeros((b, 10))
+    robot[:, 0:2] = rng.uniform(-1, 1, (b, 2))
+    robot[:, 4], robot[:, 5:7], robot[:, 7], robot[:, 9] = 0.3, [0.0, 4.0], 1.0, cfg.beep_range
+    robot[0, 5:7] = robot[0, 0:2]  # at its goal: the standing action's front has no direction
+    humans = np.zeros((b, n, 5))
+    humans[..., 0:2] = robot[:, None, 0:2] + rng.uniform(-1.5, 1.5, (b, n, 2))
+    humans[..., 2:4] = rng.uniform(-1, 1, (b, n, 2))
+    humans[..., 4] = 0.3
+    gain = rng.uniform(0.0, 1.0, (b, n)) if with_gain else None
+    look = predict(cfg, actions, robot, humans, np.ones((b, n), bool), np.zeros(b), gain=gain)
+    pos, goal = robot[:, None, 0:2], robot[:, None, 5:7]
+    v_a = np.broadcast_to(actions[None, :, :2], (b, a, 2))
+    h_pos = np.broadcast_to(humans[:, None, :, 0:2], (b, a, n, 2))
+    front = beep_model.front_direction(v_a, np.broadcast_to(goal - pos, (b, a, 2)))
+    beeps = np.broadcast_to(actions[:, 2] > 0.5, (b, a))
+    expected, mask = beep_model.react(h_pos, np.broadcast_to(humans[:, None, :, 2:4], h_pos.shape),
+                                      np.broadcast_to(pos, (b, a, 2)), front, beeps,
+                                      cfg.beep_range, cfg.reaction, cfg.beep_zone, cfg.escape_speed,
+                                      None if gain is None else gain[:, None, :])
+    assert mask.any() and not mask.all()  # the scene has pedestrians reached and not reached
+    np.testing.assert_array_equal(look.humans[..., 2:4], expected)

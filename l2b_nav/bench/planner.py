@@ -12,6 +12,12 @@ It also times one whole ``Planner.decide`` (B = 1, what the ROS node calls) with
 response tracking off and on (``learn.response``: observe, estimate, record), alternating likewise,
 on the first observation of the robot's episode with the robot moved next to the crowd so that its
 beeps reach someone.
+
+Last, it times ``decide`` along the planner's own episodes (N = 20, test cases 0..), once back to back
+and once with the process idle for one control period (the model's time step, 0.25 s) before every
+decision, as the ROS policy node decides at a fixed rate and sleeps in between. The two modes alternate
+run by run; each reports p50 and p99 per decision, medians over the runs. The difference is what an idle
+CPU costs a decision (cold caches, a halted virtual CPU waking up), not planner code.
 """
 from __future__ import annotations
 
@@ -23,6 +29,7 @@ import time
 import numpy as np
 
 CASES = ((1, 5), (1, 20), (32, 5), (32, 20))
+IDLE_HUMANS = 20
 
 
 def _states(planner, batch: int, n: int, seed: int = 0):
@@ -79,6 +86,60 @@ def _time_decide(planner, n: int, tracking: bool, calls: int) -> float:
         planner.response_tracking = True
 
 
+def _episode_states(planner, n: int, decisions: int, stream: str = "test") -> list[tuple]:
+    """(robot, humans, t) of the first ``decisions`` steps of the planner's own episodes on cases 0, 1, ..."""
+    from l2b_nav.eval.runner import episode_env
+    from l2b_nav.sim.scenario import case_rng, circle_crossing
+    from l2b_nav.sim.world import World
+
+    cfg = episode_env(planner, n)
+    states, case = [], 0
+    while len(states) < decisions:
+        world = World(cfg, circle_crossing(cfg, case_rng(stream, case)))
+        planner.reset()
+        while not world.done and len(states) < decisions:
+            robot, humans = world.robot_state(), world.human_states()
+            states.append((robot, humans, world.time))
+            d = planner.decide(robot, humans, world.time)
+            world.step(d.vx, d.vy, d.beep)
+        case += 1
+    return states
+
+
+def _decide_latencies_ms(planner, states: list[tuple], idle_s: float) -> list[float]:
+    """Milliseconds per ``decide`` over ``states`` (one episode stream), each after ``idle_s`` asleep."""
+    clock, out = time.perf_counter, []
+    planner.reset()
+    for robot, humans, t in states:
+        if idle_s > 0.0:
+            time.sleep(idle_s)
+        start = clock()
+        planner.decide(robot, humans, t)
+        out.append((clock() - start) * 1e3)
+    return out
+
+
+def _percentile(values: list[float], q: float) -> float:
+    return float(np.percentile(values, q))
+
+
+def run_idle(planner, repeats: int, decisions: int) -> dict:
+    """``decide`` back to back against after one control period idle: p50 / p99 ms, medians over runs."""
+    states = _episode_states(planner, IDLE_HUMANS, decisions)
+    idle_s = planner.env_cfg.time_step
+    runs = {"back_to_back": [], "after_idle": []}
+    for _ in range(repeats):
+        for mode, gap in (("back_to_back", 0.0), ("after_idle", idle_s)):
+            lat = _decide_latencies_ms(planner, states, gap)
+            runs[mode].append({"p50_ms": _percentile(lat, 50), "p99_ms": _percentile(lat, 99), "max_ms": max(lat)})
+    out = {mode: {k: statistics.median(r[k] for r in rs) for k in ("p50_ms", "p99_ms", "max_ms")}
+           for mode, rs in runs.items()}
+    out["after_idle"]["idle_s"] = idle_s
+    out["p50_ratio"] = out["after_idle"]["p50_ms"] / out["back_to_back"]["p50_ms"]
+    out.update(humans=IDLE_HUMANS, decisions_per_run=len(states), runs=runs)
+    return out
+
+
 def run(repeats: int = 5, quick: bool = False) -> dict:
     """Median microseconds per ``scores`` call, bound off and on; prints a table, returns the figures."""
     import torch
@@ -111,6 +172,7 @@ def run(repeats: int = 5, quick: bool = False) -> dict:
             on.append(_time_decide(planner, n, True, calls))
         decide[f"N{n}"] = {"tracking_off_us": statistics.median(off), "tracking_on_us": statistics.median(on),
                            "ratio": statistics.median(b / a for a, b in zip(off, on))}
+    idle = run_idle(planner, repeats, 12 if quick else 80)
     print(f"Planner.scores, 17 actions, {calls} calls per run, median of {repeats} runs (one thread)")
     print("(clip only: the bound and the clip alone, which is all that 'on' adds)")
     print(f"{'case':>8} {'bound off us':>13} {'bound on us':>12} {'on/off':>7} {'clip only us':>13}")
@@ -120,8 +182,16 @@ def run(repeats: int = 5, quick: bool = False) -> dict:
     print(f"{'case':>8} {'tracking off us':>16} {'tracking on us':>15} {'on/off':>7}")
     for key, r in decide.items():
         print(f"{key:>8} {r['tracking_off_us']:>16.0f} {r['tracking_on_us']:>15.0f} {r['ratio']:>7.3f}")
+    print(f"Planner.decide along its own episodes (N = {IDLE_HUMANS}, {idle['decisions_per_run']} decisions per run), "
+          f"median of {repeats} runs")
+    print(f"{'mode':>24} {'p50 ms':>7} {'p99 ms':>7} {'max ms':>7}")
+    idle_label = f"after {idle['after_idle']['idle_s']:g} s idle"
+    for mode, label in (("back_to_back", "back to back"), ("after_idle", idle_label)):
+        r = idle[mode]
+        print(f"{label:>24} {r['p50_ms']:>7.2f} {r['p99_ms']:>7.2f} {r['max_ms']:>7.2f}")
     return {"scores_us": {k: {kk: round(vv, 3) for kk, vv in r.items()} for k, r in rows.items()},
             "decide_us": {k: {kk: round(vv, 3) for kk, vv in r.items()} for k, r in decide.items()},
+            "decide_idle": idle,
             "calls_per_run": calls, "repeats": repeats, "quick": quick, "threads": 1,
             "model": "bundled l2b_sarl beta=0.2",
             "machine": {"python": platform.python_version(), "numpy": np.__version__, "torch": torch.__version__,

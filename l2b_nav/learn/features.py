@@ -33,12 +33,15 @@ def rotate(robot: np.ndarray, humans: np.ndarray, response: tuple[np.ndarray, np
     c, s = c[..., None], s[..., None]
     rx, ry = humans[..., 0] - px[..., None], humans[..., 1] - py[..., None]
     hvx, hvy, hr = humans[..., 2], humans[..., 3], humans[..., 4]
-    human_f = np.stack([rx * c + ry * s, ry * c - rx * s, hvx * c + hvy * s, hvy * c - hvx * s, hr,
-                        np.sqrt(rx * rx + ry * ry), hr + rc[..., None]], axis=-1)
+    # each column written into one array (no per-column temporaries to stack, no concatenate)
+    human_f = np.empty(humans.shape[:-1] + (HUMAN_DIM + (0 if response is None else len(RESPONSE_FIELDS)),))
+    for k, column in enumerate((rx * c + ry * s, ry * c - rx * s, hvx * c + hvy * s, hvy * c - hvx * s, hr,
+                                np.sqrt(rx * rx + ry * ry), hr + rc[..., None])):
+        human_f[..., k] = column
     if response is not None:
         gain, observed = response
-        human_f = np.concatenate([human_f, np.broadcast_to(gain, human_f.shape[:-1])[..., None],
-                                  np.broadcast_to(observed, human_f.shape[:-1])[..., None].astype(float)], axis=-1)
+        human_f[..., HUMAN_DIM] = gain
+        human_f[..., HUMAN_DIM + 1] = observed
     return self_f, human_f
 
 

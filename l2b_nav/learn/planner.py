@@ -176,8 +176,11 @@ class Planner:
         if self.closest_only:
             mask = closest_only(human_f, mask)
         s, h, m = to_tensors(self_f, human_f, mask)
-        with torch.inference_mode(), torch.autocast("cpu", dtype=torch.bfloat16, enabled=self.bf16):
-            return self.net(s, h, m).float()
+        with torch.inference_mode():
+            if not self.bf16:  # no autocast context at all (even disabled, entering one costs ~4 us)
+                return self.net(s, h, m)
+            with torch.autocast("cpu", dtype=torch.bfloat16):
+                return self.net(s, h, m).float()
 
     def scores(self, robot: np.ndarray, humans: np.ndarray, mask: np.ndarray, t: np.ndarray,
                gain: np.ndarray | None = None, verified: np.ndarray | None = None) -> np.ndarray:

@@ -47,8 +47,10 @@ def predict(cfg: EnvConfig, actions: np.ndarray, robot: np.ndarray, humans: np.n
     h_vel = np.broadcast_to(humans[:, None, :, 2:4], h_pos.shape)
     h_vel_still = h_vel
     if beep_reaction and beeps.any():
-        front = beep_model.front_direction(v_a, np.broadcast_to(goal - pos, (b, a, 2)))
-        h_vel, _ = beep_model.react(h_pos, h_vel, np.broadcast_to(pos, (b, a, 2)), front, beeps,
+        # A beep sounds from the robot's current position whatever the action, so distances and escape
+        # directions are computed once per robot (B, 1, N); only the front half-disc differs per action.
+        front = beep_model.front_direction(actions[None, :, :2], goal - pos)  # (B, A, 2)
+        h_vel, _ = beep_model.react(humans[:, None, :, 0:2], humans[:, None, :, 2:4], pos, front, beeps,
                                     cfg.beep_range, cfg.reaction, cfg.beep_zone, cfg.escape_speed,
                                     None if gain is None else gain[:, None, :])
     radii = humans[:, None, :, 4]

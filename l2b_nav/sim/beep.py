@@ -36,15 +36,16 @@ def affected(human_pos: np.ndarray, robot_pos: np.ndarray, front: np.ndarray, be
              zone: str = "front") -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Which humans a beep reaches (Fig. 3) and their escape unit vectors (Eq. 9).
 
-    human_pos (..., N, 2); robot_pos and front (..., 2). Returns (mask (..., N), d (..., N),
+    human_pos (..., N, 2); robot_pos and front (..., 2), broadcasting (the planner passes one position
+    and many fronts). Returns (mask (..., N), d (..., N),
     unit (..., N, 2)). Front zone = the half-disc of radius r_b ahead of ``front``.
     """
     rel = human_pos - robot_pos[..., None, :]
     d = np.linalg.norm(rel, axis=-1)
     unit = np.divide(rel, d[..., None], out=np.zeros_like(rel), where=d[..., None] > 1e-9)
     mask = d < beep_range
-    if zone == "front":
-        mask &= np.einsum("...nk,...k->...n", rel, front) > 0.0
+    if zone == "front":  # (not in place: ``front`` may carry more leading dimensions than the positions)
+        mask = mask & (np.einsum("...nk,...k->...n", rel, front) > 0.0)
     return mask, d, unit
 
 
@@ -63,7 +64,7 @@ def react(human_pos: np.ndarray, human_vel: np.ndarray, robot_pos: np.ndarray, f
     Returns (velocity, mask).
     """
     mask, d, unit = affected(human_pos, robot_pos, front, beep_range, zone)
-    mask &= np.asarray(beep, dtype=bool)[..., None]
+    mask = mask & np.asarray(beep, dtype=bool)[..., None]
     push = unit if gain is None else np.asarray(gain, dtype=float)[..., None] * unit
     if reaction == "gaussian":
         new = gaussian_influence(d, beep_range)[..., None] * unit
