@@ -15,15 +15,17 @@ def gaussian_influence(d: np.ndarray, beep_range: float) -> np.ndarray:
     return np.where(d < beep_range, g, 0.0)
 
 
+def unit_or_zero(v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(v / |v| or 0 where |v| <= 1e-9, |v| > 1e-9) for vectors (..., 2), the latter with a kept last axis."""
+    v = np.asarray(v, dtype=float)
+    norm = np.linalg.norm(v, axis=-1, keepdims=True)
+    return np.divide(v, norm, out=np.zeros_like(v), where=norm > 1e-9), norm > 1e-9
+
+
 def front_direction(velocity: np.ndarray, to_goal: np.ndarray) -> np.ndarray:
     """Unit 'front' of the robot: its velocity, or towards its goal when standing still."""
-    velocity = np.asarray(velocity, dtype=float)
-    to_goal = np.asarray(to_goal, dtype=float)
-    speed = np.linalg.norm(velocity, axis=-1, keepdims=True)
-    gnorm = np.linalg.norm(to_goal, axis=-1, keepdims=True)
-    g_unit = np.divide(to_goal, gnorm, out=np.zeros_like(to_goal), where=gnorm > 1e-9)
-    v_unit = np.divide(velocity, speed, out=np.zeros_like(velocity), where=speed > 1e-9)
-    return np.where(speed > 1e-9, v_unit, g_unit)
+    v_unit, moving = unit_or_zero(velocity)
+    return np.where(moving, v_unit, unit_or_zero(to_goal)[0])
 
 
 def capped(v: np.ndarray, max_speed: float) -> np.ndarray:
