@@ -27,6 +27,10 @@ def test_bench_planner_quick_times_both_settings(tmp_path):
         assert len(idle["runs"][mode]) == 1
     assert abs(idle["p50_ratio"] - idle["after_idle"]["p50_ms"] / idle["back_to_back"]["p50_ms"]) < 1e-9
     assert "after 0.25 s idle" in proc.stdout
+    from l2b_nav.learn.planner import bundled_model_path
+    from l2b_nav.provenance import file_sha256
+
+    assert json.loads(out.read_text())["model_sha256"] == file_sha256(bundled_model_path("l2b_sarl", 0.2))
 
 
 def test_idle_decisions_follow_the_planners_own_episode(monkeypatch):

@@ -160,3 +160,6 @@ def test_bench_ros_quick_runs(tmp_path, model):
     robot = data["robot"]  # the robot-like feed: rate trigger, one decision per control tick
     assert robot["latency_p99_ms"] >= robot["latency_p50_ms"] > 0 and robot["control_rate_hz"] == 4.0
     assert robot["runs"][0]["decisions"] > 0 and robot["cmd_vel_hz"] > 0
+    from l2b_nav.provenance import file_sha256
+
+    assert data["model_sha256"] == file_sha256(model) and data["commit"]

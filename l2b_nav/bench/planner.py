@@ -144,7 +144,9 @@ def run(repeats: int = 5, quick: bool = False) -> dict:
     """Median microseconds per ``scores`` call, bound off and on; prints a table, returns the figures."""
     import torch
 
-    from l2b_nav.learn.planner import load_planner
+    from l2b_nav.learn.planner import bundled_model_path, load_planner
+    from l2b_nav.learn.train import git_commit
+    from l2b_nav.provenance import file_sha256
 
     if repeats < 1:
         raise ValueError(f"repeats={repeats} is invalid: expected an integer >= 1")
@@ -193,6 +195,7 @@ def run(repeats: int = 5, quick: bool = False) -> dict:
             "decide_us": {k: {kk: round(vv, 3) for kk, vv in r.items()} for k, r in decide.items()},
             "decide_idle": idle,
             "calls_per_run": calls, "repeats": repeats, "quick": quick, "threads": 1,
-            "model": "bundled l2b_sarl beta=0.2",
+            "model": "bundled l2b_sarl beta=0.2", "model_sha256": file_sha256(bundled_model_path("l2b_sarl", 0.2)),
+            "commit": git_commit(),
             "machine": {"python": platform.python_version(), "numpy": np.__version__, "torch": torch.__version__,
                         "processor": platform.processor() or platform.machine(), "cpus": os.cpu_count()}}

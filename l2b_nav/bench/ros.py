@@ -194,7 +194,11 @@ def run(repeats: int = 5, quick: bool = False, model: Path | None = None) -> dic
     robot_episodes = 1 if quick else 2
     with tempfile.TemporaryDirectory(prefix="l2b_bench_ros_") as d:
         tmp = Path(d)
+        from l2b_nav.learn.train import git_commit
+        from l2b_nav.provenance import file_sha256
+
         model, what = _model(tmp, model)
+        sha = file_sha256(model)
         runs = [measure(model, HUMANS, episodes, 1000 + 100 * i, tmp) for i in range(repeats)]
         robot_runs = [measure_robot(model, HUMANS, robot_episodes, 2000 + 100 * i, tmp) for i in range(repeats)]
     med = {k: statistics.median(r[k] for r in runs) for k in ("latency_p50_ms", "latency_p99_ms",
@@ -203,7 +207,8 @@ def run(repeats: int = 5, quick: bool = False, model: Path | None = None) -> dic
                                                                    "cmd_vel_hz")}
     rate = robot_runs[0]["control_rate_hz"]
     load = os.getloadavg()[0]
-    out = {"humans": HUMANS, "episodes_per_run": episodes, "repeats": repeats, "model": what, "threads": 1,
+    out = {"humans": HUMANS, "episodes_per_run": episodes, "repeats": repeats, "model": what,
+           "model_sha256": sha, "commit": git_commit(), "threads": 1,
            "cpus": os.cpu_count(), "loadavg_1min_after": load,
            **med, "runs": runs,
            "robot": {**rmed, "control_rate_hz": rate, "episodes_per_run": robot_episodes, "runs": robot_runs,
