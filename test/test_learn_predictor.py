@@ -187,21 +187,45 @@ def test_response_model_round_trip_and_layout_check(tmp_path):
         load_planner("l2b_sarl", model_path=tmp_path / "bad.pt")
 
 
-def _two_pass_d_t(cfg, actions, robot, humans, mask, gain, verified):
-    """The predictor's d_t written the long way: every action once as predicted and once with the
-    unverified pedestrians ignoring the beep (the definition the shortcut must reproduce)."""
+def _random_scene(cfg, rng, b, n):
+    """b robots heading for (0, 4), each with n pedestrians around it at random positions and velocities."""
+    robot = np.zeros((b, 10))
+    robot[:, 0:2] = rng.uniform(-1, 1, (b, 2))
+    robot[:, 4], robot[:, 5:7], robot[:, 7], robot[:, 9] = 0.3, [0.0, 4.0], 1.0, cfg.beep_range
+    humans = np.zeros((b, n, 5))
+    humans[..., 0:2] = robot[:, None, 0:2] + rng.uniform(-1.5, 1.5, (b, n, 2))
+    humans[..., 2:4] = rng.uniform(-1, 1, (b, n, 2))
+    humans[..., 4] = 0.3
+    return robot, humans
+
+
+def _reaction_per_action(cfg, actions, robot, humans, gain):
+    """``react`` on every (robot, action) pair broadcast in full, the long way: (velocities (B, A, N, 2),
+    reached (B, A, N))."""
     from l2b_nav.sim import beep as beep_model
-    from l2b_nav.sim.geometry import closest_distance
 
     b, a = robot.shape[0], actions.shape[0]
     pos, goal = robot[:, None, 0:2], robot[:, None, 5:7]
+    h_pos = np.broadcast_to(humans[:, None, :, 0:2], (b, a, humans.shape[1], 2))
+    front = beep_model.front_direction(np.broadcast_to(actions[None, :, :2], (b, a, 2)),
+                                       np.broadcast_to(goal - pos, (b, a, 2)))
+    return beep_model.react(h_pos, np.broadcast_to(humans[:, None, :, 2:4], h_pos.shape),
+                            np.broadcast_to(pos, (b, a, 2)), front, np.broadcast_to(actions[None, :, 2] > 0.5, (b, a)),
+                            cfg.beep_range, cfg.reaction, cfg.beep_zone, cfg.escape_speed,
+                            None if gain is None else gain[:, None, :])
+
+
+def _two_pass_d_t(cfg, actions, robot, humans, mask, gain, verified):
+    """The predictor's d_t written the long way: every action once as predicted and once with the
+    unverified pedestrians ignoring the beep (the definition the shortcut must reproduce)."""
+    from l2b_nav.sim.geometry import closest_distance
+
+    b, a = robot.shape[0], actions.shape[0]
+    pos = robot[:, None, 0:2]
     v_a = np.broadcast_to(actions[None, :, :2], (b, a, 2))
-    beeps = np.broadcast_to(actions[None, :, 2] > 0.5, (b, a))
     h_pos = np.broadcast_to(humans[:, None, :, 0:2], (b, a, humans.shape[1], 2))
     still = np.broadcast_to(humans[:, None, :, 2:4], h_pos.shape)
-    front = beep_model.front_direction(v_a, np.broadcast_to(goal - pos, (b, a, 2)))
-    reacted, _ = beep_model.react(h_pos, still, np.broadcast_to(pos, (b, a, 2)), front, beeps, cfg.beep_range,
-                                  cfg.reaction, cfg.beep_zone, cfg.escape_speed, gain[:, None, :])
+    reacted, _ = _reaction_per_action(cfg, actions, robot, humans, gain)
 
     def d(vel):
         centre = closest_distance(h_pos - pos[:, :, None, :], vel - v_a[:, :, None, :], cfg.time_step)
@@ -220,13 +244,7 @@ def test_unverified_collision_check_equals_the_two_pass_definition(reaction, ext
         actions = np.concatenate([actions, [[0.3, -0.6, 1.0]]])
     rng = np.random.default_rng(3)
     b, n = 6, 7
-    robot = np.zeros((b, 10))
-    robot[:, 0:2] = rng.uniform(-1, 1, (b, 2))
-    robot[:, 4], robot[:, 5:7], robot[:, 7], robot[:, 9] = 0.3, [0.0, 4.0], 1.0, cfg.beep_range
-    humans = np.zeros((b, n, 5))
-    humans[..., 0:2] = robot[:, None, 0:2] + rng.uniform(-1.5, 1.5, (b, n, 2))
-    humans[..., 2:4] = rng.uniform(-1, 1, (b, n, 2))
-    humans[..., 4] = 0.3
+    robot, humans = _random_scene(cfg, rng, b, n)
     mask = rng.random((b, n)) < 0.85
     gain = rng.uniform(0.0, 1.0, (b, n))
     verified = rng.random((b, n)) < 0.5
@@ -251,30 +269,14 @@ def test_unverified_collision_check_equals_the_two_pass_definition(reaction, ext
 def test_reaction_computed_once_per_robot_equals_the_reaction_per_action(reaction, with_gain):
     """predict computes the beep's distances once per robot and only the front per action: the predicted
     velocities are bit for bit those of ``react`` on every (robot, action) pair broadcast in full."""
-    from l2b_nav.sim import beep as beep_model
-
     cfg = EnvConfig(reaction=reaction)
     actions = action_table(True, cfg.v_pref)
     rng = np.random.default_rng(11)
-    b, n, a = 5, 9, len(actions)
-    robot = np.zeros((b, 10))
-    robot[:, 0:2] = rng.uniform(-1, 1, (b, 2))
-    robot[:, 4], robot[:, 5:7], robot[:, 7], robot[:, 9] = 0.3, [0.0, 4.0], 1.0, cfg.beep_range
+    b, n = 5, 9
+    robot, humans = _random_scene(cfg, rng, b, n)
     robot[0, 5:7] = robot[0, 0:2]  # at its goal: the standing action's front has no direction
-    humans = np.zeros((b, n, 5))
-    humans[..., 0:2] = robot[:, None, 0:2] + rng.uniform(-1.5, 1.5, (b, n, 2))
-    humans[..., 2:4] = rng.uniform(-1, 1, (b, n, 2))
-    humans[..., 4] = 0.3
     gain = rng.uniform(0.0, 1.0, (b, n)) if with_gain else None
     look = predict(cfg, actions, robot, humans, np.ones((b, n), bool), np.zeros(b), gain=gain)
-    pos, goal = robot[:, None, 0:2], robot[:, None, 5:7]
-    v_a = np.broadcast_to(actions[None, :, :2], (b, a, 2))
-    h_pos = np.broadcast_to(humans[:, None, :, 0:2], (b, a, n, 2))
-    front = beep_model.front_direction(v_a, np.broadcast_to(goal - pos, (b, a, 2)))
-    beeps = np.broadcast_to(actions[:, 2] > 0.5, (b, a))
-    expected, mask = beep_model.react(h_pos, np.broadcast_to(humans[:, None, :, 2:4], h_pos.shape),
-                                      np.broadcast_to(pos, (b, a, 2)), front, beeps,
-                                      cfg.beep_range, cfg.reaction, cfg.beep_zone, cfg.escape_speed,
-                                      None if gain is None else gain[:, None, :])
+    expected, mask = _reaction_per_action(cfg, actions, robot, humans, gain)
     assert mask.any() and not mask.all()  # the scene has pedestrians reached and not reached
     np.testing.assert_array_equal(look.humans[..., 2:4], expected)

@@ -119,10 +119,6 @@ def _decide_latencies_ms(planner, states: list[tuple], idle_s: float) -> list[fl
     return out
 
 
-def _percentile(values: list[float], q: float) -> float:
-    return float(np.percentile(values, q))
-
-
 def run_idle(planner, repeats: int, decisions: int) -> dict:
     """``decide`` back to back against after one control period idle: p50 / p99 ms, medians over runs."""
     states = _episode_states(planner, IDLE_HUMANS, decisions)
@@ -131,7 +127,8 @@ def run_idle(planner, repeats: int, decisions: int) -> dict:
     for _ in range(repeats):
         for mode, gap in (("back_to_back", 0.0), ("after_idle", idle_s)):
             lat = _decide_latencies_ms(planner, states, gap)
-            runs[mode].append({"p50_ms": _percentile(lat, 50), "p99_ms": _percentile(lat, 99), "max_ms": max(lat)})
+            p50, p99 = np.percentile(lat, [50, 99])
+            runs[mode].append({"p50_ms": float(p50), "p99_ms": float(p99), "max_ms": max(lat)})
     out = {mode: {k: statistics.median(r[k] for r in rs) for k in ("p50_ms", "p99_ms", "max_ms")}
            for mode, rs in runs.items()}
     out["after_idle"]["idle_s"] = idle_s

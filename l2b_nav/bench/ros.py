@@ -188,15 +188,15 @@ def measure_robot(model: Path, humans: int, episodes: int, first_case: int, tmp:
 
 
 def run(repeats: int = 5, quick: bool = False, model: Path | None = None) -> dict:
+    from l2b_nav.learn.train import git_commit
+    from l2b_nav.provenance import file_sha256
+
     if repeats < 1:
         raise ValueError(f"repeats={repeats} is invalid: expected an integer >= 1")
     episodes = 3 if quick else 10
     robot_episodes = 1 if quick else 2
     with tempfile.TemporaryDirectory(prefix="l2b_bench_ros_") as d:
         tmp = Path(d)
-        from l2b_nav.learn.train import git_commit
-        from l2b_nav.provenance import file_sha256
-
         model, what = _model(tmp, model)
         sha = file_sha256(model)
         runs = [measure(model, HUMANS, episodes, 1000 + 100 * i, tmp) for i in range(repeats)]

@@ -49,8 +49,7 @@ def predict(cfg: EnvConfig, actions: np.ndarray, robot: np.ndarray, humans: np.n
     if beep_reaction and beeps.any():
         # A beep sounds from the robot's current position whatever the action, so distances and escape
         # directions are computed once per robot (B, 1, N); only the front half-disc differs per action.
-        v_unit, moving = _action_fronts(actions.tobytes(), actions.shape)
-        front = np.where(moving, v_unit, beep_model.unit_or_zero(goal - pos)[0])  # front_direction, (B, A, 2)
+        front = beep_model.front_direction(actions[None, :, :2], goal - pos)  # (B, A, 2)
         h_vel, _ = beep_model.react(humans[:, None, :, 0:2], humans[:, None, :, 2:4], pos, front, beeps,
                                     cfg.beep_range, cfg.reaction, cfg.beep_zone, cfg.escape_speed,
                                     None if gain is None else gain[:, None, :])
@@ -78,14 +77,6 @@ def _surface(pos, v_a, h_pos, h_vel, radii, robot_radius, mask, dt) -> np.ndarra
     """(B, A, N) smallest surface distance to each pedestrian during the step (inf for padding)."""
     centre = closest_distance(h_pos - pos[:, :, None, :], h_vel - v_a[:, :, None, :], dt)
     return np.where(mask[:, None, :], centre - radii - robot_radius, np.inf)
-
-
-@functools.lru_cache(maxsize=8)
-def _action_fronts(table: bytes, shape: tuple) -> tuple[np.ndarray, np.ndarray]:
-    """``beep.unit_or_zero`` of the velocities of the (A, 3) action table (the fronts of moving actions), cached."""
-    v_unit, moving = beep_model.unit_or_zero(np.frombuffer(table).reshape(shape)[:, :2])
-    v_unit.flags.writeable = moving.flags.writeable = False
-    return v_unit, moving
 
 
 @functools.lru_cache(maxsize=8)
