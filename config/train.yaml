@@ -34,6 +34,7 @@ checkpoint_every: 1000
 final_eval_cases: 500     # test cases per N for the table in model.json (reporting only)
 final_eval_densities: [5, 10, 15, 20]
 bf16_learning: false      # bf16 autocast in TD updates (pays off for large batches, design doc §5)
+pack_humans: false        # TD / imitation updates on real humans only, not padding rows: faster, equal up to rounding (bench train)
 lr_final_fraction: 0.1    # linear learning-rate decay to this fraction of rl_lr by the last episode
 closest_only: false       # ablation: value net sees only the closest pedestrian (Eq. 11 crowd-agent state)
 ema_decay: 0.0            # Polyak average of the weights for validation and the shipped model (0 = off)

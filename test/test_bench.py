@@ -58,4 +58,5 @@ def test_bench_train_td_step_times_the_shipped_and_the_reference_network():
 
     out = td_step(repeats=2, steps=2)
     assert out["shipped_ms"] > 0 and out["joint_reference_ms"] > 0 and out["speedup"] > 0
-    assert [len(v) for v in out["runs"].values()] == [2, 2]
+    assert out["packed_ms"] > 0 and out["packed_speedup"] > 0
+    assert {k: len(v) for k, v in out["runs"].items()} == {"shipped": 2, "packed": 2, "joint_reference": 2}

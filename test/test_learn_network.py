@@ -153,3 +153,27 @@ def test_a_copied_network_computes_with_its_own_layers():
     with torch.no_grad():
         net.mlp3[-1].bias += 1.0
     assert torch.equal(target(s, h, mask), before) and not torch.equal(net(s, h, mask), before)
+
+
+@pytest.mark.parametrize("human_dim", [7, 9])
+def test_packed_forward_equals_the_padded_forward_with_gradients(human_dim):
+    """forward_packed skips the padding rows; values and gradients agree with forward up to rounding,
+    for states with every crowd size of a training batch, with no human at all, and with padding rows
+    holding garbage (as the replay memory's zeroed rows never do)."""
+    torch.manual_seed(4)
+    net = ValueNetwork(human_dim=human_dim)
+    counts = torch.tensor([20, 5, 0, 10, 15, 1, 20, 0])
+    mask = torch.arange(20)[None] < counts[:, None]
+    s, h = torch.randn(len(counts), 6), torch.randn(len(counts), 20, human_dim) * 3.0
+    padded, packed = net(s, h, mask), net.forward_packed(s, h, mask)
+    torch.testing.assert_close(packed, padded, atol=1e-6, rtol=1e-5)
+    torch.testing.assert_close(packed[counts == 0], net(s[counts == 0], h[counts == 0, :1], mask[counts == 0, :1]),
+                               atol=1e-6, rtol=1e-5)  # no human: the empty crowd's value
+    for a, b in zip(torch.autograd.grad(packed.square().sum(), list(net.parameters())),
+                    torch.autograd.grad(padded.square().sum(), list(net.parameters()))):
+        torch.testing.assert_close(a, b, atol=1e-5, rtol=1e-4)
+    # one more human changes the packed value as it changes the padded one
+    more = mask.clone()
+    more[1, 5] = True
+    torch.testing.assert_close(net.forward_packed(s, h, more), net(s, h, more), atol=1e-6, rtol=1e-5)
+    assert not torch.allclose(net.forward_packed(s, h, more)[1], packed[1])

@@ -117,6 +117,8 @@ def test_bad_training_config_is_rejected():
         TrainConfig(value_bound="yes")
     with pytest.raises(ValueError, match="td_value_bound=1.*true or false"):
         TrainConfig(td_value_bound=1)
+    with pytest.raises(ValueError, match="pack_humans='fast'.*true or false"):
+        TrainConfig(pack_humans="fast")
 
 
 def test_resuming_a_run_from_before_the_value_bound_keeps_it_off(tmp_path, monkeypatch):
@@ -367,3 +369,44 @@ def test_vec_worlds_apply_the_variant_of_each_case():
     vec = VecWorlds(EnvConfig(), 3, "val", [0, 1, 2], lambda: 5, 5, lambda k: {"compliance": k / 2})
     assert [w.cfg.compliance for w in vec.worlds] == [0.0, 0.5, 1.0]
     assert not vec.worlds[0].crowd.responsive.any() and vec.worlds[2].crowd.responsive.all()
+
+
+def test_adam_multi_tensor_update_equals_the_per_tensor_loop_bit_for_bit():
+    """``train.adam`` (foreach) must leave every bundled model reproducible by ``train``."""
+    import copy
+
+    from l2b_nav.learn.network import ValueNetwork
+    from l2b_nav.learn.train import adam
+
+    torch.manual_seed(5)
+    a = ValueNetwork(human_dim=9)
+    b = copy.deepcopy(a)
+    opt_a, opt_b = adam(a, 1e-3), torch.optim.Adam(b.parameters(), lr=1e-3, foreach=False)
+    for _ in range(20):
+        mask = torch.rand(16, 6) > 0.3
+        batch, y = (torch.randn(16, 6), torch.randn(16, 6, 9), mask), torch.randn(16)
+        for net, opt in ((a, opt_a), (b, opt_b)):
+            opt.zero_grad()
+            torch.nn.functional.mse_loss(net(*batch), y).backward()
+            opt.step()
+    assert all(torch.equal(p, q) for p, q in zip(a.parameters(), b.parameters()))
+
+
+def test_pack_humans_runs_every_update_on_the_packed_forward(tmp_path, monkeypatch):
+    """pack_humans=true sends every imitation and TD update through ValueNetwork.forward_packed (equal to
+    forward up to rounding, test_learn_network), and only then; acting and validation keep forward."""
+    from l2b_nav.learn.network import ValueNetwork
+
+    calls = []
+    packed = ValueNetwork.forward_packed
+    monkeypatch.setattr(ValueNetwork, "forward_packed", lambda self, *a: calls.append(len(a[0])) or packed(self, *a))
+    base = dict(SMOKE, final_eval_cases=0, rl_episodes=6)
+    train(TrainConfig(**base), tmp_path / "padded", progress=False)
+    assert calls == []
+    train(TrainConfig(**base, pack_humans=True), tmp_path / "packed", progress=False)
+    meta = json.loads((tmp_path / "packed" / "model.json").read_text())
+    updates = meta["grad_steps"] * 2  # a target pass and a forward per TD update
+    assert calls.count(SMOKE["batch_size"]) >= updates > 0
+    il_batches = len(calls) - 2 * meta["grad_steps"]
+    assert il_batches >= SMOKE["il_epochs"]  # the imitation fit went through it as well
+    assert meta["config"]["pack_humans"] is True

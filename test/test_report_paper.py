@@ -177,3 +177,23 @@ def test_models_of_another_training_recipe_are_not_pooled_as_seeds(tmp_path):
     assert [r.source for r in records] == ["robust.json"]  # the bundled default's recipe
     why = dict(excluded)["paperworld.json"]
     assert "another training recipe" in why and "env_mix" in why and "seed" not in why
+
+
+def test_figures_show_the_seed_the_bundling_rule_picks(tmp_path):
+    """Fig. 5 / 6 use best(): the run with the best *training* validation score, the rule of
+    ``sweep --bundle`` (not the sweep's own 200-case val stage, which may rank seeds otherwise)."""
+    from l2b_nav.eval.paper import best, group
+
+    runs = []
+    for seed, (training, stage) in enumerate(((0.80, 0.95), (0.90, 0.85), (0.85, 0.90))):
+        name = f"l2b_sarl_b0.2_s{seed}"
+        (tmp_path / name).mkdir()
+        (tmp_path / name / "test.json").write_text(json.dumps(_eval_json("l2b_sarl", 0.2, _tables(0.9, 0.3), "m.pt")))
+        runs.append({"name": name, "dir": name, "seed": seed, "state": "done", "model_sha256": f"{seed:064d}",
+                     "training_validation": {n: _row(training) for n in NS},
+                     "tables": {"val": {n: _row(stage) for n in NS}}})
+    (tmp_path / "sweep.json").write_text(json.dumps({"format": 1, "runs": runs}))
+    records, _, _ = load_source(tmp_path)
+    for r in records:
+        r.model_path = tmp_path / "m.pt"  # as if every model file were here
+    assert best(group(records, "l2b_sarl", 0.2)).seed == "seed 1"

@@ -67,7 +67,7 @@ class Record:
     seed: str
     commit: str | None = None
     model_path: Path | None = None  # a file on this machine with that sha256 (for trajectories)
-    val_score: float | None = None  # selection score on the sweep's validation cases
+    val_score: float | None = None  # the run's training validation score (the sweep's bundling rule)
     extra: dict = field(default_factory=dict)
     recipe: dict | None = None  # the training config without seed, beta, final table (None: unknown)
 
@@ -237,7 +237,9 @@ def load_source(src: Path) -> tuple[list[Record], list[tuple[str, str]], str]:
     if (src / "sweep.json").is_file():
         index = json.loads((src / "sweep.json").read_text())
         for run in index.get("runs", []):
-            val = (run.get("tables") or {}).get("val")
+            # the score ``sweep --bundle`` ranks seeds by: the training validation the run chose its
+            # checkpoint on (model.json), so a figure shows the bundled model of its beta
+            val = run.get("training_validation")
             score = selection_score(val) if val and density_rows(val) else None
             for stage in ("test", "robustness"):
                 path = src / run["dir"] / f"{stage}.json"
@@ -693,8 +695,9 @@ def fig4_table(records: list[Record], betas: list[float], world: str) -> str:
 
 
 def best(recs: list[Record]) -> Record | None:
-    """The model a figure shows from a group: the best validation score of the sweep (the rule that
-    picks bundled models), else the first; only models whose file is here."""
+    """The model a figure shows from a group: the best training validation score (the rule of
+    ``sweep --bundle``, so the bundled model where its run is in the group), else the first; only
+    models whose file is here."""
     here = [r for r in recs if r.model_path is not None]
     if not here:
         return None

@@ -63,6 +63,29 @@ class ValueNetwork(nn.Module):
         crowd = (weights[..., None] * h).sum(1)  # (B, 50)
         return _dense(mlp3, torch.cat([self_f, crowd], dim=-1)).squeeze(-1)
 
+    def forward_packed(self, self_f: torch.Tensor, human_f: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+        """The same V(s^jn) with the per-human layers run on the real humans only (``mask``), not on
+        the padding rows :meth:`forward` computes and then ignores: fewer rows when a batch mixes
+        crowd sizes (training, ``TrainConfig.pack_humans``). Equal to :meth:`forward` up to float
+        rounding (the sums over humans run in another order; tested), not bit for bit."""
+        mlp1, mlp2, attention, mlp3 = self._linears
+        rows, cols = mask.nonzero(as_tuple=True)  # (state, human) of every real human, state-major
+        first, d_self = mlp1[0], self_f.shape[-1]
+        e = torch.relu(F.linear(human_f[rows, cols], first.weight[:, d_self:])
+                       + F.linear(self_f, first.weight[:, :d_self], first.bias)[rows])
+        e = _dense(mlp1[1:], e, last_relu=True)  # (H, 100), H real humans in the batch
+        h = _dense(mlp2, e)  # (H, 50)
+        b = self_f.shape[0]
+        count = mask.sum(1).clamp(min=1).to(e.dtype)[:, None]
+        mean = e.new_zeros(b, e.shape[-1]).index_add(0, rows, e) / count  # (B, 100)
+        first, d_e = attention[0], e.shape[-1]
+        a = F.linear(e, first.weight[:, :d_e]) + F.linear(mean, first.weight[:, d_e:], first.bias)[rows]
+        scores = _dense(attention[1:], torch.relu(a)).squeeze(-1)  # (H,)
+        padded = torch.full(mask.shape, float("-inf"), dtype=scores.dtype).index_put((rows, cols), scores)
+        weights = torch.nan_to_num(torch.softmax(padded, dim=1), nan=0.0)[rows, cols]  # rows with no human: 0
+        crowd = h.new_zeros(b, h.shape[-1]).index_add(0, rows, weights[:, None] * h)  # (B, 50)
+        return _dense(mlp3, torch.cat([self_f, crowd], dim=-1)).squeeze(-1)
+
 
 def _dense(layers, x: torch.Tensor, last_relu: bool = False) -> torch.Tensor:
     """``x`` through Linear ``layers`` with a ReLU between two of them (and after the last with

@@ -72,6 +72,7 @@ class TrainConfig:
     curriculum: list = field(default_factory=lambda: [[0.0, [10]], [0.5, [5, 10, 15, 20]]])
     bf16_acting: bool = True
     bf16_learning: bool = False
+    pack_humans: bool = False  # TD / imitation updates skip padding rows (ValueNetwork.forward_packed)
     lr_final_fraction: float = 0.1
     closest_only: bool = False
     ema_decay: float = 0.0
@@ -105,8 +106,8 @@ class TrainConfig:
                      "replay_capacity", "target_update_steps"):
             if int(getattr(self, name)) < 1:
                 raise ValueError(f"{name}={getattr(self, name)} is invalid: expected an integer >= 1")
-        for name in ("il_in_replay", "bf16_acting", "bf16_learning", "closest_only", "predict_beep", "value_bound",
-                     "td_value_bound", "response_tracking", "response_feature"):
+        for name in ("il_in_replay", "bf16_acting", "bf16_learning", "pack_humans", "closest_only", "predict_beep",
+                     "value_bound", "td_value_bound", "response_tracking", "response_feature"):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"{name}={getattr(self, name)!r} is invalid: expected true or false")
         if not 0.0 <= self.beta <= 10.0:
@@ -238,13 +239,25 @@ def demonstration_states(robots, humans_list, n_max: int, prior: float | None = 
     return (*rotate(np.stack(robots), humans, response), mask)
 
 
+def adam(net: ValueNetwork, lr: float) -> torch.optim.Adam:
+    """Adam with the multi-tensor update: the same values bit for bit as the per-tensor loop (tested),
+    in fewer operations."""
+    return torch.optim.Adam(net.parameters(), lr=lr, foreach=True)
+
+
+def value_fn(net: ValueNetwork, packed: bool):
+    """V of a batch of (self, human, mask) tensors: ``net`` itself, or its packed form (``pack_humans``)."""
+    return net.forward_packed if packed else net
+
+
 def fit_values(net: ValueNetwork, states, values, epochs: int, lr: float, batch: int,
-               gen: torch.Generator) -> list[float]:
+               gen: torch.Generator, packed: bool = False) -> list[float]:
     """Imitation: regress V on demonstration returns (MSE, Adam); ``states`` from
     :func:`demonstration_states`. Returns the loss per epoch."""
     s, h, m = to_tensors(*states)
     y = torch.tensor(values, dtype=torch.float32)
-    opt = torch.optim.Adam(net.parameters(), lr=lr)
+    opt = adam(net, lr)
+    v_fn = value_fn(net, packed)
     losses = []
     net.train()
     for _ in range(epochs):
@@ -252,7 +265,7 @@ def fit_values(net: ValueNetwork, states, values, epochs: int, lr: float, batch:
         total = 0.0
         for i in range(0, len(y), batch):
             j = perm[i:i + batch]
-            loss = torch.nn.functional.mse_loss(net(s[j], h[j], m[j]), y[j])
+            loss = torch.nn.functional.mse_loss(v_fn(s[j], h[j], m[j]), y[j])
             opt.zero_grad()
             loss.backward()
             opt.step()
@@ -331,7 +344,7 @@ def train(cfg: TrainConfig, out: Path, resume: bool = False, progress: bool = Tr
     planner = planner_for(net, meta={"policy": cfg.policy, "beta": cfg.beta})
     state = {"episode": 0, "step": 0, "grad_steps": 0, "best_score": -1e9, "wall_time": 0.0, "il": None}
     ckpt = out / "checkpoint.pt"
-    optimizer = torch.optim.Adam(net.parameters(), lr=cfg.rl_lr)
+    optimizer = adam(net, cfg.rl_lr)
     if resume and ckpt.is_file():
         blob = torch.load(ckpt, weights_only=False)
         net.load_state_dict(blob["net"])
@@ -356,7 +369,7 @@ def train(cfg: TrainConfig, out: Path, resume: bool = False, progress: bool = Tr
         losses = []
         if len(values):
             demos = demonstration_states(robots, humans_list, n_max, cfg.compliance_prior if response_feature else None)
-            losses = fit_values(net, demos, values, cfg.il_epochs, cfg.il_lr, cfg.il_batch, gen)
+            losses = fit_values(net, demos, values, cfg.il_epochs, cfg.il_lr, cfg.il_batch, gen, cfg.pack_humans)
             if cfg.il_in_replay:  # CrowdNav: RL starts from the imitation memory; y = the return
                 memory.push(demos, values, demos, np.ones(len(values), dtype=bool))
         target.load_state_dict(net.state_dict())
@@ -393,6 +406,7 @@ def train(cfg: TrainConfig, out: Path, resume: bool = False, progress: bool = Tr
     ckpt_next = (state["episode"] // cfg.checkpoint_every + 1) * cfg.checkpoint_every
     t_act = t_learn = 0.0
     autocast = torch.autocast("cpu", dtype=torch.bfloat16, enabled=cfg.bf16_learning)
+    v_net, v_target = value_fn(net, cfg.pack_humans), value_fn(target, cfg.pack_humans)
     lr_decay = torch.optim.lr_scheduler.LambdaLR(
         optimizer, lambda _: 1.0 - (1.0 - cfg.lr_final_fraction) * min(1.0, state["episode"] / cfg.rl_episodes))
     idx = vec.active  # the train stream never runs out: every world stays active
@@ -446,12 +460,12 @@ def train(cfg: TrainConfig, out: Path, resume: bool = False, progress: bool = Tr
             for _ in range(cfg.grad_steps_per_step):
                 bs, br, bs2, bt, bc = memory.sample(cfg.batch_size, gen)
                 with torch.no_grad(), autocast:
-                    v2 = target(*bs2).float()
+                    v2 = v_target(*bs2).float()
                     if cfg.td_value_bound:
                         v2 = torch.minimum(v2, bc)
                     y = br + discount * v2 * (~bt).float()
                 with autocast:
-                    pred = net(*bs).float()
+                    pred = v_net(*bs).float()
                 loss = torch.nn.functional.mse_loss(pred, y)
                 optimizer.zero_grad()
                 loss.backward()
