@@ -103,5 +103,5 @@ def run(repeats: int = 3, quick: bool = False) -> dict:
     td = result["td_step"]
     print(f"TD update (batch 100, N 5-20 padded to 20): {td['shipped_ms']:.2f} ms shipped, "
           f"{td['packed_ms']:.2f} ms packed ({td['packed_speedup']:.2f}x), "
-          f"{td['joint_reference_ms']:.2f} ms joint-state reference ({td['speedup']:.2f}x slower)")
+          f"{td['joint_reference_ms']:.2f} ms joint-state reference (shipped {td['speedup']:.2f}x its speed)")
     return result
