@@ -177,3 +177,17 @@ def test_packed_forward_equals_the_padded_forward_with_gradients(human_dim):
     more[1, 5] = True
     torch.testing.assert_close(net.forward_packed(s, h, more), net(s, h, more), atol=1e-6, rtol=1e-5)
     assert not torch.allclose(net.forward_packed(s, h, more)[1], packed[1])
+
+
+def test_packed_forward_under_bf16_autocast_equals_the_padded_one():
+    """bf16_learning with pack_humans: the packed pass runs forward and backward under autocast."""
+    torch.manual_seed(6)
+    net = ValueNetwork(human_dim=9)
+    counts = torch.tensor([20, 0, 7, 13])
+    mask = torch.arange(20)[None] < counts[:, None]
+    s, h = torch.randn(4, 6), torch.randn(4, 20, 9)
+    with torch.autocast("cpu", dtype=torch.bfloat16):
+        packed, padded = net.forward_packed(s, h, mask).float(), net(s, h, mask).float()
+    torch.testing.assert_close(packed, padded, atol=0.05, rtol=0.02)
+    grads = torch.autograd.grad(packed.sum(), list(net.parameters()))
+    assert all(torch.isfinite(g).all() for g in grads) and any(g.abs().sum() > 0 for g in grads)

@@ -409,4 +409,42 @@ def test_pack_humans_runs_every_update_on_the_packed_forward(tmp_path, monkeypat
     assert calls.count(SMOKE["batch_size"]) >= updates > 0
     il_batches = len(calls) - 2 * meta["grad_steps"]
     assert il_batches >= SMOKE["il_epochs"]  # the imitation fit went through it as well
+    # only update batches: TD batches and imitation batches (il_batch and the remainder), never the
+    # B x 17 next states of acting or validation
+    il_batch = TrainConfig(**base).il_batch
+    assert set(calls) <= {SMOKE["batch_size"], il_batch, meta["imitation"]["states"] % il_batch}
     assert meta["config"]["pack_humans"] is True
+
+
+def test_resume_keeps_the_multi_tensor_adam_update(smoke_run, tmp_path, monkeypatch):
+    """A checkpoint written before ``train.adam`` existed holds foreach=None in its optimizer state;
+    resuming from it must still run the multi-tensor update (same values, fewer operations)."""
+    import shutil
+
+    import l2b_nav.learn.train as train_mod
+
+    out = tmp_path / "run"
+    shutil.copytree(smoke_run, out)
+    blob = torch.load(out / "checkpoint.pt", weights_only=False)
+    for g in blob["optimizer"]["param_groups"]:
+        g["foreach"] = None
+    torch.save(blob, out / "checkpoint.pt")
+    made = []
+    monkeypatch.setattr(train_mod, "adam", lambda net, lr: made.append(torch.optim.Adam(net.parameters(), lr=lr))
+                        or made[-1])
+    train(dataclasses.replace(TrainConfig(**SMOKE), rl_episodes=18), out, resume=True, progress=False)
+    assert made and all(g["foreach"] is True for g in made[0].param_groups)
+
+
+def test_a_config_from_before_pack_humans_is_the_default_recipe():
+    """Models trained before ``pack_humans`` existed did the padded updates: their recipe equals a new
+    default run's, so the report pools them as seeds, and a packed run is another recipe."""
+    from l2b_nav.eval.paper import recipe_of
+    from l2b_nav.learn.planner import bundled_model_path
+    from l2b_nav.learn.train import DEFAULT_CONFIG
+
+    bundled = json.loads(bundled_model_path("l2b_sarl", 0.2).with_suffix(".json").read_text())["config"]
+    assert "pack_humans" not in bundled
+    new = dataclasses.asdict(TrainConfig.load(DEFAULT_CONFIG, seed=7))
+    assert recipe_of(bundled, "l2b_sarl") == recipe_of(new, "l2b_sarl")
+    assert recipe_of({**new, "pack_humans": True}, "l2b_sarl") != recipe_of(bundled, "l2b_sarl")

@@ -83,7 +83,7 @@ def run(repeats: int = 3, quick: bool = False) -> dict:
     episodes = 64 if quick else 400
     rows: dict[str, list[dict]] = {"padded": [], "packed": []}
     for r in range(repeats):
-        for mode in rows:
+        for mode in (("padded", "packed") if r % 2 == 0 else ("packed", "padded")):  # no order bias on a drifting host
             rows[mode].append(_loop(r, episodes, mode == "packed"))
             print(f"run {r} {mode}: {rows[mode][-1]}", flush=True)
     result = {key: statistics.median(row[key] for row in rows["padded"]) for key in KEYS}

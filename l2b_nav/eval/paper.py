@@ -136,12 +136,18 @@ NOT_RECIPE = ("seed", "beta", "policy", "final_eval_cases", "final_eval_densitie
 BEEP_ONLY = ("env_mix", "response_tracking", "response_feature", "compliance_prior", "predict_beep")
 
 
+# training keys added after models were trained, with the value that is what those runs did: a config
+# written before the key existed has it (so a new default run pools with an old one as one recipe)
+LATER_KEYS = {"pack_humans": False}
+
+
 def recipe_of(config: dict | None, policy: str) -> dict | None:
-    """The training recipe of a config: every key but :data:`NOT_RECIPE` (and, for SARL, :data:`BEEP_ONLY`)."""
+    """The training recipe of a config: every key but :data:`NOT_RECIPE` (and, for SARL, :data:`BEEP_ONLY`),
+    keys of :data:`LATER_KEYS` filled in where the config predates them."""
     if not config:
         return None
     skip = NOT_RECIPE + (BEEP_ONLY if policy == "sarl" else ())
-    return {k: v for k, v in config.items() if k not in skip}
+    return {k: v for k, v in {**LATER_KEYS, **config}.items() if k not in skip}
 
 
 def recipe_difference(a: dict, b: dict) -> list[str]:
@@ -239,7 +245,7 @@ def load_source(src: Path) -> tuple[list[Record], list[tuple[str, str]], str]:
         for run in index.get("runs", []):
             # the score ``sweep --bundle`` ranks seeds by: the training validation the run chose its
             # checkpoint on (model.json), so a figure shows the bundled model of its beta
-            val = run.get("training_validation")
+            val = run.get("training_validation")  # in every index since the sweep verb exists
             score = selection_score(val) if val and density_rows(val) else None
             for stage in ("test", "robustness"):
                 path = src / run["dir"] / f"{stage}.json"

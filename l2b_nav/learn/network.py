@@ -81,8 +81,8 @@ class ValueNetwork(nn.Module):
         first, d_e = attention[0], e.shape[-1]
         a = F.linear(e, first.weight[:, :d_e]) + F.linear(mean, first.weight[:, d_e:], first.bias)[rows]
         scores = _dense(attention[1:], torch.relu(a)).squeeze(-1)  # (H,)
-        padded = torch.full(mask.shape, float("-inf"), dtype=scores.dtype).index_put((rows, cols), scores)
-        weights = torch.nan_to_num(torch.softmax(padded, dim=1), nan=0.0)[rows, cols]  # rows with no human: 0
+        padded = scores.new_full(mask.shape, float("-inf")).index_put((rows, cols), scores)
+        weights = torch.nan_to_num(torch.softmax(padded, dim=1), nan=0.0)[rows, cols].to(h.dtype)  # no human: 0
         crowd = h.new_zeros(b, h.shape[-1]).index_add(0, rows, weights[:, None] * h)  # (B, 50)
         return _dense(mlp3, torch.cat([self_f, crowd], dim=-1)).squeeze(-1)
 

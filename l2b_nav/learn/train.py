@@ -349,6 +349,8 @@ def train(cfg: TrainConfig, out: Path, resume: bool = False, progress: bool = Tr
         blob = torch.load(ckpt, weights_only=False)
         net.load_state_dict(blob["net"])
         optimizer.load_state_dict(blob["optimizer"])
+        for g in optimizer.param_groups:  # a checkpoint from before the multi-tensor update (same values)
+            g["foreach"] = True
         state = blob["state"]
         gen.set_state(blob["gen"])
         print(f"resumed {out} at episode {state['episode']}")
