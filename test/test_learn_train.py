@@ -429,9 +429,8 @@ def test_resume_keeps_the_multi_tensor_adam_update(smoke_run, tmp_path, monkeypa
     for g in blob["optimizer"]["param_groups"]:
         g["foreach"] = None
     torch.save(blob, out / "checkpoint.pt")
-    made = []
-    monkeypatch.setattr(train_mod, "adam", lambda net, lr: made.append(torch.optim.Adam(net.parameters(), lr=lr))
-                        or made[-1])
+    made, real = [], train_mod.adam
+    monkeypatch.setattr(train_mod, "adam", lambda *a: made.append(real(*a)) or made[-1])
     train(dataclasses.replace(TrainConfig(**SMOKE), rl_episodes=18), out, resume=True, progress=False)
     assert made and all(g["foreach"] is True for g in made[0].param_groups)
 

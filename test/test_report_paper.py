@@ -141,17 +141,21 @@ def test_paper_report_from_eval_json_of_the_bundled_models(tmp_path, capsys):
     assert all(len(e["trajectory"]) == e["steps"] + 1 for e in fig5 + fig6)
 
 
+def _sweep_run(folder, beta, seed, sha, test_tables, **index):
+    """One L2B-SARL run folder of a sweep (its test.json) and its entry for sweep.json (``index``: more keys)."""
+    name = f"l2b_sarl_b{beta:g}_s{seed}"
+    (folder / name).mkdir()
+    (folder / name / "test.json").write_text(json.dumps(_eval_json("l2b_sarl", beta, test_tables, "m.pt")))
+    return {"name": name, "dir": name, "seed": seed, "state": "done", "model_sha256": sha, **index}
+
+
 def test_paper_report_from_a_sweep_folder_without_model_files(tmp_path, capsys):
     runs = []
     for beta in (0.1, 0.2):
         for seed in range(4):
-            name = f"l2b_sarl_b{beta:g}_s{seed}"
-            (tmp_path / name).mkdir()
             tables = _tables(0.9 + 0.01 * seed + (0.04 if beta == 0.2 else 0.0), 0.3)
-            (tmp_path / name / "test.json").write_text(json.dumps(_eval_json("l2b_sarl", beta, tables, "m.pt")))
             sha = f"{round(beta * 10)}{seed:063d}"  # one model per run
-            runs.append({"name": name, "dir": name, "seed": seed, "state": "done", "model_sha256": sha,
-                         "tables": {"val": {n: _row(0.9) for n in NS}}})
+            runs.append(_sweep_run(tmp_path, beta, seed, sha, tables, tables={"val": {n: _row(0.9) for n in NS}}))
     (tmp_path / "sweep.json").write_text(json.dumps({"format": 1, "runs": runs}))
     out = tmp_path / "report"
     assert main(["report", "--paper", str(tmp_path), "--out", str(out)]) == 0
@@ -184,14 +188,10 @@ def test_figures_show_the_seed_the_bundling_rule_picks(tmp_path):
     ``sweep --bundle`` (not the sweep's own 200-case val stage, which may rank seeds otherwise)."""
     from l2b_nav.eval.paper import best, group
 
-    runs = []
-    for seed, (training, stage) in enumerate(((0.80, 0.95), (0.90, 0.85), (0.85, 0.90))):
-        name = f"l2b_sarl_b0.2_s{seed}"
-        (tmp_path / name).mkdir()
-        (tmp_path / name / "test.json").write_text(json.dumps(_eval_json("l2b_sarl", 0.2, _tables(0.9, 0.3), "m.pt")))
-        runs.append({"name": name, "dir": name, "seed": seed, "state": "done", "model_sha256": f"{seed:064d}",
-                     "training_validation": {n: _row(training) for n in NS},
-                     "tables": {"val": {n: _row(stage) for n in NS}}})
+    runs = [_sweep_run(tmp_path, 0.2, seed, f"{seed:064d}", _tables(0.9, 0.3),
+                       training_validation={n: _row(training) for n in NS},
+                       tables={"val": {n: _row(stage) for n in NS}})
+            for seed, (training, stage) in enumerate(((0.80, 0.95), (0.90, 0.85), (0.85, 0.90)))]
     (tmp_path / "sweep.json").write_text(json.dumps({"format": 1, "runs": runs}))
     records, _, _ = load_source(tmp_path)
     for r in records:

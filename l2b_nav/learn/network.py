@@ -43,48 +43,63 @@ class ValueNetwork(nn.Module):
     def forward(self, self_f: torch.Tensor, human_f: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
         # The layers are applied with functional calls instead of through nn.Sequential: the same
         # operations in the same order (bit for bit, tested), without the per-module call overhead.
-        mlp1, mlp2, attention, mlp3 = self._linears
-        # mlp1's first layer on the joint state [s, h_i]: its robot part is computed once per state
-        first, d_self = mlp1[0], self_f.shape[-1]
-        e = torch.relu(F.linear(human_f, first.weight[:, d_self:])
-                       + F.linear(self_f, first.weight[:, :d_self], first.bias)[:, None, :])
-        e = _dense(mlp1[1:], e, last_relu=True)  # (B, N, 100)
-        h = _dense(mlp2, e)  # (B, N, 50)
+        beside = _beside_humans  # a per-state row next to each of its N humans: (B, d) -> (B, 1, d)
+        e, h = self._embed(human_f, self_f, beside)  # (B, N, 100), (B, N, 50)
         m = mask.to(e.dtype)[..., None]
         count = m.sum(1).clamp(min=1.0)
         mean = (e * m).sum(1) / count  # (B, 100)
-        # attention([e_i, mean(e)]): the first layer is split so the mean part is computed once per state
-        first, d_e = attention[0], e.shape[-1]
-        a = F.linear(e, first.weight[:, :d_e]) + F.linear(mean, first.weight[:, d_e:], first.bias)[:, None, :]
-        scores = _dense(attention[1:], torch.relu(a)).squeeze(-1)
+        scores = self._scores(e, mean, beside)
         scores = scores.masked_fill(~mask, float("-inf"))
         weights = torch.softmax(scores, dim=1)
         weights = torch.nan_to_num(weights, nan=0.0)  # rows with no human at all
         crowd = (weights[..., None] * h).sum(1)  # (B, 50)
-        return _dense(mlp3, torch.cat([self_f, crowd], dim=-1)).squeeze(-1)
+        return self._value(self_f, crowd)
 
     def forward_packed(self, self_f: torch.Tensor, human_f: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
         """The same V(s^jn) with the per-human layers run on the real humans only (``mask``), not on
         the padding rows :meth:`forward` computes and then ignores: fewer rows when a batch mixes
         crowd sizes (training, ``TrainConfig.pack_humans``). Equal to :meth:`forward` up to float
         rounding (the sums over humans run in another order; tested), not bit for bit."""
-        mlp1, mlp2, attention, mlp3 = self._linears
         rows, cols = mask.nonzero(as_tuple=True)  # (state, human) of every real human, state-major
-        first, d_self = mlp1[0], self_f.shape[-1]
-        e = torch.relu(F.linear(human_f[rows, cols], first.weight[:, d_self:])
-                       + F.linear(self_f, first.weight[:, :d_self], first.bias)[rows])
-        e = _dense(mlp1[1:], e, last_relu=True)  # (H, 100), H real humans in the batch
-        h = _dense(mlp2, e)  # (H, 50)
+
+        def beside(x: torch.Tensor) -> torch.Tensor:  # a per-state row next to each real human: (B, d) -> (H, d)
+            return x[rows]
+
+        e, h = self._embed(human_f[rows, cols], self_f, beside)  # (H, 100), (H, 50)
         b = self_f.shape[0]
         count = mask.sum(1).clamp(min=1).to(e.dtype)[:, None]
         mean = e.new_zeros(b, e.shape[-1]).index_add(0, rows, e) / count  # (B, 100)
-        first, d_e = attention[0], e.shape[-1]
-        a = F.linear(e, first.weight[:, :d_e]) + F.linear(mean, first.weight[:, d_e:], first.bias)[rows]
-        scores = _dense(attention[1:], torch.relu(a)).squeeze(-1)  # (H,)
+        scores = self._scores(e, mean, beside)  # (H,)
         padded = scores.new_full(mask.shape, float("-inf")).index_put((rows, cols), scores)
         weights = torch.nan_to_num(torch.softmax(padded, dim=1), nan=0.0)[rows, cols].to(h.dtype)  # no human: 0
         crowd = h.new_zeros(b, h.shape[-1]).index_add(0, rows, weights[:, None] * h)  # (B, 50)
-        return _dense(mlp3, torch.cat([self_f, crowd], dim=-1)).squeeze(-1)
+        return self._value(self_f, crowd)
+
+    def _embed(self, humans: torch.Tensor, self_f: torch.Tensor, beside) -> tuple[torch.Tensor, torch.Tensor]:
+        """(e_i, h_i) = (mlp1([s, h_i]), mlp2(e_i)); mlp1's first layer is split so that its robot part is
+        computed once per state and put ``beside`` each human."""
+        mlp1, mlp2 = self._linears[:2]
+        first, d_self = mlp1[0], self_f.shape[-1]
+        e = torch.relu(F.linear(humans, first.weight[:, d_self:])
+                       + beside(F.linear(self_f, first.weight[:, :d_self], first.bias)))
+        e = _dense(mlp1[1:], e, last_relu=True)
+        return e, _dense(mlp2, e)
+
+    def _scores(self, e: torch.Tensor, mean: torch.Tensor, beside) -> torch.Tensor:
+        """Attention score of each human, attention([e_i, mean(e)]), with the mean part of the first layer
+        computed once per state."""
+        first, d_e = self._linears[2][0], e.shape[-1]
+        a = F.linear(e, first.weight[:, :d_e]) + beside(F.linear(mean, first.weight[:, d_e:], first.bias))
+        return _dense(self._linears[2][1:], torch.relu(a)).squeeze(-1)
+
+    def _value(self, self_f: torch.Tensor, crowd: torch.Tensor) -> torch.Tensor:
+        """mlp3([s, crowd feature])."""
+        return _dense(self._linears[3], torch.cat([self_f, crowd], dim=-1)).squeeze(-1)
+
+
+def _beside_humans(x: torch.Tensor) -> torch.Tensor:
+    """A per-state row (B, d) broadcast next to each human of the state, (B, 1, d)."""
+    return x[:, None, :]
 
 
 def _dense(layers, x: torch.Tensor, last_relu: bool = False) -> torch.Tensor:

@@ -239,10 +239,16 @@ def demonstration_states(robots, humans_list, n_max: int, prior: float | None = 
     return (*rotate(np.stack(robots), humans, response), mask)
 
 
-def adam(net: ValueNetwork, lr: float) -> torch.optim.Adam:
+def adam(net: ValueNetwork, lr: float, state: dict | None = None) -> torch.optim.Adam:
     """Adam with the multi-tensor update: the same values bit for bit as the per-tensor loop (tested),
-    in fewer operations."""
-    return torch.optim.Adam(net.parameters(), lr=lr, foreach=True)
+    in fewer operations. ``state``: an optimizer state to resume from; it keeps the multi-tensor update
+    even if saved before it (a loaded state brings back its own settings)."""
+    opt = torch.optim.Adam(net.parameters(), lr=lr, foreach=True)
+    if state is not None:
+        opt.load_state_dict(state)
+        for group in opt.param_groups:
+            group["foreach"] = True
+    return opt
 
 
 def value_fn(net: ValueNetwork, packed: bool):
@@ -344,13 +350,10 @@ def train(cfg: TrainConfig, out: Path, resume: bool = False, progress: bool = Tr
     planner = planner_for(net, meta={"policy": cfg.policy, "beta": cfg.beta})
     state = {"episode": 0, "step": 0, "grad_steps": 0, "best_score": -1e9, "wall_time": 0.0, "il": None}
     ckpt = out / "checkpoint.pt"
-    optimizer = adam(net, cfg.rl_lr)
-    if resume and ckpt.is_file():
-        blob = torch.load(ckpt, weights_only=False)
+    blob = torch.load(ckpt, weights_only=False) if resume and ckpt.is_file() else None
+    optimizer = adam(net, cfg.rl_lr, None if blob is None else blob["optimizer"])
+    if blob is not None:
         net.load_state_dict(blob["net"])
-        optimizer.load_state_dict(blob["optimizer"])
-        for g in optimizer.param_groups:  # a checkpoint from before the multi-tensor update (same values)
-            g["foreach"] = True
         state = blob["state"]
         gen.set_state(blob["gen"])
         print(f"resumed {out} at episode {state['episode']}")
@@ -359,7 +362,7 @@ def train(cfg: TrainConfig, out: Path, resume: bool = False, progress: bool = Tr
     # Polyak average of the weights: validated, selected and shipped (0 = use the raw weights)
     ema = torch.optim.swa_utils.AveragedModel(
         net, multi_avg_fn=torch.optim.swa_utils.get_ema_multi_avg_fn(cfg.ema_decay)) if cfg.ema_decay > 0 else None
-    if ema is not None and resume and ckpt.is_file() and blob.get("ema") is not None:
+    if ema is not None and blob is not None and blob.get("ema") is not None:
         ema.load_state_dict(blob["ema"])
 
     # 1) imitation learning from an ORCA robot --------------------------------------------------
