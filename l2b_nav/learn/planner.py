@@ -88,13 +88,14 @@ class Planner:
 
     def __init__(self, net: ValueNetwork, env_cfg: EnvConfig, gamma: float = 0.9, closest_only: bool = False,
                  bf16: bool = False, meta: dict | None = None, predict_beep: bool = True,
-                 value_bound: bool = False, response_tracking: bool = False, compliance_prior: float = 1.0):
+                 value_bound: bool = False, response_tracking: bool = False, compliance_prior: float = 1.0,
+                 response_pooling: float = 0.0):
         self.net = net.eval()
         self.gamma = gamma
         # per-pedestrian response estimate (learn.response): scales the predicted beep reaction and
         # never trusts a beep to clear the way before the pedestrian has been seen to respond
         self.response_tracking = bool(response_tracking)
-        self._tracker = ResponseTracker(env_cfg, compliance_prior)
+        self._tracker = ResponseTracker(env_cfg, compliance_prior, pooling=response_pooling)
         self.env_cfg = env_cfg  # sets the action table and the discount too
         self.closest_only = closest_only
         self.predict_beep = predict_beep  # ablation: False = the lookahead ignores the beep's effect
@@ -126,9 +127,14 @@ class Planner:
             raise ValueError(f"compliance_prior={value!r} is invalid: expected a number in [0, 1]")
         self._tracker.prior = value
 
+    @property
+    def response_pooling(self) -> float:
+        """Weight of the compliance prior in the crowd-wide estimate of unobserved pedestrians (0: off)."""
+        return self._tracker.pooling
+
     def new_tracker(self) -> ResponseTracker:
         """An independent response tracker with this planner's settings (one per robot / world)."""
-        return ResponseTracker(self.env_cfg, self.compliance_prior)
+        return ResponseTracker(self.env_cfg, self.compliance_prior, pooling=self.response_pooling)
 
     def reset(self) -> None:
         """A new episode: forget every pedestrian's observed response to beeps."""
@@ -145,7 +151,8 @@ class Planner:
                    closest_only=meta.get("closest_only", False), bf16=bf16, meta=meta,
                    predict_beep=meta.get("predict_beep", True), value_bound=meta.get("value_bound", False),
                    response_tracking=meta.get("response_tracking", False),
-                   compliance_prior=meta.get("compliance_prior", 1.0))
+                   compliance_prior=meta.get("compliance_prior", 1.0),
+                   response_pooling=meta.get("response_pooling", 0.0))
 
     @classmethod
     def untrained(cls, policy: str = "l2b_sarl", env_cfg: EnvConfig | None = None, seed: int = 0) -> Planner:
@@ -258,7 +265,7 @@ class Planner:
                 "network": self.net.sizes, "env": self.env_cfg.to_dict(),
                 "gamma": self.gamma, "closest_only": self.closest_only, "predict_beep": self.predict_beep,
                 "value_bound": self.value_bound, "response_tracking": self.response_tracking,
-                "compliance_prior": self.compliance_prior}
+                "compliance_prior": self.compliance_prior, "response_pooling": self.response_pooling}
 
 
 def _jsonable(x):

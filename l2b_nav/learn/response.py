@@ -6,7 +6,10 @@ compares the velocity it then observes for every pedestrian the beep reached wit
 that pedestrian had before it was beeped, projected on the escape direction, and divides by the
 push the reaction model predicts. That ratio, clipped to [0, 1], is one observation of the
 pedestrian's response; the estimate is their mean with a prior of ``prior`` worth
-``pseudo_count`` observations. The planner scales the predicted reaction by the estimate and,
+``pseudo_count`` observations. With ``pooling`` > 0 that prior is itself learnt from the crowd: a
+pedestrian not yet observed gets the mean response of all observations so far, with ``prior`` worth
+``pooling`` observations (a crowd in which nobody answered the first beeps is expected not to answer
+the next ones either, and one that answered is expected to). The planner scales the predicted reaction by the estimate and,
 with ``safe_beep``, checks the step for collisions as if pedestrians it has not yet seen respond
 did not react at all (``predictor.predict``).
 
@@ -27,10 +30,11 @@ MIN_PUSH = 0.1
 class ResponseTracker:
     """Per-id response estimate of one robot's pedestrians over one episode."""
 
-    def __init__(self, cfg: EnvConfig, prior: float = 1.0, pseudo_count: float = 0.25):
+    def __init__(self, cfg: EnvConfig, prior: float = 1.0, pseudo_count: float = 0.25, pooling: float = 0.0):
         if not 0.0 <= prior <= 1.0:
             raise ValueError(f"compliance prior={prior!r} is invalid: expected a number in [0, 1]")
-        self.cfg, self.prior, self.pseudo_count = cfg, float(prior), float(pseudo_count)
+        check_pooling(pooling)
+        self.cfg, self.prior, self.pseudo_count, self.pooling = cfg, float(prior), float(pseudo_count), float(pooling)
         self.reset()
 
     def reset(self) -> None:
@@ -58,9 +62,16 @@ class ResponseTracker:
             vel = {pid: v for pid, v in vel.items() if pid not in beeped}  # those were shaped by a beep
         self._free.update(vel)
 
+    def crowd_prior(self) -> float:
+        """The estimate of a pedestrian never observed: ``prior``, or with ``pooling`` the crowd's mean
+        observed response with ``prior`` worth ``pooling`` observations."""
+        if self.pooling <= 0.0 or not self._n:
+            return self.prior
+        return (self.pooling * self.prior + sum(self._sum.values())) / (self.pooling + sum(self._n.values()))
+
     def gains(self, ids: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(estimate in [0, 1], observed at least once) per id."""
-        k0, p0 = self.pseudo_count, self.prior
+        k0, p0 = self.pseudo_count, self.crowd_prior()
         ids = np.asarray(ids).tolist()
         if not self._n:  # nobody scored yet (most decisions): everyone at the prior
             return np.full(len(ids), (k0 * p0) / k0), np.zeros(len(ids), dtype=bool)
@@ -87,6 +98,12 @@ class ResponseTracker:
         for i, u, b, f in zip(rows.tolist(), unit[rows].tolist(), before.tolist(), push.tolist()):
             if f >= MIN_PUSH:
                 self._pending.append((int(ids[i]), u, b, f))
+
+
+def check_pooling(value) -> None:
+    """``pooling`` is a finite number >= 0 (0: each pedestrian's estimate starts at the fixed prior)."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0.0 <= float(value) < float("inf"):
+        raise ValueError(f"response_pooling={value!r} is invalid: expected a number >= 0 (0 = off; e.g. 1.0)")
 
 
 def default_ids(humans: np.ndarray, ids) -> np.ndarray:

@@ -34,6 +34,7 @@ from .network import ValueNetwork
 from .orca_policy import OrcaPolicy
 from .planner import POLICIES, Planner, pad_humans, value_ceiling
 from .replay import EpisodeStaging, ReplayMemory
+from .response import check_pooling
 from .vec import VecWorlds
 
 DEFAULT_CONFIG = PACKAGE_DIR.parent / "config" / "train.yaml"
@@ -86,6 +87,7 @@ class TrainConfig:
     response_tracking: bool = True  # per-pedestrian response estimate in the lookahead (learn.response)
     response_feature: bool = True  # the value network sees each estimate too (learn.features; with tracking)
     compliance_prior: float = 1.0  # assumed response of a pedestrian not yet beeped (response_tracking)
+    response_pooling: float = 0.0  # > 0: unobserved pedestrians get the crowd's observed response (learn.response)
     # validation / checkpoints
     val_every: int = 500
     val_cases: int = 100
@@ -116,6 +118,7 @@ class TrainConfig:
             raise ValueError(f"gamma={self.gamma} is invalid: expected a number in (0, 1)")
         if not (isinstance(self.compliance_prior, (int, float)) and 0.0 <= self.compliance_prior <= 1.0):
             raise ValueError(f"compliance_prior={self.compliance_prior!r} is invalid: expected a number in [0, 1]")
+        check_pooling(self.response_pooling)
         if not isinstance(self.env_mix, list) or not all(isinstance(w, dict) for w in self.env_mix):
             raise ValueError(f"env_mix={self.env_mix!r} is invalid: expected a list of env overrides, "
                              "e.g. [{compliance: 0.5}, {reaction: steer}]")
@@ -346,7 +349,7 @@ def train(cfg: TrainConfig, out: Path, resume: bool = False, progress: bool = Tr
     planner_for = functools.partial(Planner, env_cfg=env_cfg, gamma=cfg.gamma, bf16=cfg.bf16_acting,
                                     closest_only=cfg.closest_only, predict_beep=cfg.predict_beep,
                                     value_bound=cfg.value_bound, response_tracking=cfg.response_tracking,
-                                    compliance_prior=cfg.compliance_prior)
+                                    compliance_prior=cfg.compliance_prior, response_pooling=cfg.response_pooling)
     planner = planner_for(net, meta={"policy": cfg.policy, "beta": cfg.beta})
     state = {"episode": 0, "step": 0, "grad_steps": 0, "best_score": -1e9, "wall_time": 0.0, "il": None}
     ckpt = out / "checkpoint.pt"
