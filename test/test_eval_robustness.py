@@ -45,6 +45,8 @@ def test_robustness_rejects_bad_values(capsys):
     assert "--worlds rainy is invalid" in capsys.readouterr().err
     assert main(["robustness", "--policy", "l2b_sarl", "--compliance-prior", "1.5", "--cases", "1"]) == 2
     assert "--compliance-prior=1.5" in capsys.readouterr().err
+    assert main(["robustness", "--policy", "l2b_sarl", "--response-pooling", "-2", "--cases", "1"]) == 2
+    assert "--response-pooling=-2.0 is invalid" in capsys.readouterr().err
     assert main(["robustness", "--policy", "l2b_sarl", "--env-set", "beep=false", "--cases", "1"]) == 2
     assert "--beep-override never" in capsys.readouterr().err
     assert resolve_worlds(["bar", "evac_c1.0", "gaussian_c1.0"]) == BAR_WORLDS + ["gaussian_c1.0"]

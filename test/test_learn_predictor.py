@@ -84,10 +84,11 @@ def test_gain_scales_the_reaction_and_unverified_pedestrians_are_not_trusted():
     np.testing.assert_array_equal(unsure.humans, full.humans)  # the next state keeps the estimate
 
 
-def tracker_after_one_beep(compliance: float, reaction: str = "evac") -> tuple[ResponseTracker, World]:
+def tracker_after_one_beep(compliance: float, reaction: str = "evac", pooling: float = 0.0
+                           ) -> tuple[ResponseTracker, World]:
     cfg = EnvConfig(reaction=reaction, compliance=compliance)
     w = moving_world(cfg)
-    tr = ResponseTracker(cfg, prior=1.0)
+    tr = ResponseTracker(cfg, prior=1.0, pooling=pooling)
     ids = np.arange(3)
     tr.observe(w.human_states(), ids)
     robot, humans = w.robot_state(), w.human_states()
@@ -108,6 +109,43 @@ def test_tracker_learns_who_responds():
     deaf.reset()
     g, ver = deaf.gains(np.arange(3))
     assert not ver.any() and (g == 1.0).all()
+
+
+def test_pooled_tracker_expects_the_crowd_to_answer_as_it_did():
+    """With pooling, pedestrians not yet beeped take the crowd's observed response (prior 1 worth one
+    observation): one deaf pedestrian halves everyone else's estimate; one who answered keeps it at 1.
+    Without pooling they stay at the prior, whatever the others did."""
+    deaf, _ = tracker_after_one_beep(0.0, pooling=1.0)
+    assert deaf.crowd_prior() == pytest.approx(0.5, abs=1e-6)  # (1 * 1.0 + 0) / (1 + 1)
+    g, ver = deaf.gains(np.arange(3))
+    assert ver.tolist() == [True, False, False]
+    assert g[1] == g[2] == pytest.approx(0.5, abs=1e-6)
+    assert g[0] == pytest.approx(0.25 * 0.5 / 1.25, abs=1e-6)  # its own observation on top of the crowd prior
+    heard, _ = tracker_after_one_beep(1.0, pooling=1.0)
+    g, _ = heard.gains(np.arange(3))
+    assert g[1] == g[2] == pytest.approx(1.0, abs=1e-6)
+    alone, _ = tracker_after_one_beep(0.0, pooling=0.0)
+    assert alone.crowd_prior() == 1.0 and alone.gains(np.arange(3))[0][1] == 1.0
+    deaf.reset()
+    assert deaf.crowd_prior() == 1.0
+    for bad in (-0.5, float("nan"), float("inf"), True, "1"):
+        with pytest.raises(ValueError, match="response_pooling=.* is invalid"):
+            ResponseTracker(EnvConfig(), pooling=bad)
+
+
+def test_response_pooling_is_saved_with_the_model(tmp_path):
+    from l2b_nav.learn.planner import load_planner
+
+    planner = Planner.untrained("l2b_sarl")
+    assert planner.response_pooling == 0.0 and planner.file_signature()["response_pooling"] == 0.0
+    planner.response_tracking = True
+    planner.response_pooling = 2.0
+    assert planner.new_tracker().pooling == 2.0
+    back = load_planner("l2b_sarl", model_path=planner.save(tmp_path / "m.pt"))
+    assert back.response_pooling == 2.0 and back.new_tracker().pooling == 2.0
+    with pytest.raises(ValueError, match="response_pooling=-1.0 is invalid"):
+        planner.response_pooling = -1.0
+    assert planner.response_pooling == 2.0  # a bad value keeps the old one
 
 
 def test_tracker_follows_ids_not_rows():

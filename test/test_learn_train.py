@@ -356,6 +356,7 @@ def test_env_mix_worlds_and_response_tracking_reach_training_and_the_model(tmp_p
                                               ({"env_mix": [{"loudness": 1}]}, "loudness"),
                                               ({"env_mix": {"compliance": 0.5}}, "env_mix="),
                                               ({"compliance_prior": 1.5}, "compliance_prior=1.5"),
+                                              ({"response_pooling": -1.0}, "response_pooling=-1.0"),
                                               ({"response_tracking": "yes"}, "response_tracking='yes'")])
 def test_bad_robustness_settings_are_rejected(change, word):
     with pytest.raises(ValueError, match=word):

@@ -35,6 +35,10 @@ class BeepOverride:
     def compliance_prior(self, value) -> None:
         self.planner.compliance_prior = value
 
+    @property
+    def response_pooling(self):
+        return getattr(self.planner, "response_pooling", None)
+
     def reset(self) -> None:
         if hasattr(self.planner, "reset"):
             self.planner.reset()

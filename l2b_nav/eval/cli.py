@@ -45,6 +45,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="ablation: per-pedestrian beep-response estimate in the lookahead (default: as trained)")
     p.add_argument("--compliance-prior", type=float, default=None,
                    help="assumed response [0, 1] of a pedestrian not yet beeped (default: the model's)")
+    p.add_argument("--response-pooling", type=float, default=None,
+                   help="> 0: a pedestrian not yet beeped gets the crowd's mean observed response, the prior worth "
+                        "this many observations; 0 = off (default: the model's)")
     p.add_argument("--env", type=Path, default=None, help="env YAML for the orca baseline (default config/env.yaml)")
     p.add_argument("--stored", action="store_true",
                    help="write the model's own final test table (measured by train on test cases 0..cases-1, kept "
@@ -52,7 +55,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def _load_trained(policy, beta, model, override=None, env_set=None, query_env=False, value_bound=None,
-                  response_tracking=None, compliance_prior=None):
+                  response_tracking=None, compliance_prior=None, response_pooling=None):
     from ..learn.planner import load_planner
 
     if query_env and override:
@@ -75,6 +78,8 @@ def _load_trained(policy, beta, model, override=None, env_set=None, query_env=Fa
         planner.response_tracking = response_tracking == "on"
     if compliance_prior is not None:
         planner.compliance_prior = compliance_prior
+    if response_pooling is not None:
+        planner.response_pooling = response_pooling
     if query_env:
         from ..learn.query_env import QueryEnvPlanner
 
@@ -142,6 +147,7 @@ def _main_stored(args: argparse.Namespace) -> int:
                                      ("--query-env", args.query_env), ("--value-bound", args.value_bound),
                                      ("--response-tracking", args.response_tracking),
                                      ("--compliance-prior", args.compliance_prior is not None),
+                                     ("--response-pooling", args.response_pooling is not None),
                                      ("--stream val", args.stream != "test"), ("--first-case", args.first_case != 0),
                                      ("--policy orca", args.policy == "orca"), ("--plots", args.plots)) if on]
     if changed:
@@ -178,9 +184,11 @@ def stored_table(model: Path, humans: list[int], cases: int) -> dict:
             "wall_time_s": meta.get("final_eval_s")}
 
 
-def check_compliance_prior(value) -> None:
+def check_compliance_prior(value, pooling=None) -> None:
     if value is not None and not 0.0 <= value <= 1.0:
         raise ValueError(f"--compliance-prior={value} is invalid: expected a number in [0, 1]")
+    if pooling is not None and not 0.0 <= pooling < float("inf"):
+        raise ValueError(f"--response-pooling={pooling} is invalid: expected a number >= 0 (0 = off, e.g. 1.0)")
 
 
 def _parse_env_set(items: list[str]) -> dict:
@@ -200,18 +208,20 @@ def main(args: argparse.Namespace) -> int:
         if args.beta is not None:
             env_cfg = env_cfg.replace(beta=args.beta)
         env_cfg = env_cfg.replace(**env_set)
-        if args.value_bound is not None or args.response_tracking is not None or args.compliance_prior is not None:
+        if args.value_bound is not None or args.response_tracking is not None or args.compliance_prior is not None \
+                or args.response_pooling is not None:
             raise ValueError("--value-bound applies to a learned value (sarl, l2b_sarl), and so do "
-                             "--response-tracking and --compliance-prior; the orca baseline has none")
+                             "--response-tracking, --compliance-prior and --response-pooling; the orca baseline "
+                             "has none")
         loader, largs = _orca, (env_cfg.to_dict(),)
         planner = _orca(env_cfg.to_dict())
         model = None
     else:
         if args.policy == "sarl" and args.beta is not None and args.model is None:
             raise ValueError("--beta selects an L2B-SARL model; SARL has no beep and one bundled model")
-        check_compliance_prior(args.compliance_prior)
+        check_compliance_prior(args.compliance_prior, args.response_pooling)
         largs = (args.policy, args.beta, args.model, args.beep_override, env_set, args.query_env, args.value_bound,
-                 args.response_tracking, args.compliance_prior)
+                 args.response_tracking, args.compliance_prior, args.response_pooling)
         planner = _load_trained(*largs)
         loader = _load_trained
         model = str(_model_file(args))
@@ -222,6 +232,7 @@ def main(args: argparse.Namespace) -> int:
                    "value_bound": None if args.policy == "orca" else bool(planner.meta.get("value_bound", False)),
                    "response_tracking": bool(getattr(planner, "response_tracking", False)),
                    "compliance_prior": getattr(planner, "compliance_prior", None),
+                   "response_pooling": getattr(planner, "response_pooling", None),
                    "lookahead": "query_env" if args.query_env else "predictor",
                    "env_set": args.env_set, "stream": args.stream, "first_case": args.first_case,
                    "wall_time_s": round(time.time() - t0, 1)})

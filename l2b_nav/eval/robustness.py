@@ -48,6 +48,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="ablation: per-pedestrian beep-response estimate (default: as trained)")
     p.add_argument("--compliance-prior", type=float, default=None,
                    help="assumed response [0, 1] of a pedestrian not yet beeped (default: the model's)")
+    p.add_argument("--response-pooling", type=float, default=None,
+                   help="> 0: a pedestrian not yet beeped gets the crowd's mean observed response "
+                        "(default: the model's)")
     p.add_argument("--beep-override", choices=("never", "front"), default=None,
                    help="ablation: suppress every beep, or beep whenever someone is in the front half-disc")
     p.add_argument("--workers", type=int, default=None, help="processes (default: all cores)")
@@ -76,7 +79,7 @@ def main(args: argparse.Namespace) -> int:
     extra = _parse_env_set(args.env_set)
     if "beep" in extra:
         raise ValueError(f"--env-set beep={extra['beep']} is invalid: use --beep-override never to suppress beeps")
-    check_compliance_prior(args.compliance_prior)
+    check_compliance_prior(args.compliance_prior, args.response_pooling)
     if args.policy == "sarl" and args.beta is not None and args.model is None:
         raise ValueError("--beta selects an L2B-SARL model; SARL has no beep and one bundled model")
     from ..learn.planner import bundled_model_path
@@ -84,13 +87,14 @@ def main(args: argparse.Namespace) -> int:
     model = args.model if args.model else bundled_model_path(args.policy, args.beta)
     model = model / "model.pt" if Path(model).is_dir() else model
     base = _load_trained(args.policy, args.beta, args.model, args.beep_override, None, False, None,
-                         args.response_tracking, args.compliance_prior)
+                         args.response_tracking, args.compliance_prior, args.response_pooling)
     beeps = base.env_cfg.beep and args.beep_override != "never"
     out = {"policy": args.policy, "beta": base.env_cfg.beta if args.policy == "l2b_sarl" else None,
            "model": str(model), **provenance(str(model)), "stream": args.stream, "first_case": args.first_case,
            "cases": args.cases, "beep_override": args.beep_override,
            "response_tracking": bool(getattr(base, "response_tracking", False)),
-           "compliance_prior": getattr(base, "compliance_prior", None), "worlds": {}}
+           "compliance_prior": getattr(base, "compliance_prior", None),
+           "response_pooling": getattr(base, "response_pooling", None), "worlds": {}}
     done: dict[tuple, dict] = {}
     for name in names:
         env_set = {**WORLDS[name][0], **extra}
@@ -101,7 +105,7 @@ def main(args: argparse.Namespace) -> int:
             note = f"same episodes as {done[key]['name']} (the policy never beeps)"
         else:
             largs = (args.policy, args.beta, args.model, args.beep_override, env_set, False, None,
-                     args.response_tracking, args.compliance_prior)
+                     args.response_tracking, args.compliance_prior, args.response_pooling)
             table = evaluate(_load_trained, largs, args.humans, args.cases, args.first_case, args.workers,
                              args.stream)
             note = None

@@ -20,7 +20,7 @@ from ..sim.reward import return_bound
 from .features import FEATURE_LAYOUT, FEATURE_LAYOUT_RESPONSE, HUMAN_DIM, LAYOUTS, closest_only, rotate, to_tensors
 from .network import ValueNetwork
 from .predictor import predict
-from .response import ResponseTracker, default_ids
+from .response import ResponseTracker, check_pooling, default_ids
 
 FORMAT_VERSION = 1
 MODELS_DIR = PACKAGE_DIR / "models"
@@ -131,6 +131,11 @@ class Planner:
     def response_pooling(self) -> float:
         """Weight of the compliance prior in the crowd-wide estimate of unobserved pedestrians (0: off)."""
         return self._tracker.pooling
+
+    @response_pooling.setter
+    def response_pooling(self, value: float) -> None:
+        check_pooling(value)
+        self._tracker.pooling = float(value)
 
     def new_tracker(self) -> ResponseTracker:
         """An independent response tracker with this planner's settings (one per robot / world)."""

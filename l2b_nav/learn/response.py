@@ -9,9 +9,9 @@ pedestrian's response; the estimate is their mean with a prior of ``prior`` wort
 ``pseudo_count`` observations. With ``pooling`` > 0 that prior is itself learnt from the crowd: a
 pedestrian not yet observed gets the mean response of all observations so far, with ``prior`` worth
 ``pooling`` observations (a crowd in which nobody answered the first beeps is expected not to answer
-the next ones either, and one that answered is expected to). The planner scales the predicted reaction by the estimate and,
-with ``safe_beep``, checks the step for collisions as if pedestrians it has not yet seen respond
-did not react at all (``predictor.predict``).
+the next ones either, and one that answered is expected to). The planner scales the predicted
+reaction by the estimate and, with ``safe_beep``, checks the step for collisions as if pedestrians it
+has not yet seen respond did not react at all (``predictor.predict``).
 
 Only observations are used (positions and velocities by pedestrian id), so the same code runs in
 training, in the evaluator and in the ROS policy node (``/humans`` carries ids).
