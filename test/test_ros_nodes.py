@@ -679,6 +679,30 @@ def test_assumed_compliance_default_override_and_model_switch():
             assert explicit.planner.compliance_prior == 0.6
 
 
+def test_response_pooling_follows_the_model_unless_set(tmp_path):
+    """response_pooling defaults to the loaded model's value, follows a model switch, and a value the user
+    set survives one; a negative value is refused with the old one kept."""
+    from l2b_nav.learn.planner import load_planner
+
+    pooled = load_planner("l2b_sarl", 0.2, num_threads=1)
+    pooled.response_pooling = 2.0
+    path = pooled.save(tmp_path / "pooled.pt")
+    with ros_context() as (ctx, ex):
+        node = PolicyNode(planner=load_planner("l2b_sarl", 0.2, num_threads=1), context=ctx,
+                          parameter_overrides=[Parameter("use_sim_time", value=False)])
+        ex.add_node(node)
+        assert node.get_parameter("response_pooling").value == 0.0 == node.planner.response_pooling
+        assert node.set_parameters([Parameter("model_path", value=str(path))])[0].successful
+        assert node.get_parameter("response_pooling").value == 2.0 == node.planner.response_pooling
+        res = node.set_parameters([Parameter("response_pooling", value=-1.0)])[0]
+        assert not res.successful and node.planner.response_pooling == 2.0
+        assert node.set_parameters([Parameter("response_pooling", value=0.5)])[0].successful
+        assert node.planner.response_pooling == 0.5 and node.planner.new_tracker().pooling == 0.5
+        assert node.set_parameters([Parameter("model_path", value="")])[0].successful  # explicit: survives
+        assert node.get_parameter("response_pooling").value == 0.5 == node.planner.response_pooling
+        assert node.get_parameter("assumed_compliance").value == node.planner.compliance_prior == 1.0
+
+
 # -- end to end --------------------------------------------------------------------------------------
 def test_beep_reaches_crowd_sim_end_to_end_without_use_sim_time():
     """The card's commands: crowd_sim + policy with no extra flag (the policy follows /clock)."""

@@ -166,6 +166,13 @@ POLICY_SPECS: dict[str, Spec] = {
 ASSUMED_COMPLIANCE = Spec(float, "assumed probability that a pedestrian never beeped before responds to a beep "
                                  "(default: the model's compliance_prior; an explicit value survives a model "
                                  "switch)", 0.0, 1.0)
+RESPONSE_POOLING = Spec(float, "> 0: a pedestrian never beeped before is expected to respond as the crowd has so "
+                               "far (its mean observed response, the assumed compliance worth this many "
+                               "observations); 0 = off (default: the model's response_pooling; an explicit value "
+                               "survives a model switch)", 0.0, 100.0)
+#: policy parameters whose default is a setting of the loaded model: parameter -> (planner attribute, spec)
+MODEL_KNOBS = {"assumed_compliance": ("compliance_prior", ASSUMED_COMPLIANCE),
+               "response_pooling": ("response_pooling", RESPONSE_POOLING)}
 
 BUILTIN_SIM_DEFAULTS = {"mode": "lockstep", "real_time_factor": 1.0, "episodes": 0, "first_case": 0,
                         "cmd_timeout": 2.0, "frame_id": "map", "plots_dir": "", "cmd_vel_frame": "body",

@@ -36,8 +36,8 @@ from std_msgs.msg import Bool
 from l2b_nav.ros import conversions as conv
 from l2b_nav.ros.crowd_sim_node import CMD_QOS, LATCHED_QOS, OBS_QOS
 from l2b_nav.ros.params import (
-    ASSUMED_COMPLIANCE,
     BUILTIN_POLICY_DEFAULTS,
+    MODEL_KNOBS,
     POLICY_SPECS,
     ParameterError,
     declare,
@@ -99,17 +99,16 @@ class PolicyNode(Node):
         self.p = declare(self, POLICY_SPECS, values, read_only=READ_ONLY)
         overrides = getattr(self, "_parameter_overrides", {})  # -p / --params-file / parameter_overrides
         self._sim_time_explicit = "use_sim_time" in overrides
-        self._compliance_explicit = "assumed_compliance" in overrides
+        self._knobs_explicit = {name for name in MODEL_KNOBS if name in overrides}  # the user's: kept on switches
         self._auto_clock = False  # True while this node itself changes use_sim_time
         self._clock_gone = 0
         self._pending = None  # (model key, planner or None, error) loaded by the pre-set callback
-        self._auto_compliance = False  # the pending set's assumed_compliance came with a model switch
+        self._auto_knobs: set[str] = set()  # knobs the pending set carries because a model switch brought them
         if planner is None:
             planner = self._load(self.p)
         self._install(planner)
-        value = declare(self, {"assumed_compliance": ASSUMED_COMPLIANCE},
-                        {"assumed_compliance": float(getattr(planner, "compliance_prior", 1.0))})
-        self._apply_compliance(value["assumed_compliance"])
+        declare(self, {name: spec for name, (_, spec) in MODEL_KNOBS.items()}, self._model_knobs(planner))
+        self._apply_knobs()
         self.add_pre_set_parameters_callback(self._pre_set_parameters)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.add_post_set_parameters_callback(self._post_set_parameters)
@@ -192,15 +191,24 @@ class PolicyNode(Node):
         if callable(reset):
             reset()
 
-    def _apply_compliance(self, value: float) -> None:
-        if hasattr(self.planner, "compliance_prior"):
-            self.planner.compliance_prior = float(value)
+    @staticmethod
+    def _model_knobs(planner) -> dict:
+        """The model's own value of each :data:`MODEL_KNOBS` parameter (a planner without the setting: what
+        a model that predates it did, compliance 1.0 and no pooling)."""
+        fallback = {"compliance_prior": 1.0, "response_pooling": 0.0}
+        return {name: float(getattr(planner, attr, fallback[attr])) for name, (attr, _) in MODEL_KNOBS.items()}
+
+    def _apply_knobs(self) -> None:
+        for name, (attr, _) in MODEL_KNOBS.items():
+            if hasattr(self.planner, attr):
+                setattr(self.planner, attr, float(self.get_parameter(name).value))
 
     # -- parameters --------------------------------------------------------------------------------
     def _pre_set_parameters(self, params: list[Parameter]) -> list[Parameter]:
         """Load the model a policy/beta/model_path change asks for (before validation, so that the new
-        model's compliance_prior can be set alongside unless the user chose assumed_compliance)."""
-        self._pending, self._auto_compliance = None, False
+        model's compliance_prior and response_pooling can be set alongside unless the user chose
+        assumed_compliance / response_pooling)."""
+        self._pending, self._auto_knobs = None, set()
         names = {prm.name for prm in params}
         if not names & set(MODEL_PARAMS):
             return params
@@ -224,15 +232,16 @@ class PolicyNode(Node):
             self._pending = (key, None, f"model not switched: {_one_line(exc)}")
             return params
         self._pending = (key, planner, None)
-        if not self._compliance_explicit and "assumed_compliance" not in names \
-                and hasattr(planner, "compliance_prior"):
-            self._auto_compliance = True  # the new model's own value, not the user's choice
-            params = [*params, Parameter("assumed_compliance", value=float(planner.compliance_prior))]
+        own = self._model_knobs(planner)
+        for name, (attr, _) in MODEL_KNOBS.items():
+            if name not in self._knobs_explicit and name not in names and hasattr(planner, attr):
+                self._auto_knobs.add(name)  # the new model's own value, not the user's choice
+                params = [*params, Parameter(name, value=own[name])]
         return params
 
     def _on_set_parameters(self, params):
         from rcl_interfaces.msg import SetParametersResult
-        specs = {**POLICY_SPECS, "assumed_compliance": ASSUMED_COMPLIANCE}
+        specs = {**POLICY_SPECS, **{name: spec for name, (_, spec) in MODEL_KNOBS.items()}}
         new = dict(self.p)
         for prm in params:
             if prm.name in READ_ONLY:
@@ -267,13 +276,12 @@ class PolicyNode(Node):
             self.estimator.max_speed = self.p["max_human_speed"]
             self.estimator.forget_s = self.p["observation_timeout"]
         pending, self._pending = self._pending, None
-        auto, self._auto_compliance = self._auto_compliance, False
+        auto, self._auto_knobs = self._auto_knobs, set()
         if pending is not None and pending[1] is not None and names & set(MODEL_PARAMS):
             self._install(pending[1])  # between two decisions: callbacks never run during one
             self.get_logger().info(f"model switched: {self._model_line()}")
-        if "assumed_compliance" in names and not auto:
-            self._compliance_explicit = True  # the user's value: it survives later model switches
-        self._apply_compliance(self.get_parameter("assumed_compliance").value)
+        self._knobs_explicit |= (names & set(MODEL_KNOBS)) - auto  # the user's values survive later model switches
+        self._apply_knobs()
 
     # -- clock -------------------------------------------------------------------------------------
     def _sim_time(self) -> bool:
