@@ -24,4 +24,14 @@ for m in "l2b_sarl --beta 0.2" "l2b_sarl --model l2b_nav/models/l2b_sarl_beta0.2
   grid --policy $m --worlds bar --cases 500 --json "$d/${name}_bar.json"
   grid --policy $m --worlds evac_c0.25 steer_c0.5 gaussian_c1.0 --cases 200 --json "$d/${name}_held_out.json"
 done
+# response pooling at decision time (results §R⁗): validation grids of the bundled model, then the
+# validation winner's test grids (the prior-0.0 and trained-variant files of §R′ are written as their section says)
+for p in 0.1 0.25 1; do
+  grid --policy l2b_sarl --beta 0.2 --worlds bar --stream val --first-case 2000 --cases 200 --response-pooling "$p" \
+       --json "$d/selection/seed2_pool${p}_val.json"
+done
+$py -m l2b_nav report --rank "$d"/selection/seed2_val.json "$d"/selection/seed2_pool*_val.json "$out/sarl_val.json"
+grid --policy l2b_sarl --beta 0.2 --worlds bar --cases 500 --response-pooling 0.1 --json "$d/l2b_sarl_beta0.2_pool0.1_bar.json"
+grid --policy l2b_sarl --beta 0.2 --worlds evac_c0.25 steer_c0.5 gaussian_c1.0 --cases 200 --response-pooling 0.1 \
+     --json "$d/l2b_sarl_beta0.2_pool0.1_held_out.json"
 $py -m l2b_nav report "$d"/*_bar.json
