@@ -140,6 +140,22 @@ def test_forward_equals_the_sequential_modules_bit_for_bit(human_dim):
             assert torch.equal(a, c)
 
 
+@pytest.mark.parametrize("bf16", [False, True])
+def test_forward_without_a_mask_equals_an_all_true_mask_bit_for_bit(bf16):
+    """mask None (one robot's lookahead: every row a real human) skips the masking operations and gives the
+    same values and gradients bit for bit, in fp32 and under the bf16 autocast of acting."""
+    torch.manual_seed(3)
+    net = ValueNetwork(human_dim=9)
+    for b, n in ((17, 20), (1, 1), (17, 7), (32, 13), (3, 3)):
+        s, h = torch.randn(b, 6) * 3, torch.randn(b, n, 9) * 3
+        with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
+            bare, masked = net(s, h, None), net(s, h, torch.ones(b, n, dtype=torch.bool))
+        assert torch.equal(bare, masked)
+        for a, c in zip(torch.autograd.grad(bare.float().sum(), list(net.parameters())),
+                        torch.autograd.grad(masked.float().sum(), list(net.parameters()))):
+            assert torch.equal(a, c)
+
+
 def test_a_copied_network_computes_with_its_own_layers():
     """The training's target network is a deepcopy: its forward pass must use the copy's weights."""
     import copy

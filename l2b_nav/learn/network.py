@@ -40,11 +40,17 @@ class ValueNetwork(nn.Module):
         self._linears = tuple(tuple(m for m in seq if isinstance(m, nn.Linear))
                               for seq in (self.mlp1, self.mlp2, self.attention, self.mlp3))
 
-    def forward(self, self_f: torch.Tensor, human_f: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+    def forward(self, self_f: torch.Tensor, human_f: torch.Tensor, mask: torch.Tensor | None) -> torch.Tensor:
+        """``mask`` None: every row of ``human_f`` is a real human (N >= 1), as in one robot's lookahead;
+        the same values bit for bit as an all-true mask (tested), without the masking operations."""
         # The layers are applied with functional calls instead of through nn.Sequential: the same
         # operations in the same order (bit for bit, tested), without the per-module call overhead.
         beside = _beside_humans  # a per-state row next to each of its N humans: (B, d) -> (B, 1, d)
         e, h = self._embed(human_f, self_f, beside)  # (B, N, 100), (B, N, 50)
+        if mask is None:  # x * 1 and a count of N: what the masked lines below compute for an all-true mask
+            mean = e.sum(1) / e.new_full((e.shape[0], 1), float(e.shape[1]))
+            weights = torch.softmax(self._scores(e, mean, beside), dim=1)
+            return self._value(self_f, (weights[..., None] * h).sum(1))
         m = mask.to(e.dtype)[..., None]
         count = m.sum(1).clamp(min=1.0)
         mean = (e * m).sum(1) / count  # (B, 100)
