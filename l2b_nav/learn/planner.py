@@ -188,8 +188,8 @@ class Planner:
         if self.closest_only:
             mask = closest_only(human_f, mask)
         s, h, m = to_tensors(self_f, human_f, mask)
-        if mask.all():  # every row a real human (one robot's lookahead): no masking needed, same bits
-            m = None
+        if mask.all() and isinstance(self.net, ValueNetwork):  # every row a real human: no masking, same bits
+            m = None  # (other value modules keep the (self, human, mask) contract)
         with torch.inference_mode():
             if not self.bf16:  # no autocast context at all (even disabled, entering one costs ~4 us)
                 return self.net(s, h, m)
