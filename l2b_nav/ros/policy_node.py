@@ -37,6 +37,7 @@ from l2b_nav.ros import conversions as conv
 from l2b_nav.ros.crowd_sim_node import CMD_QOS, LATCHED_QOS, OBS_QOS
 from l2b_nav.ros.params import (
     BUILTIN_POLICY_DEFAULTS,
+    MODEL_KNOB_SPECS,
     MODEL_KNOBS,
     POLICY_SPECS,
     ParameterError,
@@ -107,7 +108,7 @@ class PolicyNode(Node):
         if planner is None:
             planner = self._load(self.p)
         self._install(planner)
-        declare(self, {name: spec for name, (_, spec) in MODEL_KNOBS.items()}, self._model_knobs(planner))
+        declare(self, MODEL_KNOB_SPECS, self._model_knobs(planner))
         self._apply_knobs()
         self.add_pre_set_parameters_callback(self._pre_set_parameters)
         self.add_on_set_parameters_callback(self._on_set_parameters)
@@ -194,12 +195,11 @@ class PolicyNode(Node):
     @staticmethod
     def _model_knobs(planner) -> dict:
         """The model's own value of each :data:`MODEL_KNOBS` parameter (a planner without the setting: what
-        a model that predates it did, compliance 1.0 and no pooling)."""
-        fallback = {"compliance_prior": 1.0, "response_pooling": 0.0}
-        return {name: float(getattr(planner, attr, fallback[attr])) for name, (attr, _) in MODEL_KNOBS.items()}
+        a model that predates it did)."""
+        return {name: float(getattr(planner, attr, legacy)) for name, (attr, _, legacy) in MODEL_KNOBS.items()}
 
     def _apply_knobs(self) -> None:
-        for name, (attr, _) in MODEL_KNOBS.items():
+        for name, (attr, _, _) in MODEL_KNOBS.items():
             if hasattr(self.planner, attr):
                 setattr(self.planner, attr, float(self.get_parameter(name).value))
 
@@ -233,7 +233,7 @@ class PolicyNode(Node):
             return params
         self._pending = (key, planner, None)
         own = self._model_knobs(planner)
-        for name, (attr, _) in MODEL_KNOBS.items():
+        for name, (attr, _, _) in MODEL_KNOBS.items():
             if name not in self._knobs_explicit and name not in names and hasattr(planner, attr):
                 self._auto_knobs.add(name)  # the new model's own value, not the user's choice
                 params = [*params, Parameter(name, value=own[name])]
@@ -241,7 +241,7 @@ class PolicyNode(Node):
 
     def _on_set_parameters(self, params):
         from rcl_interfaces.msg import SetParametersResult
-        specs = {**POLICY_SPECS, **{name: spec for name, (_, spec) in MODEL_KNOBS.items()}}
+        specs = {**POLICY_SPECS, **MODEL_KNOB_SPECS}
         new = dict(self.p)
         for prm in params:
             if prm.name in READ_ONLY:
@@ -277,11 +277,13 @@ class PolicyNode(Node):
             self.estimator.forget_s = self.p["observation_timeout"]
         pending, self._pending = self._pending, None
         auto, self._auto_knobs = self._auto_knobs, set()
-        if pending is not None and pending[1] is not None and names & set(MODEL_PARAMS):
+        switched = pending is not None and pending[1] is not None and bool(names & set(MODEL_PARAMS))
+        if switched:
             self._install(pending[1])  # between two decisions: callbacks never run during one
             self.get_logger().info(f"model switched: {self._model_line()}")
         self._knobs_explicit |= (names & set(MODEL_KNOBS)) - auto  # the user's values survive later model switches
-        self._apply_knobs()
+        if switched or names & set(MODEL_KNOBS):
+            self._apply_knobs()
 
     # -- clock -------------------------------------------------------------------------------------
     def _sim_time(self) -> bool:
