@@ -11,6 +11,7 @@ policy:
     latency_report_period: 30.0  # wall s between decision-latency logs (p50/p99)
     trigger: auto                # stamp (crowd_sim pairs) | rate (timer, robot) | auto: stamp on sim time, else rate
     control_rate: 0.0            # Hz of trigger rate; 0.0 = 1 / time_step of the model (4 Hz)
+    prewarm: 0.005               # s before each rate tick: score the latest inputs once (discarded) so the tick finds warm caches; 0 = off
     cmd_vel_frame: body          # body (REP 103) | world (/odom's header.frame_id)
     default_human_radius: 0.3    # m, for /humans clouds without a radius field
     max_human_speed: 2.0         # m/s, clouds without vx, vy: association gate between clouds

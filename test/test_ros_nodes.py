@@ -548,6 +548,67 @@ def test_rate_trigger_estimates_velocities_of_a_detector_cloud():
         assert ids is not None and len(set(ids.tolist())) == 2  # nearest-neighbour tracks keep ids
 
 
+class SideEffectPlanner(StubPlanner):
+    """A planner whose decide takes observe/record (the real one's signature): the node may pre-warm it."""
+
+    def __init__(self, fail_prewarm=False, **kw):
+        super().__init__(**kw)
+        self.fail_prewarm = fail_prewarm
+
+    def decide(self, robot, humans, t, ids=None, observe=True, record=True):
+        if not record and self.fail_prewarm:
+            raise RuntimeError("prewarm boom")
+        d = super().decide(robot, humans, t, ids)
+        self.calls[-1].observe, self.calls[-1].record = observe, record
+        return d
+
+
+def _rate_run(prewarm, planner, ticks=8):
+    with ros_context() as (ctx, ex):
+        node, sim, spin = policy_setup(ctx, ex, planner, trigger="rate", control_rate=20.0, prewarm=prewarm,
+                                       cmd_vel_frame="world")
+        published = []
+        publish = node.pub_cmd.publish
+        node.pub_cmd.publish = lambda msg: (published.append(msg), publish(msg))  # every /cmd_vel the node sends
+        sim.send_goal(time.time_ns())
+        deadline = time.monotonic() + 10
+        while node.decisions < ticks and time.monotonic() < deadline:
+            sim.send_odom(time.time_ns())
+            sim.send_humans(time.time_ns())
+            spin(0.01)
+        return node, published, node.latency_stats()
+
+
+def test_rate_trigger_prewarm_scores_before_each_tick_without_side_effects():
+    planner = SideEffectPlanner(vx=0.0, vy=1.0)
+    node, cmds, stats = _rate_run(0.01, planner)
+    warm = [c for c in planner.calls if not c.record]
+    real = [c for c in planner.calls if c.record]
+    assert len(real) >= 8 and node.decisions == len(real)
+    assert len(warm) >= len(real) - 2 and node.prewarms == len(warm)  # one per tick after the first
+    assert all(c.observe is False for c in warm)  # never scores responses, never records a beep
+    assert len(cmds) == len(real) + node.stops  # a prewarm publishes nothing
+    gaps = []
+    for w in warm:  # each prewarm is followed by its tick's decision on the same inputs, ~10 ms later
+        nxt = min((c for c in real if c.wall_ns > w.wall_ns), key=lambda c: c.wall_ns, default=None)
+        if nxt is not None:
+            gaps.append((nxt.wall_ns - w.wall_ns) * 1e-9)
+            np.testing.assert_allclose(w.humans[:, 2:], nxt.humans[:, 2:])
+    assert gaps and 0.002 < float(np.median(gaps)) < 0.04, gaps
+    assert stats["tick_to_publish_p50_ms"] >= stats["p50_ms"] and stats["prewarms"] == len(warm)
+
+
+def test_rate_trigger_prewarm_off_and_failing_prewarm_harmless():
+    planner = SideEffectPlanner(vx=0.0, vy=1.0)
+    node, cmds, _ = _rate_run(0.0, planner)
+    assert all(c.record for c in planner.calls) and node.prewarms == 0
+    planner = SideEffectPlanner(vx=0.0, vy=1.0, fail_prewarm=True)
+    node, cmds, _ = _rate_run(0.01, planner)
+    moving = [c.linear.y == 1.0 for c in cmds]
+    assert node.decisions >= 8 and sum(moving) == node.decisions and all(moving[moving.index(True):])  # no stop
+    assert node.prewarms == 0  # each prewarm failed, quietly: the tick decides (and would report) itself
+
+
 # -- clocks and silence ------------------------------------------------------------------------------
 def test_policy_follows_clock_only_when_use_sim_time_unset(capfd):
     from rclpy.node import Node

@@ -17,6 +17,10 @@ process, N = 20, episodes from the test cases; every figure is the median of ``r
   velocities by nearest neighbour). ``robot.latency_p50_ms`` / ``robot.latency_p99_ms``: per control
   tick, from the tick to the publication. ``robot.cmd_vel_hz``: /cmd_vel messages per wall second
   between the first and the last decision, target the control rate (1 / time_step = 4 Hz) +- 10 %.
+  Each repeat runs the node's default (``prewarm`` 0.005 s: the planner scores the latest inputs 5 ms
+  before each tick and discards the result) and ``prewarm`` 0 on the same cases, in alternating order:
+  ``robot.prewarm_off`` holds the latter's medians. ``robot.tick_late_*``: how late the tick's callback
+  began after its scheduled time (executor delays; not part of the latency).
 
 ``python -m l2b_nav.bench.ros --soak 200`` runs both nodes as child processes for 200 lockstep
 episodes and reports their resident memory after a warm-up and at the end (target growth < 20 MB).
@@ -169,6 +173,7 @@ def measure_robot(model: Path, humans: int, episodes: int, first_case: int, tmp:
                 raise RuntimeError(f"bench ros (robot): timed out after {len(records)} episodes")
         stats = policy.latency_stats()
         trigger, rate, sim_time = policy._trigger(), policy.control_rate, policy.get_parameter("use_sim_time").value
+        prewarm = policy.p["prewarm"]
         ex.shutdown()
         policy.destroy_node()
         listener.destroy_node()
@@ -182,12 +187,14 @@ def measure_robot(model: Path, humans: int, episodes: int, first_case: int, tmp:
     hz = (len(window) - 1) / (window[-1] - window[0]) if len(window) > 1 else 0.0
     return {"latency_p50_ms": stats["p50_ms"], "latency_p99_ms": stats["p99_ms"], "latency_max_ms": stats["max_ms"],
             "decisions": stats["decisions"], "cmd_vel_hz": hz, "control_rate_hz": rate,
-            "wall_s": last[0] - first[0],
+            "wall_s": last[0] - first[0], "prewarm_s": prewarm, "prewarms": stats.get("prewarms", 0),
+            **{k: stats.get(k, 0.0) for k in ("tick_late_p50_ms", "tick_late_p99_ms", "tick_to_publish_p50_ms",
+                                              "tick_to_publish_p99_ms")},
             "outcomes": {k: sum(r["result"] == k for r in records) for k in ("success", "collision", "timeout")},
             "substeps": substeps}
 
 
-def run(repeats: int = 5, quick: bool = False, model: Path | None = None) -> dict:
+def run(repeats: int = 5, quick: bool = False, model: Path | None = None, prewarm: float = 0.005) -> dict:
     from l2b_nav.learn.train import git_commit
     from l2b_nav.provenance import file_sha256
 
@@ -200,11 +207,19 @@ def run(repeats: int = 5, quick: bool = False, model: Path | None = None) -> dic
         model, what = _model(tmp, model)
         sha = file_sha256(model)
         runs = [measure(model, HUMANS, episodes, 1000 + 100 * i, tmp) for i in range(repeats)]
-        robot_runs = [measure_robot(model, HUMANS, robot_episodes, 2000 + 100 * i, tmp) for i in range(repeats)]
+        robot_runs, cold_runs = [], []
+        for i in range(repeats):  # the node's default (prewarm on) against prewarm 0 on the same cases, in turn
+            for cold in ((False, True) if i % 2 == 0 else (True, False)):
+                r = measure_robot(model, HUMANS, robot_episodes, 2000 + 100 * i, tmp,
+                                  policy_params={"prewarm": 0.0 if cold else prewarm})
+                (cold_runs if cold else robot_runs).append(r)
     med = {k: statistics.median(r[k] for r in runs) for k in ("latency_p50_ms", "latency_p99_ms",
                                                              "sim_s_per_wall_s")}
     rmed = {k: statistics.median(r[k] for r in robot_runs) for k in ("latency_p50_ms", "latency_p99_ms",
                                                                    "cmd_vel_hz")}
+    ends = ("tick_late_p50_ms", "tick_late_p99_ms", "tick_to_publish_p50_ms", "tick_to_publish_p99_ms")
+    rmed.update({k: statistics.median(r[k] for r in robot_runs) for k in ends})
+    cmed = {k: statistics.median(r[k] for r in cold_runs) for k in ("latency_p50_ms", "latency_p99_ms", *ends)}
     rate = robot_runs[0]["control_rate_hz"]
     load = os.getloadavg()[0]
     out = {"humans": HUMANS, "episodes_per_run": episodes, "repeats": repeats, "model": what,
@@ -212,6 +227,9 @@ def run(repeats: int = 5, quick: bool = False, model: Path | None = None) -> dic
            "cpus": os.cpu_count(), "loadavg_1min_after": load,
            **med, "runs": runs,
            "robot": {**rmed, "control_rate_hz": rate, "episodes_per_run": robot_episodes, "runs": robot_runs,
+                     "prewarm_s": robot_runs[0]["prewarm_s"],
+                     "prewarm_off": {**cmed, "runs": cold_runs,
+                                     "p99_ratio_off_over_on": cmed["latency_p99_ms"] / rmed["latency_p99_ms"]},
                      "feed": "crowd_sim realtime (rtf 1) -> sensor_relay: /odom 50 Hz, /humans 10 Hz without "
                              "velocities and ids, wall stamps, no /clock"},
            "targets": {"latency_p99_ms": TARGET_P99_MS, "sim_s_per_wall_s": TARGET_SPEEDUP,
@@ -225,6 +243,11 @@ def run(repeats: int = 5, quick: bool = False, model: Path | None = None) -> dic
     print(f"{'lockstep: sim s per wall s':<42} {med['sim_s_per_wall_s']:>10.1f} {'>= 20':>12}")
     print(f"{'robot feed: decision latency p50 [ms]':<42} {rmed['latency_p50_ms']:>10.2f} {'':>12}")
     print(f"{'robot feed: decision latency p99 [ms]':<42} {rmed['latency_p99_ms']:>10.2f} {'<= 5':>12}")
+    print(f"{'robot feed: tick -> publication p50 [ms]':<42} {rmed['tick_to_publish_p50_ms']:>10.2f} {'':>12}")
+    print(f"{'robot feed: tick -> publication p99 [ms]':<42} {rmed['tick_to_publish_p99_ms']:>10.2f} {'':>12}")
+    for k, what in (("latency_p50_ms", "latency p50"), ("latency_p99_ms", "latency p99"),
+                    ("tick_to_publish_p50_ms", "tick -> pub. p50"), ("tick_to_publish_p99_ms", "tick -> pub. p99")):
+        print(f"{f'robot feed, prewarm 0: {what} [ms]':<42} {cmed[k]:>10.2f} {'':>12}")
     print(f"{'robot feed: /cmd_vel rate [Hz]':<42} {rmed['cmd_vel_hz']:>10.2f} "
           f"{f'{0.9 * rate:.2f}-{1.1 * rate:.2f}':>12}")
     ok = sum(r["outcomes"]["success"] for r in robot_runs)
@@ -302,8 +325,10 @@ if __name__ == "__main__":
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--quick", action="store_true")
     parser.add_argument("--json", type=Path, default=None)
+    parser.add_argument("--prewarm", type=float, default=0.005, help="the policy's prewarm [s] in the robot runs")
     a = parser.parse_args()
-    result = soak(a.soak, a.humans, model=a.model) if a.soak else run(a.repeats, a.quick, model=a.model)
+    result = soak(a.soak, a.humans, model=a.model) if a.soak else run(a.repeats, a.quick, model=a.model,
+                                                                       prewarm=a.prewarm)
     if a.json:
         a.json.write_text(json.dumps(result, indent=2) + "\n")
     sys.exit(0)

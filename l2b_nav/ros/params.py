@@ -154,6 +154,10 @@ POLICY_SPECS: dict[str, Spec] = {
                          "stamp while on simulated time (use_sim_time), else rate", choices=TRIGGERS),
     "control_rate": Spec(float, "decisions per second with trigger rate [Hz, ROS time]; 0 = 1 / time_step of "
                                 "the model", 0.0, 1000.0),
+    "prewarm": Spec(float, "trigger rate: this many seconds before each control tick the planner scores the "
+                           "latest inputs once and discards the result, so the tick's decision finds its code "
+                           "and data in the CPU caches (about 0.4 % of a core at 4 Hz) [s, ROS time]; 0 = off",
+                    0.0, 0.05),
     "cmd_vel_frame": Spec(str, "frame of /cmd_vel linear.x/y: body = the robot's (REP 103, world velocity "
                                "rotated by the odometry yaw), world = /odom's header.frame_id", choices=CMD_FRAMES),
     "default_human_radius": Spec(float, "radius [m] of pedestrians in a /humans cloud without a radius field",
@@ -181,7 +185,7 @@ BUILTIN_SIM_DEFAULTS = {"mode": "lockstep", "real_time_factor": 1.0, "episodes":
                         "substeps": 1}
 BUILTIN_POLICY_DEFAULTS = {"policy": "l2b_sarl", "beta": 0.2, "model_path": "", "num_threads": 1,
                            "observation_timeout": 1.0, "latency_report_period": 30.0, "trigger": "auto",
-                           "control_rate": 0.0, "cmd_vel_frame": "body", "default_human_radius": 0.3,
+                           "control_rate": 0.0, "prewarm": 0.005, "cmd_vel_frame": "body", "default_human_radius": 0.3,
                            "max_human_speed": 2.0}
 
 

@@ -134,9 +134,14 @@ class PolicyNode(Node):
         self.sub_odom = self.create_subscription(conv.Odometry, "odom", self._on_odom, OBS_QOS)
         rate = self.p["control_rate"] or 1.0 / planner.env_cfg.time_step
         self.control_rate = rate
-        self.control_timer = None
+        self.control_timer = self.prewarm_timer = None
+        self.tick_lateness: deque[float] = deque(maxlen=10_000)  # seconds, scheduled tick -> its callback
+        self.tick_to_publish: deque[float] = deque(maxlen=10_000)  # seconds, scheduled tick -> published
+        self.prewarms = 0
         if self.p["trigger"] != "stamp":  # on the node's clock: ROS time (simulated time under use_sim_time)
             self.control_timer = self.create_timer(1.0 / rate, self._on_control_tick)
+            # one-shot, re-armed after every tick to fire `prewarm` seconds before the next one
+            self.prewarm_timer = self.create_timer(1.0 / rate, self._on_prewarm, autostart=False)
         self.watchdog = self.create_timer(WATCHDOG_PERIOD_S, self._on_watchdog, clock=self.steady)
         self.report_timer = self.create_timer(self.p["latency_report_period"], self.report_latency, clock=self.steady)
         self.goal_wait_timer = self.create_timer(0.05, self._on_goal_wait, clock=self.steady)
@@ -162,8 +167,9 @@ class PolicyNode(Node):
         try:
             params = inspect.signature(planner.decide).parameters
             self._decide_takes_ids, self._decide_takes_observe = "ids" in params, "observe" in params
+            self._decide_takes_record = self._decide_takes_observe and "record" in params  # side-effect free
         except (TypeError, ValueError):
-            self._decide_takes_ids = self._decide_takes_observe = False
+            self._decide_takes_ids = self._decide_takes_observe = self._decide_takes_record = False
         self._warm_up()
         self._reset_planner()
 
@@ -510,6 +516,45 @@ class PolicyNode(Node):
         if self._trigger() != "rate":
             return
         t0 = time.perf_counter()
+        until = self.control_timer.time_until_next_call()  # the timer has moved on to the next tick already
+        late = None if until is None or self._sim_time() else max(0, self.control_timer.timer_period_ns - until) * 1e-9
+        n = len(self.latencies)
+        try:
+            self._control_tick(t0)
+        finally:
+            self._arm_prewarm()
+        if late is not None and len(self.latencies) > n:  # a decision went out: scheduled tick -> publication
+            self.tick_lateness.append(late)
+            self.tick_to_publish.append(late + self.latencies[-1])
+
+    def _arm_prewarm(self) -> None:
+        """Fire :meth:`_on_prewarm` ``prewarm`` seconds before the next control tick (0: not at all)."""
+        lead_ns = int(self.p["prewarm"] * 1e9)
+        until = self.control_timer.time_until_next_call()
+        if lead_ns <= 0 or until is None or until <= lead_ns:
+            return
+        self.prewarm_timer.timer_period_ns = until - lead_ns
+        self.prewarm_timer.reset()
+
+    def _on_prewarm(self) -> None:
+        """Score the latest inputs once and throw the result away: the next tick's decision then finds the
+        planner's code and data in the CPU caches (after 0.25 s idle its first numeric operations cost 2-3x).
+        Nothing is published and the planner's state is untouched (``observe=False, record=False``)."""
+        self.prewarm_timer.cancel()  # one shot per tick
+        h, o, g = self.humans, self.odom, self.goal
+        if self._trigger() != "rate" or h is None or o is None or g is None or not self._decide_takes_record:
+            return
+        try:
+            now_ros = self.get_clock().now().nanoseconds + int(self.p["prewarm"] * 1e9)  # the coming tick
+            humans = h.states.copy()
+            humans[:, :2] += humans[:, 2:4] * max(0.0, (now_ros - h.stamp) * 1e-9)
+            self.planner.decide(self._robot(o, g), humans, max(0.0, (now_ros - g.start) * 1e-9), ids=h.ids,
+                                observe=False, record=False)
+            self.prewarms += 1
+        except Exception:  # noqa: BLE001 - the tick itself decides (and reports) on these inputs
+            pass
+
+    def _control_tick(self, t0: float) -> None:
         log = self.get_logger()
         h, o, g = self.humans, self.odom, self.goal
         missing = [name for name, x in (("/humans", h), ("/odom", o), ("/goal", g)) if x is None]
@@ -584,8 +629,14 @@ class PolicyNode(Node):
         lat = np.array(self.latencies) * 1e3
         if lat.size == 0:
             return {"decisions": 0}
-        return {"decisions": int(lat.size), "p50_ms": float(np.percentile(lat, 50)),
-                "p99_ms": float(np.percentile(lat, 99)), "max_ms": float(lat.max())}
+        out = {"decisions": int(lat.size), "p50_ms": float(np.percentile(lat, 50)),
+               "p99_ms": float(np.percentile(lat, 99)), "max_ms": float(lat.max())}
+        if self.tick_lateness:  # rate trigger on wall time: how late the tick's callback began, and end to end
+            for key, values in (("tick_late", self.tick_lateness), ("tick_to_publish", self.tick_to_publish)):
+                ms = np.array(values) * 1e3
+                out.update({f"{key}_p{q}_ms": float(np.percentile(ms, q)) for q in (50, 99)})
+            out["prewarms"] = self.prewarms
+        return out
 
     def latency_line(self) -> str | None:
         s = self.latency_stats()
