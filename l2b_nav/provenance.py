@@ -1,8 +1,13 @@
-"""What names a model file in every table: its sha256 (no ROS, no torch, no Ray)."""
+"""What names a model file and the code in every table: its sha256 and the commit (no ROS, no torch, no Ray)."""
 from __future__ import annotations
 
 import hashlib
+import subprocess
 from pathlib import Path
+
+from . import PACKAGE_DIR
+
+REPO = PACKAGE_DIR.parent
 
 
 def file_sha256(path) -> str | None:
@@ -15,3 +20,15 @@ def file_sha256(path) -> str | None:
         for block in iter(lambda: f.read(1 << 20), b""):
             h.update(block)
     return h.hexdigest()
+
+
+def git_commit() -> str:
+    """HEAD of the checkout this package runs from, ``-dirty`` when code or config differ from it
+    (bundled model files being replaced do not count); ``unknown`` outside a git checkout."""
+    try:
+        out = subprocess.run(["git", "rev-parse", "HEAD"], cwd=REPO, capture_output=True, text=True, timeout=5)
+        dirty = subprocess.run(["git", "status", "--porcelain", "--", "l2b_nav", "config", ":!l2b_nav/models"],
+                               cwd=REPO, capture_output=True, text=True, timeout=5).stdout.strip()
+        return out.stdout.strip() + ("-dirty" if dirty else "") if out.returncode == 0 else "unknown"
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"

@@ -142,8 +142,7 @@ def run(repeats: int = 5, quick: bool = False) -> dict:
     import torch
 
     from l2b_nav.learn.planner import bundled_model_path, load_planner
-    from l2b_nav.learn.train import git_commit
-    from l2b_nav.provenance import file_sha256
+    from l2b_nav.provenance import file_sha256, git_commit
 
     if repeats < 1:
         raise ValueError(f"repeats={repeats} is invalid: expected an integer >= 1")

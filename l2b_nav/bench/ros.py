@@ -195,8 +195,7 @@ def measure_robot(model: Path, humans: int, episodes: int, first_case: int, tmp:
 
 
 def run(repeats: int = 5, quick: bool = False, model: Path | None = None, prewarm: float = 0.005) -> dict:
-    from l2b_nav.learn.train import git_commit
-    from l2b_nav.provenance import file_sha256
+    from l2b_nav.provenance import file_sha256, git_commit
 
     if repeats < 1:
         raise ValueError(f"repeats={repeats} is invalid: expected an integer >= 1")

@@ -129,7 +129,7 @@ def evaluate_planner(planner, densities, cases, first_case=0, workers=None) -> d
 
 def provenance(model: str | None) -> dict:
     """What an eval JSON names: the model file's sha256 and the code's commit."""
-    from ..learn.train import git_commit
+    from ..provenance import git_commit
 
     return {"model_sha256": file_sha256(model) if model else None, "commit": git_commit()}
 
@@ -184,7 +184,8 @@ def stored_table(model: Path, humans: list[int], cases: int) -> dict:
             "wall_time_s": meta.get("final_eval_s")}
 
 
-def check_compliance_prior(value, pooling=None) -> None:
+def check_decision_knobs(value, pooling=None) -> None:
+    """--compliance-prior and --response-pooling, the planner's decision-time settings: one-line errors."""
     if value is not None and not 0.0 <= value <= 1.0:
         raise ValueError(f"--compliance-prior={value} is invalid: expected a number in [0, 1]")
     if pooling is not None and not 0.0 <= pooling < float("inf"):
@@ -219,7 +220,7 @@ def main(args: argparse.Namespace) -> int:
     else:
         if args.policy == "sarl" and args.beta is not None and args.model is None:
             raise ValueError("--beta selects an L2B-SARL model; SARL has no beep and one bundled model")
-        check_compliance_prior(args.compliance_prior, args.response_pooling)
+        check_decision_knobs(args.compliance_prior, args.response_pooling)
         largs = (args.policy, args.beta, args.model, args.beep_override, env_set, args.query_env, args.value_bound,
                  args.response_tracking, args.compliance_prior, args.response_pooling)
         planner = _load_trained(*largs)

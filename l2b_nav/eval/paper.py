@@ -738,7 +738,7 @@ def main(args: argparse.Namespace) -> int:
         episodes += picked
     else:
         notes.append("Fig. 6 needs the lowest-β and the β=0.2 L2B-SARL model files; not found here.")
-    from ..learn.train import git_commit
+    from ..provenance import git_commit
 
     traj = {"format": 1, "written_by": "python -m l2b_nav report --paper", "commit": git_commit(),
             "rules": {"fig5": " ".join(pick_fig5.__doc__.split()).replace("``search``", str(args.search_cases)),
@@ -772,7 +772,7 @@ def main(args: argparse.Namespace) -> int:
 
 
 def page(records, excluded, kind, src, betas, worlds, figures, found, traj, notes, seconds) -> str:
-    from ..learn.train import git_commit
+    from ..provenance import git_commit
 
     prov = {"commit": git_commit()}
     lines = ["# L2B reproduction report", "",

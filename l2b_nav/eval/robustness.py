@@ -13,7 +13,7 @@ import json
 import time
 from pathlib import Path
 
-from .cli import _load_trained, _parse_env_set, check_compliance_prior, evaluate, provenance
+from .cli import _load_trained, _parse_env_set, check_decision_knobs, evaluate, provenance
 from .metrics import density_rows, wilson
 
 #: name -> (env overrides, held out of the training mix)
@@ -79,7 +79,7 @@ def main(args: argparse.Namespace) -> int:
     extra = _parse_env_set(args.env_set)
     if "beep" in extra:
         raise ValueError(f"--env-set beep={extra['beep']} is invalid: use --beep-override never to suppress beeps")
-    check_compliance_prior(args.compliance_prior, args.response_pooling)
+    check_decision_knobs(args.compliance_prior, args.response_pooling)
     if args.policy == "sarl" and args.beta is not None and args.model is None:
         raise ValueError("--beta selects an L2B-SARL model; SARL has no beep and one bundled model")
     from ..learn.planner import bundled_model_path

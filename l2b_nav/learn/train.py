@@ -12,7 +12,6 @@ import csv
 import dataclasses
 import functools
 import json
-import subprocess
 import sys
 import time
 from dataclasses import dataclass, field
@@ -26,6 +25,7 @@ from .. import PACKAGE_DIR
 from ..cli_args import parse_key_values
 from ..eval.metrics import format_table, selection_score, summarize
 from ..eval.runner import run_batched
+from ..provenance import git_commit
 from ..sim.config import EnvConfig
 from ..sim.scenario import case_rng, circle_crossing
 from ..sim.world import World
@@ -189,19 +189,6 @@ def main(args: argparse.Namespace) -> int:
 
 
 # ---------------------------------------------------------------------------------------------
-def git_commit() -> str:
-    try:
-        out = subprocess.run(["git", "rev-parse", "HEAD"], cwd=PACKAGE_DIR.parent, capture_output=True,
-                             text=True, timeout=5)
-        # code and config only: bundled model files being replaced do not make the code dirty
-        dirty = subprocess.run(["git", "status", "--porcelain", "--", "l2b_nav", "config", ":!l2b_nav/models"],
-                               cwd=PACKAGE_DIR.parent,
-                               capture_output=True, text=True, timeout=5).stdout.strip()
-        return out.stdout.strip() + ("-dirty" if dirty else "") if out.returncode == 0 else "unknown"
-    except (OSError, subprocess.SubprocessError):
-        return "unknown"
-
-
 def discounted_values(rewards: list[float], discount: float) -> list[float]:
     """V(s_i) = sum_{t>=i} discount^(t-i) r_t (CrowdNav's imitation targets)."""
     out, acc = [], 0.0

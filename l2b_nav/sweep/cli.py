@@ -210,7 +210,7 @@ def main(args: argparse.Namespace) -> int:
     if args.reindex:
         todo = []
 
-    from ..learn.train import git_commit
+    from ..provenance import git_commit
 
     sweep_dir.mkdir(parents=True, exist_ok=True)
     old = json.loads((sweep_dir / "sweep.json").read_text()) if (sweep_dir / "sweep.json").is_file() else {}
