@@ -156,7 +156,8 @@ POLICY_SPECS: dict[str, Spec] = {
                                 "the model", 0.0, 1000.0),
     "prewarm": Spec(float, "trigger rate: this many seconds before each control tick the planner scores the "
                            "latest inputs once and discards the result, so the tick's decision finds its code "
-                           "and data in the CPU caches (one more planner call per tick, about 1 % of a core at 4 Hz) [s, ROS time]; 0 = off",
+                           "and data in the CPU caches (one more planner call per tick, about 1 % of a core at "
+                           "4 Hz) [s, ROS time]; 0 = off",
                     0.0, 0.05),
     "cmd_vel_frame": Spec(str, "frame of /cmd_vel linear.x/y: body = the robot's (REP 103, world velocity "
                                "rotated by the odometry yaw), world = /odom's header.frame_id", choices=CMD_FRAMES),
