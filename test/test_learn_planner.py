@@ -200,3 +200,24 @@ def test_value_bound_keeps_ranking_the_actions_it_clips():
     assert out[1] - out[0] < 1e-6  # the clipped ones sit (just) at the bound
     late = bounded_value(v, robot_next, np.full(3, 1e4), cfg, 0.974)
     assert late[0] > 0.0 and np.allclose(late, bounded_value(v, robot_next, np.full(3, 25.0), cfg, 0.974))
+
+
+def test_decide_without_observe_and_record_leaves_the_planner_as_it_was():
+    """The policy node's prewarm calls decide(observe=False, record=False) and relies on this."""
+    import copy
+
+    p = Planner(Planner.untrained("l2b_sarl").net, EnvConfig(beep=True), response_tracking=True,
+                response_pooling=0.1)
+    robot = np.array([0.0, -4.0, 0.0, 0.0, 0.3, 0.0, 4.0, 1.0, 0.0, 1.0])
+    humans = np.array([[0.0, -3.3, 0.0, 0.0, 0.3], [0.5, -3.0, 0.2, 0.0, 0.3], [3.0, 3.0, 0.0, 0.0, 0.3]])
+    p.decide(robot, humans, 0.0, ids=[7, 8, 9])
+    p.record(robot, humans, 0.0, 1.0, True, ids=[7, 8, 9])  # a beep reached the two in front: scored next
+    moved = humans.copy()
+    moved[:2, 1] -= 0.2
+    state = lambda: copy.deepcopy(vars(p._tracker))  # noqa: E731
+    before = state()
+    assert before["_pending"]  # something for a careless decide to change
+    p.decide(robot, moved, 0.25, ids=[7, 8, 9], observe=False, record=False)
+    assert state() == before
+    p.decide(robot, moved, 0.25, ids=[7, 8, 9])  # the same inputs, deciding for real
+    assert state() != before  # observe consumed the pending beep (the snapshot can see a change)

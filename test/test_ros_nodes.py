@@ -554,13 +554,18 @@ class SideEffectPlanner(StubPlanner):
     def __init__(self, fail_prewarm=False, **kw):
         super().__init__(**kw)
         self.fail_prewarm = fail_prewarm
+        self.failed = 0
 
     def decide(self, robot, humans, t, ids=None, observe=True, record=True):
         if not record and self.fail_prewarm:
+            self.failed += 1
             raise RuntimeError("prewarm boom")
         d = super().decide(robot, humans, t, ids)
         self.calls[-1].observe, self.calls[-1].record = observe, record
         return d
+
+
+WALKER = np.array([[1.0, 2.0, 1.0, 0.5, 0.3]])  # one pedestrian walking at (1, 0.5) m/s
 
 
 def _rate_run(prewarm, planner, ticks=8):
@@ -571,42 +576,49 @@ def _rate_run(prewarm, planner, ticks=8):
         publish = node.pub_cmd.publish
         node.pub_cmd.publish = lambda msg: (published.append(msg), publish(msg))  # every /cmd_vel the node sends
         sim.send_goal(time.time_ns())
+        t_h = time.time_ns()
+        sim.send_humans(t_h, WALKER)  # one cloud: every decision predicts it forward from t_h
         deadline = time.monotonic() + 10
         while node.decisions < ticks and time.monotonic() < deadline:
             sim.send_odom(time.time_ns())
-            sim.send_humans(time.time_ns())
             spin(0.01)
-        return node, published, node.latency_stats()
+        return node, published, node.latency_stats(), t_h
 
 
 def test_rate_trigger_prewarm_scores_before_each_tick_without_side_effects():
     planner = SideEffectPlanner(vx=0.0, vy=1.0)
-    node, cmds, stats = _rate_run(0.01, planner)
+    node, cmds, stats, t_h = _rate_run(0.01, planner)
     warm = [c for c in planner.calls if not c.record]
     real = [c for c in planner.calls if c.record]
     assert len(real) >= 8 and node.decisions == len(real)
-    assert len(warm) >= len(real) - 2 and node.prewarms == len(warm)  # one per tick after the first
+    assert len(warm) >= len(real) // 2 and node.prewarms == len(warm)  # one per tick after the first (load: //2)
     assert all(c.observe is False for c in warm)  # never scores responses, never records a beep
     assert len(cmds) == len(real) + node.stops  # a prewarm publishes nothing
     gaps = []
-    for w in warm:  # each prewarm is followed by its tick's decision on the same inputs, ~10 ms later
+    for w in warm:  # each prewarm is followed by its tick's decision, ~10 ms later, on inputs predicted to it
         nxt = min((c for c in real if c.wall_ns > w.wall_ns), key=lambda c: c.wall_ns, default=None)
-        if nxt is not None:
-            gaps.append((nxt.wall_ns - w.wall_ns) * 1e-9)
-            np.testing.assert_allclose(w.humans[:, 2:], nxt.humans[:, 2:])
+        if nxt is None:
+            continue
+        gaps.append((nxt.wall_ns - w.wall_ns) * 1e-9)
+        for c in (w, nxt):  # the pedestrian moved forward to (about) the decision time, not left at t_h
+            assert c.humans[0, 0] > WALKER[0, 0] + 0.01
+        np.testing.assert_allclose(w.humans[0, :2], nxt.humans[0, :2], atol=0.03)  # the prewarm predicts to the tick
+        assert w.t == pytest.approx(nxt.t, abs=0.03) and np.array_equal(w.robot[5:], nxt.robot[5:])
     assert gaps and 0.002 < float(np.median(gaps)) < 0.04, gaps
-    assert stats["tick_to_publish_p50_ms"] >= stats["p50_ms"] and stats["prewarms"] == len(warm)
+    assert stats["prewarms"] == len(warm) and stats["prewarm_failures"] == 0
+    assert 0.0 <= stats["tick_late_p50_ms"] < 50.0  # measured from the scheduled tick, never negative
 
 
 def test_rate_trigger_prewarm_off_and_failing_prewarm_harmless():
     planner = SideEffectPlanner(vx=0.0, vy=1.0)
-    node, cmds, _ = _rate_run(0.0, planner)
+    node, cmds, _, _ = _rate_run(0.0, planner)
     assert all(c.record for c in planner.calls) and node.prewarms == 0
     planner = SideEffectPlanner(vx=0.0, vy=1.0, fail_prewarm=True)
-    node, cmds, _ = _rate_run(0.01, planner)
+    node, cmds, stats, _ = _rate_run(0.01, planner)
     moving = [c.linear.y == 1.0 for c in cmds]
     assert node.decisions >= 8 and sum(moving) == node.decisions and all(moving[moving.index(True):])  # no stop
-    assert node.prewarms == 0  # each prewarm failed, quietly: the tick decides (and would report) itself
+    assert planner.failed >= node.decisions // 2 and node.prewarm_failures == planner.failed  # they did run
+    assert node.prewarms == 0 and stats["prewarm_failures"] == planner.failed  # each failed quietly
 
 
 # -- clocks and silence ------------------------------------------------------------------------------

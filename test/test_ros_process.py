@@ -160,6 +160,11 @@ def test_bench_ros_quick_runs(tmp_path, model):
     robot = data["robot"]  # the robot-like feed: rate trigger, one decision per control tick
     assert robot["latency_p99_ms"] >= robot["latency_p50_ms"] > 0 and robot["control_rate_hz"] == 4.0
     assert robot["runs"][0]["decisions"] > 0 and robot["cmd_vel_hz"] > 0
+    off = robot["prewarm_off"]  # the same cases with prewarm 0: the baseline measured in the same run
+    assert robot["prewarm_s"] == 0.005 and robot["runs"][0]["prewarms"] > 0 and off["runs"][0]["prewarms"] == 0
+    assert off["runs"][0]["prewarm_s"] == 0.0 and off["runs"][0]["decisions"] > 0
+    for r in (robot["runs"][0], off["runs"][0]):  # scheduled tick -> publication includes the tick's lateness
+        assert r["tick_to_publish_p50_ms"] >= r["tick_late_p50_ms"] >= 0.0 and r["tick_to_publish_p50_ms"] > 0
     from l2b_nav.provenance import file_sha256
 
     assert data["model_sha256"] == file_sha256(model) and data["commit"]

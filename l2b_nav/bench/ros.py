@@ -15,7 +15,8 @@ process, N = 20, episodes from the test cases; every figure is the median of ``r
   behind ``sensor_relay`` (both child processes), which re-publishes /odom at 50 Hz and /humans at
   10 Hz on stamps of their own, without velocities or ids (a leg detector: the policy estimates
   velocities by nearest neighbour). ``robot.latency_p50_ms`` / ``robot.latency_p99_ms``: per control
-  tick, from the tick to the publication. ``robot.cmd_vel_hz``: /cmd_vel messages per wall second
+  tick, from the start of the tick's callback to the publication; ``robot.tick_to_publish_*``: from the
+  tick's scheduled time to the publication. ``robot.cmd_vel_hz``: /cmd_vel messages per wall second
   between the first and the last decision, target the control rate (1 / time_step = 4 Hz) +- 10 %.
   Each repeat runs the node's default (``prewarm`` 0.005 s: the planner scores the latest inputs 5 ms
   before each tick and discards the result) and ``prewarm`` 0 on the same cases, in alternating order:
@@ -228,7 +229,9 @@ def run(repeats: int = 5, quick: bool = False, model: Path | None = None, prewar
            "robot": {**rmed, "control_rate_hz": rate, "episodes_per_run": robot_episodes, "runs": robot_runs,
                      "prewarm_s": robot_runs[0]["prewarm_s"],
                      "prewarm_off": {**cmed, "runs": cold_runs,
-                                     "p99_ratio_off_over_on": cmed["latency_p99_ms"] / rmed["latency_p99_ms"]},
+                                     "p99_ratio_off_over_on": cmed["latency_p99_ms"] / rmed["latency_p99_ms"],
+                                     "tick_to_publish_p99_ratio_off_over_on":
+                                         cmed["tick_to_publish_p99_ms"] / rmed["tick_to_publish_p99_ms"]},
                      "feed": "crowd_sim realtime (rtf 1) -> sensor_relay: /odom 50 Hz, /humans 10 Hz without "
                              "velocities and ids, wall stamps, no /clock"},
            "targets": {"latency_p99_ms": TARGET_P99_MS, "sim_s_per_wall_s": TARGET_SPEEDUP,

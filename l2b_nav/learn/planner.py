@@ -228,7 +228,8 @@ class Planner:
         pedestrian ids for response tracking (default: row indices). Call :meth:`reset` at the start
         of every episode. ``observe=False``: ``humans`` is no new observation (a controller deciding
         faster than its detector), so it scores no response; ``record=False``: the caller sends another
-        beep than the one decided and reports it with :meth:`record`."""
+        beep than the one decided and reports it with :meth:`record`. With both False the planner's
+        state is left as it was (the policy node's ``prewarm`` relies on it)."""
         robot_state = np.asarray(robot_state, dtype=float).reshape(1, 10)
         humans = np.asarray(humans, dtype=float).reshape(-1, 5)
         if not (np.isfinite(robot_state).all() and np.isfinite(humans).all() and math.isfinite(t)):

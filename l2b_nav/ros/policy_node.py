@@ -137,7 +137,8 @@ class PolicyNode(Node):
         self.control_timer = self.prewarm_timer = None
         self.tick_lateness: deque[float] = deque(maxlen=10_000)  # seconds, scheduled tick -> its callback
         self.tick_to_publish: deque[float] = deque(maxlen=10_000)  # seconds, scheduled tick -> published
-        self.prewarms = 0
+        self.prewarms = self.prewarm_failures = 0
+        self._next_tick_ns: int | None = None  # rate trigger on wall time: when the next tick is due
         if self.p["trigger"] != "stamp":  # on the node's clock: ROS time (simulated time under use_sim_time)
             self.control_timer = self.create_timer(1.0 / rate, self._on_control_tick)
             # one-shot, re-armed after every tick to fire `prewarm` seconds before the next one
@@ -514,15 +515,21 @@ class PolicyNode(Node):
     # -- rate trigger ------------------------------------------------------------------------------
     def _on_control_tick(self) -> None:
         if self._trigger() != "rate":
+            self._next_tick_ns = None  # lateness is measured again from the next rate tick on
             return
         t0 = time.perf_counter()
-        until = self.control_timer.time_until_next_call()  # the timer has moved on to the next tick already
-        late = None if until is None or self._sim_time() else max(0, self.control_timer.timer_period_ns - until) * 1e-9
+        now = self.get_clock().now().nanoseconds
+        late = None  # wall time only (simulated time runs at another rate); not across a clock switch
+        if self._next_tick_ns is not None and not self._sim_time():
+            late = max(0, now - self._next_tick_ns) * 1e-9
         n = len(self.latencies)
         try:
             self._control_tick(t0)
         finally:
             self._arm_prewarm()
+            until = self.control_timer.time_until_next_call()
+            self._next_tick_ns = None if until is None or self._sim_time() else \
+                self.get_clock().now().nanoseconds + until  # the next tick's scheduled time
         if late is not None and len(self.latencies) > n:  # a decision went out: scheduled tick -> publication
             self.tick_lateness.append(late)
             self.tick_to_publish.append(late + self.latencies[-1])
@@ -552,7 +559,7 @@ class PolicyNode(Node):
                                 observe=False, record=False)
             self.prewarms += 1
         except Exception:  # noqa: BLE001 - the tick itself decides (and reports) on these inputs
-            pass
+            self.prewarm_failures += 1
 
     def _control_tick(self, t0: float) -> None:
         log = self.get_logger()
@@ -635,7 +642,7 @@ class PolicyNode(Node):
             for key, values in (("tick_late", self.tick_lateness), ("tick_to_publish", self.tick_to_publish)):
                 ms = np.array(values) * 1e3
                 out.update({f"{key}_p{q}_ms": float(np.percentile(ms, q)) for q in (50, 99)})
-            out["prewarms"] = self.prewarms
+            out.update(prewarms=self.prewarms, prewarm_failures=self.prewarm_failures)
         return out
 
     def latency_line(self) -> str | None:
