@@ -34,6 +34,8 @@ def test_grid_is_policy_x_beta_x_seed_x_factor_and_sarl_ignores_beta():
     assert {s.beta for s in specs if s.policy == "sarl"} == {None}
     cmd = train_command(specs[0], Path("/r"), resume=True)
     assert cmd[-1] == "--resume" and "--beta" in cmd and "rl_episodes=100" in cmd and "env.reaction=evac" in cmd
+    assert cmd[cmd.index("--workers") + 1] == "1"  # the final table stays on the point's one core
+    assert train_command(specs[0], Path("/r"), resume=False, workers=2)[-1] != "--resume"
 
 
 @pytest.mark.parametrize("factors, fixed, message", [

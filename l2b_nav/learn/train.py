@@ -160,6 +160,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="override any training key (YAML value), e.g. --set num_envs=16 env.reaction=gaussian")
     p.add_argument("--resume", action="store_true", help="continue the run in --out from its last checkpoint")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--workers", type=int, default=None,
+                   help="processes of the final table (default: all cores; its figures do not depend on it)")
 
 
 def main(args: argparse.Namespace) -> int:
@@ -184,7 +186,9 @@ def main(args: argparse.Namespace) -> int:
             cfg = dataclasses.replace(cfg, **{key: value})
         else:
             raise ValueError(f"--set {key}: unknown training parameter")
-    train(cfg, args.out, resume=args.resume, progress=not args.quiet)
+    if args.workers is not None and args.workers < 1:
+        raise ValueError(f"--workers {args.workers} is invalid: expected an integer >= 1")
+    train(cfg, args.out, resume=args.resume, progress=not args.quiet, workers=args.workers)
     return 0
 
 
@@ -317,8 +321,10 @@ class Progress:
 
 
 # ---------------------------------------------------------------------------------------------
-def train(cfg: TrainConfig, out: Path, resume: bool = False, progress: bool = True) -> Path:
-    """Run imitation + V-learning into ``out``; returns the path of model.pt."""
+def train(cfg: TrainConfig, out: Path, resume: bool = False, progress: bool = True,
+          workers: int | None = None) -> Path:
+    """Run imitation + V-learning into ``out``; returns the path of model.pt. ``workers``: processes of the
+    final table (default: all cores)."""
     t_start = time.time()
     commit = git_commit()  # the code this run starts from
     out.mkdir(parents=True, exist_ok=True)
@@ -516,7 +522,8 @@ def train(cfg: TrainConfig, out: Path, resume: bool = False, progress: bool = Tr
     if cfg.final_eval_cases > 0:
         from ..eval.cli import evaluate_planner
 
-        final = evaluate_planner(planner, cfg.final_eval_densities, cfg.final_eval_cases, first_case=0)
+        final = evaluate_planner(planner, cfg.final_eval_densities, cfg.final_eval_cases, first_case=0,
+                                 workers=workers)
         print(format_table(final, "final evaluation (test cases)"), flush=True)
     meta = {"policy": cfg.policy, "beta": cfg.beta, "action_set": len(planner.actions),
             "config": dataclasses.asdict(cfg),

@@ -123,8 +123,9 @@ def _verb(*args: str) -> list[str]:
     return [sys.executable, "-m", "l2b_nav", *args]
 
 
-def train_command(spec: RunSpec, run_dir: Path, resume: bool) -> list[str]:
-    cmd = _verb("train", "--policy", spec.policy, "--seed", str(spec.seed), "--out", str(run_dir), "--quiet")
+def train_command(spec: RunSpec, run_dir: Path, resume: bool, workers: int = 1) -> list[str]:
+    cmd = _verb("train", "--policy", spec.policy, "--seed", str(spec.seed), "--out", str(run_dir), "--quiet",
+                "--workers", str(workers))  # the final table on the point's own cores
     if spec.beta is not None:
         cmd += ["--beta", f"{spec.beta:g}"]
     if spec.config:
@@ -264,7 +265,7 @@ def run_point(spec: RunSpec, run_dir: Path, plan: EvalPlan) -> dict:
         if not trained(run_dir):
             resume = (run_dir / "config.json").is_file()
             session["stages_s"]["train"], session["stages_cpu_s"]["train"] = _run(
-                train_command(spec, run_dir, resume), run_dir / "train.log", plan.workers)
+                train_command(spec, run_dir, resume, plan.workers), run_dir / "train.log", plan.workers)
         sha = file_sha256(run_dir / "model.pt")
         if not stage_done("test", run_dir, plan, sha) and reuse_final_evaluation(run_dir, plan, sha):
             session["stages_s"]["test"] = 0.0  # train's own final table: the same cases, nothing re-run
