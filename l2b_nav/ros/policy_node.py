@@ -526,18 +526,18 @@ class PolicyNode(Node):
         try:
             self._control_tick(t0)
         finally:
-            self._arm_prewarm()
             until = self.control_timer.time_until_next_call()
+            self._arm_prewarm(until)
             self._next_tick_ns = None if until is None or self._sim_time() else \
                 self.get_clock().now().nanoseconds + until  # the next tick's scheduled time
         if late is not None and len(self.latencies) > n:  # a decision went out: scheduled tick -> publication
             self.tick_lateness.append(late)
             self.tick_to_publish.append(late + self.latencies[-1])
 
-    def _arm_prewarm(self) -> None:
-        """Fire :meth:`_on_prewarm` ``prewarm`` seconds before the next control tick (0: not at all)."""
+    def _arm_prewarm(self, until: int | None) -> None:
+        """Fire :meth:`_on_prewarm` ``prewarm`` seconds before the next control tick, due in ``until`` ns
+        (0: not at all)."""
         lead_ns = int(self.p["prewarm"] * 1e9)
-        until = self.control_timer.time_until_next_call()
         if lead_ns <= 0 or until is None or until <= lead_ns:
             return
         self.prewarm_timer.timer_period_ns = until - lead_ns
@@ -552,14 +552,19 @@ class PolicyNode(Node):
         if self._trigger() != "rate" or h is None or o is None or g is None or not self._decide_takes_record:
             return
         try:
-            now_ros = self.get_clock().now().nanoseconds + int(self.p["prewarm"] * 1e9)  # the coming tick
-            humans = h.states.copy()
-            humans[:, :2] += humans[:, 2:4] * max(0.0, (now_ros - h.stamp) * 1e-9)
-            self.planner.decide(self._robot(o, g), humans, max(0.0, (now_ros - g.start) * 1e-9), ids=h.ids,
-                                observe=False, record=False)
+            humans, t = self._at(h, g, self.get_clock().now().nanoseconds + int(self.p["prewarm"] * 1e9))
+            self.planner.decide(self._robot(o, g), humans, t, ids=h.ids, observe=False, record=False)
             self.prewarms += 1
         except Exception:  # noqa: BLE001 - the tick itself decides (and reports) on these inputs
             self.prewarm_failures += 1
+
+    @staticmethod
+    def _at(h: Humans, g: Goal, now_ns: int) -> tuple[np.ndarray, float]:
+        """The pedestrians predicted forward from their stamp to ``now_ns`` at their velocities, and the
+        episode time then (from the goal's start)."""
+        humans = h.states.copy()
+        humans[:, :2] += humans[:, 2:4] * max(0.0, (now_ns - h.stamp) * 1e-9)
+        return humans, max(0.0, (now_ns - g.start) * 1e-9)
 
     def _control_tick(self, t0: float) -> None:
         log = self.get_logger()
@@ -580,13 +585,11 @@ class PolicyNode(Node):
             log.warning(why, throttle_duration_sec=5.0)
             self._stop()
             return
-        humans = h.states.copy()
-        dt = max(0.0, (now_ros - h.stamp) * 1e-9)  # pedestrians predicted forward to the decision time
-        humans[:, :2] += humans[:, 2:4] * dt
+        humans, t = self._at(h, g, now_ros)
         try:
             fresh = h.stamp != self._observed_stamp
             self._observed_stamp = h.stamp
-            d = self._decide(self._robot(o, g), humans, max(0.0, (now_ros - g.start) * 1e-9), h.ids, fresh)
+            d = self._decide(self._robot(o, g), humans, t, h.ids, fresh)
             vx, vy, beep = float(d.vx), float(d.vy), bool(d.beep)
         except Exception as exc:  # noqa: BLE001 - any failure must stop the robot, not the node
             log.error(f"decision failed ({exc.__class__.__name__}: {exc}): robot stopped", throttle_duration_sec=5.0)
