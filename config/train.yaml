@@ -51,5 +51,5 @@ env_mix:
 response_tracking: true   # per-pedestrian response estimate from observed velocities after beeps (learn.response)
 response_feature: true    # the value network sees each pedestrian's estimate and whether it was observed (learn.features)
 compliance_prior: 1.0     # assumed response of a pedestrian not yet beeped; the step's collision check never trusts it
-response_pooling: 0.0     # > 0: a pedestrian not yet beeped gets the crowd's mean observed response, the prior worth this many observations (learn.response)
+response_pooling: 0.1     # > 0: a pedestrian not yet beeped gets the crowd's mean observed response, the prior worth this many observations (learn.response); 0.1 chosen on validation (docs/results.md §R⁗, §P); 0 = the recipe before it
 timeouts: bootstrap       # time-limit transitions: bootstrap (no terminal state) | terminal (y = r, CrowdNav's last state) | drop (CrowdNav's explorer stores only success/collision episodes)

@@ -17,21 +17,25 @@ for s in $seeds; do
        --json "$out/s$s/val_grid.json"
 done
 $py -m l2b_nav report --rank "$out"/s*/val_grid.json "$out/sarl_val.json"
-# test grids (reporting only): bar worlds on 500 cases per N, held-out worlds on 200
+# test grids (reporting only): bar worlds on 500 cases per N, held-out worlds on 200. The bundled beta = 0.2
+# (the pooled recipe, results §P), the one bundled before it (§R), the paper-world model and SARL.
 d=docs/eval/robustness
-for m in "l2b_sarl --beta 0.2" "l2b_sarl --model l2b_nav/models/l2b_sarl_beta0.2_paperworld.pt" "sarl"; do
-  name=$(echo "$m" | tr -c 'a-z0-9.\n' '_' | sed 's/__*/_/g; s/_$//')
-  grid --policy $m --worlds bar --cases 500 --json "$d/${name}_bar.json"
-  grid --policy $m --worlds evac_c0.25 steer_c0.5 gaussian_c1.0 --cases 200 --json "$d/${name}_held_out.json"
+m=l2b_nav/models
+for pair in "l2b_sarl_beta0.2:--beta 0.2" "l2b_sarl_beta0.2_unpooled:--model $m/l2b_sarl_beta0.2_unpooled.pt" \
+            "l2b_sarl_beta0.2_paperworld:--model $m/l2b_sarl_beta0.2_paperworld.pt"; do
+  grid --policy l2b_sarl ${pair#*:} --worlds bar --cases 500 --json "$d/${pair%%:*}_bar.json"
+  grid --policy l2b_sarl ${pair#*:} --worlds evac_c0.25 steer_c0.5 gaussian_c1.0 --cases 200 --json "$d/${pair%%:*}_held_out.json"
 done
-# response pooling at decision time (results §R⁗): validation grids of the bundled model, then the
+grid --policy sarl --cases 500 --json "$d/sarl.json"  # SARL never beeps: one world stands for all
+# response pooling at decision time on the model bundled before (results §R⁗): validation grids, then the
 # validation winner's test grids (the prior-0.0 and trained-variant files of §R′ are written as their section says)
+old=$m/l2b_sarl_beta0.2_unpooled.pt
 for p in 0.1 0.25 1; do
-  grid --policy l2b_sarl --beta 0.2 --worlds bar --stream val --first-case 2000 --cases 200 --response-pooling "$p" \
+  grid --policy l2b_sarl --model "$old" --worlds bar --stream val --first-case 2000 --cases 200 --response-pooling "$p" \
        --json "$d/selection/seed2_pool${p}_val.json"
 done
 $py -m l2b_nav report --rank "$d"/selection/seed2_val.json "$d"/selection/seed2_pool*_val.json "$out/sarl_val.json"
-grid --policy l2b_sarl --beta 0.2 --worlds bar --cases 500 --response-pooling 0.1 --json "$d/l2b_sarl_beta0.2_pool0.1_bar.json"
-grid --policy l2b_sarl --beta 0.2 --worlds evac_c0.25 steer_c0.5 gaussian_c1.0 --cases 200 --response-pooling 0.1 \
-     --json "$d/l2b_sarl_beta0.2_pool0.1_held_out.json"
-$py -m l2b_nav report "$d"/*_bar.json
+grid --policy l2b_sarl --model "$old" --worlds bar --cases 500 --response-pooling 0.1 --json "$d/l2b_sarl_beta0.2_unpooled_pool0.1_bar.json"
+grid --policy l2b_sarl --model "$old" --worlds evac_c0.25 steer_c0.5 gaussian_c1.0 --cases 200 --response-pooling 0.1 \
+     --json "$d/l2b_sarl_beta0.2_unpooled_pool0.1_held_out.json"
+$py -m l2b_nav report "$d"/*_bar.json "$d/sarl.json" --out "$d/bar_tables.md"

@@ -755,7 +755,7 @@ def test_assumed_compliance_default_override_and_model_switch():
 def test_response_pooling_follows_the_model_unless_set(tmp_path):
     """response_pooling defaults to the loaded model's value, follows a model switch, and a value the user
     set survives one; a negative value is refused with the old one kept."""
-    from l2b_nav.learn.planner import load_planner
+    from l2b_nav.learn.planner import bundled_model_path, load_planner
 
     pooled = load_planner("l2b_sarl", 0.2, num_threads=1)
     pooled.response_pooling = 2.0
@@ -764,7 +764,9 @@ def test_response_pooling_follows_the_model_unless_set(tmp_path):
         node = PolicyNode(planner=load_planner("l2b_sarl", 0.2, num_threads=1), context=ctx,
                           parameter_overrides=[Parameter("use_sim_time", value=False)])
         ex.add_node(node)
-        assert node.get_parameter("response_pooling").value == 0.0 == node.planner.response_pooling
+        bundled = json.loads(bundled_model_path("l2b_sarl", 0.2).with_suffix(".json").read_text())["response_pooling"]
+        assert bundled == 0.1  # the bundled model's own setting (its recipe trained with it)
+        assert node.get_parameter("response_pooling").value == bundled == node.planner.response_pooling
         assert node.set_parameters([Parameter("model_path", value=str(path))])[0].successful
         assert node.get_parameter("response_pooling").value == 2.0 == node.planner.response_pooling
         res = node.set_parameters([Parameter("response_pooling", value=-1.0)])[0]

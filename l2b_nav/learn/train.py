@@ -87,7 +87,8 @@ class TrainConfig:
     response_tracking: bool = True  # per-pedestrian response estimate in the lookahead (learn.response)
     response_feature: bool = True  # the value network sees each estimate too (learn.features; with tracking)
     compliance_prior: float = 1.0  # assumed response of a pedestrian not yet beeped (response_tracking)
-    response_pooling: float = 0.0  # > 0: unobserved pedestrians get the crowd's observed response (learn.response)
+    response_pooling: float = 0.1  # > 0: unobserved pedestrians get the crowd's observed response (learn.response;
+    # 0.1 chosen on validation, docs/results.md §R⁗ and §P)
     # validation / checkpoints
     val_every: int = 500
     val_cases: int = 100
