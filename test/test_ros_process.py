@@ -6,6 +6,7 @@ evaluator (``l2b_nav.eval.runner.run_case``) for the same model, case and parame
 from __future__ import annotations
 
 import json
+import os
 import signal
 import subprocess
 import sys
@@ -97,7 +98,6 @@ def test_launcher_bad_argument_is_one_line(model):
 
 
 def test_launcher_exits_non_zero_when_a_child_dies(tmp_path, model):
-    import os
     from pathlib import Path
 
     launcher = subprocess.Popen([sys.executable, "-m", "l2b_nav", "demo", "--humans", "5", "--episodes", "1000",
@@ -121,7 +121,6 @@ def test_launcher_exits_non_zero_when_a_child_dies(tmp_path, model):
 
 
 def test_launcher_ctrl_c_stops_children(tmp_path, model):
-    import os
     from pathlib import Path
 
     launcher = subprocess.Popen([sys.executable, "-m", "l2b_nav", "demo", "--humans", "5", "--episodes", "1000",
@@ -165,6 +164,13 @@ def test_bench_ros_quick_runs(tmp_path, model):
     assert off["runs"][0]["prewarm_s"] == 0.0 and off["runs"][0]["decisions"] > 0
     for r in (robot["runs"][0], off["runs"][0]):  # scheduled tick -> publication includes the tick's lateness
         assert r["tick_to_publish_p50_ms"] >= r["tick_late_p50_ms"] >= 0.0 and r["tick_to_publish_p50_ms"] > 0
+    pinned = robot["pinned"]  # the default again, the policy on a core of its own (this machine has >= 2)
+    assert len(os.sched_getaffinity(0)) < 2 or pinned["runs"][0]["decisions"] > 0
+    if pinned:
+        run = pinned["runs"][0]
+        assert run["policy_cpu"] == max(os.sched_getaffinity(0)) and run["policy_cpu"] not in run["children_cpus"]
+        assert robot["runs"][0]["policy_cpu"] is None and run["policy_cpu"] in robot["runs"][0]["children_cpus"]
+        assert pinned["latency_p99_ms"] >= pinned["latency_p50_ms"] > 0
     from l2b_nav.provenance import file_sha256
 
     assert data["model_sha256"] == file_sha256(model) and data["commit"]

@@ -18,10 +18,12 @@ process, N = 20, episodes from the test cases; every figure is the median of ``r
   tick, from the start of the tick's callback to the publication; ``robot.tick_to_publish_*``: from the
   tick's scheduled time to the publication. ``robot.cmd_vel_hz``: /cmd_vel messages per wall second
   between the first and the last decision, target the control rate (1 / time_step = 4 Hz) +- 10 %.
-  Each repeat runs the node's default (``prewarm`` 0.005 s: the planner scores the latest inputs 5 ms
-  before each tick and discards the result) and ``prewarm`` 0 on the same cases, in alternating order:
-  ``robot.prewarm_off`` holds the latter's medians. ``robot.tick_late_*``: how late the tick's callback
-  began after its scheduled time (executor delays; not part of the latency).
+  Each repeat runs, on the same cases and in rotating order, the node's default (``prewarm`` 0.005 s: the
+  planner scores the latest inputs 5 ms before each tick and discards the result), ``prewarm`` 0
+  (``robot.prewarm_off``) and, with 2 CPUs or more, the default with the policy node on a core of its own
+  and crowd_sim, the relay and the rest on the others, as ``taskset -c`` would on a robot
+  (``robot.pinned``). ``robot.tick_late_*``: how late the tick's callback began after its scheduled time
+  (executor delays; not part of the latency).
 
 ``python -m l2b_nav.bench.ros --soak 200`` runs both nodes as child processes for 200 lockstep
 episodes and reports their resident memory after a warm-up and at the end (target growth < 20 MB).
@@ -128,8 +130,46 @@ def measure(model: Path, humans: int, episodes: int, first_case: int, tmp: Path)
 
 def measure_robot(model: Path, humans: int, episodes: int, first_case: int, tmp: Path,
                   relay_args: tuple[str, ...] = ("-p", "velocities:=false", "-p", "ids:=false"),
-                  policy_params: dict | None = None, substeps: int = ROBOT_SUBSTEPS) -> dict:
-    """One run fed like on a robot (crowd_sim realtime behind sensor_relay, no /clock): latency and rate."""
+                  policy_params: dict | None = None, substeps: int = ROBOT_SUBSTEPS, pin: bool = False) -> dict:
+    """One run fed like on a robot (crowd_sim realtime behind sensor_relay, no /clock): latency and rate.
+
+    ``pin``: the policy node gets a core of its own (the last CPU this process may use), crowd_sim, the
+    relay and everything else the others, as ``taskset -c`` would on a robot; needs 2 CPUs or more."""
+    from l2b_nav.learn.planner import load_planner
+    from l2b_nav.ros.launcher import Child, node_argv
+
+    planner = load_planner(policy="l2b_sarl", model_path=model, num_threads=1)
+    allowed = sorted(os.sched_getaffinity(0))
+    policy_cpu = pin_cpus(allowed) if pin else None
+    try:
+        if pin:  # children inherit the affinity at fork, and their threads at creation
+            os.sched_setaffinity(0, set(allowed) - {policy_cpu})
+        sim = _sim_child(tmp, planner.env_cfg, humans, episodes, first_case, "crowd_sim_rt", "realtime",
+                         [*ROBOT_REMAPS, "-p", f"substeps:={substeps}"])
+        try:
+            relay = Child("sensor_relay", node_argv("l2b_nav.ros.sensor_relay", list(relay_args)), tmp, False)
+        except BaseException:
+            sim.stop()
+            raise
+        children_cpus = sorted(set(os.sched_getaffinity(sim.pid)) | set(os.sched_getaffinity(relay.pid)))
+        if pin:  # this thread, and the ROS threads that rclpy.init starts, on the policy's core
+            os.sched_setaffinity(0, {policy_cpu})
+        out = _robot_run(planner, sim, relay, episodes, policy_params, substeps, policy_cpu)
+        return {**out, "children_cpus": children_cpus}
+    finally:
+        if pin:
+            os.sched_setaffinity(0, set(allowed))
+
+
+def pin_cpus(allowed: list[int]) -> int:
+    """The CPU a pinned policy gets: the last one allowed; the others keep the rest."""
+    if len(allowed) < 2:
+        raise RuntimeError(f"bench ros: pinning the policy needs 2 CPUs or more, this process may use {allowed}")
+    return allowed[-1]
+
+
+def _robot_run(planner, sim, relay, episodes: int, policy_params: dict | None, substeps: int,
+               policy_cpu: int | None) -> dict:
     import rclpy
     from geometry_msgs.msg import Twist
     from rclpy.executors import SingleThreadedExecutor
@@ -138,15 +178,9 @@ def measure_robot(model: Path, humans: int, episodes: int, first_case: int, tmp:
     from rclpy.signals import SignalHandlerOptions
     from std_msgs.msg import String
 
-    from l2b_nav.learn.planner import load_planner
     from l2b_nav.ros.crowd_sim_node import CMD_QOS, EPISODE_QOS
-    from l2b_nav.ros.launcher import Child, node_argv
     from l2b_nav.ros.policy_node import PolicyNode
 
-    planner = load_planner(policy="l2b_sarl", model_path=model, num_threads=1)
-    sim = _sim_child(tmp, planner.env_cfg, humans, episodes, first_case, "crowd_sim_rt", "realtime",
-                     [*ROBOT_REMAPS, "-p", f"substeps:={substeps}"])
-    relay = Child("sensor_relay", node_argv("l2b_nav.ros.sensor_relay", list(relay_args)), tmp, False)
     ctx = rclpy.Context()
     rclpy.init(context=ctx, signal_handler_options=SignalHandlerOptions.NO)
     records, cmd_times = [], []
@@ -192,7 +226,7 @@ def measure_robot(model: Path, humans: int, episodes: int, first_case: int, tmp:
             **{k: stats.get(k, 0.0) for k in ("tick_late_p50_ms", "tick_late_p99_ms", "tick_to_publish_p50_ms",
                                               "tick_to_publish_p99_ms")},
             "outcomes": {k: sum(r["result"] == k for r in records) for k in ("success", "collision", "timeout")},
-            "substeps": substeps}
+            "substeps": substeps, "policy_cpu": policy_cpu}
 
 
 def run(repeats: int = 5, quick: bool = False, model: Path | None = None, prewarm: float = 0.005) -> dict:
@@ -207,12 +241,15 @@ def run(repeats: int = 5, quick: bool = False, model: Path | None = None, prewar
         model, what = _model(tmp, model)
         sha = file_sha256(model)
         runs = [measure(model, HUMANS, episodes, 1000 + 100 * i, tmp) for i in range(repeats)]
-        robot_runs, cold_runs = [], []
-        for i in range(repeats):  # the node's default (prewarm on) against prewarm 0 on the same cases, in turn
-            for cold in ((False, True) if i % 2 == 0 else (True, False)):
-                r = measure_robot(model, HUMANS, robot_episodes, 2000 + 100 * i, tmp,
-                                  policy_params={"prewarm": 0.0 if cold else prewarm})
-                (cold_runs if cold else robot_runs).append(r)
+        modes = {"default": [], "prewarm_off": [], "pinned": []}
+        pin = len(os.sched_getaffinity(0)) >= 2
+        order = [m for m in modes if pin or m != "pinned"]
+        for i in range(repeats):  # the node's default, prewarm 0 and the default pinned, same cases, in turn
+            for mode in order[i % len(order):] + order[:i % len(order)]:
+                modes[mode].append(measure_robot(model, HUMANS, robot_episodes, 2000 + 100 * i, tmp,
+                                                 policy_params={"prewarm": 0.0 if mode == "prewarm_off" else prewarm},
+                                                 pin=mode == "pinned"))
+        robot_runs, cold_runs, pinned_runs = modes["default"], modes["prewarm_off"], modes["pinned"]
     med = {k: statistics.median(r[k] for r in runs) for k in ("latency_p50_ms", "latency_p99_ms",
                                                              "sim_s_per_wall_s")}
     rmed = {k: statistics.median(r[k] for r in robot_runs) for k in ("latency_p50_ms", "latency_p99_ms",
@@ -220,6 +257,8 @@ def run(repeats: int = 5, quick: bool = False, model: Path | None = None, prewar
     ends = ("tick_late_p50_ms", "tick_late_p99_ms", "tick_to_publish_p50_ms", "tick_to_publish_p99_ms")
     rmed.update({k: statistics.median(r[k] for r in robot_runs) for k in ends})
     cmed = {k: statistics.median(r[k] for r in cold_runs) for k in ("latency_p50_ms", "latency_p99_ms", *ends)}
+    pmed = {k: statistics.median(r[k] for r in pinned_runs) for k in ("latency_p50_ms", "latency_p99_ms", "cmd_vel_hz",
+                                                                    *ends)} if pinned_runs else {}
     rate = robot_runs[0]["control_rate_hz"]
     load = os.getloadavg()[0]
     out = {"humans": HUMANS, "episodes_per_run": episodes, "repeats": repeats, "model": what,
@@ -232,6 +271,10 @@ def run(repeats: int = 5, quick: bool = False, model: Path | None = None, prewar
                                      "p99_ratio_off_over_on": cmed["latency_p99_ms"] / rmed["latency_p99_ms"],
                                      "tick_to_publish_p99_ratio_off_over_on":
                                          cmed["tick_to_publish_p99_ms"] / rmed["tick_to_publish_p99_ms"]},
+                     "pinned": {**pmed, "runs": pinned_runs,
+                                "p99_ratio_shared_over_pinned": rmed["latency_p99_ms"] / pmed["latency_p99_ms"],
+                                "what": "the default, with the policy on a core of its own and crowd_sim, the relay "
+                                        "and the rest on the others (taskset -c)"} if pinned_runs else None,
                      "feed": "crowd_sim realtime (rtf 1) -> sensor_relay: /odom 50 Hz, /humans 10 Hz without "
                              "velocities and ids, wall stamps, no /clock"},
            "targets": {"latency_p99_ms": TARGET_P99_MS, "sim_s_per_wall_s": TARGET_SPEEDUP,
@@ -250,6 +293,11 @@ def run(repeats: int = 5, quick: bool = False, model: Path | None = None, prewar
     for k, what in (("latency_p50_ms", "latency p50"), ("latency_p99_ms", "latency p99"),
                     ("tick_to_publish_p50_ms", "tick -> pub. p50"), ("tick_to_publish_p99_ms", "tick -> pub. p99")):
         print(f"{f'robot feed, prewarm 0: {what} [ms]':<42} {cmed[k]:>10.2f} {'':>12}")
+    for k, what in (("latency_p50_ms", "latency p50"), ("latency_p99_ms", "latency p99"),
+                    ("tick_to_publish_p99_ms", "tick -> pub. p99")):
+        if pmed:
+            print(f"{f'robot feed, policy pinned: {what} [ms]':<42} {pmed[k]:>10.2f} "
+                  f"{'<= 5' if k == 'latency_p99_ms' else '':>12}")
     print(f"{'robot feed: /cmd_vel rate [Hz]':<42} {rmed['cmd_vel_hz']:>10.2f} "
           f"{f'{0.9 * rate:.2f}-{1.1 * rate:.2f}':>12}")
     ok = sum(r["outcomes"]["success"] for r in robot_runs)
