@@ -15,5 +15,5 @@ $py -m l2b_nav sweep --out "$out" --policy l2b_sarl sarl --beta 0.1 0.2 0.3 0.4 
     --set response_pooling=0.1 --val-cases 200 --val-first-case 2000 \
     --robustness --robustness-args='--worlds bar --stream test --cases 200' --num-cpus 2 --cpus-per-run 1
 $py -m l2b_nav sweep --out "$out" --export docs/sweep_pool
-$py -m l2b_nav sweep --out "$out" --bundle 0.1 0.2 0.3 0.4 --bundle-record docs/sweep_pool/bundled.json
+$py -m l2b_nav sweep --out "$out" --bundle 0.1 0.2 0.3 0.4 --bundle-sarl --bundle-record docs/sweep_pool/bundled.json
 $py -m l2b_nav report --paper docs/sweep_pool --out docs/report

@@ -182,6 +182,11 @@ def test_smoke_sweep_on_local_ray_resumes_without_retraining(tmp_path, capsys):
     assert json.loads((tmp_path / "selection.json").read_text())["betas"]["0.2"]["chosen"]["seed"] == 0
     with pytest.raises(ValueError, match="no finished L2B-SARL run at beta 0.3"):
         publish.bundle(out, [0.3], models)
+    got = publish.bundle_sarl(out, models, tmp_path / "selection.json")["sarl"]  # the same rule for SARL
+    assert got["chosen"]["run"] == names[1] and file_sha256(models / "sarl_sweep.pt") == file_sha256(sarl / "model.pt")
+    assert json.loads((models / "sarl_sweep.json").read_text())["policy"] == "sarl"
+    record = json.loads((tmp_path / "selection.json").read_text())  # both choices kept in one record
+    assert record["sarl"]["chosen"]["run"] == names[1] and record["betas"]["0.2"]["chosen"]["run"] == names[0]
 
 
 def test_a_changed_set_does_not_reuse_another_points_folder(tmp_path, capsys):

@@ -70,8 +70,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--bundle", type=float, nargs="+", default=None, metavar="BETA",
                    help="install the chosen L2B-SARL run of each BETA as l2b_nav/models/l2b_sarl_beta<BETA>.pt "
                         "(rule: the highest training validation score; sweep/publish.py); trains nothing")
+    p.add_argument("--bundle-sarl", action="store_true",
+                   help="install the SARL run chosen by the same rule as l2b_nav/models/sarl_sweep.pt (the report's "
+                        "figures find it there by sha256; sarl.pt stays); trains nothing")
     p.add_argument("--bundle-record", type=Path, default=None, metavar="JSON",
-                   help="--bundle: also write the candidates and the choice per beta here")
+                   help="--bundle / --bundle-sarl: also write the candidates and the choice per beta here")
 
 
 def check_address(address: str | None) -> str | None:
@@ -175,6 +178,13 @@ def publish(args: argparse.Namespace) -> int:
             ranks = ", ".join(f"seed {x['seed']} {x['score']:.4f}" for x in c["candidates"])
             print(f"beta {beta}: {c['chosen']['run']} -> l2b_nav/models/l2b_sarl_beta{beta}.pt "
                   f"(sha256 {c['chosen']['model_sha256'][:12]}; candidates: {ranks})")
+    if args.bundle_sarl:
+        from ..learn.planner import MODELS_DIR
+
+        c = pub.bundle_sarl(sweep_dir, MODELS_DIR, args.bundle_record)["sarl"]
+        ranks = ", ".join(f"seed {x['seed']} {x['score']:.4f}" for x in c["candidates"])
+        print(f"sarl: {c['chosen']['run']} -> l2b_nav/models/{c['installed_as']} "
+              f"(sha256 {c['chosen']['model_sha256'][:12]}; candidates: {ranks})")
     if args.export is not None:
         files = pub.export(sweep_dir, args.export)
         print(f"exported {len(files)} files to {args.export}")
@@ -183,7 +193,7 @@ def publish(args: argparse.Namespace) -> int:
 
 def main(args: argparse.Namespace) -> int:
     t0 = time.time()
-    if args.export is not None or args.bundle is not None:
+    if args.export is not None or args.bundle is not None or args.bundle_sarl:
         return publish(args)
     address = check_address(args.address)
     plan = plan_from_args(args)

@@ -50,11 +50,18 @@ def export(sweep_dir: Path, dest: Path) -> list[Path]:
     return written + [dest / INDEX]
 
 
-def candidates(sweep_dir: Path, beta: float) -> list[dict]:
-    """Finished L2B-SARL runs at ``beta``, each with its training validation score, best first."""
+#: where ``--bundle-sarl`` installs the sweep's SARL run (``sarl.pt``, the SARL of the robustness bar, stays)
+SARL_SWEEP_NAME = "sarl_sweep.pt"
+
+
+def candidates(sweep_dir: Path, beta: float | None, policy: str = "l2b_sarl") -> list[dict]:
+    """Finished runs of ``policy`` at ``beta`` (None for SARL), each with its training validation score,
+    best first."""
     out = []
     for run in _index(sweep_dir)["runs"]:
-        if run["policy"] != "l2b_sarl" or run["beta"] is None or abs(run["beta"] - beta) > 1e-9:
+        if run["policy"] != policy:
+            continue
+        if beta is not None and (run["beta"] is None or abs(run["beta"] - beta) > 1e-9):
             continue
         meta = read_json(sweep_dir / run["dir"] / "model.json")
         if run.get("state") != "done" or meta is None or not (sweep_dir / run["dir"] / "model.pt").is_file():
@@ -85,11 +92,37 @@ def bundle(sweep_dir: Path, betas: list[float], models_dir: Path, record: Path |
         if file_sha256(target) != best["model_sha256"]:
             raise RuntimeError(f"{target}: the copy's sha256 differs from {best['run']}/model.pt")
     out = {"rule": RULE, "sweep": str(sweep_dir), "betas": chosen}
-    if record is not None:
-        old = read_json(record) or {}
-        old.setdefault("rule", RULE)
-        old.setdefault("betas", {}).update(chosen)
-        old["sweep"] = str(sweep_dir)
-        record.parent.mkdir(parents=True, exist_ok=True)
-        record.write_text(json.dumps(old, indent=2) + "\n")
+    _record(record, sweep_dir, "betas", chosen)
     return out
+
+
+def bundle_sarl(sweep_dir: Path, models_dir: Path, record: Path | None = None) -> dict:
+    """Install the sweep's SARL run chosen by :data:`RULE` as ``models_dir/`` :data:`SARL_SWEEP_NAME` (+ .json),
+    so that the report's figures find it by sha256 where the sweep's folder is not (a clean clone)."""
+    ranked = candidates(sweep_dir, None, "sarl")
+    if not ranked:
+        raise ValueError(f"--bundle-sarl: no finished SARL run in {sweep_dir}")
+    best = ranked[0]
+    target = models_dir / SARL_SWEEP_NAME
+    shutil.copyfile(sweep_dir / best["run"] / "model.pt", target)
+    shutil.copyfile(sweep_dir / best["run"] / "model.json", target.with_suffix(".json"))
+    if file_sha256(target) != best["model_sha256"]:
+        raise RuntimeError(f"{target}: the copy's sha256 differs from {best['run']}/model.pt")
+    chosen = {"chosen": best, "candidates": ranked, "installed_as": SARL_SWEEP_NAME}
+    _record(record, sweep_dir, "sarl", chosen)
+    return {"rule": RULE, "sweep": str(sweep_dir), "sarl": chosen}
+
+
+def _record(record: Path | None, sweep_dir: Path, key: str, chosen: dict) -> None:
+    """Merge a choice into the ``--bundle-record`` JSON (other betas / SARL keep their entries)."""
+    if record is None:
+        return
+    old = read_json(record) or {}
+    old.setdefault("rule", RULE)
+    if key == "betas":
+        old.setdefault("betas", {}).update(chosen)
+    else:
+        old[key] = chosen
+    old["sweep"] = str(sweep_dir)
+    record.parent.mkdir(parents=True, exist_ok=True)
+    record.write_text(json.dumps(old, indent=2) + "\n")
