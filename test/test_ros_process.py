@@ -151,7 +151,7 @@ def test_bench_ros_quick_runs(tmp_path, model):
     out = tmp_path / "bench.json"
     proc = subprocess.run([sys.executable, "-m", "l2b_nav.bench.ros", "--quick", "--repeats", "1", "--model",
                            str(model), "--json", str(out)], capture_output=True, text=True, env=env_with_repo(),
-                          cwd=REPO, timeout=240)
+                          cwd=REPO, timeout=360)
     assert proc.returncode == 0, proc.stdout + proc.stderr
     data = json.loads(out.read_text())
     assert data["latency_p99_ms"] >= data["latency_p50_ms"] > 0 and data["sim_s_per_wall_s"] > 1

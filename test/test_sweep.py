@@ -187,6 +187,11 @@ def test_smoke_sweep_on_local_ray_resumes_without_retraining(tmp_path, capsys):
     assert json.loads((models / "sarl_sweep.json").read_text())["policy"] == "sarl"
     record = json.loads((tmp_path / "selection.json").read_text())  # both choices kept in one record
     assert record["sarl"]["chosen"]["run"] == names[1] and record["betas"]["0.2"]["chosen"]["run"] == names[0]
+    empty = tmp_path / "no_sarl"
+    empty.mkdir()
+    (empty / "sweep.json").write_text(json.dumps({"runs": [r for r in index["runs"] if r["policy"] != "sarl"]}))
+    with pytest.raises(ValueError, match="no finished SARL run"):
+        publish.bundle_sarl(empty, models)
 
 
 def test_a_changed_set_does_not_reuse_another_points_folder(tmp_path, capsys):

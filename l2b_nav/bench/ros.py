@@ -21,9 +21,9 @@ process, N = 20, episodes from the test cases; every figure is the median of ``r
   Each repeat runs, on the same cases and in rotating order, the node's default (``prewarm`` 0.005 s: the
   planner scores the latest inputs 5 ms before each tick and discards the result), ``prewarm`` 0
   (``robot.prewarm_off``) and, with 2 CPUs or more, the default with the policy node on a core of its own
-  and crowd_sim, the relay and the rest on the others, as ``taskset -c`` would on a robot
-  (``robot.pinned``). ``robot.tick_late_*``: how late the tick's callback began after its scheduled time
-  (executor delays; not part of the latency).
+  and crowd_sim and the relay on the others, as ``taskset -c`` would on a robot (``robot.pinned``; other
+  processes of the machine are not kept off the policy's core). ``robot.tick_late_*``: how late the
+  tick's callback began after its scheduled time (executor delays; not part of the latency).
 
 ``python -m l2b_nav.bench.ros --soak 200`` runs both nodes as child processes for 200 lockstep
 episodes and reports their resident memory after a warm-up and at the end (target growth < 20 MB).
@@ -133,8 +133,9 @@ def measure_robot(model: Path, humans: int, episodes: int, first_case: int, tmp:
                   policy_params: dict | None = None, substeps: int = ROBOT_SUBSTEPS, pin: bool = False) -> dict:
     """One run fed like on a robot (crowd_sim realtime behind sensor_relay, no /clock): latency and rate.
 
-    ``pin``: the policy node gets a core of its own (the last CPU this process may use), crowd_sim, the
-    relay and everything else the others, as ``taskset -c`` would on a robot; needs 2 CPUs or more."""
+    ``pin``: the policy node gets a core of its own (the last CPU this process may use) and crowd_sim and
+    the relay the others, as ``taskset -c`` would on a robot; needs 2 CPUs or more. The bench's listener
+    shares the policy's process and core; nothing else is kept off that core."""
     from l2b_nav.learn.planner import load_planner
     from l2b_nav.ros.launcher import Child, node_argv
 
@@ -146,15 +147,17 @@ def measure_robot(model: Path, humans: int, episodes: int, first_case: int, tmp:
             os.sched_setaffinity(0, set(allowed) - {policy_cpu})
         sim = _sim_child(tmp, planner.env_cfg, humans, episodes, first_case, "crowd_sim_rt", "realtime",
                          [*ROBOT_REMAPS, "-p", f"substeps:={substeps}"])
+        relay = None
         try:
             relay = Child("sensor_relay", node_argv("l2b_nav.ros.sensor_relay", list(relay_args)), tmp, False)
-        except BaseException:
+            children_cpus = sorted(set(os.sched_getaffinity(sim.pid)) | set(os.sched_getaffinity(relay.pid)))
+            if pin:  # this thread, and the ROS threads that rclpy.init starts, on the policy's core
+                os.sched_setaffinity(0, {policy_cpu})
+            out = _robot_run(planner, sim, relay, episodes, policy_params, substeps, policy_cpu)
+        finally:  # whatever failed, no child outlives the run
+            if relay is not None:
+                relay.stop()
             sim.stop()
-            raise
-        children_cpus = sorted(set(os.sched_getaffinity(sim.pid)) | set(os.sched_getaffinity(relay.pid)))
-        if pin:  # this thread, and the ROS threads that rclpy.init starts, on the policy's core
-            os.sched_setaffinity(0, {policy_cpu})
-        out = _robot_run(planner, sim, relay, episodes, policy_params, substeps, policy_cpu)
         return {**out, "children_cpus": children_cpus}
     finally:
         if pin:
@@ -214,8 +217,6 @@ def _robot_run(planner, sim, relay, episodes: int, policy_params: dict | None, s
         listener.destroy_node()
     finally:
         rclpy.try_shutdown(context=ctx)
-        relay.stop()
-        sim.stop()
     if trigger != "rate" or sim_time:
         raise RuntimeError(f"bench ros (robot): the policy ran with trigger {trigger}, use_sim_time {sim_time}")
     window = [t for t in cmd_times if first[0] - 0.5 <= t <= last[0]]  # from the first decision on
@@ -273,8 +274,8 @@ def run(repeats: int = 5, quick: bool = False, model: Path | None = None, prewar
                                          cmed["tick_to_publish_p99_ms"] / rmed["tick_to_publish_p99_ms"]},
                      "pinned": {**pmed, "runs": pinned_runs,
                                 "p99_ratio_shared_over_pinned": rmed["latency_p99_ms"] / pmed["latency_p99_ms"],
-                                "what": "the default, with the policy on a core of its own and crowd_sim, the relay "
-                                        "and the rest on the others (taskset -c)"} if pinned_runs else None,
+                                "what": "the default, the policy node pinned to one core and crowd_sim and the relay "
+                                        "to the others (taskset -c)"} if pinned_runs else None,
                      "feed": "crowd_sim realtime (rtf 1) -> sensor_relay: /odom 50 Hz, /humans 10 Hz without "
                              "velocities and ids, wall stamps, no /clock"},
            "targets": {"latency_p99_ms": TARGET_P99_MS, "sim_s_per_wall_s": TARGET_SPEEDUP,

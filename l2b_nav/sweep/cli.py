@@ -172,6 +172,8 @@ def publish(args: argparse.Namespace) -> int:
         bad = [b for b in args.bundle if not 0.0 < b <= 1.0]
         if bad:
             raise ValueError(f"--bundle {bad} is invalid: expected beta values in (0, 1]")
+        if args.bundle_sarl and not pub.candidates(sweep_dir, None, "sarl"):  # install nothing if a part fails
+            raise ValueError(f"--bundle-sarl: no finished SARL run in {sweep_dir}")
         out = pub.bundle(sweep_dir, args.bundle, MODELS_DIR, args.bundle_record)
         print(f"rule: {out['rule']}")
         for beta, c in out["betas"].items():

@@ -7,7 +7,8 @@ of L2B-SARL at that beta, the one with the highest *training validation score*, 
 ``model.json["validation"]["score"]``. That is the score (``eval.metrics.selection_score``) each run chose
 its own checkpoint with, on validation cases 0..val_cases-1 per N spread over the recipe's training
 worlds (``env_mix``: a beep that always works, half of the pedestrians deaf, nobody reacting,
-the push through ORCA). Ties go to the lower seed. Test cases play no part.
+the push through ORCA). Ties go to the lower seed. Test cases play no part. The same rule picks the
+SARL run that ``--bundle-sarl`` installs.
 """
 from __future__ import annotations
 
