@@ -39,3 +39,14 @@ grid --policy l2b_sarl --model "$old" --worlds bar --cases 500 --response-poolin
 grid --policy l2b_sarl --model "$old" --worlds evac_c0.25 steer_c0.5 gaussian_c1.0 --cases 200 --response-pooling 0.1 \
      --json "$d/l2b_sarl_beta0.2_unpooled_pool0.1_held_out.json"
 $py -m l2b_nav report "$d"/*_bar.json "$d/sarl.json" --out "$d/bar_tables.md"
+# the four-seed comparison of results §P on validation: the recipe before pooling with pooling 0.1 at decision
+# time against the pooled recipe (seeds 0 and 2 of each are the files above and of §R⁗ / §S′; SWEEP dirs of
+# scripts/sweep.sh and of the sweep before pooling)
+for s in 1 3; do
+  grid --policy l2b_sarl --model runs/sweep/l2b_sarl_b0.2_s$s/model.pt --worlds bar --stream val --first-case 2000 \
+       --cases 200 --response-pooling 0.1 --json "$d/selection/unpooled_seed${s}_pool0.1_val.json"
+done
+for s in 0 1 2 3; do
+  grid --policy l2b_sarl --model runs/sweep_pool/l2b_sarl_b0.2_s$s/model.pt --worlds bar --stream val --first-case 2000 \
+       --cases 200 --json "$d/selection/pooled_seed${s}_val.json"
+done
