@@ -251,15 +251,14 @@ def run(repeats: int = 5, quick: bool = False, model: Path | None = None, prewar
                                                  policy_params={"prewarm": 0.0 if mode == "prewarm_off" else prewarm},
                                                  pin=mode == "pinned"))
         robot_runs, cold_runs, pinned_runs = modes["default"], modes["prewarm_off"], modes["pinned"]
-    med = {k: statistics.median(r[k] for r in runs) for k in ("latency_p50_ms", "latency_p99_ms",
-                                                             "sim_s_per_wall_s")}
-    rmed = {k: statistics.median(r[k] for r in robot_runs) for k in ("latency_p50_ms", "latency_p99_ms",
-                                                                   "cmd_vel_hz")}
+    def medians(rs: list[dict], *keys: str) -> dict:
+        return {k: statistics.median(r[k] for r in rs) for k in keys} if rs else {}
+
+    med = medians(runs, "latency_p50_ms", "latency_p99_ms", "sim_s_per_wall_s")
     ends = ("tick_late_p50_ms", "tick_late_p99_ms", "tick_to_publish_p50_ms", "tick_to_publish_p99_ms")
-    rmed.update({k: statistics.median(r[k] for r in robot_runs) for k in ends})
-    cmed = {k: statistics.median(r[k] for r in cold_runs) for k in ("latency_p50_ms", "latency_p99_ms", *ends)}
-    pmed = {k: statistics.median(r[k] for r in pinned_runs) for k in ("latency_p50_ms", "latency_p99_ms", "cmd_vel_hz",
-                                                                    *ends)} if pinned_runs else {}
+    rmed = medians(robot_runs, "latency_p50_ms", "latency_p99_ms", "cmd_vel_hz", *ends)
+    cmed = medians(cold_runs, "latency_p50_ms", "latency_p99_ms", *ends)
+    pmed = medians(pinned_runs, "latency_p50_ms", "latency_p99_ms", "cmd_vel_hz", *ends)
     rate = robot_runs[0]["control_rate_hz"]
     load = os.getloadavg()[0]
     out = {"humans": HUMANS, "episodes_per_run": episodes, "repeats": repeats, "model": what,
@@ -295,10 +294,9 @@ def run(repeats: int = 5, quick: bool = False, model: Path | None = None, prewar
                     ("tick_to_publish_p50_ms", "tick -> pub. p50"), ("tick_to_publish_p99_ms", "tick -> pub. p99")):
         print(f"{f'robot feed, prewarm 0: {what} [ms]':<42} {cmed[k]:>10.2f} {'':>12}")
     for k, what in (("latency_p50_ms", "latency p50"), ("latency_p99_ms", "latency p99"),
-                    ("tick_to_publish_p99_ms", "tick -> pub. p99")):
-        if pmed:
-            print(f"{f'robot feed, policy pinned: {what} [ms]':<42} {pmed[k]:>10.2f} "
-                  f"{'<= 5' if k == 'latency_p99_ms' else '':>12}")
+                    ("tick_to_publish_p99_ms", "tick -> pub. p99")) if pmed else ():
+        print(f"{f'robot feed, policy pinned: {what} [ms]':<42} {pmed[k]:>10.2f} "
+              f"{'<= 5' if k == 'latency_p99_ms' else '':>12}")
     print(f"{'robot feed: /cmd_vel rate [Hz]':<42} {rmed['cmd_vel_hz']:>10.2f} "
           f"{f'{0.9 * rate:.2f}-{1.1 * rate:.2f}':>12}")
     ok = sum(r["outcomes"]["success"] for r in robot_runs)

@@ -163,12 +163,17 @@ def run_on_ray(ray, points: list, plan: EvalPlan, on_result) -> None:
 
 
 def publish(args: argparse.Namespace) -> int:
+    from ..learn.planner import MODELS_DIR
     from . import publish as pub
 
     sweep_dir = args.out.resolve()
-    if args.bundle is not None:
-        from ..learn.planner import MODELS_DIR
 
+    def show(name: str, c: dict, target: str) -> None:
+        ranks = ", ".join(f"seed {x['seed']} {x['score']:.4f}" for x in c["candidates"])
+        print(f"{name}: {c['chosen']['run']} -> l2b_nav/models/{target} "
+              f"(sha256 {c['chosen']['model_sha256'][:12]}; candidates: {ranks})")
+
+    if args.bundle is not None:
         bad = [b for b in args.bundle if not 0.0 < b <= 1.0]
         if bad:
             raise ValueError(f"--bundle {bad} is invalid: expected beta values in (0, 1]")
@@ -177,16 +182,10 @@ def publish(args: argparse.Namespace) -> int:
         out = pub.bundle(sweep_dir, args.bundle, MODELS_DIR, args.bundle_record)
         print(f"rule: {out['rule']}")
         for beta, c in out["betas"].items():
-            ranks = ", ".join(f"seed {x['seed']} {x['score']:.4f}" for x in c["candidates"])
-            print(f"beta {beta}: {c['chosen']['run']} -> l2b_nav/models/l2b_sarl_beta{beta}.pt "
-                  f"(sha256 {c['chosen']['model_sha256'][:12]}; candidates: {ranks})")
+            show(f"beta {beta}", c, f"l2b_sarl_beta{beta}.pt")
     if args.bundle_sarl:
-        from ..learn.planner import MODELS_DIR
-
         c = pub.bundle_sarl(sweep_dir, MODELS_DIR, args.bundle_record)["sarl"]
-        ranks = ", ".join(f"seed {x['seed']} {x['score']:.4f}" for x in c["candidates"])
-        print(f"sarl: {c['chosen']['run']} -> l2b_nav/models/{c['installed_as']} "
-              f"(sha256 {c['chosen']['model_sha256'][:12]}; candidates: {ranks})")
+        show("sarl", c, c["installed_as"])
     if args.export is not None:
         files = pub.export(sweep_dir, args.export)
         print(f"exported {len(files)} files to {args.export}")

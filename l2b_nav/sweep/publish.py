@@ -86,12 +86,7 @@ def bundle(sweep_dir: Path, betas: list[float], models_dir: Path, record: Path |
             raise ValueError(f"--bundle {beta:g}: no finished L2B-SARL run at beta {beta:g} in {sweep_dir}")
         chosen[f"{beta:g}"] = {"chosen": ranked[0], "candidates": ranked}
     for beta in betas:
-        best = chosen[f"{beta:g}"]["chosen"]
-        target = models_dir / bundled_model_path("l2b_sarl", beta).name
-        shutil.copyfile(sweep_dir / best["run"] / "model.pt", target)
-        shutil.copyfile(sweep_dir / best["run"] / "model.json", target.with_suffix(".json"))
-        if file_sha256(target) != best["model_sha256"]:
-            raise RuntimeError(f"{target}: the copy's sha256 differs from {best['run']}/model.pt")
+        _install(sweep_dir, chosen[f"{beta:g}"]["chosen"], models_dir / bundled_model_path("l2b_sarl", beta).name)
     out = {"rule": RULE, "sweep": str(sweep_dir), "betas": chosen}
     _record(record, sweep_dir, "betas", chosen)
     return out
@@ -103,27 +98,27 @@ def bundle_sarl(sweep_dir: Path, models_dir: Path, record: Path | None = None) -
     ranked = candidates(sweep_dir, None, "sarl")
     if not ranked:
         raise ValueError(f"--bundle-sarl: no finished SARL run in {sweep_dir}")
-    best = ranked[0]
-    target = models_dir / SARL_SWEEP_NAME
-    shutil.copyfile(sweep_dir / best["run"] / "model.pt", target)
-    shutil.copyfile(sweep_dir / best["run"] / "model.json", target.with_suffix(".json"))
-    if file_sha256(target) != best["model_sha256"]:
-        raise RuntimeError(f"{target}: the copy's sha256 differs from {best['run']}/model.pt")
-    chosen = {"chosen": best, "candidates": ranked, "installed_as": SARL_SWEEP_NAME}
+    _install(sweep_dir, ranked[0], models_dir / SARL_SWEEP_NAME)
+    chosen = {"chosen": ranked[0], "candidates": ranked, "installed_as": SARL_SWEEP_NAME}
     _record(record, sweep_dir, "sarl", chosen)
     return {"rule": RULE, "sweep": str(sweep_dir), "sarl": chosen}
 
 
+def _install(sweep_dir: Path, run: dict, target: Path) -> None:
+    """Copy a candidate's ``model.pt`` and ``model.json`` to ``target`` (+ .json), checking the copy's sha256."""
+    shutil.copyfile(sweep_dir / run["run"] / "model.pt", target)
+    shutil.copyfile(sweep_dir / run["run"] / "model.json", target.with_suffix(".json"))
+    if file_sha256(target) != run["model_sha256"]:
+        raise RuntimeError(f"{target}: the copy's sha256 differs from {run['run']}/model.pt")
+
+
 def _record(record: Path | None, sweep_dir: Path, key: str, chosen: dict) -> None:
-    """Merge a choice into the ``--bundle-record`` JSON (other betas / SARL keep their entries)."""
+    """Merge a choice into ``record[key]`` of the ``--bundle-record`` JSON (other betas / SARL keep theirs)."""
     if record is None:
         return
     old = read_json(record) or {}
     old.setdefault("rule", RULE)
-    if key == "betas":
-        old.setdefault("betas", {}).update(chosen)
-    else:
-        old[key] = chosen
+    old.setdefault(key, {}).update(chosen)
     old["sweep"] = str(sweep_dir)
     record.parent.mkdir(parents=True, exist_ok=True)
     record.write_text(json.dumps(old, indent=2) + "\n")
