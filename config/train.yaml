@@ -15,10 +15,10 @@ il_in_replay: true        # CrowdNav: demonstrations stay in the replay memory (
 # V-learning (paper: Adam lr 0.001, batch 100, 20k episodes, eps 0.5->0.1 over the first 5k)
 rl_episodes: 4000         # paper 20000 (budget: <= 15 min on 2 cores)
 rl_lr: 0.001              # paper
-batch_size: 100           # paper
+batch_size: 200           # paper 100; twice the batch in half the updates: the same samples per step, 1.4x faster in bf16 (docs/results.md §T)
 num_envs: 32              # worlds stepped together (one forward pass for all lookaheads)
-grad_steps_per_step: 4    # TD updates per batched environment step (2 -> 4: docs/results.md §4)
-target_update_steps: 500  # gradient steps between target-network copies (fixed target, Mnih 2015)
+grad_steps_per_step: 2    # TD updates per batched environment step (2 -> 4 of batch 100: docs/results.md §4; 2 of batch 200: §T)
+target_update_steps: 250  # gradient steps between target-network copies (fixed target, Mnih 2015); 500 of batch 100 before §T: the same environment steps
 replay_capacity: 100000   # CrowdNav capacity
 eps_start: 0.5            # paper
 eps_end: 0.05             # paper 0.1; V-learning learns the epsilon-greedy value: 0.1 -> 2-4 m detours (docs/results.md §4)
@@ -28,13 +28,14 @@ curriculum:               # [start fraction, densities]; paper: N=10 then N=20; 
   - [0.5, [5, 10, 15, 20]]
 bf16_acting: true         # bf16 autocast for the acting forward pass (AMX); updates stay fp32
 val_every: 500            # episodes between validations (val stream, greedy)
+val_from: 0.75            # validate from 3,000 of 4,000 episodes on: every run of the pooled sweep selected a checkpoint >= 3,000 (docs/results.md §T); 0 = from the start
 val_cases: 100            # validation cases per density
 val_densities: [5, 10, 15, 20]
 checkpoint_every: 1000
 final_eval_cases: 500     # test cases per N for the table in model.json (reporting only)
 final_eval_densities: [5, 10, 15, 20]
-bf16_learning: false      # bf16 autocast in TD updates (pays off for large batches, design doc §5)
-pack_humans: false        # TD / imitation updates on real humans only, not padding rows: faster, equal up to rounding (bench train)
+bf16_learning: true       # bf16 autocast in TD updates (pays off for large batches, design doc §5; §T)
+pack_humans: true         # TD / imitation updates on real humans only, not padding rows: faster, equal up to rounding (bench train; §R‴, §T)
 lr_final_fraction: 0.1    # linear learning-rate decay to this fraction of rl_lr by the last episode
 closest_only: false       # ablation: value net sees only the closest pedestrian (Eq. 11 crowd-agent state)
 ema_decay: 0.0            # Polyak average of the weights for validation and the shipped model (0 = off)

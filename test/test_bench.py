@@ -59,4 +59,6 @@ def test_bench_train_td_step_times_the_shipped_and_the_reference_network():
     out = td_step(repeats=2, steps=2)
     assert out["shipped_ms"] > 0 and out["joint_reference_ms"] > 0 and out["speedup"] > 0
     assert out["packed_ms"] > 0 and out["packed_speedup"] > 0
-    assert {k: len(v) for k, v in out["runs"].items()} == {"shipped": 2, "packed": 2, "joint_reference": 2}
+    assert out["large_batch_ms"] > 0 and out["large_batch_speedup"] > 0
+    assert {k: len(v) for k, v in out["runs"].items()} == {"shipped": 2, "packed": 2, "joint_reference": 2,
+                                                           "large_batch": 2}

@@ -119,20 +119,25 @@ def test_bad_training_config_is_rejected():
         TrainConfig(td_value_bound=1)
     with pytest.raises(ValueError, match="pack_humans='fast'.*true or false"):
         TrainConfig(pack_humans="fast")
+    for bad in (1.5, -0.1, "late"):
+        with pytest.raises(ValueError, match=f"val_from={bad!r}.*fraction of rl_episodes"):
+            TrainConfig(val_from=bad)
 
 
-def test_resuming_a_run_from_before_the_value_bound_keeps_it_off(tmp_path, monkeypatch):
-    """An old run's config.json has no value_bound: its resumed part must not switch the bound on."""
+@pytest.mark.parametrize("key", ["value_bound", "val_from"])
+def test_resuming_a_run_from_before_a_key_keeps_its_old_value(tmp_path, monkeypatch, key):
+    """An old run's config.json has no value_bound (no val_from): its resumed part must not switch the
+    bound on (nor skip the validations its first part ran)."""
     import l2b_nav.learn.train as train_mod
     from l2b_nav.__main__ import main
 
     cfg = dataclasses.asdict(TrainConfig())
-    del cfg["value_bound"]
+    del cfg[key]
     (tmp_path / "config.json").write_text(json.dumps(cfg))
     seen = {}
     monkeypatch.setattr(train_mod, "train", lambda c, out, resume=False, **kw: seen.setdefault("cfg", c))
     main(["train", "--out", str(tmp_path), "--resume"])
-    assert seen["cfg"].value_bound is False
+    assert getattr(seen["cfg"], key) == {"value_bound": False, "val_from": 0.0}[key]
 
 
 def test_eval_cli_writes_the_contract_json(tmp_path):
@@ -178,6 +183,27 @@ def test_eval_cli_val_stream_is_not_the_test_stream(tmp_path):
     env = EnvConfig.from_yaml(PACKAGE_DIR.parent / "config" / "env.yaml").to_dict()
     ref = run_cases(_orca, (env,), [10], list(range(4)), "val", 1)[10]
     assert val["10"]["success"] == sum(e["outcome"] == "success" for e in ref) / 4
+
+
+def test_skipping_early_validations_leaves_the_training_trajectory_unchanged(tmp_path):
+    """val_from only decides which checkpoints are validated: the same seed trains the same weights (the
+    logged losses and rates, and the last validation, are equal bit for bit), the skipped rows log no score
+    and no checkpoint before val_from * rl_episodes is selected."""
+    base = dict(SMOKE, final_eval_cases=0, rl_episodes=18, val_every=6, checkpoint_every=100)
+    rows = {}
+    for val_from in (0.0, 1.0):
+        out = tmp_path / str(val_from)
+        train(TrainConfig(**base, val_from=val_from), out, progress=False)
+        rows[val_from] = (out / "log.csv").read_text().splitlines()
+        meta = json.loads((out / "model.json").read_text())
+        assert meta["best_episode"] >= val_from * 18
+    full, late = ([r.split(",") for r in rows[v][1:]] for v in (0.0, 1.0))
+    assert len(full) == len(late) >= 3
+    score = rows[0.0][0].split(",").index("val_score")
+    for a, b in zip(full, late):
+        assert a[:score] == b[:score]
+    assert all(r[score] for r in full) and [bool(r[score]) for r in late] == [False] * (len(late) - 1) + [True]
+    assert full[-1][score] == late[-1][score]
 
 
 def test_dataclass_defaults_match_the_training_yaml():

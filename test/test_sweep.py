@@ -84,6 +84,21 @@ def test_stage_commands_and_stale_evaluations(tmp_path):
     assert not stage_done("val", tmp_path, plan, "b" * 64)  # measured on another model file
     assert not stage_done("val", tmp_path, EvalPlan(humans=[5, 20], val_cases=8), "a" * 64)  # other cases
     assert not stage_done("test", tmp_path, plan, "a" * 64)  # missing
+    # a robustness grid is done only with the planned stream, cases, densities and worlds
+    grid_plan = EvalPlan(humans=[5, 20], robustness=True,
+                         robustness_args=["--worlds", "evac_c0.5", "nobody_c0.0", "--cases", "4", "--humans", "5", "20"])
+    world = {n: {"cases": 4} for n in ("5", "20")}
+    grid = {"stream": "test", "first_case": 0, "cases": 4, "model_sha256": "a" * 64,
+            "worlds": {"evac_c0.5": world, "nobody_c0.0": world}}
+    (tmp_path / "robustness.json").write_text(json.dumps(grid))
+    assert stage_done("robustness", tmp_path, grid_plan, "a" * 64)
+    for other in (["--worlds", "bar", "--cases", "4", "--humans", "5", "20"],  # more worlds
+                  ["--worlds", "evac_c0.5", "nobody_c0.0", "--cases", "8", "--humans", "5", "20"],  # more cases
+                  ["--worlds", "evac_c0.5", "nobody_c0.0", "--cases", "4", "--humans", "5", "20", "--stream", "val"]):
+        assert not stage_done("robustness", tmp_path, EvalPlan(humans=[5, 20], robustness=True,
+                                                               robustness_args=other), "a" * 64)
+    with pytest.raises(ValueError, match="--robustness-args '--worlds nowhere' is invalid"):
+        EvalPlan(robustness=True, robustness_args=["--worlds", "nowhere"]).stages()
 
 
 def test_dry_run_lists_the_grid_and_runs_nothing(tmp_path, capsys):
@@ -105,7 +120,8 @@ def _sweep(out, capsys):
 
 def test_smoke_sweep_on_local_ray_resumes_without_retraining(tmp_path, capsys):
     out = tmp_path / "sweep"
-    plan = EvalPlan(humans=[5], val_cases=2, test_cases=2, robustness=True)
+    plan = EvalPlan(humans=[5], val_cases=2, test_cases=2, robustness=True,
+                    robustness_args=["--cases", "1", "--humans", "5", "--worlds", "nobody_c0.0"])
     index, _ = _sweep(out, capsys)
     names = ["l2b_sarl_b0.2_s0", "sarl_s0"]
     assert [r["name"] for r in index["runs"]] == names

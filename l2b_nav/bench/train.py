@@ -1,6 +1,7 @@
 """``bench train``: environment steps/s and gradient steps/s of the training loop itself, with the TD
-updates on the padded batch (the default) and packed (``pack_humans``: real humans only), alternating
-run by run so that both see the same machine load."""
+updates on the padded batch, packed (``pack_humans``: real humans only) and packed in larger bf16 batches
+(``LARGE_BATCH``: half as many updates of twice the batch, the same samples per environment step),
+alternating run by run so that every variant sees the same machine load."""
 from __future__ import annotations
 
 import json
@@ -12,6 +13,12 @@ from pathlib import Path
 from ..learn.train import DEFAULT_CONFIG, TrainConfig, adam, train
 
 TD_STEPS = 40  # TD updates per timing of td_step
+# the TD-update settings of each timed variant (the rest is config/train.yaml)
+PADDED = {"pack_humans": False, "bf16_learning": False, "batch_size": 100, "grad_steps_per_step": 4,
+          "target_update_steps": 500}
+LOOPS = {"padded": PADDED, "packed": {**PADDED, "pack_humans": True},
+         "large_batch": {"pack_humans": True, "bf16_learning": True, "batch_size": 200, "grad_steps_per_step": 2,
+                         "target_update_steps": 250}}
 
 
 def td_step(repeats: int, steps: int = TD_STEPS) -> dict:
@@ -31,16 +38,22 @@ def td_step(repeats: int, steps: int = TD_STEPS) -> dict:
     net = ValueNetwork(human_dim=9)
     target = copy.deepcopy(net)
     opt = adam(net, 1e-3)
-    counts = torch.tensor([5, 10, 15, 20])[torch.randint(0, 4, (100,))]
-    mask = torch.arange(20)[None] < counts[:, None]
-    batch = (torch.randn(100, SELF_DIM), torch.randn(100, 20, 9) * mask[..., None], mask)
-    forms = {"shipped": lambda m, *a: m(*a), "packed": lambda m, *a: m.forward_packed(*a),
-             "joint_reference": joint_forward}
+    def batch_of(size: int):
+        counts = torch.tensor([5, 10, 15, 20])[torch.randint(0, 4, (size,))]
+        mask = torch.arange(20)[None] < counts[:, None]
+        return torch.randn(size, SELF_DIM), torch.randn(size, 20, 9) * mask[..., None], mask
 
-    def one(form) -> None:
-        with torch.no_grad():
-            y = 0.9 * form(target, *batch)
-        loss = torch.nn.functional.mse_loss(form(net, *batch), y)
+    batch, large = batch_of(PADDED["batch_size"]), batch_of(LOOPS["large_batch"]["batch_size"])
+    packed = lambda m, *a: m.forward_packed(*a)  # noqa: E731
+    forms = {"shipped": (lambda m, *a: m(*a), batch, False), "packed": (packed, batch, False),
+             "joint_reference": (joint_forward, batch, False), "large_batch": (packed, large, True)}
+
+    def one(form, data, bf16) -> None:
+        with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
+            with torch.no_grad():
+                y = 0.9 * form(target, *data).float()
+            pred = form(net, *data).float()
+        loss = torch.nn.functional.mse_loss(pred, y)
         opt.zero_grad()
         loss.backward()
         opt.step()
@@ -49,59 +62,74 @@ def td_step(repeats: int, steps: int = TD_STEPS) -> dict:
     for _ in range(repeats):
         for key, form in forms.items():
             for _ in range(5):
-                one(form)
+                one(*form)
             t0 = time.perf_counter()
             for _ in range(steps):
-                one(form)
+                one(*form)
             times[key].append(1e3 * (time.perf_counter() - t0) / steps)
     out = {f"{k}_ms": statistics.median(v) for k, v in times.items()}
     out["speedup"] = statistics.median(b / a for a, b in zip(times["shipped"], times["joint_reference"]))
     out["packed_speedup"] = statistics.median(a / b for a, b in zip(times["shipped"], times["packed"]))
+    # the same samples per environment step: 4 updates of 100 against 2 of 200
+    per_step = {k: v["grad_steps_per_step"] for k, v in LOOPS.items()}
+    out["large_batch_speedup"] = statistics.median(
+        a * per_step["padded"] / (b * per_step["large_batch"]) for a, b in zip(times["shipped"], times["large_batch"]))
     out["runs"] = times
     return out
 
 
-def _loop(seed: int, episodes: int, pack: bool) -> dict:
-    """One short run of the real training loop (default config, fewer episodes): its timing fields."""
+def _loop(seed: int, episodes: int, settings: dict) -> dict:
+    """One short run of the real training loop (default config with ``settings``, fewer episodes): its timing
+    fields, with the learning time per batched environment step (the same samples in every variant)."""
     cfg = TrainConfig.load(DEFAULT_CONFIG, seed=seed, il_episodes=20, il_epochs=1, rl_episodes=episodes,
-                           final_eval_cases=0, val_every=10**6, pack_humans=pack)
+                           final_eval_cases=0, val_every=10**6, **settings)
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
         train(cfg, Path(tmp), progress=False)
         wall = time.perf_counter() - t0
         meta = json.loads((Path(tmp) / "model.json").read_text())
     per_step_ms = 1e3 * meta["timing"]["learning_s"] / max(meta["grad_steps"], 1)
+    per_env_step_ms = 1e3 * meta["timing"]["learning_s"] / max(meta["env_steps"] / cfg.num_envs, 1)
     return meta["timing"] | {"env_steps": meta["env_steps"], "grad_steps": meta["grad_steps"],
-                             "ms_per_grad_step": round(per_step_ms, 2), "wall_s": round(wall, 1)}
+                             "ms_per_grad_step": round(per_step_ms, 2),
+                             "learning_ms_per_env_step": round(per_env_step_ms, 2), "wall_s": round(wall, 1)}
 
 
-KEYS = ("env_steps_per_s", "grad_steps_per_s", "acting_s", "learning_s", "ms_per_grad_step", "wall_s")
+KEYS = ("env_steps_per_s", "grad_steps_per_s", "acting_s", "learning_s", "ms_per_grad_step",
+        "learning_ms_per_env_step", "wall_s")
 
 
 def run(repeats: int = 3, quick: bool = False) -> dict:
-    """Short runs of the real training loop, padded and packed alternately; medians reported."""
+    """Short runs of the real training loop, each variant of :data:`LOOPS` in turn (the order rotates from
+    repeat to repeat); medians reported, speed-ups taken run by run against the padded run of the same repeat."""
     episodes = 64 if quick else 400
-    rows: dict[str, list[dict]] = {"padded": [], "packed": []}
+    names = list(LOOPS)
+    rows: dict[str, list[dict]] = {k: [] for k in names}
     for r in range(repeats):
-        for mode in (("padded", "packed") if r % 2 == 0 else ("packed", "padded")):  # no order bias on a drifting host
-            rows[mode].append(_loop(r, episodes, mode == "packed"))
+        for mode in names[r % len(names):] + names[:r % len(names)]:  # no order bias on a drifting host
+            rows[mode].append(_loop(r, episodes, LOOPS[mode]))
             print(f"run {r} {mode}: {rows[mode][-1]}", flush=True)
     result = {key: statistics.median(row[key] for row in rows["padded"]) for key in KEYS}
-    result["packed"] = {key: statistics.median(row[key] for row in rows["packed"]) for key in KEYS}
-    # packed and padded runs act alike but not bit for bit, so compare per TD update, run by run
-    result["packed"]["td_speedup"] = statistics.median(
-        a["ms_per_grad_step"] / b["ms_per_grad_step"] for a, b in zip(rows["padded"], rows["packed"]))
+    for mode in names[1:]:
+        result[mode] = {key: statistics.median(row[key] for row in rows[mode]) for key in KEYS}
+        result[mode]["settings"] = LOOPS[mode]
+        # the variants act alike but not bit for bit, so compare per update / per env step, run by run
+        result[mode]["td_speedup"] = statistics.median(
+            a["ms_per_grad_step"] / b["ms_per_grad_step"] for a, b in zip(rows["padded"], rows[mode]))
+        result[mode]["learning_speedup"] = statistics.median(
+            a["learning_ms_per_env_step"] / b["learning_ms_per_env_step"] for a, b in zip(rows["padded"], rows[mode]))
     result["td_step"] = td_step(max(repeats, 3), 10 if quick else TD_STEPS)
     cfg = TrainConfig.load(DEFAULT_CONFIG)
-    result.update({"repeats": repeats, "rl_episodes": episodes, "num_envs": cfg.num_envs,
-                   "batch_size": cfg.batch_size, "grad_steps_per_step": cfg.grad_steps_per_step,
-                   "runs": rows["padded"], "packed_runs": rows["packed"]})
+    result.update({"repeats": repeats, "rl_episodes": episodes, "num_envs": cfg.num_envs, "settings": PADDED,
+                   "runs": rows["padded"], **{f"{m}_runs": rows[m] for m in names[1:]}})
     print(f"training loop (median of {repeats}): {result['env_steps_per_s']:.0f} env steps/s while acting, "
-          f"{result['grad_steps_per_s']:.0f} gradient steps/s (batch {cfg.batch_size}) while learning; "
+          f"{result['grad_steps_per_s']:.0f} gradient steps/s (batch {PADDED['batch_size']}) while learning; "
           f"pack_humans: {result['packed']['grad_steps_per_s']:.0f} gradient steps/s, "
-          f"{result['packed']['td_speedup']:.2f}x per TD update")
+          f"{result['packed']['td_speedup']:.2f}x per TD update; large bf16 batches: "
+          f"{result['large_batch']['learning_speedup']:.2f}x the learning per environment step")
     td = result["td_step"]
     print(f"TD update (batch 100, N 5-20 padded to 20): {td['shipped_ms']:.2f} ms shipped, "
           f"{td['packed_ms']:.2f} ms packed ({td['packed_speedup']:.2f}x), "
-          f"{td['joint_reference_ms']:.2f} ms joint-state reference (shipped {td['speedup']:.2f}x its speed)")
+          f"{td['joint_reference_ms']:.2f} ms joint-state reference (shipped {td['speedup']:.2f}x its speed); "
+          f"batch 200 packed bf16: {td['large_batch_ms']:.2f} ms ({td['large_batch_speedup']:.2f}x per 400 samples)")
     return result

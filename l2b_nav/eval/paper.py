@@ -138,7 +138,7 @@ BEEP_ONLY = ("env_mix", "response_tracking", "response_feature", "compliance_pri
 
 # training keys added after models were trained, with the value that is what those runs did: a config
 # written before the key existed has it (so a new default run pools with an old one as one recipe)
-LATER_KEYS = {"pack_humans": False, "response_pooling": 0.0}
+LATER_KEYS = {"pack_humans": False, "response_pooling": 0.0, "val_from": 0.0}
 
 
 def recipe_of(config: dict | None, policy: str) -> dict | None:

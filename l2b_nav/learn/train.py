@@ -62,18 +62,18 @@ class TrainConfig:
     # reinforcement learning
     rl_episodes: int = 4000
     rl_lr: float = 0.001
-    batch_size: int = 100
+    batch_size: int = 200
     num_envs: int = 32
-    grad_steps_per_step: int = 4
-    target_update_steps: int = 500
+    grad_steps_per_step: int = 2
+    target_update_steps: int = 250
     replay_capacity: int = 100000
     eps_start: float = 0.5
     eps_end: float = 0.05
     eps_fraction: float = 0.25
     curriculum: list = field(default_factory=lambda: [[0.0, [10]], [0.5, [5, 10, 15, 20]]])
     bf16_acting: bool = True
-    bf16_learning: bool = False
-    pack_humans: bool = False  # TD / imitation updates skip padding rows (ValueNetwork.forward_packed)
+    bf16_learning: bool = True
+    pack_humans: bool = True  # TD / imitation updates skip padding rows (ValueNetwork.forward_packed)
     lr_final_fraction: float = 0.1
     closest_only: bool = False
     ema_decay: float = 0.0
@@ -91,6 +91,7 @@ class TrainConfig:
     # 0.1 chosen on validation, docs/results.md §R⁗ and §P)
     # validation / checkpoints
     val_every: int = 500
+    val_from: float = 0.75  # validate (and select) from this fraction of rl_episodes on; earlier rows log no score
     val_cases: int = 100
     val_densities: list = field(default_factory=lambda: [5, 10, 15, 20])
     checkpoint_every: int = 1000
@@ -113,6 +114,9 @@ class TrainConfig:
                      "value_bound", "td_value_bound", "response_tracking", "response_feature"):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"{name}={getattr(self, name)!r} is invalid: expected true or false")
+        if not (isinstance(self.val_from, (int, float)) and 0.0 <= self.val_from <= 1.0):
+            raise ValueError(f"val_from={self.val_from!r} is invalid: expected a fraction of rl_episodes in [0, 1] "
+                             "(0 = validate from the first val_every episodes on)")
         if not 0.0 <= self.beta <= 10.0:
             raise ValueError(f"beta={self.beta} is invalid: expected a number in [0, 10] (paper: 0.1..0.4)")
         if not 0.0 < self.gamma < 1.0:
@@ -175,6 +179,7 @@ def main(args: argparse.Namespace) -> int:
         saved.setdefault("env_mix", [])  # nor worlds in which a beep may fail
         saved.setdefault("response_tracking", False)
         saved.setdefault("response_feature", False)
+        saved.setdefault("val_from", 0.0)  # runs started before the option validated from the start
         cfg = TrainConfig(**saved)
     else:
         if not args.config.is_file():
@@ -487,21 +492,26 @@ def train(cfg: TrainConfig, out: Path, resume: bool = False, progress: bool = Tr
                    f"{rates['collision']:.2f}/{rates['timeout']:.2f} loss={loss_val:.4f}")
         if state["episode"] >= val_next or state["episode"] >= cfg.rl_episodes:
             val_next += cfg.val_every
-            shipped = ema.module if ema is not None else net
-            table = validate(planner_for(shipped), cfg, env_cfg)
-            if table["score"] > state["best_score"]:
-                state["best_score"] = table["score"]
-                state["best_episode"] = state["episode"]
-                state["best_val"] = table
-                torch.save(shipped.state_dict(), out / "best_net.pt")
+            # validation plays no part in the training trajectory (own worlds, no shared random stream),
+            # so skipping the early ones (val_from) changes only which checkpoints may be selected
+            table = None
+            if state["episode"] >= cfg.val_from * cfg.rl_episodes or state["episode"] >= cfg.rl_episodes:
+                shipped = ema.module if ema is not None else net
+                table = validate(planner_for(shipped), cfg, env_cfg)
+                if table["score"] > state["best_score"]:
+                    state["best_score"] = table["score"]
+                    state["best_episode"] = state["episode"]
+                    state["best_val"] = table
+                    torch.save(shipped.state_dict(), out / "best_net.pt")
             log.writerow([state["episode"], state["step"], state["grad_steps"],
                           round(epsilon_at(cfg, state["episode"]), 3), rates["success"], rates["collision"],
-                          rates["timeout"], beeps / max(1, steps), loss_val, table["score"],
+                          rates["timeout"], beeps / max(1, steps), loss_val, "" if table is None else table["score"],
                           round(wall0 + time.time() - t_start, 1)])
             log_file.flush()
-            bar.close()
-            print(format_table(table, f"validation at episode {state['episode']} (score {table['score']:.3f})"),
-                  flush=True)
+            if table is not None:
+                bar.close()
+                print(format_table(table, f"validation at episode {state['episode']} (score {table['score']:.3f})"),
+                      flush=True)
         if state["episode"] >= ckpt_next:
             ckpt_next += cfg.checkpoint_every
             state["wall_time"] = wall0 + time.time() - t_start

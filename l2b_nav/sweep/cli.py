@@ -104,9 +104,11 @@ def plan_from_args(args) -> EvalPlan:
                              "run the sweep without --robustness")
     elif args.robustness_args:
         raise ValueError("--robustness-args given without --robustness")
-    return EvalPlan(humans=list(args.humans), val_cases=args.val_cases, val_first_case=args.val_first_case,
+    plan = EvalPlan(humans=list(args.humans), val_cases=args.val_cases, val_first_case=args.val_first_case,
                     test_cases=args.test_cases, test_first_case=args.test_first_case, robustness=args.robustness,
                     robustness_args=shlex.split(args.robustness_args), workers=args.cpus_per_run)
+    plan.stages()  # bad --robustness-args fail here, before any run starts
+    return plan
 
 
 def check_keys(keys) -> None:

@@ -9,8 +9,11 @@ What a point has already done is read from its folder: finished stages are never
 """
 from __future__ import annotations
 
+import argparse
+import contextlib
 import ctypes
 import dataclasses
+import io
 import itertools
 import json
 import os
@@ -72,12 +75,33 @@ class EvalPlan:
     workers: int = 1  # eval processes of one point (= cores it holds)
 
     def stages(self) -> dict[str, dict]:
-        """stage name -> what its JSON must hold (stream, first case, cases per N)."""
+        """stage name -> what its JSON must hold (stream, first case, cases per N; a grid's worlds too)."""
         out = {"val": {"stream": "val", "first_case": self.val_first_case, "cases": self.val_cases},
                "test": {"stream": "test", "first_case": self.test_first_case, "cases": self.test_cases}}
         if self.robustness:
-            out["robustness"] = {}
+            out["robustness"] = robustness_plan(self.robustness_args)
         return out
+
+
+def robustness_plan(args: list[str]) -> dict:
+    """What ``robustness ARGS`` writes: stream, first case, cases per N, densities and worlds (a folder whose
+    grid was made with other arguments is measured again, not taken as done)."""
+    from ..eval.robustness import add_arguments, resolve_worlds  # argparse and JSON only: no torch
+
+    parser = argparse.ArgumentParser(prog="robustness", add_help=False)
+    add_arguments(parser)
+    bad, said = f"--robustness-args {' '.join(args)!r} is invalid", io.StringIO()
+    try:
+        with contextlib.redirect_stderr(said):  # argparse's usage text would name another command line
+            ns = parser.parse_args(["--policy", "sarl", *args])
+        worlds = resolve_worlds(ns.worlds)
+    except SystemExit:
+        why = (said.getvalue().strip().splitlines() or ["?"])[-1].replace("robustness: error: ", "")
+        raise ValueError(f"{bad}: {why} (see python -m l2b_nav robustness --help)") from None
+    except ValueError as exc:
+        raise ValueError(f"{bad}: {exc}") from None
+    return {"stream": ns.stream, "first_case": ns.first_case, "cases": ns.cases, "humans": sorted(ns.humans),
+            "worlds": worlds}
 
 
 def _short(value) -> str:
@@ -167,11 +191,13 @@ def stage_done(stage: str, run_dir: Path, plan: EvalPlan, model_sha: str | None 
     if data.get("model_sha256") and model_sha and data["model_sha256"] != model_sha:
         return False
     want = plan.stages()[stage]
-    if not want:
-        return True
+    same_cases = data.get("stream") == want["stream"] and data.get("first_case") == want["first_case"]
+    if "worlds" in want:  # a robustness grid: its worlds, each on the planned cases and densities
+        worlds = data.get("worlds") or {}
+        return (same_cases and data.get("cases") == want["cases"] and list(worlds) == want["worlds"]
+                and all(sorted(map(int, density_rows(w))) == want["humans"] for w in worlds.values()))
     rows = density_rows(data)
-    return (data.get("stream") == want["stream"] and data.get("first_case") == want["first_case"]
-            and sorted(map(int, rows)) == sorted(plan.humans)
+    return (same_cases and sorted(map(int, rows)) == sorted(plan.humans)
             and all(r.get("cases") == want["cases"] for r in rows.values()))
 
 
