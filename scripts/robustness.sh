@@ -18,10 +18,11 @@ for s in $seeds; do
 done
 $py -m l2b_nav report --rank "$out"/s*/val_grid.json "$out/sarl_val.json"
 # test grids (reporting only): bar worlds on 500 cases per N, held-out worlds on 200. The bundled beta = 0.2
-# (the pooled recipe, results §P), the one bundled before it (§R), the paper-world model and SARL.
+# (the fast recipe, results §T), the two bundled before it (§P, §R), the paper-world model and SARL.
 d=docs/eval/robustness
 m=l2b_nav/models
-for pair in "l2b_sarl_beta0.2:--beta 0.2" "l2b_sarl_beta0.2_unpooled:--model $m/l2b_sarl_beta0.2_unpooled.pt" \
+for pair in "l2b_sarl_beta0.2:--beta 0.2" "l2b_sarl_beta0.2_pooled:--model $m/l2b_sarl_beta0.2_pooled.pt" \
+            "l2b_sarl_beta0.2_unpooled:--model $m/l2b_sarl_beta0.2_unpooled.pt" \
             "l2b_sarl_beta0.2_paperworld:--model $m/l2b_sarl_beta0.2_paperworld.pt"; do
   grid --policy l2b_sarl ${pair#*:} --worlds bar --cases 500 --json "$d/${pair%%:*}_bar.json"
   grid --policy l2b_sarl ${pair#*:} --worlds evac_c0.25 steer_c0.5 gaussian_c1.0 --cases 200 --json "$d/${pair%%:*}_held_out.json"

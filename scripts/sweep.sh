@@ -1,19 +1,24 @@
 #!/usr/bin/env bash
-# Reproduce docs/sweep_pool and docs/report (issue 13): the 4 beta x 4 seeds L2B-SARL + 4 SARL sweep of the
-# recipe of config/train.yaml (the robust recipe with response_pooling 0.1, docs/results.md §P) on a local
-# Ray, then its tables into docs/sweep_pool, the bundled models of all four beta by the rule of
-# l2b_nav/sweep/publish.py, and the report.
-# About 24 min per run with 2 runs side by side on the 2-core machine (docs/results.md §P); it resumes.
-# `--set response_pooling=0.1` is the default's value, named so that the folder's spec is the one
-# docs/sweep_pool was made with (a folder made with other --set values is refused).
-# The sweep of the recipe before it (response_pooling 0, docs/sweep, docs/report_unpooled, §S) is this
-# command with --set response_pooling=0.0 and another folder.
-# Usage: scripts/sweep.sh [SWEEP_DIR]   (default runs/sweep_pool)
+# The report's sweep (issue 13): 4 beta x 4 seeds L2B-SARL + 4 SARL of the recipe of config/train.yaml (the fast
+# recipe, docs/results.md §T) on a local Ray, then its tables into docs/sweep_fast, the bundled models of all four
+# beta (and sarl_sweep.pt) by the rule of l2b_nav/sweep/publish.py, and the report.
+# Evaluation plan: the final table of train (500 test cases per N) is the test stage; 100 validation cases per N
+# from case 2000; the robustness grid on 100 test cases per N in the three worlds where a beep may fail (the
+# report takes the paper's world from the test table, so the grid does not measure it again).
+# Projected at about 2.4 h on the 2-core machine with nothing else running (docs/results.md §T); it resumes.
+# Usage: scripts/sweep.sh [SWEEP_DIR]   (default runs/sweep_fast)
+#
+# The pooled recipe's sweep (docs/sweep_pool, docs/report of §P) is the same grid with the TD update before §T,
+# validation from the start and the evaluation plan of then:
+#   --set response_pooling=0.1 --val-cases 200 --robustness-args='--worlds bar --stream test --cases 200'
+#   plus, in a new folder, pack_humans=false bf16_learning=false batch_size=100 grad_steps_per_step=4
+#   target_update_steps=500 val_from=0 (runs/sweep_pool itself was made before those keys had these defaults).
 source "$(dirname "$0")/_lib.sh"
-out=${1:-runs/sweep_pool}
+out=${1:-runs/sweep_fast}
 $py -m l2b_nav sweep --out "$out" --policy l2b_sarl sarl --beta 0.1 0.2 0.3 0.4 --seeds 0 1 2 3 \
-    --set response_pooling=0.1 --val-cases 200 --val-first-case 2000 \
-    --robustness --robustness-args='--worlds bar --stream test --cases 200' --num-cpus 2 --cpus-per-run 1
-$py -m l2b_nav sweep --out "$out" --export docs/sweep_pool
-$py -m l2b_nav sweep --out "$out" --bundle 0.1 0.2 0.3 0.4 --bundle-sarl --bundle-record docs/sweep_pool/bundled.json
-$py -m l2b_nav report --paper docs/sweep_pool --out docs/report
+    --val-cases 100 --val-first-case 2000 \
+    --robustness --robustness-args='--worlds evac_c0.5 steer_c1.0 nobody_c0.0 --stream test --cases 100' \
+    --num-cpus 2 --cpus-per-run 1
+$py -m l2b_nav sweep --out "$out" --export docs/sweep_fast
+$py -m l2b_nav sweep --out "$out" --bundle 0.1 0.2 0.3 0.4 --bundle-sarl --bundle-record docs/sweep_fast/bundled.json
+$py -m l2b_nav report --paper docs/sweep_fast --out docs/report

@@ -465,17 +465,21 @@ def test_resume_keeps_the_multi_tensor_adam_update(smoke_run, tmp_path, monkeypa
 def test_a_config_from_before_a_later_key_reads_as_that_keys_old_value():
     """Models trained before ``pack_humans`` and ``response_pooling`` existed did the padded updates without
     pooling: the report reads their configs so (``paper.LATER_KEYS``). The bundled beta = 0.2 model is the
-    default recipe; the one bundled before it (no pooling, a config without either key) is the default
-    recipe with ``response_pooling`` 0, so it is another recipe, and a packed run is another one again."""
+    default recipe (its config predates ``val_from``, which is no part of a recipe: ``paper.NOT_RECIPE``). The
+    pooled model bundled before it is the default recipe with the TD update before the fast recipe; the one
+    before that (no pooling, a config without either key) has no pooling either: three recipes."""
+    from l2b_nav.bench.train import PADDED
     from l2b_nav.eval.paper import recipe_of
     from l2b_nav.learn.planner import MODELS_DIR, bundled_model_path
     from l2b_nav.learn.train import DEFAULT_CONFIG
 
     new = dataclasses.asdict(TrainConfig.load(DEFAULT_CONFIG, seed=7))
     bundled = json.loads(bundled_model_path("l2b_sarl", 0.2).with_suffix(".json").read_text())["config"]
+    assert "val_from" not in bundled and new["val_from"] == 0.75
     assert recipe_of(bundled, "l2b_sarl") == recipe_of(new, "l2b_sarl")
+    pooled = json.loads((MODELS_DIR / "l2b_sarl_beta0.2_pooled.json").read_text())["config"]
+    assert recipe_of(pooled, "l2b_sarl") == recipe_of({**new, **PADDED}, "l2b_sarl")
     before = json.loads((MODELS_DIR / "l2b_sarl_beta0.2_unpooled.json").read_text())["config"]
     assert "pack_humans" not in before and "response_pooling" not in before
-    assert recipe_of(before, "l2b_sarl") == recipe_of({**new, "response_pooling": 0.0}, "l2b_sarl")
-    assert recipe_of(before, "l2b_sarl") != recipe_of(new, "l2b_sarl")
-    assert recipe_of({**new, "pack_humans": True}, "l2b_sarl") != recipe_of(bundled, "l2b_sarl")
+    assert recipe_of(before, "l2b_sarl") == recipe_of({**new, **PADDED, "response_pooling": 0.0}, "l2b_sarl")
+    assert len({json.dumps(recipe_of(c, "l2b_sarl"), sort_keys=True) for c in (new, pooled, before)}) == 3

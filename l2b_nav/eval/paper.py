@@ -131,14 +131,16 @@ def _seed_label(model_file: Path | None, sha: str | None) -> str:
 
 
 # keys of a training config that do not make another recipe: the grid's own axes and the final table
-NOT_RECIPE = ("seed", "beta", "policy", "final_eval_cases", "final_eval_densities")
+# not the recipe: what is measured after training, and val_from, which skips early validations without changing
+# the trajectory (a run whose best validation comes after it selects the same checkpoint either way)
+NOT_RECIPE = ("seed", "beta", "policy", "final_eval_cases", "final_eval_densities", "val_from")
 # without beeps these change nothing a SARL robot sees or learns (no beep: no reaction, no response)
 BEEP_ONLY = ("env_mix", "response_tracking", "response_feature", "compliance_prior", "response_pooling", "predict_beep")
 
 
 # training keys added after models were trained, with the value that is what those runs did: a config
 # written before the key existed has it (so a new default run pools with an old one as one recipe)
-LATER_KEYS = {"pack_humans": False, "response_pooling": 0.0, "val_from": 0.0}
+LATER_KEYS = {"pack_humans": False, "response_pooling": 0.0}
 
 
 def recipe_of(config: dict | None, policy: str) -> dict | None:
