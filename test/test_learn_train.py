@@ -119,15 +119,15 @@ def test_bad_training_config_is_rejected():
         TrainConfig(td_value_bound=1)
     with pytest.raises(ValueError, match="pack_humans='fast'.*true or false"):
         TrainConfig(pack_humans="fast")
-    for bad in (1.5, -0.1, "late"):
+    for bad in (1.5, -0.1, "late", True):
         with pytest.raises(ValueError, match=f"val_from={bad!r}.*fraction of rl_episodes"):
             TrainConfig(val_from=bad)
 
 
-@pytest.mark.parametrize("key", ["value_bound", "val_from"])
+@pytest.mark.parametrize("key", ["value_bound", "pack_humans", "response_pooling", "val_from"])
 def test_resuming_a_run_from_before_a_key_keeps_its_old_value(tmp_path, monkeypatch, key):
-    """An old run's config.json has no value_bound (no val_from): its resumed part must not switch the
-    bound on (nor skip the validations its first part ran)."""
+    """An old run's config.json has no value_bound (no pack_humans, ...): its resumed part must not switch the
+    bound on (nor pack its updates, pool responses or skip the validations its first part ran)."""
     import l2b_nav.learn.train as train_mod
     from l2b_nav.__main__ import main
 
@@ -137,7 +137,8 @@ def test_resuming_a_run_from_before_a_key_keeps_its_old_value(tmp_path, monkeypa
     seen = {}
     monkeypatch.setattr(train_mod, "train", lambda c, out, resume=False, **kw: seen.setdefault("cfg", c))
     main(["train", "--out", str(tmp_path), "--resume"])
-    assert getattr(seen["cfg"], key) == {"value_bound": False, "val_from": 0.0}[key]
+    assert getattr(seen["cfg"], key) == {"value_bound": False, "pack_humans": False, "response_pooling": 0.0,
+                                         "val_from": 0.0}[key] != getattr(TrainConfig(), key)
 
 
 def test_eval_cli_writes_the_contract_json(tmp_path):
@@ -428,7 +429,7 @@ def test_pack_humans_runs_every_update_on_the_packed_forward(tmp_path, monkeypat
     packed = ValueNetwork.forward_packed
     monkeypatch.setattr(ValueNetwork, "forward_packed", lambda self, *a: calls.append(len(a[0])) or packed(self, *a))
     base = dict(SMOKE, final_eval_cases=0, rl_episodes=6)
-    train(TrainConfig(**base), tmp_path / "padded", progress=False)
+    train(TrainConfig(**base, pack_humans=False), tmp_path / "padded", progress=False)
     assert calls == []
     train(TrainConfig(**base, pack_humans=True), tmp_path / "packed", progress=False)
     meta = json.loads((tmp_path / "packed" / "model.json").read_text())

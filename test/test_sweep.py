@@ -85,18 +85,26 @@ def test_stage_commands_and_stale_evaluations(tmp_path):
     assert not stage_done("val", tmp_path, EvalPlan(humans=[5, 20], val_cases=8), "a" * 64)  # other cases
     assert not stage_done("test", tmp_path, plan, "a" * 64)  # missing
     # a robustness grid is done only with the planned stream, cases, densities and worlds
-    grid_plan = EvalPlan(humans=[5, 20], robustness=True,
-                         robustness_args=["--worlds", "evac_c0.5", "nobody_c0.0", "--cases", "4", "--humans", "5", "20"])
-    world = {n: {"cases": 4} for n in ("5", "20")}
-    grid = {"stream": "test", "first_case": 0, "cases": 4, "model_sha256": "a" * 64,
-            "worlds": {"evac_c0.5": world, "nobody_c0.0": world}}
+    same = ["--worlds", "evac_c0.5", "nobody_c0.0", "--cases", "4", "--humans", "5", "20"]
+    grid_plan = EvalPlan(humans=[5, 20], robustness=True, robustness_args=same)
+    rows = {n: {"cases": 4} for n in ("5", "20")}
+    grid = {"stream": "test", "first_case": 0, "cases": 4, "model_sha256": "a" * 64, "beep_override": None,
+            "compliance_prior": 1.0, "worlds": {
+                "evac_c0.5": {"env_set": {"reaction": "evac", "compliance": 0.5}, **rows},
+                "nobody_c0.0": {"env_set": {"reaction": "evac", "compliance": 0.0}, **rows}}}
     (tmp_path / "robustness.json").write_text(json.dumps(grid))
     assert stage_done("robustness", tmp_path, grid_plan, "a" * 64)
+    def done(args):
+        return stage_done("robustness", tmp_path, EvalPlan(robustness=True, robustness_args=args), "a" * 64)
+
+    assert done([*same, "--humans", "20", "5", "5"])  # the same densities, given otherwise
+    assert done([*same, "--compliance-prior", "1"])  # the knob at the value the grid ran with
     for other in (["--worlds", "bar", "--cases", "4", "--humans", "5", "20"],  # more worlds
-                  ["--worlds", "evac_c0.5", "nobody_c0.0", "--cases", "8", "--humans", "5", "20"],  # more cases
-                  ["--worlds", "evac_c0.5", "nobody_c0.0", "--cases", "4", "--humans", "5", "20", "--stream", "val"]):
-        assert not stage_done("robustness", tmp_path, EvalPlan(humans=[5, 20], robustness=True,
-                                                               robustness_args=other), "a" * 64)
+                  [*same[:3], "--cases", "8", "--humans", "5", "20"],  # more cases
+                  [*same, "--stream", "val"], [*same, "--first-case", "100"], [*same[:6], "5"],  # other cases, N
+                  [*same, "--env-set", "escape_speed=1.0"], [*same, "--beep-override", "never"],
+                  [*same, "--compliance-prior", "0.5"]):  # other worlds, settings
+        assert not done(other), other
     with pytest.raises(ValueError, match="--robustness-args '--worlds nowhere' is invalid"):
         EvalPlan(robustness=True, robustness_args=["--worlds", "nowhere"]).stages()
 

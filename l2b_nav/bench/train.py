@@ -113,9 +113,10 @@ def run(repeats: int = 3, quick: bool = False) -> dict:
     for mode in names[1:]:
         result[mode] = {key: statistics.median(row[key] for row in rows[mode]) for key in KEYS}
         result[mode]["settings"] = LOOPS[mode]
-        # the variants act alike but not bit for bit, so compare per update / per env step, run by run
-        result[mode]["td_speedup"] = statistics.median(
-            a["ms_per_grad_step"] / b["ms_per_grad_step"] for a, b in zip(rows["padded"], rows[mode]))
+        # the variants act alike but not bit for bit, so compare per update (same batch) / per env step, run by run
+        if LOOPS[mode]["batch_size"] == PADDED["batch_size"]:
+            result[mode]["td_speedup"] = statistics.median(
+                a["ms_per_grad_step"] / b["ms_per_grad_step"] for a, b in zip(rows["padded"], rows[mode]))
         result[mode]["learning_speedup"] = statistics.median(
             a["learning_ms_per_env_step"] / b["learning_ms_per_env_step"] for a, b in zip(rows["padded"], rows[mode]))
     result["td_step"] = td_step(max(repeats, 3), 10 if quick else TD_STEPS)

@@ -114,7 +114,8 @@ class TrainConfig:
                      "value_bound", "td_value_bound", "response_tracking", "response_feature"):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"{name}={getattr(self, name)!r} is invalid: expected true or false")
-        if not (isinstance(self.val_from, (int, float)) and 0.0 <= self.val_from <= 1.0):
+        if isinstance(self.val_from, bool) or not (isinstance(self.val_from, (int, float))
+                                                   and 0.0 <= self.val_from <= 1.0):
             raise ValueError(f"val_from={self.val_from!r} is invalid: expected a fraction of rl_episodes in [0, 1] "
                              "(0 = validate from the first val_every episodes on)")
         if not 0.0 <= self.beta <= 10.0:
@@ -151,6 +152,13 @@ class TrainConfig:
         return base.replace(**{**self.env, "beta": float(self.beta), "beep": self.policy == "l2b_sarl"})
 
 
+#: training keys added after runs were started, with what those runs did: a resumed run whose config.json
+#: predates a key goes on as it began (no value bound, no clipped TD targets, the paper's world alone, no
+#: response tracking, padded updates, no pooling, validation from the start)
+BEFORE_KEYS = {"value_bound": False, "td_value_bound": False, "env_mix": [], "response_tracking": False,
+               "response_feature": False, "pack_humans": False, "response_pooling": 0.0, "val_from": 0.0}
+
+
 # ---------------------------------------------------------------------------------------------
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--policy", choices=POLICIES, default=None, help="sarl (9 actions) or l2b_sarl (17, beeps)")
@@ -174,13 +182,7 @@ def main(args: argparse.Namespace) -> int:
                  "il_episodes": args.il_episodes, "final_eval_cases": args.final_eval_cases}
     if args.resume and (args.out / "config.json").is_file():
         saved = json.loads((args.out / "config.json").read_text())
-        saved.setdefault("value_bound", False)  # runs started before the option had no bound
-        saved.setdefault("td_value_bound", False)  # nor clipped TD targets
-        saved.setdefault("env_mix", [])  # nor worlds in which a beep may fail
-        saved.setdefault("response_tracking", False)
-        saved.setdefault("response_feature", False)
-        saved.setdefault("val_from", 0.0)  # runs started before the option validated from the start
-        cfg = TrainConfig(**saved)
+        cfg = TrainConfig(**{**copy.deepcopy(BEFORE_KEYS), **saved})
     else:
         if not args.config.is_file():
             raise ValueError(f"--config {args.config} does not exist")
@@ -495,7 +497,7 @@ def train(cfg: TrainConfig, out: Path, resume: bool = False, progress: bool = Tr
             # validation plays no part in the training trajectory (own worlds, no shared random stream),
             # so skipping the early ones (val_from) changes only which checkpoints may be selected
             table = None
-            if state["episode"] >= cfg.val_from * cfg.rl_episodes or state["episode"] >= cfg.rl_episodes:
+            if state["episode"] + 1e-9 >= cfg.val_from * cfg.rl_episodes or state["episode"] >= cfg.rl_episodes:
                 shipped = ema.module if ema is not None else net
                 table = validate(planner_for(shipped), cfg, env_cfg)
                 if table["score"] > state["best_score"]:

@@ -107,7 +107,7 @@ def plan_from_args(args) -> EvalPlan:
     plan = EvalPlan(humans=list(args.humans), val_cases=args.val_cases, val_first_case=args.val_first_case,
                     test_cases=args.test_cases, test_first_case=args.test_first_case, robustness=args.robustness,
                     robustness_args=shlex.split(args.robustness_args), workers=args.cpus_per_run)
-    plan.stages()  # bad --robustness-args fail here, before any run starts
+    plan.stages()  # --robustness-args that the verb's parser or world names refuse fail here, before any run
     return plan
 
 

@@ -84,9 +84,11 @@ class EvalPlan:
 
 
 def robustness_plan(args: list[str]) -> dict:
-    """What ``robustness ARGS`` writes: stream, first case, cases per N, densities and worlds (a folder whose
-    grid was made with other arguments is measured again, not taken as done)."""
-    from ..eval.robustness import add_arguments, resolve_worlds  # argparse and JSON only: no torch
+    """What ``robustness ARGS`` writes: stream, first case, cases per N, densities, worlds with their
+    environment changes, and the decision knobs ARGS sets (a folder whose grid was made with other
+    arguments is measured again, not taken as done)."""
+    from ..eval.cli import _parse_env_set
+    from ..eval.robustness import WORLDS, add_arguments, resolve_worlds  # argparse and JSON only: no torch
 
     parser = argparse.ArgumentParser(prog="robustness", add_help=False)
     add_arguments(parser)
@@ -95,13 +97,18 @@ def robustness_plan(args: list[str]) -> dict:
         with contextlib.redirect_stderr(said):  # argparse's usage text would name another command line
             ns = parser.parse_args(["--policy", "sarl", *args])
         worlds = resolve_worlds(ns.worlds)
+        extra = _parse_env_set(ns.env_set)
     except SystemExit:
         why = (said.getvalue().strip().splitlines() or ["?"])[-1].replace("robustness: error: ", "")
         raise ValueError(f"{bad}: {why} (see python -m l2b_nav robustness --help)") from None
     except ValueError as exc:
         raise ValueError(f"{bad}: {exc}") from None
-    return {"stream": ns.stream, "first_case": ns.first_case, "cases": ns.cases, "humans": sorted(ns.humans),
-            "worlds": worlds}
+    knobs = {k: getattr(ns, k) for k in ("compliance_prior", "response_pooling") if getattr(ns, k) is not None}
+    if ns.response_tracking is not None:
+        knobs["response_tracking"] = ns.response_tracking == "on"
+    return {"stream": ns.stream, "first_case": ns.first_case, "cases": ns.cases, "humans": sorted(set(ns.humans)),
+            "worlds": worlds, "env_sets": {w: {**WORLDS[w][0], **extra} for w in worlds},
+            "beep_override": ns.beep_override, "knobs": knobs}
 
 
 def _short(value) -> str:
@@ -192,10 +199,13 @@ def stage_done(stage: str, run_dir: Path, plan: EvalPlan, model_sha: str | None 
         return False
     want = plan.stages()[stage]
     same_cases = data.get("stream") == want["stream"] and data.get("first_case") == want["first_case"]
-    if "worlds" in want:  # a robustness grid: its worlds, each on the planned cases and densities
+    if "worlds" in want:  # a robustness grid: its worlds and settings, each on the planned cases and densities
         worlds = data.get("worlds") or {}
         return (same_cases and data.get("cases") == want["cases"] and list(worlds) == want["worlds"]
-                and all(sorted(map(int, density_rows(w))) == want["humans"] for w in worlds.values()))
+                and data.get("beep_override") == want["beep_override"]
+                and all(data.get(k) == v for k, v in want["knobs"].items())
+                and all(w.get("env_set") == want["env_sets"][name]
+                        and sorted(map(int, density_rows(w))) == want["humans"] for name, w in worlds.items()))
     rows = density_rows(data)
     return (same_cases and sorted(map(int, rows)) == sorted(plan.humans)
             and all(r.get("cases") == want["cases"] for r in rows.values()))
