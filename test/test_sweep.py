@@ -135,6 +135,7 @@ def test_smoke_sweep_on_local_ray_resumes_without_retraining(tmp_path, capsys):
     assert [r["name"] for r in index["runs"]] == names
     first = index["sessions"][-1]
     assert first["address"] == "local" and first["ray"]["resources"]["CPU"] == 2
+    assert 0 < first["host_probe_s"]["start"] < 60 and 0 < first["host_probe_s"]["end"] < 60
     assert {n: r["status"] for n, r in first["results"].items()} == {n: "trained" for n in names}
     assert all(r["stages_cpu_s"]["train"] > 0 for r in first["results"].values())  # the training's own CPU time
     for run in index["runs"]:

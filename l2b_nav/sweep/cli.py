@@ -242,6 +242,9 @@ def main(args: argparse.Namespace) -> int:
 
     refresh()
     if todo:
+        from .grid import host_probe
+
+        session["host_probe_s"] = {"start": host_probe()}
         ray = start_ray(address, args.num_cpus)
         session["ray"] = {"version": ray.__version__, "resources": ray.cluster_resources()}
         finished = 0
@@ -262,6 +265,7 @@ def main(args: argparse.Namespace) -> int:
             run_on_ray(ray, todo, plan, on_result)
         finally:
             ray.shutdown()
+        session["host_probe_s"]["end"] = host_probe()
     refresh()
     failed = [n for n, r in session["results"].items() if r["status"] == "failed"]
     print(f"wrote {sweep_dir / 'sweep.json'} ({time.time() - t0:.1f} s; {len(failed)} failed"

@@ -149,6 +149,17 @@ def expand_grid(policies: list[str], betas: list[float], seeds: list[int], facto
     return specs
 
 
+def host_probe(n: int = 3_000_000) -> float:
+    """Seconds of a fixed pure-Python loop on this process's core: how fast the host is right now. This
+    VM's host has run the same code up to 1.75x slower from one hour to the next, so a sweep session's
+    wall time is read beside the probe taken at its start and end."""
+    t0 = time.perf_counter()
+    acc = 0
+    for i in range(n):
+        acc += i * i
+    return round(time.perf_counter() - t0, 3)
+
+
 # -- commands ----------------------------------------------------------------------------------
 def _verb(*args: str) -> list[str]:
     return [sys.executable, "-m", "l2b_nav", *args]
