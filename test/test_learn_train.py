@@ -465,7 +465,7 @@ def test_resume_keeps_the_multi_tensor_adam_update(smoke_run, tmp_path, monkeypa
 
 def test_a_config_from_before_a_later_key_reads_as_that_keys_old_value():
     """Models trained before ``pack_humans`` and ``response_pooling`` existed did the padded updates without
-    pooling: the report reads their configs so (``paper.LATER_KEYS``). The bundled beta = 0.2 model is the
+    pooling: the report reads their configs so (``train.BEFORE_KEYS``). The bundled beta = 0.2 model is the
     default recipe (its config predates ``val_from``, which is no part of a recipe: ``paper.NOT_RECIPE``). The
     pooled model bundled before it is the default recipe with the TD update before the fast recipe; the one
     before that (no pooling, a config without either key) has no pooling either: three recipes."""

@@ -1,6 +1,7 @@
 """``bench train``: environment steps/s and gradient steps/s of the training loop itself, with the TD
 updates on the padded batch, packed (``pack_humans``: real humans only) and packed in larger bf16 batches
-(``LARGE_BATCH``: half as many updates of twice the batch, the same samples per environment step),
+(``LOOPS["large_batch"]``, the training default: half as many updates of twice the batch, the same
+samples per environment step),
 alternating run by run so that every variant sees the same machine load."""
 from __future__ import annotations
 
@@ -71,9 +72,9 @@ def td_step(repeats: int, steps: int = TD_STEPS) -> dict:
     out["speedup"] = statistics.median(b / a for a, b in zip(times["shipped"], times["joint_reference"]))
     out["packed_speedup"] = statistics.median(a / b for a, b in zip(times["shipped"], times["packed"]))
     # the same samples per environment step: 4 updates of 100 against 2 of 200
-    per_step = {k: v["grad_steps_per_step"] for k, v in LOOPS.items()}
-    out["large_batch_speedup"] = statistics.median(
-        a * per_step["padded"] / (b * per_step["large_batch"]) for a, b in zip(times["shipped"], times["large_batch"]))
+    ratio = PADDED["grad_steps_per_step"] / LOOPS["large_batch"]["grad_steps_per_step"]
+    out["large_batch_speedup"] = statistics.median(a * ratio / b
+                                                   for a, b in zip(times["shipped"], times["large_batch"]))
     out["runs"] = times
     return out
 

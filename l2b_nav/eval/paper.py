@@ -130,26 +130,24 @@ def _seed_label(model_file: Path | None, sha: str | None) -> str:
     return f"model {sha[:8]}" if sha else "?"
 
 
-# keys of a training config that do not make another recipe: the grid's own axes and the final table
-# not the recipe: what is measured after training, and val_from, which skips early validations without changing
-# the trajectory (a run whose best validation comes after it selects the same checkpoint either way)
+# keys of a training config that do not make another recipe: the grid's own axes, the final table, and
+# val_from, which skips early validations without changing the trajectory (a run whose best validation comes
+# after it selects the same checkpoint either way)
 NOT_RECIPE = ("seed", "beta", "policy", "final_eval_cases", "final_eval_densities", "val_from")
 # without beeps these change nothing a SARL robot sees or learns (no beep: no reaction, no response)
 BEEP_ONLY = ("env_mix", "response_tracking", "response_feature", "compliance_prior", "response_pooling", "predict_beep")
 
 
-# training keys added after models were trained, with the value that is what those runs did: a config
-# written before the key existed has it (so a new default run pools with an old one as one recipe)
-LATER_KEYS = {"pack_humans": False, "response_pooling": 0.0}
-
-
 def recipe_of(config: dict | None, policy: str) -> dict | None:
     """The training recipe of a config: every key but :data:`NOT_RECIPE` (and, for SARL, :data:`BEEP_ONLY`),
-    keys of :data:`LATER_KEYS` filled in where the config predates them."""
+    keys added to training later filled in with what a config that predates them did (``train.BEFORE_KEYS``,
+    the values a resumed run keeps), so that a new default run and an old one of the same recipe are one."""
+    from ..learn.train import BEFORE_KEYS
+
     if not config:
         return None
     skip = NOT_RECIPE + (BEEP_ONLY if policy == "sarl" else ())
-    return {k: v for k, v in {**LATER_KEYS, **config}.items() if k not in skip}
+    return {k: v for k, v in {**BEFORE_KEYS, **config}.items() if k not in skip}
 
 
 def recipe_difference(a: dict, b: dict) -> list[str]:

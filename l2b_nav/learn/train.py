@@ -154,7 +154,8 @@ class TrainConfig:
 
 #: training keys added after runs were started, with what those runs did: a resumed run whose config.json
 #: predates a key goes on as it began (no value bound, no clipped TD targets, the paper's world alone, no
-#: response tracking, padded updates, no pooling, validation from the start)
+#: response tracking, padded updates, no pooling, validation from the start), and the report reads such a
+#: config as that recipe (``eval.paper.recipe_of``)
 BEFORE_KEYS = {"value_bound": False, "td_value_bound": False, "env_mix": [], "response_tracking": False,
                "response_feature": False, "pack_humans": False, "response_pooling": 0.0, "val_from": 0.0}
 
@@ -414,6 +415,7 @@ def train(cfg: TrainConfig, out: Path, resume: bool = False, progress: bool = Tr
     val_next = (state["episode"] // cfg.val_every + 1) * cfg.val_every
     ckpt_next = (state["episode"] // cfg.checkpoint_every + 1) * cfg.checkpoint_every
     t_act = t_learn = 0.0
+    val_start = cfg.val_from * cfg.rl_episodes - 1e-9  # first validated episode (val_from <= 1: the last always is)
     autocast = torch.autocast("cpu", dtype=torch.bfloat16, enabled=cfg.bf16_learning)
     v_net, v_target = value_fn(net, cfg.pack_humans), value_fn(target, cfg.pack_humans)
     lr_decay = torch.optim.lr_scheduler.LambdaLR(
@@ -497,7 +499,7 @@ def train(cfg: TrainConfig, out: Path, resume: bool = False, progress: bool = Tr
             # validation plays no part in the training trajectory (own worlds, no shared random stream),
             # so skipping the early ones (val_from) changes only which checkpoints may be selected
             table = None
-            if state["episode"] + 1e-9 >= cfg.val_from * cfg.rl_episodes or state["episode"] >= cfg.rl_episodes:
+            if state["episode"] >= val_start:
                 shipped = ema.module if ema is not None else net
                 table = validate(planner_for(shipped), cfg, env_cfg)
                 if table["score"] > state["best_score"]:

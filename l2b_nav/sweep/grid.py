@@ -13,6 +13,7 @@ import argparse
 import contextlib
 import ctypes
 import dataclasses
+import functools
 import io
 import itertools
 import json
@@ -86,13 +87,20 @@ class EvalPlan:
 def robustness_plan(args: list[str]) -> dict:
     """What ``robustness ARGS`` writes: stream, first case, cases per N, densities, worlds with their
     environment changes, and the decision knobs ARGS sets (a folder whose grid was made with other
-    arguments is measured again, not taken as done)."""
+    arguments is measured again, not taken as done). Parsed once per argument list: a sweep's index
+    asks for it for every stage of every run after each finished run. Read-only."""
+    return _robustness_plan(tuple(args))
+
+
+@functools.cache
+def _robustness_plan(args: tuple[str, ...]) -> dict:
     from ..eval.cli import _parse_env_set
     from ..eval.robustness import WORLDS, add_arguments, resolve_worlds  # argparse and JSON only: no torch
 
     parser = argparse.ArgumentParser(prog="robustness", add_help=False)
     add_arguments(parser)
-    bad, said = f"--robustness-args {' '.join(args)!r} is invalid", io.StringIO()
+    bad = f"--robustness-args {' '.join(args)!r} is invalid"
+    said = io.StringIO()
     try:
         with contextlib.redirect_stderr(said):  # argparse's usage text would name another command line
             ns = parser.parse_args(["--policy", "sarl", *args])
