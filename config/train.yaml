@@ -26,7 +26,7 @@ eps_fraction: 0.25        # paper: first 5k of 20k episodes
 curriculum:               # [start fraction, densities]; paper: N=10 then N=20; here all N after half
   - [0.0, [10]]
   - [0.5, [5, 10, 15, 20]]
-bf16_acting: true         # bf16 autocast for the acting forward pass (AMX); updates stay fp32
+bf16_acting: auto         # bf16 autocast for the acting forward pass where the CPU has bf16 (AMX, AVX512-BF16), else fp32 (docs/results.md §U)
 val_every: 500            # episodes between validations (val stream, greedy)
 val_from: 0.75            # validate from 3,000 of 4,000 episodes on: every run of the pooled sweep selected a checkpoint >= 3,000 (docs/results.md §T); 0 = from the start
 val_cases: 100            # validation cases per density
@@ -34,7 +34,7 @@ val_densities: [5, 10, 15, 20]
 checkpoint_every: 1000
 final_eval_cases: 500     # test cases per N for the table in model.json (reporting only)
 final_eval_densities: [5, 10, 15, 20]
-bf16_learning: true       # bf16 autocast in TD updates (pays off for large batches, design doc §5; §T)
+bf16_learning: auto       # bf16 autocast in TD updates where the CPU has bf16 (pays off for large batches there, design doc §5; §T), else fp32 (§U)
 pack_humans: true         # TD / imitation updates on real humans only, not padding rows: faster, equal up to rounding (bench train; §R‴, §T)
 lr_final_fraction: 0.1    # linear learning-rate decay to this fraction of rl_lr by the last episode
 closest_only: false       # ablation: value net sees only the closest pedestrian (Eq. 11 crowd-agent state)

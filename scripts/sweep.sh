@@ -5,7 +5,9 @@
 # Evaluation plan: the final table of train (500 test cases per N) is the test stage; 100 validation cases per N
 # from case 2000; the robustness grid on 100 test cases per N in the three worlds where a beep may fail (the
 # report takes the paper's world from the test table, so the grid does not measure it again).
-# Projected at about 2.4 h on the 2-core machine with nothing else running (docs/results.md §T); it resumes.
+# Projected at about 2.4 h on the 2-core machine with nothing else running, on a host with bf16 in hardware (AMX,
+# docs/results.md §T), about 6 h on the Skylake-SP host of §U (no bf16 in hardware, fp32); it resumes (runs/ is
+# not kept from one session to the next).
 # Usage: scripts/sweep.sh [SWEEP_DIR]   (default runs/sweep_fast)
 #
 # The pooled recipe's sweep (docs/sweep_pool, docs/report of §P) is the same grid with the TD update before §T,

@@ -60,5 +60,15 @@ def test_bench_train_td_step_times_the_shipped_and_the_reference_network():
     assert out["shipped_ms"] > 0 and out["joint_reference_ms"] > 0 and out["speedup"] > 0
     assert out["packed_ms"] > 0 and out["packed_speedup"] > 0
     assert out["large_batch_ms"] > 0 and out["large_batch_speedup"] > 0
+    assert out["large_batch_fp32_ms"] > 0 and out["large_batch_fp32_speedup"] > 0
     assert {k: len(v) for k, v in out["runs"].items()} == {"shipped": 2, "packed": 2, "joint_reference": 2,
-                                                           "large_batch": 2}
+                                                           "large_batch": 2, "large_batch_fp32": 2}
+
+
+def test_bench_train_variants_differ_only_in_what_they_compare():
+    """The fp32 large-batch loop is the bf16 one with both bf16 switches off, so their ratio is the precision's."""
+    from l2b_nav.bench.train import LOOPS
+
+    bf16, fp32 = LOOPS["large_batch"], LOOPS["large_batch_fp32"]
+    assert {k for k in bf16 if bf16[k] != fp32[k]} == {"bf16_learning", "bf16_acting"}
+    assert bf16["bf16_learning"] and not fp32["bf16_learning"] and not fp32["bf16_acting"]

@@ -56,6 +56,8 @@ def test_rl_smoke_run_writes_a_loadable_model(smoke_run):
     assert meta["policy"] == "l2b_sarl" and meta["action_set"] == 17
     assert meta["rl_episodes"] >= 12 and meta["wall_time_s"] > 0 and meta["commit"]
     assert set(meta["evaluation"]["5"]) >= {"success", "collision", "timeout", "time", "beep_frequency"}
+    assert meta["cpu"]["capability"] and isinstance(meta["cpu"]["native_bf16"], bool)
+    assert isinstance(meta["config"]["bf16_acting"], bool)  # "auto" is recorded as what ran
     planner = load_planner("l2b_sarl", model_path=smoke_run / "model.pt")
     assert len(planner.actions) == 17
     d = planner.decide(np.array([0, -4, 0, 0, 0.3, 0, 4, 1, 0, 1.0]), np.zeros((0, 5)), 0.0)
@@ -122,6 +124,27 @@ def test_bad_training_config_is_rejected():
     for bad in (1.5, -0.1, "late", True):
         with pytest.raises(ValueError, match=f"val_from={bad!r}.*fraction of rl_episodes"):
             TrainConfig(val_from=bad)
+
+
+@pytest.mark.parametrize("native", [True, False])
+def test_bf16_auto_is_bf16_only_where_the_cpu_has_it(monkeypatch, native):
+    """bf16 emulated in software made training 2-3x slower on a CPU without AVX512-BF16 / AMX (docs/results.md
+    §U): "auto", the default, resolves on construction to whether this CPU has it; true / false stay as given."""
+    import l2b_nav.learn.train as train_mod
+    from l2b_nav.eval.paper import recipe_of
+
+    monkeypatch.setattr(train_mod, "native_bf16", lambda: native)
+    cfg = TrainConfig.load(train_mod.DEFAULT_CONFIG)
+    assert cfg.bf16_acting is native and cfg.bf16_learning is native
+    assert TrainConfig(bf16_acting=True, bf16_learning=False).bf16_acting is True
+    assert TrainConfig(bf16_acting=True, bf16_learning=False).bf16_learning is False
+    for bad in ("fast", 1, None):
+        with pytest.raises(ValueError, match=f"bf16_learning={bad!r}.*true, false or auto"):
+            TrainConfig(bf16_learning=bad)
+    # the precision is no part of the recipe: a sweep over hosts of both kinds is one grid
+    a = dataclasses.asdict(TrainConfig(bf16_acting=True, bf16_learning=True))
+    b = dataclasses.asdict(TrainConfig(bf16_acting=False, bf16_learning=False))
+    assert recipe_of(a, "l2b_sarl") == recipe_of(b, "l2b_sarl") != recipe_of({**b, "batch_size": 100}, "l2b_sarl")
 
 
 @pytest.mark.parametrize("key", ["value_bound", "pack_humans", "response_pooling", "val_from"])

@@ -1,8 +1,11 @@
 """``bench train``: environment steps/s and gradient steps/s of the training loop itself, with the TD
-updates on the padded batch, packed (``pack_humans``: real humans only) and packed in larger bf16 batches
-(``LOOPS["large_batch"]``, the training default: half as many updates of twice the batch, the same
-samples per environment step),
-alternating run by run so that every variant sees the same machine load."""
+updates on the padded batch, packed (``pack_humans``: real humans only) and packed in larger batches
+(half as many updates of twice the batch, the same samples per environment step; the training default) in
+bf16 (``LOOPS["large_batch"]``) and in fp32 (``large_batch_fp32``: what ``bf16_*: auto`` runs on a CPU
+without bf16 in hardware), alternating run by run so that every variant sees the same machine load. The
+figures carry the CPU's kernel level and whether it has bf16 (``cpu``): they depend on it. Every variant but
+the fp32 one acts in bf16, so on a CPU without bf16 the headline acting rate is of emulated bf16 and the fp32
+variant's ``env_steps_per_s`` is what a default run acts at."""
 from __future__ import annotations
 
 import json
@@ -11,15 +14,18 @@ import tempfile
 import time
 from pathlib import Path
 
-from ..learn.train import DEFAULT_CONFIG, TrainConfig, adam, train
+from ..learn.train import DEFAULT_CONFIG, TrainConfig, adam, cpu_info, train
 
 TD_STEPS = 40  # TD updates per timing of td_step
 # the TD-update settings of each timed variant (the rest is config/train.yaml)
 PADDED = {"pack_humans": False, "bf16_learning": False, "batch_size": 100, "grad_steps_per_step": 4,
           "target_update_steps": 500}
-LOOPS = {"padded": PADDED, "packed": {**PADDED, "pack_humans": True},
-         "large_batch": {"pack_humans": True, "bf16_learning": True, "batch_size": 200, "grad_steps_per_step": 2,
-                         "target_update_steps": 250}}
+LARGE = {"pack_humans": True, "bf16_learning": True, "batch_size": 200, "grad_steps_per_step": 2,
+         "target_update_steps": 250}
+# acting in bf16 in every variant but the fp32 one (the acting pass is not what they compare)
+LOOPS = {"padded": {**PADDED, "bf16_acting": True}, "packed": {**PADDED, "pack_humans": True, "bf16_acting": True},
+         "large_batch": {**LARGE, "bf16_acting": True},
+         "large_batch_fp32": {**LARGE, "bf16_learning": False, "bf16_acting": False}}
 
 
 def td_step(repeats: int, steps: int = TD_STEPS) -> dict:
@@ -44,10 +50,11 @@ def td_step(repeats: int, steps: int = TD_STEPS) -> dict:
         mask = torch.arange(20)[None] < counts[:, None]
         return torch.randn(size, SELF_DIM), torch.randn(size, 20, 9) * mask[..., None], mask
 
-    batch, large = batch_of(PADDED["batch_size"]), batch_of(LOOPS["large_batch"]["batch_size"])
+    batch, large = batch_of(PADDED["batch_size"]), batch_of(LARGE["batch_size"])
     packed = lambda m, *a: m.forward_packed(*a)  # noqa: E731
     forms = {"shipped": (lambda m, *a: m(*a), batch, False), "packed": (packed, batch, False),
-             "joint_reference": (joint_forward, batch, False), "large_batch": (packed, large, True)}
+             "joint_reference": (joint_forward, batch, False), "large_batch": (packed, large, True),
+             "large_batch_fp32": (packed, large, False)}
 
     def one(form, data, bf16) -> None:
         with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
@@ -72,9 +79,9 @@ def td_step(repeats: int, steps: int = TD_STEPS) -> dict:
     out["speedup"] = statistics.median(b / a for a, b in zip(times["shipped"], times["joint_reference"]))
     out["packed_speedup"] = statistics.median(a / b for a, b in zip(times["shipped"], times["packed"]))
     # the same samples per environment step: 4 updates of 100 against 2 of 200
-    ratio = PADDED["grad_steps_per_step"] / LOOPS["large_batch"]["grad_steps_per_step"]
-    out["large_batch_speedup"] = statistics.median(a * ratio / b
-                                                   for a, b in zip(times["shipped"], times["large_batch"]))
+    ratio = PADDED["grad_steps_per_step"] / LARGE["grad_steps_per_step"]
+    for form in ("large_batch", "large_batch_fp32"):
+        out[f"{form}_speedup"] = statistics.median(a * ratio / b for a, b in zip(times["shipped"], times[form]))
     out["runs"] = times
     return out
 
@@ -122,16 +129,19 @@ def run(repeats: int = 3, quick: bool = False) -> dict:
             a["learning_ms_per_env_step"] / b["learning_ms_per_env_step"] for a, b in zip(rows["padded"], rows[mode]))
     result["td_step"] = td_step(max(repeats, 3), 10 if quick else TD_STEPS)
     cfg = TrainConfig.load(DEFAULT_CONFIG)
-    result.update({"repeats": repeats, "rl_episodes": episodes, "num_envs": cfg.num_envs, "settings": PADDED,
+    result.update({"cpu": cpu_info(), "repeats": repeats, "rl_episodes": episodes, "num_envs": cfg.num_envs,
+                   "settings": LOOPS["padded"],
                    "runs": rows["padded"], **{f"{m}_runs": rows[m] for m in names[1:]}})
     print(f"training loop (median of {repeats}): {result['env_steps_per_s']:.0f} env steps/s while acting, "
           f"{result['grad_steps_per_s']:.0f} gradient steps/s (batch {PADDED['batch_size']}) while learning; "
           f"pack_humans: {result['packed']['grad_steps_per_s']:.0f} gradient steps/s, "
-          f"{result['packed']['td_speedup']:.2f}x per TD update; large bf16 batches: "
-          f"{result['large_batch']['learning_speedup']:.2f}x the learning per environment step")
+          f"{result['packed']['td_speedup']:.2f}x per TD update; large batches: "
+          f"{result['large_batch']['learning_speedup']:.2f}x the learning per environment step in bf16, "
+          f"{result['large_batch_fp32']['learning_speedup']:.2f}x in fp32 (this CPU: {result['cpu']})")
     td = result["td_step"]
     print(f"TD update (batch 100, N 5-20 padded to 20): {td['shipped_ms']:.2f} ms shipped, "
           f"{td['packed_ms']:.2f} ms packed ({td['packed_speedup']:.2f}x), "
           f"{td['joint_reference_ms']:.2f} ms joint-state reference (shipped {td['speedup']:.2f}x its speed); "
-          f"batch 200 packed bf16: {td['large_batch_ms']:.2f} ms ({td['large_batch_speedup']:.2f}x per 400 samples)")
+          f"batch 200 packed: {td['large_batch_ms']:.2f} ms bf16 ({td['large_batch_speedup']:.2f}x per 400 samples), "
+          f"{td['large_batch_fp32_ms']:.2f} ms fp32 ({td['large_batch_fp32_speedup']:.2f}x)")
     return result

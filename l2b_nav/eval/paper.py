@@ -130,10 +130,13 @@ def _seed_label(model_file: Path | None, sha: str | None) -> str:
     return f"model {sha[:8]}" if sha else "?"
 
 
-# keys of a training config that do not make another recipe: the grid's own axes, the final table, and
-# val_from, which skips early validations without changing the trajectory (a run whose best validation comes
-# after it selects the same checkpoint either way)
-NOT_RECIPE = ("seed", "beta", "policy", "final_eval_cases", "final_eval_densities", "val_from")
+# keys of a training config that do not make another recipe: the grid's own axes, the final table, val_from,
+# which skips early validations without changing the trajectory (a run whose best validation comes after it
+# selects the same checkpoint either way), and the bf16 switches, the precision of the same computation ("auto"
+# picks it per CPU: bf16 only where it runs in hardware, train.native_bf16), so that one sweep spread over hosts
+# of both kinds is one recipe
+NOT_RECIPE = ("seed", "beta", "policy", "final_eval_cases", "final_eval_densities", "val_from", "bf16_acting",
+              "bf16_learning")
 # without beeps these change nothing a SARL robot sees or learns (no beep: no reaction, no response)
 BEEP_ONLY = ("env_mix", "response_tracking", "response_feature", "compliance_prior", "response_pooling", "predict_beep")
 

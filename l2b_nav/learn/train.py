@@ -38,6 +38,23 @@ from .response import check_pooling
 from .vec import VecWorlds
 
 DEFAULT_CONFIG = PACKAGE_DIR.parent / "config" / "train.yaml"
+
+
+def native_bf16() -> bool:
+    """Whether this x86 CPU has bf16 arithmetic in hardware (AVX512-BF16 or AMX). Elsewhere torch emulates it and
+    the training loop ran 2.2x slower in bf16 than in fp32 (docs/results.md §U), so ``bf16_*: auto`` means fp32
+    there. Other CPUs (ARM with bf16 included) read as False: fp32, the safe choice."""
+    try:
+        return bool(torch.cpu._is_avx512_bf16_supported() or torch.cpu._is_amx_tile_supported())
+    except AttributeError:  # a torch without these probes: assume the safe fp32
+        return False
+
+
+def cpu_info() -> dict:
+    """What a model's timings depend on: torch's CPU kernel level and whether bf16 runs in hardware."""
+    return {"capability": torch.backends.cpu.get_cpu_capability(), "native_bf16": native_bf16()}
+
+
 # what a transition that ends an episode at the time limit teaches (TrainConfig.timeouts)
 TIMEOUT_RULES = ("bootstrap", "terminal", "drop")
 
@@ -71,8 +88,8 @@ class TrainConfig:
     eps_end: float = 0.05
     eps_fraction: float = 0.25
     curriculum: list = field(default_factory=lambda: [[0.0, [10]], [0.5, [5, 10, 15, 20]]])
-    bf16_acting: bool = True
-    bf16_learning: bool = True
+    bf16_acting: bool | str = "auto"  # bf16 autocast of the acting pass; "auto": where the CPU has bf16 (native_bf16)
+    bf16_learning: bool | str = "auto"  # the same for the TD updates; both become true / false on construction
     pack_humans: bool = True  # TD / imitation updates skip padding rows (ValueNetwork.forward_packed)
     lr_final_fraction: float = 0.1
     closest_only: bool = False
@@ -110,10 +127,14 @@ class TrainConfig:
                      "replay_capacity", "target_update_steps"):
             if int(getattr(self, name)) < 1:
                 raise ValueError(f"{name}={getattr(self, name)} is invalid: expected an integer >= 1")
+        for name in ("bf16_acting", "bf16_learning"):  # resolved now, so config.json records what ran
+            if getattr(self, name) == "auto":
+                setattr(self, name, native_bf16())
         for name in ("il_in_replay", "bf16_acting", "bf16_learning", "pack_humans", "closest_only", "predict_beep",
                      "value_bound", "td_value_bound", "response_tracking", "response_feature"):
             if not isinstance(getattr(self, name), bool):
-                raise ValueError(f"{name}={getattr(self, name)!r} is invalid: expected true or false")
+                raise ValueError(f"{name}={getattr(self, name)!r} is invalid: expected true"
+                                 + (", false or auto" if name.startswith("bf16") else " or false"))
         if isinstance(self.val_from, bool) or not (isinstance(self.val_from, (int, float))
                                                    and 0.0 <= self.val_from <= 1.0):
             raise ValueError(f"val_from={self.val_from!r} is invalid: expected a fraction of rl_episodes in [0, 1] "
@@ -336,6 +357,10 @@ def train(cfg: TrainConfig, out: Path, resume: bool = False, progress: bool = Tr
     final table (default: all cores)."""
     t_start = time.time()
     commit = git_commit()  # the code this run starts from
+    if (cfg.bf16_acting or cfg.bf16_learning) and not native_bf16():  # e.g. a run resumed on another host
+        print(f"warning: bf16_acting={cfg.bf16_acting}, bf16_learning={cfg.bf16_learning}, but this CPU has no bf16 "
+              "in hardware: torch emulates it and training runs about 2x slower than in fp32 (a new run's "
+              "default, auto, picks fp32 here)", file=sys.stderr, flush=True)
     out.mkdir(parents=True, exist_ok=True)
     torch.set_num_threads(1)
     torch.manual_seed(cfg.seed)
@@ -551,6 +576,7 @@ def train(cfg: TrainConfig, out: Path, resume: bool = False, progress: bool = Tr
                        "grad_steps_per_s": round(state["grad_steps"] / max(t_learn, 1e-9), 1)},
             "best_episode": state.get("best_episode"),
             "validation": state.get("best_val"), "evaluation": final, "torch": torch.__version__,
+            "cpu": cpu_info(),  # the host of the session that finished the run
             "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
     path = planner.save(out / "model.pt", meta)
     torch.save({"net": net.state_dict(), "optimizer": optimizer.state_dict(), "state": state,
