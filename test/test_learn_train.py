@@ -147,6 +147,20 @@ def test_bf16_auto_is_bf16_only_where_the_cpu_has_it(monkeypatch, native):
     assert recipe_of(a, "l2b_sarl") == recipe_of(b, "l2b_sarl") != recipe_of({**b, "batch_size": 100}, "l2b_sarl")
 
 
+def test_a_run_that_keeps_bf16_on_a_cpu_without_it_warns(tmp_path, monkeypatch, capsys):
+    """bf16 given (or kept by a run resumed from a host with it) where torch emulates it: train says so;
+    the default there (auto: fp32) says nothing."""
+    import l2b_nav.learn.train as train_mod
+
+    monkeypatch.setattr(train_mod, "native_bf16", lambda: False)
+    tiny = {**SMOKE, "rl_episodes": 4, "final_eval_cases": 0}
+    train(TrainConfig(**tiny, bf16_learning=True, bf16_acting=False), tmp_path / "bf16", progress=False)
+    err = capsys.readouterr().err
+    assert "bf16_acting=False, bf16_learning=True" in err and "no bf16" in err and "fp32" in err
+    train(TrainConfig(**tiny), tmp_path / "auto", progress=False)
+    assert "bf16" not in capsys.readouterr().err
+
+
 @pytest.mark.parametrize("key", ["value_bound", "pack_humans", "response_pooling", "val_from"])
 def test_resuming_a_run_from_before_a_key_keeps_its_old_value(tmp_path, monkeypatch, key):
     """An old run's config.json has no value_bound (no pack_humans, ...): its resumed part must not switch the
