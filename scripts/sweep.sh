@@ -17,6 +17,8 @@
 #   target_update_steps=500 val_from=0 (runs/sweep_pool itself was made before those keys had these defaults).
 source "$(dirname "$0")/_lib.sh"
 out=${1:-runs/sweep_fast}
+# a new checkout has no runs/: put back the exported runs whose weights are bundled (sha256-checked)
+$py -m l2b_nav sweep --out "$out" --restore docs/sweep_fast
 $py -m l2b_nav sweep --out "$out" --policy l2b_sarl sarl --beta 0.1 0.2 0.3 0.4 --seeds 0 1 2 3 \
     --val-cases 100 --val-first-case 2000 \
     --robustness --robustness-args='--worlds evac_c0.5 steer_c1.0 nobody_c0.0 --stream test --cases 100' \

@@ -212,6 +212,17 @@ def test_smoke_sweep_on_local_ray_resumes_without_retraining(tmp_path, capsys):
     assert json.loads((models / "sarl_sweep.json").read_text())["policy"] == "sarl"
     record = json.loads((tmp_path / "selection.json").read_text())  # both choices kept in one record
     assert record["sarl"]["chosen"]["run"] == names[1] and record["betas"]["0.2"]["chosen"]["run"] == names[0]
+    # the next session has no runs/: the export and the bundled weights put both runs back, and they count as done
+    (models / "l2b_sarl_beta0.2.pt").unlink()  # only the SARL run's weights stay bundled
+    again = tmp_path / "sweep_again"
+    got = publish.restore(docs, again, models)
+    assert got == {"restored": [names[1]], "present": [], "no_weights": [names[0]]}
+    assert file_sha256(again / names[1] / "model.pt") == file_sha256(sarl / "model.pt")
+    assert run_state(again / names[1], plan) == "done" and run_state(again / names[0], plan) == "new"
+    assert json.loads((again / "sweep.json").read_text())["sessions"] == index["sessions"]
+    assert publish.restore(docs, again, models)["present"] == [names[1]]  # a second restore leaves it alone
+    with pytest.raises(ValueError, match="is the sweep folder itself"):
+        publish.restore(docs, docs, models)
     empty = tmp_path / "no_sarl"
     empty.mkdir()
     (empty / "sweep.json").write_text(json.dumps({"runs": [r for r in index["runs"] if r["policy"] != "sarl"]}))

@@ -67,6 +67,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--export", type=Path, default=None, metavar="DIR",
                    help="copy the sweep's index and every run's tables (no weights) to DIR, e.g. docs/sweep; "
                         "trains nothing")
+    p.add_argument("--restore", type=Path, default=None, metavar="DIR",
+                   help="put back into --out the runs of the export DIR (e.g. docs/sweep_fast) whose weights were "
+                        "bundled (l2b_nav/models, found by sha256), so the sweep skips them; trains nothing")
     p.add_argument("--bundle", type=float, nargs="+", default=None, metavar="BETA",
                    help="install the chosen L2B-SARL run of each BETA as l2b_nav/models/l2b_sarl_beta<BETA>.pt "
                         "(rule: the highest training validation score; sweep/publish.py); trains nothing")
@@ -169,6 +172,11 @@ def publish(args: argparse.Namespace) -> int:
     from . import publish as pub
 
     sweep_dir = args.out.resolve()
+    if args.restore is not None:
+        got = pub.restore(args.restore, sweep_dir, MODELS_DIR)
+        print(f"restored {len(got['restored'])} runs into {sweep_dir} from {args.restore} and the bundled weights "
+              f"({', '.join(got['restored']) or 'none'}); already there: {len(got['present'])}; without bundled "
+              f"weights (to train): {len(got['no_weights'])}")
 
     def show(name: str, c: dict, target: str) -> None:
         ranks = ", ".join(f"seed {x['seed']} {x['score']:.4f}" for x in c["candidates"])
@@ -196,7 +204,7 @@ def publish(args: argparse.Namespace) -> int:
 
 def main(args: argparse.Namespace) -> int:
     t0 = time.time()
-    if args.export is not None or args.bundle is not None or args.bundle_sarl:
+    if args.export is not None or args.bundle is not None or args.bundle_sarl or args.restore is not None:
         return publish(args)
     address = check_address(args.address)
     plan = plan_from_args(args)

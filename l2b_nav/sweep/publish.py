@@ -1,6 +1,7 @@
-"""What leaves a sweep folder: its tables for docs/ (``--export``) and the bundled models (``--bundle``).
+"""What leaves a sweep folder: its tables for docs/ (``--export``) and the bundled models (``--bundle``); and
+what comes back (``--restore``: the runs whose weights were bundled, from the export).
 
-Neither needs Ray: both read the folder a sweep wrote (``sweep.json`` and the run folders).
+None needs Ray: they read the folder a sweep wrote (``sweep.json`` and the run folders) or its export.
 
 **The bundling rule** (one per beta, written before any model was chosen): among the finished runs
 of L2B-SARL at that beta, the one with the highest *training validation score*, i.e.
@@ -49,6 +50,41 @@ def export(sweep_dir: Path, dest: Path) -> list[Path]:
                 written.append(dest / run["dir"] / name)
     shutil.copyfile(sweep_dir / INDEX, dest / INDEX)
     return written + [dest / INDEX]
+
+
+def restore(export_dir: Path, sweep_dir: Path, models_dir: Path) -> dict:
+    """Rebuild the runs of an exported sweep whose weights were bundled: each run of ``export_dir``'s index whose
+    ``model_sha256`` is the sha256 of a file in ``models_dir`` gets its exported tables back and that file as
+    ``model.pt`` (sha256 checked), so a sweep with the same grid skips it. A folder does not survive from one
+    session to the next (``runs/`` is ignored); the runs without bundled weights are left to train again, and a
+    run that already has ``model.pt`` is left as it is. ``sweep.json`` is copied when ``sweep_dir`` has none,
+    so the earlier sessions' wall times stay in the index."""
+    index = _index(export_dir)
+    if sweep_dir.resolve() == export_dir.resolve():
+        raise ValueError(f"--restore {export_dir} is the sweep folder itself: give another --out "
+                         "(e.g. runs/sweep_fast)")
+    by_sha = {file_sha256(p): p for p in sorted(models_dir.glob("*.pt"))}
+    out: dict[str, list[str]] = {"restored": [], "present": [], "no_weights": []}
+    for run in index["runs"]:
+        run_dir, sha = sweep_dir / run["dir"], run.get("model_sha256")
+        if (run_dir / "model.pt").is_file():
+            out["present"].append(run["dir"])
+            continue
+        if sha not in by_sha:
+            out["no_weights"].append(run["dir"])
+            continue
+        run_dir.mkdir(parents=True, exist_ok=True)
+        for name in EXPORTED:
+            if (export_dir / run["dir"] / name).is_file():
+                shutil.copyfile(export_dir / run["dir"] / name, run_dir / name)
+        shutil.copyfile(by_sha[sha], run_dir / "model.pt")
+        if file_sha256(run_dir / "model.pt") != sha:
+            raise RuntimeError(f"{run_dir / 'model.pt'}: the copy's sha256 differs from {by_sha[sha]}")
+        out["restored"].append(run["dir"])
+    if not (sweep_dir / INDEX).is_file():
+        sweep_dir.mkdir(parents=True, exist_ok=True)
+        shutil.copyfile(export_dir / INDEX, sweep_dir / INDEX)
+    return out
 
 
 #: where ``--bundle-sarl`` installs the sweep's SARL run (``sarl.pt``, the SARL of the robustness bar, stays)
