@@ -1,6 +1,7 @@
 """What names a model file and the code in every table: its sha256 and the commit (no ROS, no torch, no Ray)."""
 from __future__ import annotations
 
+import functools
 import hashlib
 import subprocess
 from pathlib import Path
@@ -20,6 +21,19 @@ def file_sha256(path) -> str | None:
         for block in iter(lambda: f.read(1 << 20), b""):
             h.update(block)
     return h.hexdigest()
+
+
+def files_by_sha256(folder, pattern: str = "*.pt") -> dict[str, Path]:
+    """sha256 -> file of ``folder`` matching ``pattern`` (e.g. the bundled models), hashed once per state of the
+    folder (names, sizes, mtimes)."""
+    folder = Path(folder).resolve()
+    listing = tuple((p.name, st.st_size, st.st_mtime_ns) for p in sorted(folder.glob(pattern)) for st in [p.stat()])
+    return _hashed(folder, listing)
+
+
+@functools.lru_cache(maxsize=4)
+def _hashed(folder: Path, listing: tuple) -> dict[str, Path]:
+    return {file_sha256(folder / name): folder / name for name, _, _ in listing}
 
 
 def git_commit() -> str:

@@ -136,8 +136,8 @@ def test_bf16_auto_is_bf16_only_where_the_cpu_has_it(monkeypatch, native):
     monkeypatch.setattr(train_mod, "native_bf16", lambda: native)
     cfg = TrainConfig.load(train_mod.DEFAULT_CONFIG)
     assert cfg.bf16_acting is native and cfg.bf16_learning is native
-    assert TrainConfig(bf16_acting=True, bf16_learning=False).bf16_acting is True
-    assert TrainConfig(bf16_acting=True, bf16_learning=False).bf16_learning is False
+    given = TrainConfig(bf16_acting=True, bf16_learning=False)
+    assert given.bf16_acting is True and given.bf16_learning is False
     for bad in ("fast", 1, None):
         with pytest.raises(ValueError, match=f"bf16_learning={bad!r}.*true, false or auto"):
             TrainConfig(bf16_learning=bad)

@@ -18,7 +18,6 @@ the table names, written to ``trajectories.json`` and drawn from that file.
 from __future__ import annotations
 
 import argparse
-import functools
 import json
 import math
 import time
@@ -28,7 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from .. import PACKAGE_DIR
-from ..provenance import file_sha256
+from ..provenance import file_sha256, files_by_sha256
 from .metrics import density_rows, selection_score, wilson
 from .report import PAPER
 
@@ -88,18 +87,7 @@ def locate_model(model: str | None, sha: str | None, base: Path) -> Path | None:
     for cand in _model_candidates(model, base):
         if cand.is_file() and (sha is None or file_sha256(cand) == sha):
             return cand.resolve()
-    if sha is not None:
-        models = REPO_ROOT / "l2b_nav" / "models"
-        stats = [(p.name, p.stat()) for p in sorted(models.glob("*.pt"))]
-        listing = tuple((name, st.st_size, st.st_mtime_ns) for name, st in stats)
-        return _bundled_by_sha(models, listing).get(sha)
-    return None
-
-
-@functools.lru_cache(maxsize=4)
-def _bundled_by_sha(models: Path, listing: tuple) -> dict[str, Path]:
-    """sha256 -> bundled file, hashed once per state of the folder (``listing``: name, size, mtime)."""
-    return {file_sha256(models / name): (models / name).resolve() for name, _, _ in listing}
+    return files_by_sha256(REPO_ROOT / "l2b_nav" / "models").get(sha) if sha is not None else None
 
 
 def verify(data: dict, base: Path) -> tuple[str | None, str, Path | None]:

@@ -17,7 +17,8 @@ import json
 import shutil
 from pathlib import Path
 
-from .grid import INDEX, RUN_FILE, file_sha256, read_json
+from ..provenance import file_sha256, files_by_sha256
+from .grid import INDEX, RUN_FILE, read_json
 
 #: per-run files copied by --export: the spec and sessions, the metadata (config, commit, wall time, the
 #: tables of training), the evaluations and the learning curve; never the weights
@@ -39,17 +40,28 @@ def export(sweep_dir: Path, dest: Path) -> list[Path]:
     index = _index(sweep_dir)
     if dest.resolve() == sweep_dir.resolve():
         raise ValueError(f"--export {dest} is the sweep folder itself: give another folder (e.g. docs/sweep)")
-    written = []
     dest.mkdir(parents=True, exist_ok=True)
-    for run in index["runs"]:
-        for name in EXPORTED:
-            src = sweep_dir / run["dir"] / name
-            if src.is_file():
-                (dest / run["dir"]).mkdir(exist_ok=True)
-                shutil.copyfile(src, dest / run["dir"] / name)
-                written.append(dest / run["dir"] / name)
+    written = [path for run in index["runs"] for path in _copy_tables(sweep_dir / run["dir"], dest / run["dir"])]
     shutil.copyfile(sweep_dir / INDEX, dest / INDEX)
     return written + [dest / INDEX]
+
+
+def _copy_tables(src: Path, dest: Path) -> list[Path]:
+    """Copy the :data:`EXPORTED` files a run folder has (never its weights); the copies."""
+    written = []
+    for name in EXPORTED:
+        if (src / name).is_file():
+            dest.mkdir(parents=True, exist_ok=True)
+            shutil.copyfile(src / name, dest / name)
+            written.append(dest / name)
+    return written
+
+
+def _copy_checked(src: Path, dest: Path, sha: str) -> None:
+    """Copy model weights, then check that the copy has the sha256 the tables name."""
+    shutil.copyfile(src, dest)
+    if file_sha256(dest) != sha:
+        raise RuntimeError(f"{dest}: the copy's sha256 differs from {src}")
 
 
 def restore(export_dir: Path, sweep_dir: Path, models_dir: Path) -> dict:
@@ -63,7 +75,7 @@ def restore(export_dir: Path, sweep_dir: Path, models_dir: Path) -> dict:
     if sweep_dir.resolve() == export_dir.resolve():
         raise ValueError(f"--restore {export_dir} is the sweep folder itself: give another --out "
                          "(e.g. runs/sweep_fast)")
-    by_sha = {file_sha256(p): p for p in sorted(models_dir.glob("*.pt"))}
+    by_sha = files_by_sha256(models_dir)
     out: dict[str, list[str]] = {"restored": [], "present": [], "no_weights": []}
     for run in index["runs"]:
         run_dir, sha = sweep_dir / run["dir"], run.get("model_sha256")
@@ -74,12 +86,8 @@ def restore(export_dir: Path, sweep_dir: Path, models_dir: Path) -> dict:
             out["no_weights"].append(run["dir"])
             continue
         run_dir.mkdir(parents=True, exist_ok=True)
-        for name in EXPORTED:
-            if (export_dir / run["dir"] / name).is_file():
-                shutil.copyfile(export_dir / run["dir"] / name, run_dir / name)
-        shutil.copyfile(by_sha[sha], run_dir / "model.pt")
-        if file_sha256(run_dir / "model.pt") != sha:
-            raise RuntimeError(f"{run_dir / 'model.pt'}: the copy's sha256 differs from {by_sha[sha]}")
+        _copy_tables(export_dir / run["dir"], run_dir)
+        _copy_checked(by_sha[sha], run_dir / "model.pt", sha)
         out["restored"].append(run["dir"])
     if not (sweep_dir / INDEX).is_file():
         sweep_dir.mkdir(parents=True, exist_ok=True)
@@ -142,10 +150,8 @@ def bundle_sarl(sweep_dir: Path, models_dir: Path, record: Path | None = None) -
 
 def _install(sweep_dir: Path, run: dict, target: Path) -> None:
     """Copy a candidate's ``model.pt`` and ``model.json`` to ``target`` (+ .json), checking the copy's sha256."""
-    shutil.copyfile(sweep_dir / run["run"] / "model.pt", target)
+    _copy_checked(sweep_dir / run["run"] / "model.pt", target, run["model_sha256"])
     shutil.copyfile(sweep_dir / run["run"] / "model.json", target.with_suffix(".json"))
-    if file_sha256(target) != run["model_sha256"]:
-        raise RuntimeError(f"{target}: the copy's sha256 differs from {run['run']}/model.pt")
 
 
 def _record(record: Path | None, sweep_dir: Path, key: str, chosen: dict) -> None:
