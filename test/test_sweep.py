@@ -1,5 +1,6 @@
 """`sweep`: the grid, its errors, and a 2-run smoke sweep on a local Ray that resumes without retraining."""
 import json
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -196,11 +197,13 @@ def test_smoke_sweep_on_local_ray_resumes_without_retraining(tmp_path, capsys):
     from l2b_nav.sweep import publish
 
     docs = tmp_path / "docs_sweep"
-    written = publish.export(out, docs)
-    assert (docs / "sweep.json").is_file() and (docs / names[0] / "test.json").is_file()
-    assert not list(docs.rglob("*.pt")) and all(p.is_file() for p in written)
     models = tmp_path / "models"
     models.mkdir()
+    written = publish.export(out, docs, models)
+    assert (docs / "sweep.json").is_file() and (docs / names[0] / "test.json").is_file()
+    # nothing bundled yet: the export keeps the weights of each group's chosen run (here both), checked
+    assert sorted(p.parent.name for p in docs.rglob("*.pt")) == names and all(p.is_file() for p in written)
+    assert file_sha256(docs / names[1] / "model.pt") == file_sha256(sarl / "model.pt")
     chosen = publish.bundle(out, [0.2], models, tmp_path / "selection.json")["betas"]["0.2"]
     assert chosen["chosen"]["run"] == names[0] and len(chosen["candidates"]) == 1
     assert file_sha256(models / "l2b_sarl_beta0.2.pt") == file_sha256(l2b / "model.pt")
@@ -212,17 +215,58 @@ def test_smoke_sweep_on_local_ray_resumes_without_retraining(tmp_path, capsys):
     assert json.loads((models / "sarl_sweep.json").read_text())["policy"] == "sarl"
     record = json.loads((tmp_path / "selection.json").read_text())  # both choices kept in one record
     assert record["sarl"]["chosen"]["run"] == names[1] and record["betas"]["0.2"]["chosen"]["run"] == names[0]
-    # the next session has no runs/: the export and the bundled weights put both runs back, and they count as done
+    publish.export(out, docs, models)  # both bundled now: the export drops its copies
+    assert not list(docs.rglob("*.pt"))
+    # the next session has no runs/: the export puts both runs back, and they count as done; the one whose
+    # weights are neither bundled nor exported comes back archived (tables and sha256) and is never re-run
     (models / "l2b_sarl_beta0.2.pt").unlink()  # only the SARL run's weights stay bundled
     again = tmp_path / "sweep_again"
     got = publish.restore(docs, again, models)
-    assert got == {"restored": [names[1]], "present": [], "no_weights": [names[0]]}
+    assert got == {"restored": [names[1]], "archived": [names[0]], "present": [], "to_train": []}
     assert file_sha256(again / names[1] / "model.pt") == file_sha256(sarl / "model.pt")
-    assert run_state(again / names[1], plan) == "done" and run_state(again / names[0], plan) == "new"
+    assert not (again / names[0] / "model.pt").exists()
+    assert run_state(again / names[1], plan) == "done" and run_state(again / names[0], plan) == "done"
     assert json.loads((again / "sweep.json").read_text())["sessions"] == index["sessions"]
-    assert publish.restore(docs, again, models)["present"] == [names[1]]  # a second restore leaves it alone
+    restored, printed = _sweep(again, capsys)
+    assert "2 runs, 2 done (skipped)" in printed and restored["sessions"][-1]["submitted"] == []
+    entry = {r["name"]: r for r in restored["runs"]}
+    assert entry[names[0]]["weights"] == "archived" and entry[names[1]]["weights"] == "kept"
+    assert entry[names[0]]["model_sha256"] == file_sha256(l2b / "model.pt") and entry[names[0]]["model"] is None
+    assert entry[names[0]]["tables"]["test"] == index["runs"][0]["tables"]["test"]
+    with pytest.raises(ValueError, match="whose weights this sweep folder does not have"):
+        publish.bundle(again, [0.2], models)  # ranked with its score, but it cannot be installed
+    assert publish.restore(docs, again, models)["present"] == names  # a second restore leaves both alone
+    (again / names[0] / "val.json").unlink()  # an archive short of a planned table is trained again
+    assert run_state(again / names[0], plan) == "new"
+    part = tmp_path / "docs_part"  # an export of a sweep still under way: its unfinished run is left to train
+    shutil.copytree(docs, part)
+    part_index = json.loads((part / "sweep.json").read_text())
+    part_index["runs"][1].update(state="resume", model_sha256=None)
+    (part / "sweep.json").write_text(json.dumps(part_index))
+    assert publish.restore(part, tmp_path / "third", models)["to_train"] == [names[1]]
     with pytest.raises(ValueError, match="is the sweep folder itself"):
         publish.restore(docs, docs, models)
+
+    # a run trained by hand with a grid point's config (the precision may differ) is adopted, then only evaluated
+    by_hand = tmp_path / "by_hand"
+    shutil.copytree(l2b, by_hand)
+    config = json.loads((by_hand / "config.json").read_text())
+    (by_hand / "config.json").write_text(json.dumps({**config, "bf16_acting": not config["bf16_acting"]}))
+    grid = ["--policy", "l2b_sarl", "sarl", "--beta", "0.2", "--seeds", "0", "--set", *TINY]
+    adopting = tmp_path / "adopting"
+    assert main(["sweep", "--out", str(adopting), *grid, "--adopt", str(by_hand)]) == 0
+    assert f"adopted {by_hand} as {names[0]}" in capsys.readouterr().out
+    assert file_sha256(adopting / names[0] / "model.pt") == file_sha256(l2b / "model.pt")
+    assert run_state(adopting / names[0], plan) == "eval"  # trained, not yet evaluated
+    record = json.loads((adopting / names[0] / "sweep_run.json").read_text())
+    assert record["spec"]["policy"] == "l2b_sarl" and record["sessions"][0]["adopted_from"] == str(by_hand)
+    assert main(["sweep", "--out", str(adopting), *grid, "--adopt", str(by_hand)]) == 2
+    assert "already has a run" in capsys.readouterr().err
+    other = ["--policy", "l2b_sarl", "--beta", "0.2", "--seeds", "0", "--set", *TINY[:-1], "env.time_limit=5"]
+    assert main(["sweep", "--out", str(tmp_path / "other"), *other, "--adopt", str(by_hand)]) == 2
+    assert "nearest l2b_sarl_b0.2_s0, differing in ['env']" in capsys.readouterr().err
+    assert main(["sweep", "--out", str(tmp_path / "other"), *other, "--adopt", str(tmp_path)]) == 2
+    assert "no model.pt, model.json, config.json there" in capsys.readouterr().err
     empty = tmp_path / "no_sarl"
     empty.mkdir()
     (empty / "sweep.json").write_text(json.dumps({"runs": [r for r in index["runs"] if r["policy"] != "sarl"]}))

@@ -199,23 +199,35 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="processes of the final table (default: all cores; its figures do not depend on it)")
 
 
-def main(args: argparse.Namespace) -> int:
-    overrides = {"policy": args.policy, "beta": args.beta, "seed": args.seed, "rl_episodes": args.rl_episodes,
-                 "il_episodes": args.il_episodes, "final_eval_cases": args.final_eval_cases}
-    if args.resume and (args.out / "config.json").is_file():
-        saved = json.loads((args.out / "config.json").read_text())
-        cfg = TrainConfig(**{**copy.deepcopy(BEFORE_KEYS), **saved})
-    else:
-        if not args.config.is_file():
-            raise ValueError(f"--config {args.config} does not exist")
-        cfg = TrainConfig.load(args.config, **overrides)
-    for key, value in parse_key_values(args.set, "--set").items():
+def apply_sets(cfg: TrainConfig, sets: dict) -> TrainConfig:
+    """``--set KEY=VALUE`` overrides (``env.KEY`` for the environment) applied to a config."""
+    for key, value in sets.items():
         if key.startswith("env."):
             cfg = dataclasses.replace(cfg, env={**cfg.env, key[4:]: value})
         elif key in {f.name for f in dataclasses.fields(TrainConfig)}:
             cfg = dataclasses.replace(cfg, **{key: value})
         else:
             raise ValueError(f"--set {key}: unknown training parameter")
+    return cfg
+
+
+def new_run_config(config: Path | None, sets: dict, **overrides) -> TrainConfig:
+    """The config a new ``train --config CONFIG --policy/--beta/--seed ... --set SETS`` run trains with."""
+    config = DEFAULT_CONFIG if config is None else Path(config)
+    if not config.is_file():
+        raise ValueError(f"--config {config} does not exist")
+    return apply_sets(TrainConfig.load(config, **overrides), sets)
+
+
+def main(args: argparse.Namespace) -> int:
+    overrides = {"policy": args.policy, "beta": args.beta, "seed": args.seed, "rl_episodes": args.rl_episodes,
+                 "il_episodes": args.il_episodes, "final_eval_cases": args.final_eval_cases}
+    sets = parse_key_values(args.set, "--set")
+    if args.resume and (args.out / "config.json").is_file():
+        saved = json.loads((args.out / "config.json").read_text())
+        cfg = apply_sets(TrainConfig(**{**copy.deepcopy(BEFORE_KEYS), **saved}), sets)
+    else:
+        cfg = new_run_config(args.config, sets, **overrides)
     if args.workers is not None and args.workers < 1:
         raise ValueError(f"--workers {args.workers} is invalid: expected an integer >= 1")
     train(cfg, args.out, resume=args.resume, progress=not args.quiet, workers=args.workers)

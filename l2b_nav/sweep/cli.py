@@ -68,8 +68,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="copy the sweep's index and every run's tables (no weights) to DIR, e.g. docs/sweep; "
                         "trains nothing")
     p.add_argument("--restore", type=Path, default=None, metavar="DIR",
-                   help="put back into --out the runs of the export DIR (e.g. docs/sweep_fast) whose weights were "
-                        "bundled (l2b_nav/models, found by sha256), so the sweep skips them; trains nothing")
+                   help="put back into --out the finished runs of the export DIR (e.g. docs/sweep_fast), so the "
+                        "sweep skips them: with their weights where DIR or l2b_nav/models has them (found by "
+                        "sha256), else archived (tables only); trains nothing")
+    p.add_argument("--adopt", type=Path, nargs="+", default=None, metavar="RUN_DIR",
+                   help="take finished `train --out RUN_DIR` runs made by hand in as the grid points whose config "
+                        "they have (all but the precision equal; sweep/publish.py); the next sweep evaluates "
+                        "them; trains nothing")
     p.add_argument("--bundle", type=float, nargs="+", default=None, metavar="BETA",
                    help="install the chosen L2B-SARL run of each BETA as l2b_nav/models/l2b_sarl_beta<BETA>.pt "
                         "(rule: the highest training validation score; sweep/publish.py); trains nothing")
@@ -174,9 +179,9 @@ def publish(args: argparse.Namespace) -> int:
     sweep_dir = args.out.resolve()
     if args.restore is not None:
         got = pub.restore(args.restore, sweep_dir, MODELS_DIR)
-        print(f"restored {len(got['restored'])} runs into {sweep_dir} from {args.restore} and the bundled weights "
-              f"({', '.join(got['restored']) or 'none'}); already there: {len(got['present'])}; without bundled "
-              f"weights (to train): {len(got['no_weights'])}")
+        print(f"restored {len(got['restored'])} runs with their weights into {sweep_dir} from {args.restore} "
+              f"({', '.join(got['restored']) or 'none'}), {len(got['archived'])} archived (tables only, done); "
+              f"already there: {len(got['present'])}; unfinished (to train): {len(got['to_train'])}")
 
     def show(name: str, c: dict, target: str) -> None:
         ranks = ", ".join(f"seed {x['seed']} {x['score']:.4f}" for x in c["candidates"])
@@ -197,8 +202,10 @@ def publish(args: argparse.Namespace) -> int:
         c = pub.bundle_sarl(sweep_dir, MODELS_DIR, args.bundle_record)["sarl"]
         show("sarl", c, c["installed_as"])
     if args.export is not None:
-        files = pub.export(sweep_dir, args.export)
-        print(f"exported {len(files)} files to {args.export}")
+        files = pub.export(sweep_dir, args.export, MODELS_DIR)
+        weights = [f for f in files if f.suffix == ".pt"]
+        print(f"exported {len(files)} files to {args.export} (weights of the {len(weights)} chosen runs not "
+              "bundled yet)")
     return 0
 
 
@@ -219,6 +226,12 @@ def main(args: argparse.Namespace) -> int:
     points = [(spec, sweep_dir / spec.name) for spec in specs]
     for spec, run_dir in points:
         check_spec(run_dir, spec)
+    if args.adopt:
+        from .publish import adopt
+
+        for src in args.adopt:
+            print(f"adopted {src} as {adopt(src, specs, sweep_dir).name}")
+        return 0
     states = {spec.name: run_state(run_dir, plan) for spec, run_dir in points}
     todo = [(spec, d) for spec, d in points if states[spec.name] != "done"]
     print(f"sweep {sweep_dir}: {len(points)} runs, {len(points) - len(todo)} done (skipped), "

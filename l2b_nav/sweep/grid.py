@@ -33,6 +33,9 @@ from ..provenance import file_sha256
 
 INDEX = "sweep.json"  # the sweep's index, in SWEEP_DIR
 RUN_FILE = "sweep_run.json"  # a grid point's spec and the sweep sessions that worked on it
+#: a run put back from an export without its weights (``sweep --restore``): ``{"model_sha256": ...}`` of the
+#: weights its tables measured; it counts as done while its tables hold the plan, and it is never evaluated again
+ARCHIVE = "archived.json"
 REPO_ROOT = PACKAGE_DIR.parent
 AXES = ("policy", "beta", "seed")  # the grid's own axes: not allowed as --set / --factor keys
 
@@ -209,6 +212,18 @@ def trained(run_dir: Path) -> bool:
     return (run_dir / "model.pt").is_file() and (run_dir / "model.json").is_file()
 
 
+def archived_sha(run_dir: Path) -> str | None:
+    """The sha256 of the weights an archived run (:data:`ARCHIVE`, no ``model.pt``) was measured with, else None."""
+    if (run_dir / "model.pt").is_file() or not (run_dir / "model.json").is_file():
+        return None
+    return (read_json(run_dir / ARCHIVE) or {}).get("model_sha256")
+
+
+def model_sha(run_dir: Path) -> str | None:
+    """The sha256 of a run's weights: its ``model.pt``, or what an archived run recorded; None if untrained."""
+    return file_sha256(run_dir / "model.pt") if trained(run_dir) else archived_sha(run_dir)
+
+
 def stage_done(stage: str, run_dir: Path, plan: EvalPlan, model_sha: str | None = None) -> bool:
     """A stage's JSON exists, was measured on this model (when it names one) and on the planned cases."""
     data = read_json(run_dir / f"{stage}.json")
@@ -234,6 +249,9 @@ def run_state(run_dir: Path, plan: EvalPlan) -> str:
     """new (nothing yet) | resume (training started, not finished) | eval (trained, an evaluation
     missing or stale) | done."""
     if not trained(run_dir):
+        sha = archived_sha(run_dir)  # without weights nothing can be evaluated: complete, or trained again
+        if sha and all(stage_done(s, run_dir, plan, sha) for s in plan.stages()):
+            return "done"
         return "resume" if (run_dir / "config.json").is_file() else "new"
     sha = file_sha256(run_dir / "model.pt")
     return "done" if all(stage_done(s, run_dir, plan, sha) for s in plan.stages()) else "eval"
@@ -318,6 +336,9 @@ def run_point(spec: RunSpec, run_dir: Path, plan: EvalPlan) -> dict:
     status = {"new": "trained", "resume": "resumed", "eval": "evaluated", "done": "skipped"}[session["state_before"]]
     try:
         if not trained(run_dir):
+            if (run_dir / ARCHIVE).is_file():  # an archive short of this plan's tables: train it again
+                (run_dir / "model.json").unlink(missing_ok=True)
+                (run_dir / ARCHIVE).unlink()
             resume = (run_dir / "config.json").is_file()
             session["stages_s"]["train"], session["stages_cpu_s"]["train"] = _run(
                 train_command(spec, run_dir, resume, plan.workers), run_dir / "train.log", plan.workers)
@@ -352,12 +373,13 @@ def collect_run(spec: RunSpec, sweep_dir: Path, plan: EvalPlan) -> dict:
     run_dir = sweep_dir / spec.name
     model = read_json(run_dir / "model.json") or {}
     record = read_json(run_dir / RUN_FILE) or {}
-    sha = file_sha256(run_dir / "model.pt") if trained(run_dir) else None
+    sha = model_sha(run_dir)
     evals = {s: read_json(run_dir / f"{s}.json") for s in plan.stages()}
     return {"name": spec.name, "dir": spec.name, "policy": spec.policy, "beta": spec.beta, "seed": spec.seed,
             "factors": spec.factors, "set": spec.fixed, "state": run_state(run_dir, plan),
             "config": read_json(run_dir / "config.json"), "commit": model.get("commit"),
-            "model": f"{spec.name}/model.pt" if sha else None, "model_sha256": sha,
+            "model": f"{spec.name}/model.pt" if trained(run_dir) else None, "model_sha256": sha,
+            "weights": "kept" if trained(run_dir) else ("archived" if sha else None),
             "train_wall_time_s": model.get("wall_time_s"), "final_eval_s": model.get("final_eval_s"),
             "sessions": record.get("sessions", []),
             "sweep_wall_time_s": round(sum(s.get("wall_time_s", 0.0) for s in record.get("sessions", [])), 1),

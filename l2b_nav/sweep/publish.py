@@ -1,5 +1,9 @@
 """What leaves a sweep folder: its tables for docs/ (``--export``) and the bundled models (``--bundle``); and
-what comes back (``--restore``: the runs whose weights were bundled, from the export).
+what comes in (``--restore``: the exported runs, from the export; ``--adopt``: a run trained by hand).
+
+An export keeps one set of weights per policy and beta: that of the run the bundling rule chooses today (unless
+it is bundled already), so a sweep spread over sessions whose ``runs/`` folder is lost can still bundle its
+choice at the end; every other run comes back *archived* (tables and sha256, no weights) and counts as done.
 
 None needs Ray: they read the folder a sweep wrote (``sweep.json`` and the run folders) or its export.
 
@@ -13,12 +17,15 @@ SARL run that ``--bundle-sarl`` installs.
 """
 from __future__ import annotations
 
+import dataclasses
 import json
+import os
 import shutil
+import time
 from pathlib import Path
 
 from ..provenance import file_sha256, files_by_sha256
-from .grid import INDEX, RUN_FILE, read_json
+from .grid import ARCHIVE, INDEX, RUN_FILE, RunSpec, archived_sha, read_json
 
 #: per-run files copied by --export: the spec and sessions, the metadata (config, commit, wall time, the
 #: tables of training), the evaluations and the learning curve; never the weights
@@ -34,16 +41,33 @@ def _index(sweep_dir: Path) -> dict:
     return index
 
 
-def export(sweep_dir: Path, dest: Path) -> list[Path]:
-    """Copy ``sweep.json`` and each run's :data:`EXPORTED` files (no weights) to ``dest``; the index keeps
-    every model's sha256, so each table there still names the file it measured."""
+def export(sweep_dir: Path, dest: Path, models_dir: Path) -> list[Path]:
+    """Copy ``sweep.json`` and each run's :data:`EXPORTED` files to ``dest``; the index keeps every model's
+    sha256, so each table there still names the file it measured. Weights only of :func:`choices` not bundled
+    in ``models_dir`` (an earlier export's weights of a run no longer chosen are removed)."""
     index = _index(sweep_dir)
     if dest.resolve() == sweep_dir.resolve():
         raise ValueError(f"--export {dest} is the sweep folder itself: give another folder (e.g. docs/sweep)")
     dest.mkdir(parents=True, exist_ok=True)
     written = [path for run in index["runs"] for path in _copy_tables(sweep_dir / run["dir"], dest / run["dir"])]
+    bundled = files_by_sha256(models_dir)
+    keep = {c["run"]: c for c in choices(sweep_dir) if c["model_sha256"] not in bundled}
+    for run in index["runs"]:
+        target = dest / run["dir"] / "model.pt"
+        if run["dir"] in keep and (sweep_dir / run["dir"] / "model.pt").is_file():
+            _copy_checked(sweep_dir / run["dir"] / "model.pt", target, keep[run["dir"]]["model_sha256"])
+            written.append(target)
+        elif target.is_file():
+            target.unlink()
     shutil.copyfile(sweep_dir / INDEX, dest / INDEX)
     return written + [dest / INDEX]
+
+
+def choices(sweep_dir: Path) -> list[dict]:
+    """What :data:`RULE` chooses today: one run per policy and beta (SARL: one), as :func:`candidates` gives it."""
+    groups = {(r["policy"], None if r["policy"] == "sarl" else r["beta"]) for r in _index(sweep_dir)["runs"]}
+    ranked = (candidates(sweep_dir, beta, policy) for policy, beta in sorted(groups, key=str))
+    return [c[0] for c in ranked if c]
 
 
 def _copy_tables(src: Path, dest: Path) -> list[Path]:
@@ -65,30 +89,37 @@ def _copy_checked(src: Path, dest: Path, sha: str) -> None:
 
 
 def restore(export_dir: Path, sweep_dir: Path, models_dir: Path) -> dict:
-    """Rebuild the runs of an exported sweep whose weights were bundled: each run of ``export_dir``'s index whose
-    ``model_sha256`` is the sha256 of a file in ``models_dir`` gets its exported tables back and that file as
-    ``model.pt`` (sha256 checked), so a sweep with the same grid skips it. A folder does not survive from one
-    session to the next (``runs/`` is ignored); the runs without bundled weights are left to train again, and a
-    run that already has ``model.pt`` is left as it is. ``sweep.json`` is copied when ``sweep_dir`` has none,
-    so the earlier sessions' wall times stay in the index."""
+    """Rebuild the finished runs of an exported sweep in ``sweep_dir``, so a sweep with the same grid skips them
+    (``runs/`` is ignored: a folder does not survive from one session to the next). Each gets its exported tables
+    back and, where a file of ``models_dir`` or the export has its ``model_sha256``, that file as ``model.pt``
+    (sha256 checked: "restored"); the others come back archived (:data:`grid.ARCHIVE`: done, never evaluated
+    again). Unfinished runs are left to train ("to_train"); a run folder already trained or archived is left as
+    it is ("present"). ``sweep.json`` is copied when ``sweep_dir`` has none, so the earlier sessions' wall times
+    stay in the index."""
     index = _index(export_dir)
     if sweep_dir.resolve() == export_dir.resolve():
         raise ValueError(f"--restore {export_dir} is the sweep folder itself: give another --out "
                          "(e.g. runs/sweep_fast)")
     by_sha = files_by_sha256(models_dir)
-    out: dict[str, list[str]] = {"restored": [], "present": [], "no_weights": []}
+    out: dict[str, list[str]] = {"restored": [], "archived": [], "present": [], "to_train": []}
     for run in index["runs"]:
-        run_dir, sha = sweep_dir / run["dir"], run.get("model_sha256")
-        if (run_dir / "model.pt").is_file():
+        run_dir, sha, src = sweep_dir / run["dir"], run.get("model_sha256"), export_dir / run["dir"]
+        if (run_dir / "model.pt").is_file() or archived_sha(run_dir):
             out["present"].append(run["dir"])
             continue
-        if sha not in by_sha:
-            out["no_weights"].append(run["dir"])
+        if run.get("state") != "done" or not sha or not (src / "model.json").is_file():
+            out["to_train"].append(run["dir"])
             continue
         run_dir.mkdir(parents=True, exist_ok=True)
-        _copy_tables(export_dir / run["dir"], run_dir)
-        _copy_checked(by_sha[sha], run_dir / "model.pt", sha)
-        out["restored"].append(run["dir"])
+        _copy_tables(src, run_dir)
+        weights = by_sha.get(sha) or ((src / "model.pt") if (src / "model.pt").is_file() else None)
+        if weights is not None:
+            _copy_checked(weights, run_dir / "model.pt", sha)
+            out["restored"].append(run["dir"])
+        else:
+            (run_dir / ARCHIVE).write_text(json.dumps({"model_sha256": sha, "restored_from": str(export_dir)},
+                                                      indent=2) + "\n")
+            out["archived"].append(run["dir"])
     if not (sweep_dir / INDEX).is_file():
         sweep_dir.mkdir(parents=True, exist_ok=True)
         shutil.copyfile(export_dir / INDEX, sweep_dir / INDEX)
@@ -108,13 +139,14 @@ def candidates(sweep_dir: Path, beta: float | None, policy: str = "l2b_sarl") ->
             continue
         if beta is not None and (run["beta"] is None or abs(run["beta"] - beta) > 1e-9):
             continue
-        meta = read_json(sweep_dir / run["dir"] / "model.json")
-        if run.get("state") != "done" or meta is None or not (sweep_dir / run["dir"] / "model.pt").is_file():
+        run_dir = sweep_dir / run["dir"]
+        meta = read_json(run_dir / "model.json")
+        sha = file_sha256(run_dir / "model.pt") if (run_dir / "model.pt").is_file() else archived_sha(run_dir)
+        if run.get("state") != "done" or meta is None or sha is None:
             continue
         score = (meta.get("validation") or {}).get("score")
         if score is not None:
-            out.append({"run": run["dir"], "seed": run["seed"], "score": float(score),
-                        "model_sha256": file_sha256(sweep_dir / run["dir"] / "model.pt")})
+            out.append({"run": run["dir"], "seed": run["seed"], "score": float(score), "model_sha256": sha})
     return sorted(out, key=lambda c: (-c["score"], c["seed"]))
 
 
@@ -150,6 +182,10 @@ def bundle_sarl(sweep_dir: Path, models_dir: Path, record: Path | None = None) -
 
 def _install(sweep_dir: Path, run: dict, target: Path) -> None:
     """Copy a candidate's ``model.pt`` and ``model.json`` to ``target`` (+ .json), checking the copy's sha256."""
+    if not (sweep_dir / run["run"] / "model.pt").is_file():
+        raise ValueError(f"the rule chooses {run['run']}, whose weights this sweep folder does not have (restored "
+                         "archived, from an export made before exports kept the chosen weights): train it again "
+                         f"(delete {sweep_dir / run['run']} and run the sweep) before bundling")
     _copy_checked(sweep_dir / run["run"] / "model.pt", target, run["model_sha256"])
     shutil.copyfile(sweep_dir / run["run"] / "model.json", target.with_suffix(".json"))
 
@@ -164,3 +200,48 @@ def _record(record: Path | None, sweep_dir: Path, key: str, chosen: dict) -> Non
     old["sweep"] = str(sweep_dir)
     record.parent.mkdir(parents=True, exist_ok=True)
     record.write_text(json.dumps(old, indent=2) + "\n")
+
+
+#: the keys a run adopted into a sweep may differ in from the grid point's config: the precision, which the
+#: ``auto`` default resolves per CPU (``train.native_bf16``), so one recipe trains in fp32 or bf16
+ADOPT_MAY_DIFFER = ("bf16_acting", "bf16_learning")
+
+
+def adopt(src: Path, specs: list[RunSpec], sweep_dir: Path) -> RunSpec:
+    """Take a finished ``train --out SRC`` run made outside the sweep in as the grid point whose config it has
+    (every key but :data:`ADOPT_MAY_DIFFER` equal to what the point's ``train`` would run with): its weights
+    (sha256 checked), metadata and learning curve are copied, ``sweep_run.json`` records where they came from, and
+    the sweep then evaluates it as any trained point. Returns the point."""
+    from ..learn.train import BEFORE_KEYS, new_run_config
+
+    missing = [n for n in ("model.pt", "model.json", "config.json") if not (src / n).is_file()]
+    if missing:
+        raise ValueError(f"--adopt {src}: no {', '.join(missing)} there: give the --out folder of a finished "
+                         "`python -m l2b_nav train`")
+    got = {**BEFORE_KEYS, **json.loads((src / "config.json").read_text())}
+    differences = {}
+    for spec in specs:
+        want = dataclasses.asdict(new_run_config(spec.config, spec.overrides(), policy=spec.policy,
+                                                 beta=spec.beta, seed=spec.seed))
+        differences[spec.name] = sorted(k for k in set(want) | set(got)
+                                        if k not in ADOPT_MAY_DIFFER and want.get(k) != got.get(k))
+    matching = [spec for spec in specs if not differences[spec.name]]
+    if not matching:
+        name = min(differences, key=lambda n: len(differences[n]))
+        raise ValueError(f"--adopt {src}: its config is no grid point's (nearest {name}, differing in "
+                         f"{differences[name]}): adopt only a run of this sweep's recipe")
+    spec, run_dir = matching[0], sweep_dir / matching[0].name
+    if (run_dir / "config.json").is_file() or (run_dir / "model.json").is_file():
+        raise ValueError(f"--adopt {src}: grid point {spec.name} already has a run in {run_dir}")
+    run_dir.mkdir(parents=True, exist_ok=True)
+    _copy_checked(src / "model.pt", run_dir / "model.pt", file_sha256(src / "model.pt"))
+    for name in ("model.json", "config.json", "log.csv"):
+        if (src / name).is_file():
+            shutil.copyfile(src / name, run_dir / name)
+    meta = json.loads((src / "model.json").read_text())
+    session = {"started": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), "host": os.uname().nodename,
+               "state_before": "new", "status": "adopted", "adopted_from": str(src.resolve()),
+               "adopted_train_wall_time_s": meta.get("wall_time_s"), "commit": meta.get("commit"),
+               "stages_s": {}, "stages_cpu_s": {}, "wall_time_s": 0.0}
+    (run_dir / RUN_FILE).write_text(json.dumps({"spec": spec.to_dict(), "sessions": [session]}, indent=2) + "\n")
+    return spec
