@@ -9,6 +9,10 @@
 # docs/results.md §T), about 6 h on the Skylake-SP host of §U (no bf16 in hardware, fp32); it resumes (runs/ is
 # not kept from one session to the next).
 # Usage: scripts/sweep.sh [SWEEP_DIR]   (default runs/sweep_fast)
+# A session too short for the whole grid: stop it (kill its process group) after a pair of runs finished, then
+#   sweep --out runs/sweep_fast <the grid's arguments below> --reindex   and   sweep --out runs/sweep_fast --export
+#   docs/sweep_fast, and commit docs/sweep_fast: the export keeps the weights of each beta's run the rule chooses
+#   so far, and the next session's first line below brings every finished run back.
 #
 # The pooled recipe's sweep (docs/sweep_pool, docs/report of §P) is the same grid with the TD update before §T,
 # validation from the start and the evaluation plan of then:
@@ -17,12 +21,14 @@
 #   target_update_steps=500 val_from=0 (runs/sweep_pool itself was made before those keys had these defaults).
 source "$(dirname "$0")/_lib.sh"
 out=${1:-runs/sweep_fast}
-# a new checkout has no runs/: put back the exported runs whose weights are bundled (sha256-checked)
+# a new checkout has no runs/: put back the exported runs (weights sha256-checked where the export or
+# l2b_nav/models has them, the others archived: done, tables only)
 $py -m l2b_nav sweep --out "$out" --restore docs/sweep_fast
 $py -m l2b_nav sweep --out "$out" --policy l2b_sarl sarl --beta 0.1 0.2 0.3 0.4 --seeds 0 1 2 3 \
     --val-cases 100 --val-first-case 2000 \
     --robustness --robustness-args='--worlds evac_c0.5 steer_c1.0 nobody_c0.0 --stream test --cases 100' \
     --num-cpus 2 --cpus-per-run 1
-$py -m l2b_nav sweep --out "$out" --export docs/sweep_fast
+# bundle first: the export then keeps no second copy of a bundled choice's weights
 $py -m l2b_nav sweep --out "$out" --bundle 0.1 0.2 0.3 0.4 --bundle-sarl --bundle-record docs/sweep_fast/bundled.json
+$py -m l2b_nav sweep --out "$out" --export docs/sweep_fast
 $py -m l2b_nav report --paper docs/sweep_fast --out docs/report

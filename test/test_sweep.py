@@ -204,6 +204,17 @@ def test_smoke_sweep_on_local_ray_resumes_without_retraining(tmp_path, capsys):
     # nothing bundled yet: the export keeps the weights of each group's chosen run (here both), checked
     assert sorted(p.parent.name for p in docs.rglob("*.pt")) == names and all(p.is_file() for p in written)
     assert file_sha256(docs / names[1] / "model.pt") == file_sha256(sarl / "model.pt")
+    no_models = tmp_path / "no_models"
+    no_models.mkdir()
+    got = publish.restore(docs, tmp_path / "fresh", no_models)  # the export's own weights, sha256-checked
+    assert got == {"restored": names, "archived": [], "present": [], "to_train": []}
+    assert all(run_state(tmp_path / "fresh" / n, plan) == "done" for n in names)
+    good = (docs / names[1] / "model.pt").read_bytes()
+    (docs / names[1] / "model.pt").write_bytes(good[:-1] + bytes([good[-1] ^ 1]))  # one bit off
+    with pytest.raises(RuntimeError, match="nothing copied"):
+        publish.restore(docs, tmp_path / "bad", no_models)
+    assert not list((tmp_path / "bad" / names[1]).glob("model.pt*"))  # no wrong weights to be taken as trained
+    (docs / names[1] / "model.pt").write_bytes(good)
     chosen = publish.bundle(out, [0.2], models, tmp_path / "selection.json")["betas"]["0.2"]
     assert chosen["chosen"]["run"] == names[0] and len(chosen["candidates"]) == 1
     assert file_sha256(models / "l2b_sarl_beta0.2.pt") == file_sha256(l2b / "model.pt")
@@ -233,11 +244,21 @@ def test_smoke_sweep_on_local_ray_resumes_without_retraining(tmp_path, capsys):
     assert entry[names[0]]["weights"] == "archived" and entry[names[1]]["weights"] == "kept"
     assert entry[names[0]]["model_sha256"] == file_sha256(l2b / "model.pt") and entry[names[0]]["model"] is None
     assert entry[names[0]]["tables"]["test"] == index["runs"][0]["tables"]["test"]
+    assert entry[names[0]]["config"] == index["runs"][0]["config"]  # from model.json: config.json is not exported
+    before = sorted(p.name for p in models.iterdir())
     with pytest.raises(ValueError, match="whose weights this sweep folder does not have"):
         publish.bundle(again, [0.2], models)  # ranked with its score, but it cannot be installed
+    assert sorted(p.name for p in models.iterdir()) == before  # nothing installed
     assert publish.restore(docs, again, models)["present"] == names  # a second restore leaves both alone
-    (again / names[0] / "val.json").unlink()  # an archive short of a planned table is trained again
-    assert run_state(again / names[0], plan) == "new"
+    publish.export(again, docs, models)  # the chosen run is archived here: warned, no copy to write
+    assert "cannot be bundled from this export" in capsys.readouterr().err
+    archive = tmp_path / "archive"
+    shutil.copytree(again, archive)
+    (archive / names[0] / "val.json").unlink()  # an archive short of a planned table is trained again
+    assert run_state(archive / names[0], plan) == "new"
+    shutil.copyfile(l2b / "model.pt", models / "l2b_sarl_beta0.2.pt")  # its weights bundled again: the archived
+    assert publish.restore(docs, again, models)["restored"] == [names[0]]  # run gets them back
+    assert run_state(again / names[0], plan) == "done" and not (again / names[0] / "archived.json").exists()
     part = tmp_path / "docs_part"  # an export of a sweep still under way: its unfinished run is left to train
     shutil.copytree(docs, part)
     part_index = json.loads((part / "sweep.json").read_text())
@@ -260,6 +281,13 @@ def test_smoke_sweep_on_local_ray_resumes_without_retraining(tmp_path, capsys):
     assert run_state(adopting / names[0], plan) == "eval"  # trained, not yet evaluated
     record = json.loads((adopting / names[0] / "sweep_run.json").read_text())
     assert record["spec"]["policy"] == "l2b_sarl" and record["sessions"][0]["adopted_from"] == str(by_hand)
+    index, printed = _sweep(adopting, capsys)  # the sweep evaluates the adopted run and trains only SARL
+    results = index["sessions"][-1]["results"]
+    assert results[names[0]]["status"] == "evaluated" and "train" not in results[names[0]]["stages_s"]
+    assert results[names[1]]["status"] == "trained"
+    assert file_sha256(adopting / names[0] / "model.pt") == file_sha256(l2b / "model.pt")
+    assert [s["status"] for s in json.loads((adopting / names[0] / "sweep_run.json").read_text())["sessions"]] == [
+        "adopted", "evaluated"]
     assert main(["sweep", "--out", str(adopting), *grid, "--adopt", str(by_hand)]) == 2
     assert "already has a run" in capsys.readouterr().err
     other = ["--policy", "l2b_sarl", "--beta", "0.2", "--seeds", "0", "--set", *TINY[:-1], "env.time_limit=5"]
@@ -267,6 +295,11 @@ def test_smoke_sweep_on_local_ray_resumes_without_retraining(tmp_path, capsys):
     assert "nearest l2b_sarl_b0.2_s0, differing in ['env']" in capsys.readouterr().err
     assert main(["sweep", "--out", str(tmp_path / "other"), *other, "--adopt", str(tmp_path)]) == 2
     assert "no model.pt, model.json, config.json there" in capsys.readouterr().err
+    fixed = ["--policy", "l2b_sarl", "--beta", "0.2", "--seeds", "0", "--set", *TINY, "bf16_acting=false"]
+    assert main(["sweep", "--out", str(tmp_path / "other"), *fixed, "--adopt", str(by_hand)]) == 2  # not auto:
+    assert "differing in ['bf16_acting']" in capsys.readouterr().err  # the precision must then be equal too
+    assert main(["sweep", "--out", str(tmp_path / "other"), *grid, "--adopt", str(by_hand), "--dry-run"]) == 2
+    assert "without --dry-run" in capsys.readouterr().err
     empty = tmp_path / "no_sarl"
     empty.mkdir()
     (empty / "sweep.json").write_text(json.dumps({"runs": [r for r in index["runs"] if r["policy"] != "sarl"]}))

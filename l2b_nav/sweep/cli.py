@@ -65,8 +65,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="rewrite sweep.json for this grid from what its run folders hold (e.g. after a sweep of "
                         "part of the grid); trains and evaluates nothing, starts no Ray")
     p.add_argument("--export", type=Path, default=None, metavar="DIR",
-                   help="copy the sweep's index and every run's tables (no weights) to DIR, e.g. docs/sweep; "
-                        "trains nothing")
+                   help="copy the sweep's index and every run's tables to DIR, e.g. docs/sweep, with the weights of "
+                        "each beta's chosen run not bundled yet (sweep/publish.py); trains nothing")
     p.add_argument("--restore", type=Path, default=None, metavar="DIR",
                    help="put back into --out the finished runs of the export DIR (e.g. docs/sweep_fast), so the "
                         "sweep skips them: with their weights where DIR or l2b_nav/models has them (found by "
@@ -211,6 +211,10 @@ def publish(args: argparse.Namespace) -> int:
 
 def main(args: argparse.Namespace) -> int:
     t0 = time.time()
+    publishing = [f for f, on in (("--export", args.export is not None), ("--bundle", args.bundle is not None),
+                                  ("--bundle-sarl", args.bundle_sarl), ("--restore", args.restore is not None)) if on]
+    if args.adopt and publishing:
+        raise ValueError(f"--adopt with {', '.join(publishing)}: give --adopt in a call of its own")
     if args.export is not None or args.bundle is not None or args.bundle_sarl or args.restore is not None:
         return publish(args)
     address = check_address(args.address)
@@ -228,6 +232,9 @@ def main(args: argparse.Namespace) -> int:
         check_spec(run_dir, spec)
     if args.adopt:
         from .publish import adopt
+
+        if args.dry_run or args.reindex:
+            raise ValueError("--adopt trains and evaluates nothing: give it without --dry-run / --reindex")
 
         for src in args.adopt:
             print(f"adopted {src} as {adopt(src, specs, sweep_dir).name}")

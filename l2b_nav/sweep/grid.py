@@ -247,7 +247,8 @@ def stage_done(stage: str, run_dir: Path, plan: EvalPlan, model_sha: str | None 
 
 def run_state(run_dir: Path, plan: EvalPlan) -> str:
     """new (nothing yet) | resume (training started, not finished) | eval (trained, an evaluation
-    missing or stale) | done."""
+    missing or stale) | done (every evaluation there; an archived run, :data:`ARCHIVE`, is done or, lacking one
+    that cannot be run without weights, new)."""
     if not trained(run_dir):
         sha = archived_sha(run_dir)  # without weights nothing can be evaluated: complete, or trained again
         if sha and all(stage_done(s, run_dir, plan, sha) for s in plan.stages()):
@@ -377,7 +378,7 @@ def collect_run(spec: RunSpec, sweep_dir: Path, plan: EvalPlan) -> dict:
     evals = {s: read_json(run_dir / f"{s}.json") for s in plan.stages()}
     return {"name": spec.name, "dir": spec.name, "policy": spec.policy, "beta": spec.beta, "seed": spec.seed,
             "factors": spec.factors, "set": spec.fixed, "state": run_state(run_dir, plan),
-            "config": read_json(run_dir / "config.json"), "commit": model.get("commit"),
+            "config": read_json(run_dir / "config.json") or model.get("config"), "commit": model.get("commit"),
             "model": f"{spec.name}/model.pt" if trained(run_dir) else None, "model_sha256": sha,
             "weights": "kept" if trained(run_dir) else ("archived" if sha else None),
             "train_wall_time_s": model.get("wall_time_s"), "final_eval_s": model.get("final_eval_s"),

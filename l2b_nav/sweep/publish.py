@@ -2,8 +2,10 @@
 what comes in (``--restore``: the exported runs, from the export; ``--adopt``: a run trained by hand).
 
 An export keeps one set of weights per policy and beta: that of the run the bundling rule chooses today (unless
-it is bundled already), so a sweep spread over sessions whose ``runs/`` folder is lost can still bundle its
-choice at the end; every other run comes back *archived* (tables and sha256, no weights) and counts as done.
+a file of ``l2b_nav/models`` has its sha256 at export time), so a sweep spread over sessions whose ``runs/``
+folder is lost can still bundle its choice at the end. ``--restore`` gives every finished run its weights where
+the export or ``l2b_nav/models`` has them; the rest come back *archived* (tables and sha256, no weights) and
+count as done. Bundle before exporting: a bundled choice is then not copied twice.
 
 None needs Ray: they read the folder a sweep wrote (``sweep.json`` and the run folders) or its export.
 
@@ -21,11 +23,12 @@ import dataclasses
 import json
 import os
 import shutil
+import sys
 import time
 from pathlib import Path
 
 from ..provenance import file_sha256, files_by_sha256
-from .grid import ARCHIVE, INDEX, RUN_FILE, RunSpec, archived_sha, read_json
+from .grid import ARCHIVE, INDEX, RUN_FILE, RunSpec, archived_sha, read_json, trained
 
 #: per-run files copied by --export: the spec and sessions, the metadata (config, commit, wall time, the
 #: tables of training), the evaluations and the learning curve; never the weights
@@ -53,12 +56,15 @@ def export(sweep_dir: Path, dest: Path, models_dir: Path) -> list[Path]:
     bundled = files_by_sha256(models_dir)
     keep = {c["run"]: c for c in choices(sweep_dir) if c["model_sha256"] not in bundled}
     for run in index["runs"]:
-        target = dest / run["dir"] / "model.pt"
-        if run["dir"] in keep and (sweep_dir / run["dir"] / "model.pt").is_file():
-            _copy_checked(sweep_dir / run["dir"] / "model.pt", target, keep[run["dir"]]["model_sha256"])
+        target, src = dest / run["dir"] / "model.pt", sweep_dir / run["dir"] / "model.pt"
+        if run["dir"] not in keep:
+            target.unlink(missing_ok=True)  # not chosen (any more), or bundled: no copy here
+        elif src.is_file():
+            _copy_checked(src, target, keep[run["dir"]]["model_sha256"])
             written.append(target)
-        elif target.is_file():
-            target.unlink()
+        elif not (target.is_file() and file_sha256(target) == keep[run["dir"]]["model_sha256"]):
+            print(f"warning: the rule chooses {run['dir']}, but neither {sweep_dir} nor {dest} has its weights: "
+                  "it cannot be bundled from this export", file=sys.stderr)
     shutil.copyfile(sweep_dir / INDEX, dest / INDEX)
     return written + [dest / INDEX]
 
@@ -71,21 +77,28 @@ def choices(sweep_dir: Path) -> list[dict]:
 
 
 def _copy_tables(src: Path, dest: Path) -> list[Path]:
-    """Copy the :data:`EXPORTED` files a run folder has (never its weights); the copies."""
+    """Copy the :data:`EXPORTED` files a run folder has (never its weights), removing those of an earlier copy
+    that the run no longer has; the copies."""
     written = []
     for name in EXPORTED:
         if (src / name).is_file():
             dest.mkdir(parents=True, exist_ok=True)
             shutil.copyfile(src / name, dest / name)
             written.append(dest / name)
+        else:
+            (dest / name).unlink(missing_ok=True)
     return written
 
 
 def _copy_checked(src: Path, dest: Path, sha: str) -> None:
-    """Copy model weights, then check that the copy has the sha256 the tables name."""
-    shutil.copyfile(src, dest)
-    if file_sha256(dest) != sha:
-        raise RuntimeError(f"{dest}: the copy's sha256 differs from {src}")
+    """Copy model weights to ``dest`` only if the copy has the sha256 the tables name (checked on a temporary
+    file, so a failed check leaves nothing behind)."""
+    tmp = dest.with_name(dest.name + ".tmp")
+    shutil.copyfile(src, tmp)
+    if file_sha256(tmp) != sha:
+        tmp.unlink()
+        raise RuntimeError(f"{src}: its sha256 is not {sha[:12]}..., the one the tables name; nothing copied")
+    tmp.replace(dest)
 
 
 def restore(export_dir: Path, sweep_dir: Path, models_dir: Path) -> dict:
@@ -93,9 +106,10 @@ def restore(export_dir: Path, sweep_dir: Path, models_dir: Path) -> dict:
     (``runs/`` is ignored: a folder does not survive from one session to the next). Each gets its exported tables
     back and, where a file of ``models_dir`` or the export has its ``model_sha256``, that file as ``model.pt``
     (sha256 checked: "restored"); the others come back archived (:data:`grid.ARCHIVE`: done, never evaluated
-    again). Unfinished runs are left to train ("to_train"); a run folder already trained or archived is left as
-    it is ("present"). ``sweep.json`` is copied when ``sweep_dir`` has none, so the earlier sessions' wall times
-    stay in the index."""
+    again). An archived run gets its weights when they can be found now ("restored"); other runs already there
+    (trained, or archived without weights to be found) are left as they are ("present"); unfinished exported runs
+    are left to train ("to_train"). ``sweep.json`` is copied when ``sweep_dir`` has none, so the earlier
+    sessions' wall times stay in the index."""
     index = _index(export_dir)
     if sweep_dir.resolve() == export_dir.resolve():
         raise ValueError(f"--restore {export_dir} is the sweep folder itself: give another --out "
@@ -104,15 +118,20 @@ def restore(export_dir: Path, sweep_dir: Path, models_dir: Path) -> dict:
     out: dict[str, list[str]] = {"restored": [], "archived": [], "present": [], "to_train": []}
     for run in index["runs"]:
         run_dir, sha, src = sweep_dir / run["dir"], run.get("model_sha256"), export_dir / run["dir"]
-        if (run_dir / "model.pt").is_file() or archived_sha(run_dir):
+        weights = by_sha.get(sha) or ((src / "model.pt") if (src / "model.pt").is_file() else None)
+        if trained(run_dir) or (archived_sha(run_dir) and (archived_sha(run_dir) != sha or weights is None)):
             out["present"].append(run["dir"])
+            continue
+        if archived_sha(run_dir):  # archived in an earlier restore; its weights are found now
+            _copy_checked(weights, run_dir / "model.pt", sha)
+            (run_dir / ARCHIVE).unlink()
+            out["restored"].append(run["dir"])
             continue
         if run.get("state") != "done" or not sha or not (src / "model.json").is_file():
             out["to_train"].append(run["dir"])
             continue
         run_dir.mkdir(parents=True, exist_ok=True)
         _copy_tables(src, run_dir)
-        weights = by_sha.get(sha) or ((src / "model.pt") if (src / "model.pt").is_file() else None)
         if weights is not None:
             _copy_checked(weights, run_dir / "model.pt", sha)
             out["restored"].append(run["dir"])
@@ -161,6 +180,8 @@ def bundle(sweep_dir: Path, betas: list[float], models_dir: Path, record: Path |
         if not ranked:
             raise ValueError(f"--bundle {beta:g}: no finished L2B-SARL run at beta {beta:g} in {sweep_dir}")
         chosen[f"{beta:g}"] = {"chosen": ranked[0], "candidates": ranked}
+    for c in chosen.values():  # every choice installable before any is installed
+        _check_weights(sweep_dir, c["chosen"])
     for beta in betas:
         _install(sweep_dir, chosen[f"{beta:g}"]["chosen"], models_dir / bundled_model_path("l2b_sarl", beta).name)
     out = {"rule": RULE, "sweep": str(sweep_dir), "betas": chosen}
@@ -174,18 +195,22 @@ def bundle_sarl(sweep_dir: Path, models_dir: Path, record: Path | None = None) -
     ranked = candidates(sweep_dir, None, "sarl")
     if not ranked:
         raise ValueError(f"--bundle-sarl: no finished SARL run in {sweep_dir}")
+    _check_weights(sweep_dir, ranked[0])
     _install(sweep_dir, ranked[0], models_dir / SARL_SWEEP_NAME)
     chosen = {"chosen": ranked[0], "candidates": ranked, "installed_as": SARL_SWEEP_NAME}
     _record(record, sweep_dir, "sarl", chosen)
     return {"rule": RULE, "sweep": str(sweep_dir), "sarl": chosen}
 
 
-def _install(sweep_dir: Path, run: dict, target: Path) -> None:
-    """Copy a candidate's ``model.pt`` and ``model.json`` to ``target`` (+ .json), checking the copy's sha256."""
+def _check_weights(sweep_dir: Path, run: dict) -> None:
     if not (sweep_dir / run["run"] / "model.pt").is_file():
         raise ValueError(f"the rule chooses {run['run']}, whose weights this sweep folder does not have (restored "
-                         "archived, from an export made before exports kept the chosen weights): train it again "
-                         f"(delete {sweep_dir / run['run']} and run the sweep) before bundling")
+                         "archived: its export did not keep them): train it again (delete "
+                         f"{sweep_dir / run['run']} and run the sweep) before bundling; nothing was installed")
+
+
+def _install(sweep_dir: Path, run: dict, target: Path) -> None:
+    """Copy a candidate's ``model.pt`` and ``model.json`` to ``target`` (+ .json), checking the copy's sha256."""
     _copy_checked(sweep_dir / run["run"] / "model.pt", target, run["model_sha256"])
     shutil.copyfile(sweep_dir / run["run"] / "model.json", target.with_suffix(".json"))
 
@@ -202,14 +227,27 @@ def _record(record: Path | None, sweep_dir: Path, key: str, chosen: dict) -> Non
     record.write_text(json.dumps(old, indent=2) + "\n")
 
 
-#: the keys a run adopted into a sweep may differ in from the grid point's config: the precision, which the
-#: ``auto`` default resolves per CPU (``train.native_bf16``), so one recipe trains in fp32 or bf16
+#: the keys a run adopted into a sweep may differ in from the grid point's config, where the point leaves them
+#: ``auto``: the precision, which ``auto`` resolves per CPU (``train.native_bf16``), so one recipe trains in fp32
+#: or bf16
 ADOPT_MAY_DIFFER = ("bf16_acting", "bf16_learning")
+
+
+def _auto_keys(spec: RunSpec) -> set[str]:
+    """The :data:`ADOPT_MAY_DIFFER` keys that ``spec`` leaves to ``auto`` (its YAML and overrides)."""
+    import yaml
+
+    from ..learn.train import DEFAULT_CONFIG
+
+    data = yaml.safe_load(Path(spec.config or DEFAULT_CONFIG).read_text()) or {}
+    given = {**data, **spec.overrides()}
+    return {k for k in ADOPT_MAY_DIFFER if given.get(k, "auto") == "auto"}
 
 
 def adopt(src: Path, specs: list[RunSpec], sweep_dir: Path) -> RunSpec:
     """Take a finished ``train --out SRC`` run made outside the sweep in as the grid point whose config it has
-    (every key but :data:`ADOPT_MAY_DIFFER` equal to what the point's ``train`` would run with): its weights
+    (every key equal to what the point's ``train`` would run with, but :data:`ADOPT_MAY_DIFFER` that it leaves
+    ``auto``): its weights
     (sha256 checked), metadata and learning curve are copied, ``sweep_run.json`` records where they came from, and
     the sweep then evaluates it as any trained point. Returns the point."""
     from ..learn.train import BEFORE_KEYS, new_run_config
@@ -223,8 +261,8 @@ def adopt(src: Path, specs: list[RunSpec], sweep_dir: Path) -> RunSpec:
     for spec in specs:
         want = dataclasses.asdict(new_run_config(spec.config, spec.overrides(), policy=spec.policy,
                                                  beta=spec.beta, seed=spec.seed))
-        differences[spec.name] = sorted(k for k in set(want) | set(got)
-                                        if k not in ADOPT_MAY_DIFFER and want.get(k) != got.get(k))
+        free = _auto_keys(spec)
+        differences[spec.name] = sorted(k for k in set(want) | set(got) if k not in free and want.get(k) != got.get(k))
     matching = [spec for spec in specs if not differences[spec.name]]
     if not matching:
         name = min(differences, key=lambda n: len(differences[n]))
@@ -243,5 +281,7 @@ def adopt(src: Path, specs: list[RunSpec], sweep_dir: Path) -> RunSpec:
                "state_before": "new", "status": "adopted", "adopted_from": str(src.resolve()),
                "adopted_train_wall_time_s": meta.get("wall_time_s"), "commit": meta.get("commit"),
                "stages_s": {}, "stages_cpu_s": {}, "wall_time_s": 0.0}
-    (run_dir / RUN_FILE).write_text(json.dumps({"spec": spec.to_dict(), "sessions": [session]}, indent=2) + "\n")
+    earlier = (read_json(run_dir / RUN_FILE) or {}).get("sessions", [])  # e.g. a training cut off before config.json
+    record = {"spec": spec.to_dict(), "sessions": earlier + [session]}
+    (run_dir / RUN_FILE).write_text(json.dumps(record, indent=2) + "\n")
     return spec
