@@ -28,7 +28,7 @@ import time
 from pathlib import Path
 
 from ..provenance import file_sha256, files_by_sha256
-from .grid import ARCHIVE, INDEX, RUN_FILE, RunSpec, archived_sha, read_json, trained
+from .grid import ARCHIVE, INDEX, RUN_FILE, RunSpec, archived_sha, model_sha, read_json, trained
 
 #: per-run files copied by --export: the spec and sessions, the metadata (config, commit, wall time, the
 #: tables of training), the evaluations and the learning curve; never the weights
@@ -119,10 +119,11 @@ def restore(export_dir: Path, sweep_dir: Path, models_dir: Path) -> dict:
     for run in index["runs"]:
         run_dir, sha, src = sweep_dir / run["dir"], run.get("model_sha256"), export_dir / run["dir"]
         weights = by_sha.get(sha) or ((src / "model.pt") if (src / "model.pt").is_file() else None)
-        if trained(run_dir) or (archived_sha(run_dir) and (archived_sha(run_dir) != sha or weights is None)):
+        archived = archived_sha(run_dir)
+        if trained(run_dir) or (archived and (archived != sha or weights is None)):
             out["present"].append(run["dir"])
             continue
-        if archived_sha(run_dir):  # archived in an earlier restore; its weights are found now
+        if archived:  # archived in an earlier restore; its weights are found now
             _copy_checked(weights, run_dir / "model.pt", sha)
             (run_dir / ARCHIVE).unlink()
             out["restored"].append(run["dir"])
@@ -160,7 +161,7 @@ def candidates(sweep_dir: Path, beta: float | None, policy: str = "l2b_sarl") ->
             continue
         run_dir = sweep_dir / run["dir"]
         meta = read_json(run_dir / "model.json")
-        sha = file_sha256(run_dir / "model.pt") if (run_dir / "model.pt").is_file() else archived_sha(run_dir)
+        sha = model_sha(run_dir)  # its model.pt's, or an archived run's record
         if run.get("state") != "done" or meta is None or sha is None:
             continue
         score = (meta.get("validation") or {}).get("score")
