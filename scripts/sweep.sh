@@ -8,11 +8,12 @@
 # Projected at about 2.4 h on the 2-core machine with nothing else running, on a host with bf16 in hardware (AMX,
 # docs/results.md §T), about 7.9 h on the Skylake-SP host of §U (no bf16 in hardware, fp32; measured per run in §V);
 # it resumes (runs/ is not kept from one session to the next: see below).
-# Usage: scripts/sweep.sh [SWEEP_DIR]   (default runs/sweep_fast)
-# A session too short for the whole grid: stop it (kill its process group) after a pair of runs finished, then
-#   sweep --out runs/sweep_fast <the grid's arguments below> --reindex   and   sweep --out runs/sweep_fast --export
-#   docs/sweep_fast, and commit docs/sweep_fast: the export keeps the weights of each beta's run the rule chooses
-#   so far, and the next session's first line below brings every finished run back.
+# Usage: scripts/sweep.sh [SWEEP_DIR] [TIME_BUDGET_S]   (default runs/sweep_fast, no budget)
+# A session too short for the whole grid: give it a budget in seconds (e.g. 9000 for 2.5 h, leaving the time the
+#   export needs): the sweep starts only runs expected to finish in it (sweep --time-budget), and when runs are
+#   left the script exports what is finished to docs/sweep_fast instead of bundling; commit docs/sweep_fast. The
+#   export keeps the weights of each beta's run the rule chooses so far, and the next session's first line below
+#   brings every finished run back.
 #
 # The pooled recipe's sweep (docs/sweep_pool, docs/report of §P) is the same grid with the TD update before §T,
 # validation from the start and the evaluation plan of then:
@@ -21,13 +22,20 @@
 #   target_update_steps=500 val_from=0 (runs/sweep_pool itself was made before those keys had these defaults).
 source "$(dirname "$0")/_lib.sh"
 out=${1:-runs/sweep_fast}
+budget=${2:+--time-budget $2}
+grid=(--policy l2b_sarl sarl --beta 0.1 0.2 0.3 0.4 --seeds 0 1 2 3 --val-cases 100 --val-first-case 2000
+      --robustness --robustness-args='--worlds evac_c0.5 steer_c1.0 nobody_c0.0 --stream test --cases 100')
 # a new checkout has no runs/: put back the exported runs (weights sha256-checked where the export or
 # l2b_nav/models has them, the others archived: done, tables only)
 $py -m l2b_nav sweep --out "$out" --restore docs/sweep_fast
-$py -m l2b_nav sweep --out "$out" --policy l2b_sarl sarl --beta 0.1 0.2 0.3 0.4 --seeds 0 1 2 3 \
-    --val-cases 100 --val-first-case 2000 \
-    --robustness --robustness-args='--worlds evac_c0.5 steer_c1.0 nobody_c0.0 --stream test --cases 100' \
-    --num-cpus 2 --cpus-per-run 1
+# shellcheck disable=SC2086  # $budget is empty or two words
+$py -m l2b_nav sweep --out "$out" "${grid[@]}" --num-cpus 2 --cpus-per-run 1 $budget
+if ! $py -m l2b_nav sweep --out "$out" "${grid[@]}" --dry-run | grep -q "^sweep .*: \([0-9]*\) runs, \1 done"; then
+    # runs left for the next session (deferred by the budget): keep what is finished
+    $py -m l2b_nav sweep --out "$out" --export docs/sweep_fast
+    echo "sweep.sh: runs are left (see $out/sweep.json); exported the finished ones to docs/sweep_fast" >&2
+    exit 0
+fi
 # bundle first: the export then keeps no second copy of a bundled choice's weights
 $py -m l2b_nav sweep --out "$out" --bundle 0.1 0.2 0.3 0.4 --bundle-sarl --bundle-record docs/sweep_fast/bundled.json
 $py -m l2b_nav sweep --out "$out" --export docs/sweep_fast

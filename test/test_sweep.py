@@ -56,6 +56,8 @@ def test_grid_rejects_axes_in_set_and_bad_factors(factors, fixed, message):
     (["--factor", "env.no_such=[1,2]"], "env.no_such: unknown environment parameter"),
     (["--val-cases", "0"], "--val-cases 0 is invalid"),
     (["--humans", "60"], "--humans [60] is invalid"),
+    (["--max-runs", "0"], "--max-runs 0 is invalid"),
+    (["--time-budget", "0"], "--time-budget 0.0 is invalid"),
 ])
 def test_cli_errors_name_the_value(tmp_path, capsys, args, message):
     assert main(["sweep", "--out", str(tmp_path), "--dry-run", *args]) == 2
@@ -118,10 +120,10 @@ def test_dry_run_lists_the_grid_and_runs_nothing(tmp_path, capsys):
     assert not (tmp_path / "s").exists()
 
 
-def _sweep(out, capsys):
+def _sweep(out, capsys, *more):
     rc = main(["sweep", "--out", str(out), "--policy", "l2b_sarl", "sarl", "--beta", "0.2", "--seeds", "0",
                "--set", *TINY, "--humans", "5", "--val-cases", "2", "--test-cases", "2", "--num-cpus", "2",
-               "--robustness", "--robustness-args=--cases 1 --humans 5 --worlds nobody_c0.0"])
+               "--robustness", "--robustness-args=--cases 1 --humans 5 --worlds nobody_c0.0", *more])
     printed = capsys.readouterr().out
     assert rc == 0, printed
     return json.loads((out / "sweep.json").read_text()), printed
@@ -131,14 +133,23 @@ def test_smoke_sweep_on_local_ray_resumes_without_retraining(tmp_path, capsys):
     out = tmp_path / "sweep"
     plan = EvalPlan(humans=[5], val_cases=2, test_cases=2, robustness=True,
                     robustness_args=["--cases", "1", "--humans", "5", "--worlds", "nobody_c0.0"])
-    index, _ = _sweep(out, capsys)
     names = ["l2b_sarl_b0.2_s0", "sarl_s0"]
+    # --max-runs 1: the first point of the grid only; the other is left for the next call
+    index, printed = _sweep(out, capsys, "--max-runs", "1")
+    part = index["sessions"][-1]
+    assert part["submitted"] == names[:1] and part["deferred"] == names[1:] and list(part["results"]) == names[:1]
+    assert part["limits"]["slots"] == 2 and "deferred sarl_s0: --max-runs 1 started already" in printed
+    assert [r["state"] for r in index["runs"]] == ["done", "new"]
+    # --time-budget: SARL has no recorded run yet, so it starts while time is left; the L2B-SARL run is done
+    index, _ = _sweep(out, capsys, "--time-budget", "3600")
     assert [r["name"] for r in index["runs"]] == names
     first = index["sessions"][-1]
+    assert first["limits"]["expected_s"] == {"sarl_s0": None} and first["deferred"] == []
     assert first["address"] == "local" and first["ray"]["resources"]["CPU"] == 2
     assert 0 < first["host_probe_s"]["start"] < 60 and 0 < first["host_probe_s"]["end"] < 60
-    assert {n: r["status"] for n, r in first["results"].items()} == {n: "trained" for n in names}
-    assert all(r["stages_cpu_s"]["train"] > 0 for r in first["results"].values())  # the training's own CPU time
+    results = {**part["results"], **first["results"]}
+    assert {n: r["status"] for n, r in results.items()} == {n: "trained" for n in names}
+    assert all(r["stages_cpu_s"]["train"] > 0 for r in results.values())  # the training's own CPU time
     for run in index["runs"]:
         run_dir = out / run["dir"]
         assert run["state"] == "done" and run_state(run_dir, plan) == "done"
@@ -159,7 +170,7 @@ def test_smoke_sweep_on_local_ray_resumes_without_retraining(tmp_path, capsys):
     assert "2 runs, 2 done (skipped)" in printed
     assert index["sessions"][-1]["submitted"] == [] and index["sessions"][-1]["skipped"] == names
     assert {n: (out / n / "model.pt").stat().st_mtime_ns for n in names} == mtimes
-    assert len(index["sessions"]) == 2
+    assert len(index["sessions"]) == 3
 
     # --reindex: the index follows the grid asked for, from the folders, without Ray or training
     def reindex(*policies):
@@ -176,7 +187,7 @@ def test_smoke_sweep_on_local_ray_resumes_without_retraining(tmp_path, capsys):
     assert index["sessions"][-1]["reindex"] and index["sessions"][-1]["results"] == {}
     assert "ray" not in index["sessions"][-1] and "ray" in index["sessions"][0]  # Ray was not started
     assert {n: (out / n / "model.pt").stat().st_mtime_ns for n in names} == mtimes
-    assert len(index["sessions"]) == 4
+    assert len(index["sessions"]) == 5
 
     # interrupted runs: one lost its model (training stopped after its checkpoint), one its test table
     l2b, sarl = out / names[0], out / names[1]
@@ -350,3 +361,91 @@ def test_grid_runs_seed_by_seed():
     specs = expand_grid(["l2b_sarl", "sarl"], [0.1, 0.4], [0, 1], {}, {})
     assert [s.name for s in specs] == ["l2b_sarl_b0.1_s0", "l2b_sarl_b0.4_s0", "sarl_s0",
                                        "l2b_sarl_b0.1_s1", "l2b_sarl_b0.4_s1", "sarl_s1"]
+
+
+class _FakeRay:
+    """Just enough of Ray for ``run_on_ray``: a task runs when ``wait`` returns it, first submitted first."""
+
+    class exceptions:
+        RayError = RuntimeError
+
+    def __init__(self, clock):
+        self.clock, self.log = clock, []
+
+    def remote(self, **_):
+        fake = self
+
+        class Task:
+            @staticmethod
+            def remote(spec, run_dir, plan):
+                fake.log.append(("submit", spec.name, fake.clock.now))
+                return spec.name  # the object ref
+
+        return lambda fn: Task
+
+    def wait(self, refs, num_returns):
+        self.clock.now += 100.0  # every run takes 100 s
+        return refs[:1], refs[1:]
+
+    def get(self, ref):
+        return {"name": ref, "status": "trained"}
+
+
+def test_time_budget_starts_only_runs_expected_to_finish_and_keeps_the_slots():
+    from l2b_nav.sweep.cli import Admission, run_on_ray
+
+    class Clock:
+        now = 0.0
+
+        def __call__(self):
+            return self.now
+
+    clock = Clock()
+    specs = expand_grid(["l2b_sarl", "sarl"], [0.1, 0.2], [0], {}, {})  # b0.1, b0.2, sarl
+    points = [(s, Path("/nowhere") / s.name) for s in specs]
+    expected = {"l2b_sarl_b0.1_s0": 150.0, "l2b_sarl_b0.2_s0": 150.0, "sarl_s0": 50.0}
+    admit = Admission(None, 200.0, expected, t0=0.0, clock=clock)
+    ray, seen = _FakeRay(clock), []
+    refused = run_on_ray(ray, points, EvalPlan(), lambda r: seen.append(r["name"]), admit, slots=1)
+    # b0.1 starts at 0 s (150 <= 200); at 100 s b0.2 needs 150 > 100 left; SARL needs 50 <= 100: started
+    assert ray.log == [("submit", "l2b_sarl_b0.1_s0", 0.0), ("submit", "sarl_s0", 100.0)]
+    assert refused == ["l2b_sarl_b0.2_s0"] and seen == ["l2b_sarl_b0.1_s0", "sarl_s0"]
+    assert admit.reasons["l2b_sarl_b0.2_s0"] == "expected 150 s, 100 s of --time-budget 200 s left"
+    # a run this call trained replaces the index's figure for its policy's runs to train
+    own = Admission(None, 1000.0, {"sarl_s0": 50.0}, t0=0.0, clock=lambda: 0.0,
+                    policies={s.name: s.policy for s in specs}, states={"sarl_s0": "new"})
+    own.observe({"name": "sarl_s9", "status": "trained", "wall_time_s": 2000.0})  # not of this grid: no policy
+    assert own.need("sarl_s0") == 50.0
+    own.policies["sarl_s9"] = "sarl"
+    own.observe({"name": "sarl_s9", "status": "trained", "wall_time_s": 2000.0})
+    assert own.need("sarl_s0") == 2000.0 and not own(specs[2]) and "expected 2000 s" in own.reasons["sarl_s0"]
+    # without an estimate a run starts while time is left, never after
+    late = Admission(None, 50.0, {}, t0=0.0, clock=clock)
+    assert not late(specs[0]) and late.reasons[specs[0].name].startswith("no estimate, 0 s of")
+    # --max-runs counts the runs started; no limits: everything is submitted at once
+    capped = Admission(2, None, {}, t0=0.0, clock=clock)
+    assert [capped(s) for s in specs] == [True, True, False]
+    ray = _FakeRay(clock)
+    assert run_on_ray(ray, points, EvalPlan(), lambda r: None) == []
+    assert len({t for *_, t in ray.log}) == 1 and len(ray.log) == 3
+
+
+def test_expected_wall_time_is_the_longest_of_the_policys_latest_results():
+    from l2b_nav.sweep.grid import expected_wall_s
+
+    def result(status, **stages):
+        return {"status": status, "stages_s": stages}
+
+    sessions = [{"results": {"a": result("trained", train=900.0, val=100.0), "s": result("trained", train=50.0)}},
+                {"results": {"b": result("trained", train=2000.0, val=100.0, robustness=300.0),
+                             "c": result("evaluated", val=200.0, robustness=600.0),
+                             "d": result("failed", train=5.0), "e": result("resumed", train=10.0)}}]
+    policies = {"a": "l2b_sarl", "b": "l2b_sarl", "c": "l2b_sarl", "d": "l2b_sarl", "e": "l2b_sarl", "s": "sarl"}
+    assert expected_wall_s(sessions, policies, "l2b_sarl", "new") == 2400.0  # 1000, 2400 (trained only)
+    assert expected_wall_s(sessions, policies, "l2b_sarl", "resume") == 2400.0
+    assert expected_wall_s(sessions, policies, "l2b_sarl", "eval") == 800.0  # 100, 400, 800
+    many = [{"results": {"a": result("trained", train=t)}} for t in (5000.0, 100.0, 200.0, 300.0, 400.0)]
+    assert expected_wall_s(many, policies, "l2b_sarl", "new") == 400.0  # the latest four only
+    assert expected_wall_s(sessions, policies, "sarl", "new") == 50.0
+    assert expected_wall_s(sessions, {}, "sarl", "new") is None
+    assert expected_wall_s([], policies, "sarl", "eval") is None

@@ -23,7 +23,7 @@ import time
 from pathlib import Path
 
 from ..cli_args import parse_key_values
-from .grid import EvalPlan, check_spec, collect_run, expand_grid, run_point, run_state, write_index
+from .grid import EvalPlan, check_spec, collect_run, expand_grid, expected_wall_s, run_point, run_state, write_index
 
 POLICIES = ("l2b_sarl", "sarl")
 RAY_PIN = "2.61.0"  # requirements.txt
@@ -60,6 +60,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--num-cpus", type=int, default=None, help="cores of the local Ray (default: all)")
     p.add_argument("--cpus-per-run", type=int, default=1,
                    help="cores one run holds (its training is single-threaded; evals use this many workers)")
+    p.add_argument("--max-runs", type=int, default=None, metavar="K",
+                   help="start at most K runs in this call (in grid order); the others are left for the next call")
+    p.add_argument("--time-budget", type=float, default=None, metavar="SECONDS",
+                   help="start a run only while it is expected to finish within SECONDS of this call's start "
+                        "(expected: the median of its policy's latest runs in sweep.json; a policy with none "
+                        "yet starts while time is left); running runs are never stopped, the others are left "
+                        "for the next call. For a session or a cluster allocation of limited length")
     p.add_argument("--dry-run", action="store_true", help="print the grid and what each run still needs; run nothing")
     p.add_argument("--reindex", action="store_true",
                    help="rewrite sweep.json for this grid from what its run folders hold (e.g. after a sweep of "
@@ -156,10 +163,28 @@ def start_ray(address: str | None, num_cpus: int | None):
     return ray
 
 
-def run_on_ray(ray, points: list, plan: EvalPlan, on_result) -> None:
-    """One task per (spec, run_dir); ``on_result(result)`` as each finishes (any order)."""
+def run_on_ray(ray, points: list, plan: EvalPlan, on_result, admit=None, slots: int | None = None,
+               on_submit=None) -> list[str]:
+    """One task per (spec, run_dir); ``on_result(result)`` as each finishes (any order).
+
+    Without ``admit`` every point is submitted at once and Ray schedules them. With ``admit(spec) -> bool``
+    at most ``slots`` points run at a time, each submitted in grid order when a slot frees and only if
+    ``admit`` takes it then; a point it refuses is not tried again in this call. Returns the names of the
+    points refused. ``on_submit()`` after each round of submissions."""
     task = ray.remote(num_cpus=plan.workers, max_retries=0)(run_point)
-    pending = {task.remote(spec, run_dir, plan): spec for spec, run_dir in points}
+    queue, pending, refused = list(points), {}, []
+
+    def fill():
+        while queue and (admit is None or slots is None or len(pending) < slots):
+            spec, run_dir = queue.pop(0)
+            if admit is not None and not admit(spec):
+                refused.append(spec.name)
+                continue
+            pending[task.remote(spec, run_dir, plan)] = spec
+        if on_submit is not None:
+            on_submit()
+
+    fill()
     while pending:
         done, _ = ray.wait(list(pending), num_returns=1)
         for ref in done:
@@ -170,6 +195,57 @@ def run_on_ray(ray, points: list, plan: EvalPlan, on_result) -> None:
                 result = {"name": spec.name, "status": "failed", "error": f"Ray task failed: {exc}",
                           "wall_time_s": None}
             on_result(result)
+        fill()
+    return refused
+
+
+class Admission:
+    """Which runs a call with ``--max-runs`` / ``--time-budget`` still starts (``run_on_ray``'s ``admit``).
+
+    ``expected``: name -> seconds a run is expected to take (``grid.expected_wall_s``, from the index); once
+    this call has trained a run of a policy, the longest such run of this call replaces the index's figure for
+    that policy's runs still to train (the same host, under the same load)."""
+
+    def __init__(self, max_runs: int | None, budget_s: float | None, expected: dict[str, float | None],
+                 t0: float, clock=time.time, policies: dict[str, str] | None = None,
+                 states: dict[str, str] | None = None):
+        self.max_runs, self.budget_s, self.expected, self.t0, self.clock = max_runs, budget_s, expected, t0, clock
+        self.policies, self.states = policies or {}, states or {}
+        self.own: dict[str, list[float]] = {}  # policy -> wall times of the runs this call trained
+        self.admitted, self.reasons = [], {}  # names started; name -> why it was not
+
+    def observe(self, result: dict) -> None:
+        """A finished run of this call (``run_point``'s result)."""
+        policy = self.policies.get(result.get("name"))
+        if policy is not None and result.get("status") == "trained" and result.get("wall_time_s"):
+            self.own.setdefault(policy, []).append(float(result["wall_time_s"]))
+
+    def need(self, name: str) -> float | None:
+        own = self.own.get(self.policies.get(name))
+        if own and self.states.get(name) in ("new", "resume"):
+            return max(own)
+        return self.expected.get(name)
+
+    def __call__(self, spec) -> bool:
+        if self.max_runs is not None and len(self.admitted) >= self.max_runs:
+            self.reasons[spec.name] = f"--max-runs {self.max_runs} started already"
+            return False
+        if self.budget_s is not None:
+            left = self.budget_s - (self.clock() - self.t0)
+            need = self.need(spec.name)
+            if left <= 0 or (need is not None and need > left):
+                self.reasons[spec.name] = (f"expected {need:.0f} s" if need is not None else "no estimate") + \
+                    f", {max(left, 0.0):.0f} s of --time-budget {self.budget_s:g} s left"
+                return False
+        self.admitted.append(spec.name)
+        return True
+
+
+def check_limits(args) -> None:
+    if args.max_runs is not None and args.max_runs < 1:
+        raise ValueError(f"--max-runs {args.max_runs} is invalid: expected an integer >= 1 (leave it out for all runs)")
+    if args.time_budget is not None and not 0.0 < args.time_budget < float("inf"):
+        raise ValueError(f"--time-budget {args.time_budget} is invalid: expected seconds > 0, e.g. 9000 for 2.5 h")
 
 
 def publish(args: argparse.Namespace) -> int:
@@ -218,6 +294,7 @@ def main(args: argparse.Namespace) -> int:
     if args.export is not None or args.bundle is not None or args.bundle_sarl or args.restore is not None:
         return publish(args)
     address = check_address(args.address)
+    check_limits(args)
     plan = plan_from_args(args)
     fixed = parse_key_values(args.set, "--set")
     factors = parse_key_values(args.factor, "--factor")
@@ -244,8 +321,15 @@ def main(args: argparse.Namespace) -> int:
     print(f"sweep {sweep_dir}: {len(points)} runs, {len(points) - len(todo)} done (skipped), "
           f"{sum(s == 'resume' for s in states.values())} to resume, {sum(s == 'eval' for s in states.values())} "
           f"to evaluate, {sum(s == 'new' for s in states.values())} to train", flush=True)
+    old = json.loads((sweep_dir / "sweep.json").read_text()) if (sweep_dir / "sweep.json").is_file() else {}
+    policies = {r["name"]: r.get("policy") for r in old.get("runs", [])}
+    policies.update({spec.name: spec.policy for spec, _ in points})
+    expected = {spec.name: expected_wall_s(old.get("sessions", []), policies, spec.policy, states[spec.name])
+                for spec, _ in todo}
     for name, state in states.items():
-        print(f"  {name:<40} {state}")
+        guess = expected.get(name)
+        print(f"  {name:<40} {state}" + (f" (expected {guess:.0f} s)" if guess is not None and
+                                           args.time_budget is not None else ""))
     if args.dry_run:
         return 0
     if args.reindex:
@@ -254,7 +338,6 @@ def main(args: argparse.Namespace) -> int:
     from ..provenance import git_commit
 
     sweep_dir.mkdir(parents=True, exist_ok=True)
-    old = json.loads((sweep_dir / "sweep.json").read_text()) if (sweep_dir / "sweep.json").is_file() else {}
     session = {"started": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), "argv": sys.argv[1:],
                "commit": git_commit(), "address": address or "local",
                "reindex": bool(args.reindex), "submitted": [s.name for s, _ in todo],
@@ -263,8 +346,12 @@ def main(args: argparse.Namespace) -> int:
                                    "factors": factors, "set": fixed, "config": config},
              "eval": plan.__dict__, "sessions": old.get("sessions", []) + [session], "runs": []}
 
+    admit = slots = None  # --max-runs / --time-budget: which runs this call starts (Admission)
+
     def refresh():
         session["wall_time_s"] = round(time.time() - t0, 1)
+        if admit is not None:
+            session["submitted"] = list(admit.admitted)
         index["runs"] = [collect_run(spec, sweep_dir, plan) for spec, _ in points]
         write_index(sweep_dir, index)
 
@@ -280,6 +367,8 @@ def main(args: argparse.Namespace) -> int:
         def on_result(result):
             nonlocal finished
             finished += 1
+            if admit is not None:
+                admit.observe(result)
             session["results"][result["name"]] = {k: result.get(k) for k in ("status", "stages_s", "stages_cpu_s",
                                                                               "wall_time_s", "host", "error")}
             stages = result.get("stages_s") or {}
@@ -289,13 +378,21 @@ def main(args: argparse.Namespace) -> int:
                 print(result["error"], file=sys.stderr, flush=True)
             refresh()
 
+        if args.max_runs is not None or args.time_budget is not None:
+            admit = Admission(args.max_runs, args.time_budget, expected, t0, policies=policies, states=states)
+            slots = max(1, int(ray.cluster_resources().get("CPU", 1) // plan.workers))
+            session["limits"] = {"max_runs": args.max_runs, "time_budget_s": args.time_budget, "slots": slots,
+                                 "expected_s": expected}
         try:
-            run_on_ray(ray, todo, plan, on_result)
+            session["deferred"] = run_on_ray(ray, todo, plan, on_result, admit, slots, refresh)
         finally:
             ray.shutdown()
+        for name in session["deferred"]:
+            print(f"deferred {name}: {admit.reasons[name]}; the next call starts it", flush=True)
         session["host_probe_s"]["end"] = host_probe()
     refresh()
     failed = [n for n, r in session["results"].items() if r["status"] == "failed"]
+    deferred = session.get("deferred", [])
     print(f"wrote {sweep_dir / 'sweep.json'} ({time.time() - t0:.1f} s; {len(failed)} failed"
-          f"{': ' + ', '.join(failed) if failed else ''})")
+          f"{': ' + ', '.join(failed) if failed else ''}" + (f"; {len(deferred)} deferred" if deferred else "") + ")")
     return 1 if failed else 0

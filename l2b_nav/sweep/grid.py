@@ -171,6 +171,31 @@ def host_probe(n: int = 3_000_000) -> float:
     return round(time.perf_counter() - t0, 3)
 
 
+#: how many of the latest recorded results of a policy estimate the wall time of its next run
+RECENT_RESULTS = 4
+
+
+def expected_wall_s(sessions: list[dict], policies: dict[str, str], policy: str, state: str) -> float | None:
+    """The wall time a run of ``policy`` in ``state`` (new / resume / eval) is expected to take at most: the
+    longest of the latest :data:`RECENT_RESULTS` results of that policy recorded in the index's ``sessions``
+    (``policies``: run name -> policy). A run to train takes what a trained run took in all its stages; a
+    run to evaluate takes the evaluation stages of any result. None: no such result yet. The longest, not
+    the median: the index may hold sessions of a faster host, and a run that overruns a budget is lost."""
+    times = []
+    for session in sessions:
+        for name, result in (session.get("results") or {}).items():
+            stages = result.get("stages_s") or {}
+            if policies.get(name) != policy or result.get("status") == "failed" or not stages:
+                continue
+            if state == "eval":
+                evals = [v for k, v in stages.items() if k != "train"]
+                if evals:
+                    times.append(sum(evals))
+            elif result.get("status") == "trained":
+                times.append(sum(stages.values()))
+    return max(times[-RECENT_RESULTS:]) if times else None
+
+
 # -- commands ----------------------------------------------------------------------------------
 def _verb(*args: str) -> list[str]:
     return [sys.executable, "-m", "l2b_nav", *args]
