@@ -22,19 +22,21 @@
 #   target_update_steps=500 val_from=0 (runs/sweep_pool itself was made before those keys had these defaults).
 source "$(dirname "$0")/_lib.sh"
 out=${1:-runs/sweep_fast}
-budget=${2:+--time-budget $2}
+budget=()
+if [ -n "${2:-}" ]; then budget=(--time-budget "$2"); fi
 grid=(--policy l2b_sarl sarl --beta 0.1 0.2 0.3 0.4 --seeds 0 1 2 3 --val-cases 100 --val-first-case 2000
       --robustness --robustness-args='--worlds evac_c0.5 steer_c1.0 nobody_c0.0 --stream test --cases 100')
 # a new checkout has no runs/: put back the exported runs (weights sha256-checked where the export or
 # l2b_nav/models has them, the others archived: done, tables only)
 $py -m l2b_nav sweep --out "$out" --restore docs/sweep_fast
-# shellcheck disable=SC2086  # $budget is empty or two words
-$py -m l2b_nav sweep --out "$out" "${grid[@]}" --num-cpus 2 --cpus-per-run 1 $budget
-if ! $py -m l2b_nav sweep --out "$out" "${grid[@]}" --dry-run | grep -q "^sweep .*: \([0-9]*\) runs, \1 done"; then
-    # runs left for the next session (deferred by the budget): keep what is finished
+rc=0
+$py -m l2b_nav sweep --out "$out" "${grid[@]}" --num-cpus 2 --cpus-per-run 1 "${budget[@]}" || rc=$?
+listing=$($py -m l2b_nav sweep --out "$out" "${grid[@]}" --dry-run)
+if [ $rc -ne 0 ] || ! grep -q "^sweep .*: \([0-9]*\) runs, \1 done" <<<"$listing"; then
+    # runs left for a later session (deferred by the budget, or failed): keep what is finished
     $py -m l2b_nav sweep --out "$out" --export docs/sweep_fast
     echo "sweep.sh: runs are left (see $out/sweep.json); exported the finished ones to docs/sweep_fast" >&2
-    exit 0
+    exit $rc
 fi
 # bundle first: the export then keeps no second copy of a bundled choice's weights
 $py -m l2b_nav sweep --out "$out" --bundle 0.1 0.2 0.3 0.4 --bundle-sarl --bundle-record docs/sweep_fast/bundled.json

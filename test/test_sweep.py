@@ -120,10 +120,10 @@ def test_dry_run_lists_the_grid_and_runs_nothing(tmp_path, capsys):
     assert not (tmp_path / "s").exists()
 
 
-def _sweep(out, capsys, *more):
+def _sweep(out, capsys):
     rc = main(["sweep", "--out", str(out), "--policy", "l2b_sarl", "sarl", "--beta", "0.2", "--seeds", "0",
                "--set", *TINY, "--humans", "5", "--val-cases", "2", "--test-cases", "2", "--num-cpus", "2",
-               "--robustness", "--robustness-args=--cases 1 --humans 5 --worlds nobody_c0.0", *more])
+               "--robustness", "--robustness-args=--cases 1 --humans 5 --worlds nobody_c0.0"])
     printed = capsys.readouterr().out
     assert rc == 0, printed
     return json.loads((out / "sweep.json").read_text()), printed
@@ -133,23 +133,14 @@ def test_smoke_sweep_on_local_ray_resumes_without_retraining(tmp_path, capsys):
     out = tmp_path / "sweep"
     plan = EvalPlan(humans=[5], val_cases=2, test_cases=2, robustness=True,
                     robustness_args=["--cases", "1", "--humans", "5", "--worlds", "nobody_c0.0"])
+    index, _ = _sweep(out, capsys)
     names = ["l2b_sarl_b0.2_s0", "sarl_s0"]
-    # --max-runs 1: the first point of the grid only; the other is left for the next call
-    index, printed = _sweep(out, capsys, "--max-runs", "1")
-    part = index["sessions"][-1]
-    assert part["submitted"] == names[:1] and part["deferred"] == names[1:] and list(part["results"]) == names[:1]
-    assert part["limits"]["slots"] == 2 and "deferred sarl_s0: --max-runs 1 started already" in printed
-    assert [r["state"] for r in index["runs"]] == ["done", "new"]
-    # --time-budget: SARL has no recorded run yet, so it starts while time is left; the L2B-SARL run is done
-    index, _ = _sweep(out, capsys, "--time-budget", "3600")
     assert [r["name"] for r in index["runs"]] == names
     first = index["sessions"][-1]
-    assert first["limits"]["expected_s"] == {"sarl_s0": None} and first["deferred"] == []
     assert first["address"] == "local" and first["ray"]["resources"]["CPU"] == 2
     assert 0 < first["host_probe_s"]["start"] < 60 and 0 < first["host_probe_s"]["end"] < 60
-    results = {**part["results"], **first["results"]}
-    assert {n: r["status"] for n, r in results.items()} == {n: "trained" for n in names}
-    assert all(r["stages_cpu_s"]["train"] > 0 for r in results.values())  # the training's own CPU time
+    assert {n: r["status"] for n, r in first["results"].items()} == {n: "trained" for n in names}
+    assert all(r["stages_cpu_s"]["train"] > 0 for r in first["results"].values())  # the training's own CPU time
     for run in index["runs"]:
         run_dir = out / run["dir"]
         assert run["state"] == "done" and run_state(run_dir, plan) == "done"
@@ -170,7 +161,7 @@ def test_smoke_sweep_on_local_ray_resumes_without_retraining(tmp_path, capsys):
     assert "2 runs, 2 done (skipped)" in printed
     assert index["sessions"][-1]["submitted"] == [] and index["sessions"][-1]["skipped"] == names
     assert {n: (out / n / "model.pt").stat().st_mtime_ns for n in names} == mtimes
-    assert len(index["sessions"]) == 3
+    assert len(index["sessions"]) == 2
 
     # --reindex: the index follows the grid asked for, from the folders, without Ray or training
     def reindex(*policies):
@@ -187,7 +178,7 @@ def test_smoke_sweep_on_local_ray_resumes_without_retraining(tmp_path, capsys):
     assert index["sessions"][-1]["reindex"] and index["sessions"][-1]["results"] == {}
     assert "ray" not in index["sessions"][-1] and "ray" in index["sessions"][0]  # Ray was not started
     assert {n: (out / n / "model.pt").stat().st_mtime_ns for n in names} == mtimes
-    assert len(index["sessions"]) == 5
+    assert len(index["sessions"]) == 4
 
     # interrupted runs: one lost its model (training stopped after its checkpoint), one its test table
     l2b, sarl = out / names[0], out / names[1]
@@ -363,14 +354,25 @@ def test_grid_runs_seed_by_seed():
                                        "l2b_sarl_b0.1_s1", "l2b_sarl_b0.4_s1", "sarl_s1"]
 
 
+class _Clock:
+    def __init__(self):
+        self.now = 0.0
+
+    def __call__(self):
+        return self.now
+
+
 class _FakeRay:
-    """Just enough of Ray for ``run_on_ray``: a task runs when ``wait`` returns it, first submitted first."""
+    """Just enough of Ray for ``run_on_ray``: each ``wait`` advances the clock by ``step`` seconds and
+    finishes the run submitted first; its wall time is the time since it was submitted."""
+
+    __version__ = "fake"
 
     class exceptions:
         RayError = RuntimeError
 
-    def __init__(self, clock):
-        self.clock, self.log = clock, []
+    def __init__(self, clock, step=100.0, cpus=2):
+        self.clock, self.step, self.cpus, self.log, self.since = clock, step, cpus, [], {}
 
     def remote(self, **_):
         fake = self
@@ -378,60 +380,89 @@ class _FakeRay:
         class Task:
             @staticmethod
             def remote(spec, run_dir, plan):
-                fake.log.append(("submit", spec.name, fake.clock.now))
+                fake.log.append((spec.name, fake.clock.now))
+                fake.since[spec.name] = fake.clock.now
                 return spec.name  # the object ref
 
         return lambda fn: Task
 
     def wait(self, refs, num_returns):
-        self.clock.now += 100.0  # every run takes 100 s
+        self.clock.now += self.step
         return refs[:1], refs[1:]
 
     def get(self, ref):
-        return {"name": ref, "status": "trained"}
+        return {"name": ref, "status": "trained", "wall_time_s": self.clock.now - self.since[ref]}
+
+    def cluster_resources(self):
+        return {"CPU": float(self.cpus)}
+
+    def nodes(self):
+        return [{"Alive": True, "Resources": {"CPU": float(self.cpus)}}, {"Alive": False, "Resources": {"CPU": 8.0}}]
+
+    def shutdown(self):
+        pass
 
 
 def test_time_budget_starts_only_runs_expected_to_finish_and_keeps_the_slots():
-    from l2b_nav.sweep.cli import Admission, run_on_ray
+    from l2b_nav.sweep.cli import Admission, budget_slots, run_on_ray
 
-    class Clock:
-        now = 0.0
-
-        def __call__(self):
-            return self.now
-
-    clock = Clock()
+    clock = _Clock()
     specs = expand_grid(["l2b_sarl", "sarl"], [0.1, 0.2], [0], {}, {})  # b0.1, b0.2, sarl
     points = [(s, Path("/nowhere") / s.name) for s in specs]
     expected = {"l2b_sarl_b0.1_s0": 150.0, "l2b_sarl_b0.2_s0": 150.0, "sarl_s0": 50.0}
     admit = Admission(None, 200.0, expected, t0=0.0, clock=clock)
     ray, seen = _FakeRay(clock), []
-    refused = run_on_ray(ray, points, EvalPlan(), lambda r: seen.append(r["name"]), admit, slots=1)
-    # b0.1 starts at 0 s (150 <= 200); at 100 s b0.2 needs 150 > 100 left; SARL needs 50 <= 100: started
-    assert ray.log == [("submit", "l2b_sarl_b0.1_s0", 0.0), ("submit", "sarl_s0", 100.0)]
-    assert refused == ["l2b_sarl_b0.2_s0"] and seen == ["l2b_sarl_b0.1_s0", "sarl_s0"]
-    assert admit.reasons["l2b_sarl_b0.2_s0"] == "expected 150 s, 100 s of --time-budget 200 s left"
-    # a run this call trained replaces the index's figure for its policy's runs to train
-    own = Admission(None, 1000.0, {"sarl_s0": 50.0}, t0=0.0, clock=lambda: 0.0,
-                    policies={s.name: s.policy for s in specs}, states={"sarl_s0": "new"})
-    own.observe({"name": "sarl_s9", "status": "trained", "wall_time_s": 2000.0})  # not of this grid: no policy
-    assert own.need("sarl_s0") == 50.0
-    own.policies["sarl_s9"] = "sarl"
-    own.observe({"name": "sarl_s9", "status": "trained", "wall_time_s": 2000.0})
-    assert own.need("sarl_s0") == 2000.0 and not own(specs[2]) and "expected 2000 s" in own.reasons["sarl_s0"]
+    left = run_on_ray(ray, points, EvalPlan(), lambda r: seen.append(r["name"]), admit, lambda: 1)
+    # b0.1 starts at 0 s (150 <= 200); at 100 s b0.2 needs 150 > 100 left; SARL needs 50 <= 100: started;
+    # at 200 s b0.2 is offered again and refused again
+    assert ray.log == [("l2b_sarl_b0.1_s0", 0.0), ("sarl_s0", 100.0)]
+    assert left == ["l2b_sarl_b0.2_s0"] and seen == ["l2b_sarl_b0.1_s0", "sarl_s0"]
+    assert admit.reasons["l2b_sarl_b0.2_s0"] == ("expected 150 s, 0 s of --time-budget 200 s left; "
+                                                 "a later call starts it")
+    # two slots: both L2B-SARL runs start at once, SARL when the first ends
+    clock, admit = _Clock(), None
+    ray = _FakeRay(clock)
+    assert run_on_ray(ray, points, EvalPlan(), lambda r: None, Admission(None, 1000.0, expected, 0.0, clock),
+                      lambda: 2) == []
+    assert ray.log == [("l2b_sarl_b0.1_s0", 0.0), ("l2b_sarl_b0.2_s0", 0.0), ("sarl_s0", 100.0)]
+    assert budget_slots(ray, 1) == 2 and budget_slots(ray, 2) == 1 and budget_slots(ray, 4) == 1  # live nodes only
+    # a run longer than the whole budget is never started, and says so
+    never = Admission(None, 100.0, expected, t0=0.0, clock=_Clock())
+    assert not never(specs[0]) and "more than the whole --time-budget 100 s" in never.reasons[specs[0].name]
     # without an estimate a run starts while time is left, never after
-    late = Admission(None, 50.0, {}, t0=0.0, clock=clock)
-    assert not late(specs[0]) and late.reasons[specs[0].name].startswith("no estimate, 0 s of")
+    late_clock = _Clock()
+    late = Admission(None, 50.0, {}, t0=0.0, clock=late_clock)
+    assert late(specs[0])
+    late_clock.now = 60.0
+    assert not late(specs[1]) and late.reasons[specs[1].name].startswith("no estimate, 0 s of")
     # --max-runs counts the runs started; no limits: everything is submitted at once
     capped = Admission(2, None, {}, t0=0.0, clock=clock)
     assert [capped(s) for s in specs] == [True, True, False]
-    ray = _FakeRay(clock)
+    ray = _FakeRay(_Clock())
     assert run_on_ray(ray, points, EvalPlan(), lambda r: None) == []
-    assert len({t for *_, t in ray.log}) == 1 and len(ray.log) == 3
+    assert len({t for _, t in ray.log}) == 1 and len(ray.log) == 3
 
 
-def test_expected_wall_time_is_the_longest_of_the_policys_latest_results():
-    from l2b_nav.sweep.grid import expected_wall_s
+def test_a_run_this_call_trained_replaces_the_index_estimate_of_its_kind_for_runs_to_train():
+    from l2b_nav.sweep.cli import Admission
+    from l2b_nav.sweep.grid import run_kind
+
+    kinds = {"a": run_kind("sarl", {}), "b": run_kind("sarl", {}), "c": run_kind("sarl", {}),
+             "x": run_kind("sarl", {"rl_episodes": 10})}
+    own = Admission(None, 10_000.0, {"b": 50.0, "c": 70.0, "x": 5.0}, t0=0.0, clock=_Clock(), kinds=kinds,
+                    states={"b": "new", "c": "eval", "x": "new"})
+    own.observe({"name": "zz", "status": "trained", "wall_time_s": 9000.0})  # not of this grid: no kind
+    own.observe({"name": "a", "status": "resumed", "wall_time_s": 8000.0})  # part of a run only
+    assert own.need("b") == 50.0
+    for wall in (2000.0, 3000.0, 2500.0):
+        own.observe({"name": "a", "status": "trained", "wall_time_s": wall})
+    assert own.need("b") == 3000.0  # the longest of this call's
+    assert own.need("c") == 70.0  # a run to evaluate only keeps the index's figure
+    assert own.need("x") == 5.0  # another --factor level is another kind
+
+
+def test_expected_wall_time_is_the_longest_of_the_kinds_latest_results():
+    from l2b_nav.sweep.grid import expected_wall_s, run_kind
 
     def result(status, **stages):
         return {"status": status, "stages_s": stages}
@@ -439,13 +470,64 @@ def test_expected_wall_time_is_the_longest_of_the_policys_latest_results():
     sessions = [{"results": {"a": result("trained", train=900.0, val=100.0), "s": result("trained", train=50.0)}},
                 {"results": {"b": result("trained", train=2000.0, val=100.0, robustness=300.0),
                              "c": result("evaluated", val=200.0, robustness=600.0),
-                             "d": result("failed", train=5.0), "e": result("resumed", train=10.0)}}]
-    policies = {"a": "l2b_sarl", "b": "l2b_sarl", "c": "l2b_sarl", "d": "l2b_sarl", "e": "l2b_sarl", "s": "sarl"}
-    assert expected_wall_s(sessions, policies, "l2b_sarl", "new") == 2400.0  # 1000, 2400 (trained only)
-    assert expected_wall_s(sessions, policies, "l2b_sarl", "resume") == 2400.0
-    assert expected_wall_s(sessions, policies, "l2b_sarl", "eval") == 800.0  # 100, 400, 800
+                             "d": result("failed", train=9000.0, val=9000.0),
+                             "e": result("resumed", train=7000.0), "f": result("trained", train=8000.0)}}]
+    l2b, sarl = run_kind("l2b_sarl", {}), run_kind("sarl", {})
+    kinds = {"a": l2b, "b": l2b, "c": l2b, "d": l2b, "e": l2b, "f": run_kind("l2b_sarl", {"rl_episodes": 9}),
+             "s": sarl}
+    assert expected_wall_s(sessions, kinds, l2b, "new") == 2400.0  # 1000, 2400: trained runs of the kind only
+    assert expected_wall_s(sessions, kinds, l2b, "resume") == 2400.0
+    assert expected_wall_s(sessions, kinds, l2b, "eval") == 800.0  # 100, 400, 800 (not the failed 9000)
+    assert expected_wall_s(sessions, kinds, sarl, "new") == 50.0
     many = [{"results": {"a": result("trained", train=t)}} for t in (5000.0, 100.0, 200.0, 300.0, 400.0)]
-    assert expected_wall_s(many, policies, "l2b_sarl", "new") == 400.0  # the latest four only
-    assert expected_wall_s(sessions, policies, "sarl", "new") == 50.0
-    assert expected_wall_s(sessions, {}, "sarl", "new") is None
-    assert expected_wall_s([], policies, "sarl", "eval") is None
+    assert expected_wall_s(many, kinds, l2b, "new") == 400.0  # the latest four only
+    assert expected_wall_s(sessions, {}, sarl, "new") is None
+    assert expected_wall_s([], kinds, sarl, "eval") is None
+
+
+def test_time_budget_in_a_sweep_call_defers_what_would_not_finish(tmp_path, capsys, monkeypatch):
+    """The CLI's wiring, with a fake Ray and clock: estimates from sweep.json, the slots of the live nodes,
+    this call's own run replacing the index's figure, and the session record."""
+    import types
+
+    from l2b_nav.sweep import cli
+
+    out = tmp_path / "sweep"
+    out.mkdir()
+    history = {"runs": [{"name": "l2b_sarl_b0.2_s9", "policy": "l2b_sarl", "factors": {}},
+                        {"name": "sarl_s9", "policy": "sarl", "factors": {}}],
+               "sessions": [{"results": {"l2b_sarl_b0.2_s9": {"status": "trained", "stages_s": {"train": 1000.0}},
+                                         "sarl_s9": {"status": "trained", "stages_s": {"train": 300.0}}}}]}
+    (out / "sweep.json").write_text(json.dumps(history))
+    clock = _Clock()
+    fake = _FakeRay(clock, step=1200.0)
+    monkeypatch.setattr(cli, "time", types.SimpleNamespace(time=clock, strftime=lambda *a: "t", gmtime=lambda: 0))
+    monkeypatch.setattr(cli, "start_ray", lambda address, num_cpus: fake)
+    args = ["sweep", "--out", str(out), "--policy", "l2b_sarl", "sarl", "--beta", "0.2", "--seeds", "0", "1",
+            "--time-budget", "1500"]
+    assert main([*args, "--dry-run"]) == 0
+    assert "l2b_sarl_b0.2_s1                         new (expected 1000 s)" in capsys.readouterr().out
+    assert main(args) == 0
+    printed = capsys.readouterr().out
+    session = json.loads((out / "sweep.json").read_text())["sessions"][-1]
+    # 0 s: b0.2 s0 (1000 s) and sarl s0 (300 s) fill the 2 live slots; 1200 s: b0.2 s0 took 1200 s, so
+    # b0.2 s1 needs 1200 > 300 left, sarl s1 needs 300: started; after that nothing is left to start
+    assert fake.log == [("l2b_sarl_b0.2_s0", 0.0), ("sarl_s0", 0.0), ("sarl_s1", 1200.0)]
+    assert session["submitted"] == ["l2b_sarl_b0.2_s0", "sarl_s0", "sarl_s1"]
+    assert list(session["deferred"]) == ["l2b_sarl_b0.2_s1"] and "expected 1200 s" in session["deferred"][
+        "l2b_sarl_b0.2_s1"]
+    assert session["limits"] == {"max_runs": None, "time_budget_s": 1500.0, "slots": 2,
+                                 "expected_s": {"l2b_sarl_b0.2_s0": 1000.0, "sarl_s0": 300.0,
+                                                "l2b_sarl_b0.2_s1": 1000.0, "sarl_s1": 300.0}}
+    assert "deferred l2b_sarl_b0.2_s1: expected 1200 s" in printed and "; 1 deferred)" in printed
+    assert "[1/2 started] l2b_sarl_b0.2_s0: trained" in printed
+    # --max-runs without a budget: the first K at once, no slot limit
+    fake.log.clear()
+    assert main(["sweep", "--out", str(out), "--policy", "sarl", "--seeds", "5", "6", "7", "--max-runs", "2"]) == 0
+    session = json.loads((out / "sweep.json").read_text())["sessions"][-1]
+    assert [n for n, _ in fake.log] == ["sarl_s5", "sarl_s6"] and len({t for _, t in fake.log}) == 1
+    assert session["deferred"] == {"sarl_s7": "--max-runs 2 started already; the next call starts it"}
+    assert "slots" not in session["limits"]
+    # --reindex trains nothing: the limits make no sense there
+    assert main([*args, "--reindex"]) == 2
+    assert "--reindex trains nothing" in capsys.readouterr().err

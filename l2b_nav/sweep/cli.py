@@ -23,7 +23,17 @@ import time
 from pathlib import Path
 
 from ..cli_args import parse_key_values
-from .grid import EvalPlan, check_spec, collect_run, expand_grid, expected_wall_s, run_point, run_state, write_index
+from .grid import (
+    EvalPlan,
+    check_spec,
+    collect_run,
+    expand_grid,
+    expected_wall_s,
+    run_kind,
+    run_point,
+    run_state,
+    write_index,
+)
 
 POLICIES = ("l2b_sarl", "sarl")
 RAY_PIN = "2.61.0"  # requirements.txt
@@ -64,9 +74,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="start at most K runs in this call (in grid order); the others are left for the next call")
     p.add_argument("--time-budget", type=float, default=None, metavar="SECONDS",
                    help="start a run only while it is expected to finish within SECONDS of this call's start "
-                        "(expected: the median of its policy's latest runs in sweep.json; a policy with none "
-                        "yet starts while time is left); running runs are never stopped, the others are left "
-                        "for the next call. For a session or a cluster allocation of limited length")
+                        "(expected: the longest of the latest four runs of its policy and --factor levels in "
+                        "sweep.json, or of this call's own once it has trained one; with none yet it starts "
+                        "while time is left); running runs are never stopped, the others are left for a later "
+                        "call. For a session or a cluster allocation of limited length")
     p.add_argument("--dry-run", action="store_true", help="print the grid and what each run still needs; run nothing")
     p.add_argument("--reindex", action="store_true",
                    help="rewrite sweep.json for this grid from what its run folders hold (e.g. after a sweep of "
@@ -163,25 +174,30 @@ def start_ray(address: str | None, num_cpus: int | None):
     return ray
 
 
-def run_on_ray(ray, points: list, plan: EvalPlan, on_result, admit=None, slots: int | None = None,
-               on_submit=None) -> list[str]:
+def run_on_ray(ray, points: list, plan: EvalPlan, on_result, admit=None, slots=None, on_submit=None) -> list[str]:
     """One task per (spec, run_dir); ``on_result(result)`` as each finishes (any order).
 
     Without ``admit`` every point is submitted at once and Ray schedules them. With ``admit(spec) -> bool``
-    at most ``slots`` points run at a time, each submitted in grid order when a slot frees and only if
-    ``admit`` takes it then; a point it refuses is not tried again in this call. Returns the names of the
-    points refused. ``on_submit()`` after each round of submissions."""
+    the points are offered in grid order and submitted only if ``admit`` takes them; one it refuses stays
+    in the queue and is offered again whenever a run finishes. ``slots()`` (optional) is how many points
+    may run at once, counted again before each round. Returns the names of the points never submitted;
+    ``on_submit()`` after each round that submitted one."""
     task = ray.remote(num_cpus=plan.workers, max_retries=0)(run_point)
-    queue, pending, refused = list(points), {}, []
+    queue, pending = list(points), {}
 
     def fill():
-        while queue and (admit is None or slots is None or len(pending) < slots):
-            spec, run_dir = queue.pop(0)
+        cap = None if slots is None else slots()
+        submitted = False
+        for item in list(queue):
+            if cap is not None and len(pending) >= cap:
+                break
+            spec, run_dir = item
             if admit is not None and not admit(spec):
-                refused.append(spec.name)
                 continue
+            queue.remove(item)
             pending[task.remote(spec, run_dir, plan)] = spec
-        if on_submit is not None:
+            submitted = True
+        if submitted and on_submit is not None:
             on_submit()
 
     fill()
@@ -196,47 +212,62 @@ def run_on_ray(ray, points: list, plan: EvalPlan, on_result, admit=None, slots: 
                           "wall_time_s": None}
             on_result(result)
         fill()
-    return refused
+    return [spec.name for spec, _ in queue]
+
+
+def budget_slots(ray, workers: int) -> int:
+    """Runs of ``workers`` cores that fit on the cluster's live nodes now (at least 1)."""
+    try:
+        nodes = [n for n in ray.nodes() if n.get("Alive")]
+    except Exception:  # noqa: BLE001 - a client without node listing: one run at a time
+        nodes = []
+    return max(1, sum(int((n.get("Resources") or {}).get("CPU", 0) // workers) for n in nodes))
 
 
 class Admission:
-    """Which runs a call with ``--max-runs`` / ``--time-budget`` still starts (``run_on_ray``'s ``admit``).
+    """Which runs a call with ``--max-runs`` / ``--time-budget`` starts (``run_on_ray``'s ``admit``).
 
-    ``expected``: name -> seconds a run is expected to take (``grid.expected_wall_s``, from the index); once
-    this call has trained a run of a policy, the longest such run of this call replaces the index's figure for
-    that policy's runs still to train (the same host, under the same load)."""
+    ``expected``: name -> seconds a run is expected to take (``grid.expected_wall_s``, from the index);
+    ``kinds``: name -> ``grid.run_kind``. Once this call has trained a run of a kind, the longest such run
+    of this call replaces the index's figure for the runs of that kind still to train (the same host, under
+    the same load); runs to evaluate only keep the index's figure."""
 
     def __init__(self, max_runs: int | None, budget_s: float | None, expected: dict[str, float | None],
-                 t0: float, clock=time.time, policies: dict[str, str] | None = None,
-                 states: dict[str, str] | None = None):
-        self.max_runs, self.budget_s, self.expected, self.t0, self.clock = max_runs, budget_s, expected, t0, clock
-        self.policies, self.states = policies or {}, states or {}
-        self.own: dict[str, list[float]] = {}  # policy -> wall times of the runs this call trained
-        self.admitted, self.reasons = [], {}  # names started; name -> why it was not
+                 t0: float, clock=None, kinds: dict[str, str] | None = None, states: dict[str, str] | None = None):
+        self.max_runs, self.budget_s, self.expected, self.t0 = max_runs, budget_s, expected, t0
+        self.clock = clock or time.time
+        self.kinds, self.states = kinds or {}, states or {}
+        self.own: dict[str, list[float]] = {}  # kind -> wall times of the runs this call trained
+        self.admitted, self.reasons = [], {}  # names started; name -> why it was not (yet)
 
     def observe(self, result: dict) -> None:
         """A finished run of this call (``run_point``'s result)."""
-        policy = self.policies.get(result.get("name"))
-        if policy is not None and result.get("status") == "trained" and result.get("wall_time_s"):
-            self.own.setdefault(policy, []).append(float(result["wall_time_s"]))
+        kind = self.kinds.get(result.get("name"))
+        if kind is not None and result.get("status") == "trained" and result.get("wall_time_s"):
+            self.own.setdefault(kind, []).append(float(result["wall_time_s"]))
 
     def need(self, name: str) -> float | None:
-        own = self.own.get(self.policies.get(name))
+        own = self.own.get(self.kinds.get(name))
         if own and self.states.get(name) in ("new", "resume"):
             return max(own)
         return self.expected.get(name)
 
     def __call__(self, spec) -> bool:
         if self.max_runs is not None and len(self.admitted) >= self.max_runs:
-            self.reasons[spec.name] = f"--max-runs {self.max_runs} started already"
+            self.reasons[spec.name] = f"--max-runs {self.max_runs} started already; the next call starts it"
             return False
         if self.budget_s is not None:
             left = self.budget_s - (self.clock() - self.t0)
             need = self.need(spec.name)
+            if need is not None and need > self.budget_s:
+                self.reasons[spec.name] = (f"expected {need:.0f} s, more than the whole --time-budget "
+                                           f"{self.budget_s:g} s: give it a larger budget")
+                return False
             if left <= 0 or (need is not None and need > left):
                 self.reasons[spec.name] = (f"expected {need:.0f} s" if need is not None else "no estimate") + \
-                    f", {max(left, 0.0):.0f} s of --time-budget {self.budget_s:g} s left"
+                    f", {max(left, 0.0):.0f} s of --time-budget {self.budget_s:g} s left; a later call starts it"
                 return False
+        self.reasons.pop(spec.name, None)
         self.admitted.append(spec.name)
         return True
 
@@ -322,9 +353,9 @@ def main(args: argparse.Namespace) -> int:
           f"{sum(s == 'resume' for s in states.values())} to resume, {sum(s == 'eval' for s in states.values())} "
           f"to evaluate, {sum(s == 'new' for s in states.values())} to train", flush=True)
     old = json.loads((sweep_dir / "sweep.json").read_text()) if (sweep_dir / "sweep.json").is_file() else {}
-    policies = {r["name"]: r.get("policy") for r in old.get("runs", [])}
-    policies.update({spec.name: spec.policy for spec, _ in points})
-    expected = {spec.name: expected_wall_s(old.get("sessions", []), policies, spec.policy, states[spec.name])
+    kinds = {r["name"]: run_kind(r.get("policy"), r.get("factors") or {}) for r in old.get("runs", [])}
+    kinds.update({spec.name: run_kind(spec.policy, spec.factors) for spec, _ in points})
+    expected = {spec.name: expected_wall_s(old.get("sessions", []), kinds, kinds[spec.name], states[spec.name])
                 for spec, _ in todo}
     for name, state in states.items():
         guess = expected.get(name)
@@ -333,6 +364,8 @@ def main(args: argparse.Namespace) -> int:
     if args.dry_run:
         return 0
     if args.reindex:
+        if args.max_runs is not None or args.time_budget is not None:
+            raise ValueError("--reindex trains nothing: give it without --max-runs / --time-budget")
         todo = []
 
     from ..provenance import git_commit
@@ -347,11 +380,16 @@ def main(args: argparse.Namespace) -> int:
              "eval": plan.__dict__, "sessions": old.get("sessions", []) + [session], "runs": []}
 
     admit = slots = None  # --max-runs / --time-budget: which runs this call starts (Admission)
+    if todo and (args.max_runs is not None or args.time_budget is not None):
+        admit = Admission(args.max_runs, args.time_budget, expected, t0, clock=time.time, kinds=kinds, states=states)
+        session["submitted"], session["deferred"] = [], {}
+        session["limits"] = {"max_runs": args.max_runs, "time_budget_s": args.time_budget, "expected_s": expected}
 
     def refresh():
         session["wall_time_s"] = round(time.time() - t0, 1)
         if admit is not None:
             session["submitted"] = list(admit.admitted)
+            session["deferred"] = {n: why for n, why in admit.reasons.items() if n not in admit.admitted}
         index["runs"] = [collect_run(spec, sweep_dir, plan) for spec, _ in points]
         write_index(sweep_dir, index)
 
@@ -372,27 +410,30 @@ def main(args: argparse.Namespace) -> int:
             session["results"][result["name"]] = {k: result.get(k) for k in ("status", "stages_s", "stages_cpu_s",
                                                                               "wall_time_s", "host", "error")}
             stages = result.get("stages_s") or {}
-            print(f"[{finished}/{len(todo)}] {result['name']}: {result['status']} ({result.get('wall_time_s')} s"
+            of = len(todo) if admit is None else f"{len(admit.admitted)} started"
+            print(f"[{finished}/{of}] {result['name']}: {result['status']} ({result.get('wall_time_s')} s"
                   + "".join(f", {k} {v} s" for k, v in stages.items()) + ")", flush=True)
             if result.get("error"):
                 print(result["error"], file=sys.stderr, flush=True)
             refresh()
 
-        if args.max_runs is not None or args.time_budget is not None:
-            admit = Admission(args.max_runs, args.time_budget, expected, t0, policies=policies, states=states)
-            slots = max(1, int(ray.cluster_resources().get("CPU", 1) // plan.workers))
-            session["limits"] = {"max_runs": args.max_runs, "time_budget_s": args.time_budget, "slots": slots,
-                                 "expected_s": expected}
+        if args.time_budget is not None:  # a run must start when admitted, or the budget check means nothing
+            def slots():
+                return budget_slots(ray, plan.workers)
+
+            session["limits"]["slots"] = slots()
         try:
-            session["deferred"] = run_on_ray(ray, todo, plan, on_result, admit, slots, refresh)
+            left = run_on_ray(ray, todo, plan, on_result, admit, slots, refresh)
         finally:
             ray.shutdown()
-        for name in session["deferred"]:
-            print(f"deferred {name}: {admit.reasons[name]}; the next call starts it", flush=True)
+        if admit is not None:
+            session["deferred"] = {n: admit.reasons.get(n, "") for n in left}
+            for name, why in session["deferred"].items():
+                print(f"deferred {name}: {why}", flush=True)
         session["host_probe_s"]["end"] = host_probe()
     refresh()
     failed = [n for n, r in session["results"].items() if r["status"] == "failed"]
-    deferred = session.get("deferred", [])
+    deferred = session.get("deferred") or {}
     print(f"wrote {sweep_dir / 'sweep.json'} ({time.time() - t0:.1f} s; {len(failed)} failed"
           f"{': ' + ', '.join(failed) if failed else ''}" + (f"; {len(deferred)} deferred" if deferred else "") + ")")
     return 1 if failed else 0

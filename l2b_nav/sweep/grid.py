@@ -171,21 +171,28 @@ def host_probe(n: int = 3_000_000) -> float:
     return round(time.perf_counter() - t0, 3)
 
 
-#: how many of the latest recorded results of a policy estimate the wall time of its next run
+#: how many of the latest recorded results of a kind of run estimate the wall time of its next run
 RECENT_RESULTS = 4
 
 
-def expected_wall_s(sessions: list[dict], policies: dict[str, str], policy: str, state: str) -> float | None:
-    """The wall time a run of ``policy`` in ``state`` (new / resume / eval) is expected to take at most: the
-    longest of the latest :data:`RECENT_RESULTS` results of that policy recorded in the index's ``sessions``
-    (``policies``: run name -> policy). A run to train takes what a trained run took in all its stages; a
-    run to evaluate takes the evaluation stages of any result. None: no such result yet. The longest, not
-    the median: the index may hold sessions of a faster host, and a run that overruns a budget is lost."""
+def run_kind(policy: str | None, factors: dict) -> str:
+    """Runs that are expected to take as long as each other: the same policy and --factor levels (beta and
+    seed do not change a run's length)."""
+    return json.dumps([policy, factors], sort_keys=True, default=str)
+
+
+def expected_wall_s(sessions: list[dict], kinds: dict[str, str], kind: str, state: str) -> float | None:
+    """The wall time a run of ``kind`` (:func:`run_kind`) in ``state`` (new / resume / eval) is expected to
+    take at most: the longest of the latest :data:`RECENT_RESULTS` results of that kind recorded in the
+    index's ``sessions`` (``kinds``: run name -> kind; results of other names are not counted). A run to train
+    takes what a trained run took in all its stages; a run to evaluate takes the evaluation stages of any
+    result. None: no such result yet. The longest, not the median: the index may hold sessions of a faster
+    host, and a run that overruns a budget is lost."""
     times = []
     for session in sessions:
         for name, result in (session.get("results") or {}).items():
             stages = result.get("stages_s") or {}
-            if policies.get(name) != policy or result.get("status") == "failed" or not stages:
+            if kinds.get(name) != kind or result.get("status") == "failed" or not stages:
                 continue
             if state == "eval":
                 evals = [v for k, v in stages.items() if k != "train"]
