@@ -57,6 +57,8 @@ def test_grid_rejects_axes_in_set_and_bad_factors(factors, fixed, message):
     (["--val-cases", "0"], "--val-cases 0 is invalid"),
     (["--humans", "60"], "--humans [60] is invalid"),
     (["--max-runs", "0"], "--max-runs 0 is invalid"),
+    (["--bundle-keep", "old"], "--bundle-keep given without --bundle"),
+    (["--bundle", "0.2", "--bundle-keep", "a/b"], "--bundle-keep 'a/b' is invalid"),
     (["--time-budget", "0"], "--time-budget 0.0 is invalid"),
 ])
 def test_cli_errors_name_the_value(tmp_path, capsys, args, message):
@@ -217,7 +219,20 @@ def test_smoke_sweep_on_local_ray_resumes_without_retraining(tmp_path, capsys):
         publish.restore(docs, tmp_path / "bad", no_models)
     assert not list((tmp_path / "bad" / names[1]).glob("model.pt*"))  # no wrong weights to be taken as trained
     (docs / names[1] / "model.pt").write_bytes(good)
-    chosen = publish.bundle(out, [0.2], models, tmp_path / "selection.json")["betas"]["0.2"]
+    (models / "l2b_sarl_beta0.2.pt").write_bytes(b"older weights")  # a bundled file the docs may name
+    (models / "l2b_sarl_beta0.2.json").write_text("{}")
+    chosen = publish.bundle(out, [0.2], models, tmp_path / "selection.json", keep="prev")["betas"]["0.2"]
+    assert (models / "l2b_sarl_beta0.2_prev.pt").read_bytes() == b"older weights"  # kept, not overwritten
+    assert (models / "l2b_sarl_beta0.2_prev.json").read_text() == "{}"
+    assert chosen["replaced"] == {"model_sha256": file_sha256(models / "l2b_sarl_beta0.2_prev.pt"),
+                                  "kept_as": "l2b_sarl_beta0.2_prev.pt"}
+    (models / "l2b_sarl_beta0.2.pt").write_bytes(b"third")  # the suffix is taken by other weights: refused
+    with pytest.raises(ValueError, match="holds other weights.*nothing was installed"):
+        publish.bundle(out, [0.2], models, keep="prev")
+    assert (models / "l2b_sarl_beta0.2.pt").read_bytes() == b"third"
+    chosen = publish.bundle(out, [0.2], models, tmp_path / "selection.json")["betas"]["0.2"]  # not kept: warned
+    assert "l2b_sarl_beta0.2.pt (sha256 " in capsys.readouterr().err and chosen["replaced"]["kept_as"] is None
+    assert publish.bundle(out, [0.2], models)["betas"]["0.2"]["replaced"] is None  # the same weights: nothing replaced
     assert chosen["chosen"]["run"] == names[0] and len(chosen["candidates"]) == 1
     assert file_sha256(models / "l2b_sarl_beta0.2.pt") == file_sha256(l2b / "model.pt")
     assert json.loads((tmp_path / "selection.json").read_text())["betas"]["0.2"]["chosen"]["seed"] == 0

@@ -99,6 +99,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--bundle-sarl", action="store_true",
                    help="install the SARL run chosen by the same rule as l2b_nav/models/sarl_sweep.pt (the report's "
                         "figures find it there by sha256; sarl.pt stays); trains nothing")
+    p.add_argument("--bundle-keep", default=None, metavar="SUFFIX",
+                   help="--bundle / --bundle-sarl: a bundled file with other weights is first renamed "
+                        "<name>_SUFFIX.pt (+ .json) instead of overwritten, e.g. --bundle-keep fastval, so that "
+                        "the evaluations that name it stay reproducible")
     p.add_argument("--bundle-record", type=Path, default=None, metavar="JSON",
                    help="--bundle / --bundle-sarl: also write the candidates and the choice per beta here")
 
@@ -294,19 +298,23 @@ def publish(args: argparse.Namespace) -> int:
         ranks = ", ".join(f"seed {x['seed']} {x['score']:.4f}" for x in c["candidates"])
         print(f"{name}: {c['chosen']['run']} -> l2b_nav/models/{target} "
               f"(sha256 {c['chosen']['model_sha256'][:12]}; candidates: {ranks})")
+        if c.get("replaced"):
+            print(f"  replaced sha256 {c['replaced']['model_sha256'][:12]}, "
+                  + (f"kept as l2b_nav/models/{c['replaced']['kept_as']}" if c["replaced"]["kept_as"] else "not kept"))
 
+    pub.check_keep_suffix(args.bundle_keep)
     if args.bundle is not None:
         bad = [b for b in args.bundle if not 0.0 < b <= 1.0]
         if bad:
             raise ValueError(f"--bundle {bad} is invalid: expected beta values in (0, 1]")
         if args.bundle_sarl and not pub.candidates(sweep_dir, None, "sarl"):  # install nothing if a part fails
             raise ValueError(f"--bundle-sarl: no finished SARL run in {sweep_dir}")
-        out = pub.bundle(sweep_dir, args.bundle, MODELS_DIR, args.bundle_record)
+        out = pub.bundle(sweep_dir, args.bundle, MODELS_DIR, args.bundle_record, args.bundle_keep)
         print(f"rule: {out['rule']}")
         for beta, c in out["betas"].items():
             show(f"beta {beta}", c, f"l2b_sarl_beta{beta}.pt")
     if args.bundle_sarl:
-        c = pub.bundle_sarl(sweep_dir, MODELS_DIR, args.bundle_record)["sarl"]
+        c = pub.bundle_sarl(sweep_dir, MODELS_DIR, args.bundle_record, args.bundle_keep)["sarl"]
         show("sarl", c, c["installed_as"])
     if args.export is not None:
         files = pub.export(sweep_dir, args.export, MODELS_DIR)
@@ -320,6 +328,8 @@ def main(args: argparse.Namespace) -> int:
     t0 = time.time()
     publishing = [f for f, on in (("--export", args.export is not None), ("--bundle", args.bundle is not None),
                                   ("--bundle-sarl", args.bundle_sarl), ("--restore", args.restore is not None)) if on]
+    if args.bundle_keep is not None and args.bundle is None and not args.bundle_sarl:
+        raise ValueError("--bundle-keep given without --bundle / --bundle-sarl")
     if args.adopt and publishing:
         raise ValueError(f"--adopt with {', '.join(publishing)}: give --adopt in a call of its own")
     if args.export is not None or args.bundle is not None or args.bundle_sarl or args.restore is not None:

@@ -22,6 +22,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import os
+import re
 import shutil
 import sys
 import time
@@ -170,9 +171,11 @@ def candidates(sweep_dir: Path, beta: float | None, policy: str = "l2b_sarl") ->
     return sorted(out, key=lambda c: (-c["score"], c["seed"]))
 
 
-def bundle(sweep_dir: Path, betas: list[float], models_dir: Path, record: Path | None = None) -> dict:
+def bundle(sweep_dir: Path, betas: list[float], models_dir: Path, record: Path | None = None,
+           keep: str | None = None) -> dict:
     """Install each beta's chosen run as ``models_dir/l2b_sarl_beta<beta>.pt`` (+ .json) by :data:`RULE`;
-    returns (and writes to ``record``) the candidates and the choice per beta."""
+    returns (and writes to ``record``) the candidates and the choice per beta. ``keep``: a bundled file with
+    other weights is first renamed ``l2b_sarl_beta<beta>_<keep>.pt`` (+ .json) instead of overwritten."""
     from ..learn.planner import bundled_model_path
 
     chosen = {}
@@ -181,24 +184,29 @@ def bundle(sweep_dir: Path, betas: list[float], models_dir: Path, record: Path |
         if not ranked:
             raise ValueError(f"--bundle {beta:g}: no finished L2B-SARL run at beta {beta:g} in {sweep_dir}")
         chosen[f"{beta:g}"] = {"chosen": ranked[0], "candidates": ranked}
-    for c in chosen.values():  # every choice installable before any is installed
+    targets = {b: models_dir / bundled_model_path("l2b_sarl", float(b)).name for b in chosen}
+    for b, c in chosen.items():  # every choice installable before any is installed
         _check_weights(sweep_dir, c["chosen"])
-    for beta in betas:
-        _install(sweep_dir, chosen[f"{beta:g}"]["chosen"], models_dir / bundled_model_path("l2b_sarl", beta).name)
+        _check_keep(targets[b], c["chosen"], keep)
+    for b, c in chosen.items():
+        c["replaced"] = _install(sweep_dir, c["chosen"], targets[b], keep)
     out = {"rule": RULE, "sweep": str(sweep_dir), "betas": chosen}
     _record(record, sweep_dir, "betas", chosen)
     return out
 
 
-def bundle_sarl(sweep_dir: Path, models_dir: Path, record: Path | None = None) -> dict:
+def bundle_sarl(sweep_dir: Path, models_dir: Path, record: Path | None = None, keep: str | None = None) -> dict:
     """Install the sweep's SARL run chosen by :data:`RULE` as ``models_dir/`` :data:`SARL_SWEEP_NAME` (+ .json),
-    so that the report's figures find it by sha256 where the sweep's folder is not (a clean clone)."""
+    so that the report's figures find it by sha256 where the sweep's folder is not (a clean clone); ``keep``
+    as in :func:`bundle`."""
     ranked = candidates(sweep_dir, None, "sarl")
     if not ranked:
         raise ValueError(f"--bundle-sarl: no finished SARL run in {sweep_dir}")
+    target = models_dir / SARL_SWEEP_NAME
     _check_weights(sweep_dir, ranked[0])
-    _install(sweep_dir, ranked[0], models_dir / SARL_SWEEP_NAME)
-    chosen = {"chosen": ranked[0], "candidates": ranked, "installed_as": SARL_SWEEP_NAME}
+    _check_keep(target, ranked[0], keep)
+    replaced = _install(sweep_dir, ranked[0], target, keep)
+    chosen = {"chosen": ranked[0], "candidates": ranked, "installed_as": SARL_SWEEP_NAME, "replaced": replaced}
     _record(record, sweep_dir, "sarl", chosen)
     return {"rule": RULE, "sweep": str(sweep_dir), "sarl": chosen}
 
@@ -210,10 +218,44 @@ def _check_weights(sweep_dir: Path, run: dict) -> None:
                          f"{sweep_dir / run['run']} and run the sweep) before bundling; nothing was installed")
 
 
-def _install(sweep_dir: Path, run: dict, target: Path) -> None:
-    """Copy a candidate's ``model.pt`` and ``model.json`` to ``target`` (+ .json), checking the copy's sha256."""
+def check_keep_suffix(keep: str | None) -> None:
+    """``--bundle-keep`` is a file-name part: letters, digits, ``_``, ``-`` and ``.``."""
+    if keep is not None and not re.fullmatch(r"[A-Za-z0-9][A-Za-z0-9_.-]*", keep):
+        raise ValueError(f"--bundle-keep {keep!r} is invalid: expected a file-name part such as pooled or fastval")
+
+
+def kept_path(target: Path, keep: str) -> Path:
+    return target.with_name(f"{target.stem}_{keep}{target.suffix}")
+
+
+def _check_keep(target: Path, run: dict, keep: str | None) -> None:
+    """With ``keep``, the renamed copy of ``target`` must not overwrite other weights."""
+    if keep is None or not target.is_file() or file_sha256(target) == run["model_sha256"]:
+        return
+    kept = kept_path(target, keep)
+    if kept.is_file() and file_sha256(kept) != file_sha256(target):
+        raise ValueError(f"--bundle-keep {keep}: {kept} holds other weights than {target}; choose another suffix; "
+                         "nothing was installed")
+
+
+def _install(sweep_dir: Path, run: dict, target: Path, keep: str | None = None) -> dict | None:
+    """Copy a candidate's ``model.pt`` and ``model.json`` to ``target`` (+ .json), checking the copy's sha256.
+    Returns what ``target`` held before when it had other weights: its sha256 and, with ``keep``, where it went."""
+    replaced = None
+    if target.is_file() and file_sha256(target) != run["model_sha256"]:
+        replaced = {"model_sha256": file_sha256(target), "kept_as": None}
+        if keep is not None:
+            kept = kept_path(target, keep)
+            shutil.copyfile(target, kept)
+            if target.with_suffix(".json").is_file():
+                shutil.copyfile(target.with_suffix(".json"), kept.with_suffix(".json"))
+            replaced["kept_as"] = kept.name
+        else:
+            print(f"warning: {target.name} (sha256 {replaced['model_sha256'][:12]}...) is replaced and not kept; "
+                  "give --bundle-keep SUFFIX to keep it", file=sys.stderr)
     _copy_checked(sweep_dir / run["run"] / "model.pt", target, run["model_sha256"])
     shutil.copyfile(sweep_dir / run["run"] / "model.json", target.with_suffix(".json"))
+    return replaced
 
 
 def _record(record: Path | None, sweep_dir: Path, key: str, chosen: dict) -> None:
