@@ -38,7 +38,12 @@ if [ $rc -ne 0 ] || ! grep -q "^sweep .*: \([0-9]*\) runs, \1 done" <<<"$listing
     echo "sweep.sh: runs are left (see $out/sweep.json); exported the finished ones to docs/sweep_fast" >&2
     exit $rc
 fi
-# bundle first: the export then keeps no second copy of a bundled choice's weights
-$py -m l2b_nav sweep --out "$out" --bundle 0.1 0.2 0.3 0.4 --bundle-sarl --bundle-record docs/sweep_fast/bundled.json
+# bundle first: the export then keeps no second copy of a bundled choice's weights. The files replaced are kept
+# where docs/ evaluations name them: beta 0.2 of docs/sweep_fastval (issue 11's bar grids) and the pooled sweep's
+# SARL (docs/report_pool's figures); beta 0.1, 0.3 and 0.4 are seed 0 of this very sweep
+record=(--bundle-record docs/sweep_fast/bundled.json)
+$py -m l2b_nav sweep --out "$out" --bundle 0.2 --bundle-keep fastval "${record[@]}"
+$py -m l2b_nav sweep --out "$out" --bundle 0.1 0.3 0.4 "${record[@]}"
+$py -m l2b_nav sweep --out "$out" --bundle-sarl --bundle-keep pooled "${record[@]}"
 $py -m l2b_nav sweep --out "$out" --export docs/sweep_fast
 $py -m l2b_nav report --paper docs/sweep_fast --out docs/report
