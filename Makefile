@@ -25,7 +25,7 @@ lint: $(STAMP)
 	$(BIN)/ruff check l2b_nav test
 
 test: lint
-	$(BIN)/python -m pytest -q test
+	$(BIN)/python -m pytest -q --durations=15 test
 
 demo: $(STAMP)
 	$(BIN)/python -m l2b_nav demo
