@@ -38,11 +38,11 @@ if [ $rc -ne 0 ] || ! grep -q "^sweep .*: \([0-9]*\) runs, \1 done" <<<"$listing
     echo "sweep.sh: runs are left (see $out/sweep.json); exported the finished ones to docs/sweep_fast" >&2
     exit $rc
 fi
-# bundle first: the export then keeps no second copy of a bundled choice's weights. The files replaced are kept
-# where docs/ evaluations name them: beta 0.2 of docs/sweep_fastval (issue 11's bar grids) and the pooled sweep's
-# SARL (docs/report_pool's figures); beta 0.1, 0.3 and 0.4 are seed 0 of this very sweep
+# bundle first: the export then keeps no second copy of a bundled choice's weights. beta 0.2 stays the rule's
+# choice among the four seeds of docs/sweep_fastval (the same recipe, chosen on 200 validation cases per N instead
+# of 100; issue 11's bar grids measure it): decided on 2026-12-20 before this sweep's last beta 0.2 seed was
+# trained (docs/results.md §V). The pooled sweep's SARL is kept for docs/report_pool's figures.
 record=(--bundle-record docs/sweep_fast/bundled.json)
-$py -m l2b_nav sweep --out "$out" --bundle 0.2 --bundle-keep fastval "${record[@]}"
 $py -m l2b_nav sweep --out "$out" --bundle 0.1 0.3 0.4 "${record[@]}"
 $py -m l2b_nav sweep --out "$out" --bundle-sarl --bundle-keep pooled "${record[@]}"
 $py -m l2b_nav sweep --out "$out" --export docs/sweep_fast
