@@ -6,7 +6,7 @@
 # from case 2000; the robustness grid on 100 test cases per N in the three worlds where a beep may fail (the
 # report takes the paper's world from the test table, so the grid does not measure it again).
 # Projected at about 2.4 h on the 2-core machine with nothing else running, on a host with bf16 in hardware (AMX,
-# docs/results.md §T), about 7.9 h on the Skylake-SP host of §U (no bf16 in hardware, fp32; measured per run in §V);
+# docs/results.md §T), 7-8 h on the Skylake-SP host of §U (no bf16 in hardware, fp32; measured per run in §V);
 # it resumes (runs/ is not kept from one session to the next: see below).
 # Usage: scripts/sweep.sh [SWEEP_DIR] [TIME_BUDGET_S]   (default runs/sweep_fast, no budget)
 # A session too short for the whole grid: give it a budget in seconds (e.g. 9000 for 2.5 h, leaving the time the
