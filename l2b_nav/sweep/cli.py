@@ -14,7 +14,6 @@ Example (the issue's 4 beta x 4 seeds L2B-SARL + 4 SARL seeds)::
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import re
 import shlex
@@ -24,11 +23,13 @@ from pathlib import Path
 
 from ..cli_args import parse_key_values
 from .grid import (
+    INDEX,
     EvalPlan,
     check_spec,
     collect_run,
     expand_grid,
     expected_wall_s,
+    read_json,
     run_kind,
     run_point,
     run_state,
@@ -362,7 +363,7 @@ def main(args: argparse.Namespace) -> int:
     print(f"sweep {sweep_dir}: {len(points)} runs, {len(points) - len(todo)} done (skipped), "
           f"{sum(s == 'resume' for s in states.values())} to resume, {sum(s == 'eval' for s in states.values())} "
           f"to evaluate, {sum(s == 'new' for s in states.values())} to train", flush=True)
-    old = json.loads((sweep_dir / "sweep.json").read_text()) if (sweep_dir / "sweep.json").is_file() else {}
+    old = read_json(sweep_dir / INDEX) or {}
     kinds = {r["name"]: run_kind(r.get("policy"), r.get("factors") or {}) for r in old.get("runs", [])}
     kinds.update({spec.name: run_kind(spec.policy, spec.factors) for spec, _ in points})
     expected = {spec.name: expected_wall_s(old.get("sessions", []), kinds, kinds[spec.name], states[spec.name])

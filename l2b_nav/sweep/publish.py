@@ -228,12 +228,19 @@ def kept_path(target: Path, keep: str) -> Path:
     return target.with_name(f"{target.stem}_{keep}{target.suffix}")
 
 
+def _other_weights(target: Path, run: dict) -> str | None:
+    """The sha256 of ``target`` when it holds other weights than ``run``'s (None: no file, or the same)."""
+    if not target.is_file():
+        return None
+    sha = file_sha256(target)
+    return sha if sha != run["model_sha256"] else None
+
+
 def _check_keep(target: Path, run: dict, keep: str | None) -> None:
     """With ``keep``, the renamed copy of ``target`` must not overwrite other weights."""
-    if keep is None or not target.is_file() or file_sha256(target) == run["model_sha256"]:
-        return
-    kept = kept_path(target, keep)
-    if kept.is_file() and file_sha256(kept) != file_sha256(target):
+    old = None if keep is None else _other_weights(target, run)
+    kept = None if old is None else kept_path(target, keep)
+    if kept is not None and kept.is_file() and file_sha256(kept) != old:
         raise ValueError(f"--bundle-keep {keep}: {kept} holds other weights than {target}; choose another suffix; "
                          "nothing was installed")
 
@@ -241,18 +248,17 @@ def _check_keep(target: Path, run: dict, keep: str | None) -> None:
 def _install(sweep_dir: Path, run: dict, target: Path, keep: str | None = None) -> dict | None:
     """Copy a candidate's ``model.pt`` and ``model.json`` to ``target`` (+ .json), checking the copy's sha256.
     Returns what ``target`` held before when it had other weights: its sha256 and, with ``keep``, where it went."""
-    replaced = None
-    if target.is_file() and file_sha256(target) != run["model_sha256"]:
-        replaced = {"model_sha256": file_sha256(target), "kept_as": None}
-        if keep is not None:
-            kept = kept_path(target, keep)
-            shutil.copyfile(target, kept)
-            if target.with_suffix(".json").is_file():
-                shutil.copyfile(target.with_suffix(".json"), kept.with_suffix(".json"))
-            replaced["kept_as"] = kept.name
-        else:
-            print(f"warning: {target.name} (sha256 {replaced['model_sha256'][:12]}...) is replaced and not kept; "
-                  "give --bundle-keep SUFFIX to keep it", file=sys.stderr)
+    old = _other_weights(target, run)
+    replaced = None if old is None else {"model_sha256": old, "kept_as": None}
+    if replaced is not None and keep is not None:
+        kept = kept_path(target, keep)
+        shutil.copyfile(target, kept)
+        if target.with_suffix(".json").is_file():
+            shutil.copyfile(target.with_suffix(".json"), kept.with_suffix(".json"))
+        replaced["kept_as"] = kept.name
+    elif replaced is not None:
+        print(f"warning: {target.name} (sha256 {old[:12]}...) is replaced and not kept; "
+              "give --bundle-keep SUFFIX to keep it", file=sys.stderr)
     _copy_checked(sweep_dir / run["run"] / "model.pt", target, run["model_sha256"])
     shutil.copyfile(sweep_dir / run["run"] / "model.json", target.with_suffix(".json"))
     return replaced
