@@ -34,10 +34,10 @@ bench: $(STAMP)
 	$(BIN)/python -m l2b_nav bench sim
 	$(BIN)/python -m l2b_nav bench planner
 
-# docs/report/ (Table I, Fig. 4-6, claims) from the committed sweep tables in docs/sweep_pool
+# docs/report_pool/ (Table I, Fig. 4-6, claims) from the committed sweep tables in docs/sweep_pool
 # (python -m l2b_nav sweep ... --export docs/sweep_pool); Fig. 5-6 re-run the bundled models found by sha256
 report: $(STAMP)
-	$(BIN)/python -m l2b_nav report --paper docs/sweep_pool --out docs/report
+	$(BIN)/python -m l2b_nav report --paper docs/sweep_pool --out docs/report_pool
 
 colcon: $(STAMP)
 	. $(BIN)/activate && colcon build --base-paths . --build-base build --install-base install

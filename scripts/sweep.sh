@@ -15,7 +15,7 @@
 #   export keeps the weights of each beta's run the rule chooses so far, and the next session's first line below
 #   brings every finished run back.
 #
-# The pooled recipe's sweep (docs/sweep_pool, docs/report of §P) is the same grid with the TD update before §T,
+# The pooled recipe's sweep (docs/sweep_pool, docs/report_pool of §P) is the same grid with the TD update before §T,
 # validation from the start and the evaluation plan of then:
 #   --set response_pooling=0.1 --val-cases 200 --robustness-args='--worlds bar --stream test --cases 200'
 #   plus, in a new folder, pack_humans=false bf16_learning=false batch_size=100 grad_steps_per_step=4
