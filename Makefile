@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.stamp-install
 
-.PHONY: all venv test lint demo bench report colcon clean
+.PHONY: all venv test lint demo bench report report-pool colcon clean
 
 all: test
 
@@ -34,9 +34,13 @@ bench: $(STAMP)
 	$(BIN)/python -m l2b_nav bench sim
 	$(BIN)/python -m l2b_nav bench planner
 
-# docs/report_pool/ (Table I, Fig. 4-6, claims) from the committed sweep tables in docs/sweep_pool
-# (python -m l2b_nav sweep ... --export docs/sweep_pool); Fig. 5-6 re-run the bundled models found by sha256
+# docs/report/ (Table I, Fig. 4-6, claims) from the committed sweep tables in docs/sweep_fast, the fast recipe's
+# sweep (scripts/sweep.sh); Fig. 5-6 re-run its chosen models, found by sha256 among the bundled files and the export
 report: $(STAMP)
+	$(BIN)/python -m l2b_nav report --paper docs/sweep_fast --out docs/report
+
+# docs/report_pool/: the same from the pooled recipe's sweep (docs/results.md section P)
+report-pool: $(STAMP)
 	$(BIN)/python -m l2b_nav report --paper docs/sweep_pool --out docs/report_pool
 
 colcon: $(STAMP)
