@@ -39,6 +39,8 @@ $py -m l2b_nav report --rank "$d"/selection/seed2_val.json "$d"/selection/seed2_
 grid --policy l2b_sarl --model "$old" --worlds bar --cases 500 --response-pooling 0.1 --json "$d/l2b_sarl_beta0.2_unpooled_pool0.1_bar.json"
 grid --policy l2b_sarl --model "$old" --worlds evac_c0.25 steer_c0.5 gaussian_c1.0 --cases 200 --response-pooling 0.1 \
      --json "$d/l2b_sarl_beta0.2_unpooled_pool0.1_held_out.json"
+# the bundled beta = 0.1 and 0.4 (the fast recipe's sweep, results §V) on the same test grid
+for b in 0.1 0.4; do grid --policy l2b_sarl --beta "$b" --worlds bar --cases 500 --json "$d/l2b_sarl_beta${b}_bar.json"; done
 $py -m l2b_nav report "$d"/*_bar.json "$d/sarl.json" --out "$d/bar_tables.md"
 # the four-seed comparison of results §P on validation: the recipe before pooling with pooling 0.1 at decision
 # time against the pooled recipe (seeds 0 and 2 of each are the files above and of §R⁗ / §S′; SWEEP dirs of

@@ -45,5 +45,7 @@ fi
 record=(--bundle-record docs/sweep_fast/bundled.json)
 $py -m l2b_nav sweep --out "$out" --bundle 0.1 0.3 0.4 "${record[@]}"
 $py -m l2b_nav sweep --out "$out" --bundle-sarl --bundle-keep pooled "${record[@]}"
+# the test tables of the newly bundled files, as docs/eval keeps one per bundled model (train's own final table)
+for b in 0.1 0.3 0.4; do $py -m l2b_nav eval --policy l2b_sarl --beta "$b" --stored --json "docs/eval/l2b_sarl_beta$b.json"; done
 $py -m l2b_nav sweep --out "$out" --export docs/sweep_fast
 $py -m l2b_nav report --paper docs/sweep_fast --out docs/report

@@ -185,11 +185,10 @@ def bundle(sweep_dir: Path, betas: list[float], models_dir: Path, record: Path |
             raise ValueError(f"--bundle {beta:g}: no finished L2B-SARL run at beta {beta:g} in {sweep_dir}")
         chosen[f"{beta:g}"] = {"chosen": ranked[0], "candidates": ranked}
     targets = {b: models_dir / bundled_model_path("l2b_sarl", float(b)).name for b in chosen}
-    for b, c in chosen.items():  # every choice installable before any is installed
-        _check_weights(sweep_dir, c["chosen"])
-        _check_keep(targets[b], c["chosen"], keep)
+    # every choice installable before any is installed
+    old = {b: _prepare(sweep_dir, c["chosen"], targets[b], keep) for b, c in chosen.items()}
     for b, c in chosen.items():
-        c["replaced"] = _install(sweep_dir, c["chosen"], targets[b], keep)
+        c["replaced"] = _install(sweep_dir, c["chosen"], targets[b], old[b], keep)
     out = {"rule": RULE, "sweep": str(sweep_dir), "betas": chosen}
     _record(record, sweep_dir, "betas", chosen)
     return out
@@ -203,19 +202,29 @@ def bundle_sarl(sweep_dir: Path, models_dir: Path, record: Path | None = None, k
     if not ranked:
         raise ValueError(f"--bundle-sarl: no finished SARL run in {sweep_dir}")
     target = models_dir / SARL_SWEEP_NAME
-    _check_weights(sweep_dir, ranked[0])
-    _check_keep(target, ranked[0], keep)
-    replaced = _install(sweep_dir, ranked[0], target, keep)
+    old = _prepare(sweep_dir, ranked[0], target, keep)
+    replaced = _install(sweep_dir, ranked[0], target, old, keep)
     chosen = {"chosen": ranked[0], "candidates": ranked, "installed_as": SARL_SWEEP_NAME, "replaced": replaced}
     _record(record, sweep_dir, "sarl", chosen)
     return {"rule": RULE, "sweep": str(sweep_dir), "sarl": chosen}
 
 
-def _check_weights(sweep_dir: Path, run: dict) -> None:
+def _prepare(sweep_dir: Path, run: dict, target: Path, keep: str | None) -> str | None:
+    """Check that ``run`` can be installed as ``target``: its weights are in the sweep folder and, with ``keep``,
+    the renamed copy of ``target`` would not overwrite other weights. Returns the sha256 of ``target`` when it
+    holds other weights than ``run``'s (None: no file, or the same weights)."""
     if not (sweep_dir / run["run"] / "model.pt").is_file():
         raise ValueError(f"the rule chooses {run['run']}, whose weights this sweep folder does not have (restored "
                          "archived: its export did not keep them): train it again (delete "
                          f"{sweep_dir / run['run']} and run the sweep) before bundling; nothing was installed")
+    old = file_sha256(target) if target.is_file() else None
+    if old == run["model_sha256"]:
+        return None
+    kept = None if old is None or keep is None else kept_path(target, keep)
+    if kept is not None and kept.is_file() and file_sha256(kept) != old:
+        raise ValueError(f"--bundle-keep {keep}: {kept} holds other weights than {target}; choose another suffix; "
+                         "nothing was installed")
+    return old
 
 
 def check_keep_suffix(keep: str | None) -> None:
@@ -228,27 +237,10 @@ def kept_path(target: Path, keep: str) -> Path:
     return target.with_name(f"{target.stem}_{keep}{target.suffix}")
 
 
-def _other_weights(target: Path, run: dict) -> str | None:
-    """The sha256 of ``target`` when it holds other weights than ``run``'s (None: no file, or the same)."""
-    if not target.is_file():
-        return None
-    sha = file_sha256(target)
-    return sha if sha != run["model_sha256"] else None
-
-
-def _check_keep(target: Path, run: dict, keep: str | None) -> None:
-    """With ``keep``, the renamed copy of ``target`` must not overwrite other weights."""
-    old = None if keep is None else _other_weights(target, run)
-    kept = None if old is None else kept_path(target, keep)
-    if kept is not None and kept.is_file() and file_sha256(kept) != old:
-        raise ValueError(f"--bundle-keep {keep}: {kept} holds other weights than {target}; choose another suffix; "
-                         "nothing was installed")
-
-
-def _install(sweep_dir: Path, run: dict, target: Path, keep: str | None = None) -> dict | None:
+def _install(sweep_dir: Path, run: dict, target: Path, old: str | None, keep: str | None = None) -> dict | None:
     """Copy a candidate's ``model.pt`` and ``model.json`` to ``target`` (+ .json), checking the copy's sha256.
-    Returns what ``target`` held before when it had other weights: its sha256 and, with ``keep``, where it went."""
-    old = _other_weights(target, run)
+    ``old``: what :func:`_prepare` found at ``target``. Returns what ``target`` held before when it had other
+    weights: its sha256 and, with ``keep``, where it went."""
     replaced = None if old is None else {"model_sha256": old, "kept_as": None}
     if replaced is not None and keep is not None:
         kept = kept_path(target, keep)
