@@ -778,6 +778,24 @@ def test_response_pooling_follows_the_model_unless_set(tmp_path):
         assert node.get_parameter("assumed_compliance").value == node.planner.compliance_prior == 1.0
 
 
+def test_stall_window_sets_the_planners_guard_live():
+    """stall_window (default 0 = off) reaches the planner at start, after a change and after a model switch; an
+    out-of-range value is refused with the old one kept."""
+    from l2b_nav.learn.planner import load_planner
+
+    with ros_context() as (ctx, ex):
+        node = PolicyNode(planner=load_planner("l2b_sarl", 0.2, num_threads=1), context=ctx,
+                          parameter_overrides=[Parameter("use_sim_time", value=False)])
+        ex.add_node(node)
+        assert node.get_parameter("stall_window").value == 0.0 == node.planner.stall_window
+        assert node.set_parameters([Parameter("stall_window", value=2.5)])[0].successful
+        assert node.planner.stall_window == 2.5
+        res = node.set_parameters([Parameter("stall_window", value=-1.0)])[0]
+        assert not res.successful and node.planner.stall_window == 2.5
+        assert node.set_parameters([Parameter("beta", value=0.4)])[0].successful  # a new model keeps the guard
+        assert node.planner.meta["beta"] == 0.4 and node.planner.stall_window == 2.5
+
+
 # -- end to end --------------------------------------------------------------------------------------
 def test_beep_reaches_crowd_sim_end_to_end_without_use_sim_time():
     """The card's commands: crowd_sim + policy with no extra flag (the policy follows /clock)."""

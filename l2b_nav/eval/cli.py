@@ -48,14 +48,28 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--response-pooling", type=float, default=None,
                    help="> 0: a pedestrian not yet beeped gets the crowd's mean observed response, the prior worth "
                         "this many observations; 0 = off (default: the model's)")
+    add_stall_window(p)
     p.add_argument("--env", type=Path, default=None, help="env YAML for the orca baseline (default config/env.yaml)")
     p.add_argument("--stored", action="store_true",
                    help="write the model's own final test table (measured by train on test cases 0..cases-1, kept "
                         "in its .json) with its sha256 instead of running it again; the request must match that table")
 
 
+def add_stall_window(p: argparse.ArgumentParser) -> None:
+    """``--stall-window``, the freezing-robot guard of the planner's decisions (eval and robustness)."""
+    p.add_argument("--stall-window", type=float, default=None, metavar="S",
+                   help="freezing-robot guard (learn.progress): after S seconds without 0.5 m of progress towards "
+                        "the goal, choose the best action that makes progress, among pedestrians who stand "
+                        "still; 0 = off (the default)")
+
+
+def stall_window_of(planner) -> float | None:
+    """The guard setting of a planner or of the planner an ablation wraps (None: a policy without one)."""
+    return getattr(getattr(planner, "planner", planner), "stall_window", None)
+
+
 def _load_trained(policy, beta, model, override=None, env_set=None, query_env=False, value_bound=None,
-                  response_tracking=None, compliance_prior=None, response_pooling=None):
+                  response_tracking=None, compliance_prior=None, response_pooling=None, stall_window=None):
     from ..learn.planner import load_planner
 
     if query_env and override:
@@ -80,6 +94,8 @@ def _load_trained(policy, beta, model, override=None, env_set=None, query_env=Fa
         planner.compliance_prior = compliance_prior
     if response_pooling is not None:
         planner.response_pooling = response_pooling
+    if stall_window is not None:
+        planner.stall_window = stall_window
     if query_env:
         from ..learn.query_env import QueryEnvPlanner
 
@@ -184,8 +200,11 @@ def stored_table(model: Path, humans: list[int], cases: int) -> dict:
             "wall_time_s": meta.get("final_eval_s")}
 
 
-def check_decision_knobs(value, pooling=None) -> None:
-    """--compliance-prior and --response-pooling, the planner's decision-time settings: one-line errors."""
+def check_decision_knobs(value, pooling=None, stall_window=None) -> None:
+    """--compliance-prior, --response-pooling and --stall-window, the planner's decision-time settings: one-line
+    errors."""
+    if stall_window is not None and not 0.0 <= stall_window <= 60.0:
+        raise ValueError(f"--stall-window={stall_window} is invalid: expected seconds in [0, 60] (0 = off, e.g. 2)")
     if value is not None and not 0.0 <= value <= 1.0:
         raise ValueError(f"--compliance-prior={value} is invalid: expected a number in [0, 1]")
     if pooling is not None and not 0.0 <= pooling < float("inf"):
@@ -210,19 +229,19 @@ def main(args: argparse.Namespace) -> int:
             env_cfg = env_cfg.replace(beta=args.beta)
         env_cfg = env_cfg.replace(**env_set)
         if args.value_bound is not None or args.response_tracking is not None or args.compliance_prior is not None \
-                or args.response_pooling is not None:
+                or args.response_pooling is not None or args.stall_window is not None:
             raise ValueError("--value-bound applies to a learned value (sarl, l2b_sarl), and so do "
-                             "--response-tracking, --compliance-prior and --response-pooling; the orca baseline "
-                             "has none")
+                             "--response-tracking, --compliance-prior, --response-pooling and --stall-window; the "
+                             "orca baseline has none")
         loader, largs = _orca, (env_cfg.to_dict(),)
         planner = _orca(env_cfg.to_dict())
         model = None
     else:
         if args.policy == "sarl" and args.beta is not None and args.model is None:
             raise ValueError("--beta selects an L2B-SARL model; SARL has no beep and one bundled model")
-        check_decision_knobs(args.compliance_prior, args.response_pooling)
+        check_decision_knobs(args.compliance_prior, args.response_pooling, args.stall_window)
         largs = (args.policy, args.beta, args.model, args.beep_override, env_set, args.query_env, args.value_bound,
-                 args.response_tracking, args.compliance_prior, args.response_pooling)
+                 args.response_tracking, args.compliance_prior, args.response_pooling, args.stall_window)
         planner = _load_trained(*largs)
         loader = _load_trained
         model = str(_model_file(args))
@@ -234,6 +253,7 @@ def main(args: argparse.Namespace) -> int:
                    "response_tracking": bool(getattr(planner, "response_tracking", False)),
                    "compliance_prior": getattr(planner, "compliance_prior", None),
                    "response_pooling": getattr(planner, "response_pooling", None),
+                   "stall_window": stall_window_of(planner),
                    "lookahead": "query_env" if args.query_env else "predictor",
                    "env_set": args.env_set, "stream": args.stream, "first_case": args.first_case,
                    "wall_time_s": round(time.time() - t0, 1)})

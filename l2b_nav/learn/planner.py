@@ -20,6 +20,7 @@ from ..sim.reward import return_bound
 from .features import FEATURE_LAYOUT, FEATURE_LAYOUT_RESPONSE, HUMAN_DIM, LAYOUTS, closest_only, rotate, to_tensors
 from .network import ValueNetwork
 from .predictor import predict
+from .progress import ProgressGuard, check_window
 from .response import ResponseTracker, check_pooling, default_ids
 
 FORMAT_VERSION = 1
@@ -89,7 +90,7 @@ class Planner:
     def __init__(self, net: ValueNetwork, env_cfg: EnvConfig, gamma: float = 0.9, closest_only: bool = False,
                  bf16: bool = False, meta: dict | None = None, predict_beep: bool = True,
                  value_bound: bool = False, response_tracking: bool = False, compliance_prior: float = 1.0,
-                 response_pooling: float = 0.0):
+                 response_pooling: float = 0.0, stall_window: float = 0.0):
         self.net = net.eval()
         self.gamma = gamma
         # per-pedestrian response estimate (learn.response): scales the predicted beep reaction and
@@ -102,6 +103,8 @@ class Planner:
         self.value_bound = value_bound  # clip V(s') to the return Eq. 6 still allows at t' (sim.reward.return_bound)
         self.bf16 = bf16
         self.meta = meta or {}
+        # the freezing-robot guard of single-robot decisions (learn.progress); 0 = off, as in training
+        self._guard = ProgressGuard(stall_window)
 
     @property
     def env_cfg(self) -> EnvConfig:
@@ -137,13 +140,25 @@ class Planner:
         check_pooling(value)
         self._tracker.pooling = float(value)
 
+    @property
+    def stall_window(self) -> float:
+        """Seconds without progress towards the goal after which :meth:`decide` forces progress in a quiet scene
+        (``learn.progress``); 0 = off."""
+        return self._guard.window
+
+    @stall_window.setter
+    def stall_window(self, value: float) -> None:
+        self._guard.window = check_window(value)
+        self._guard.reset()
+
     def new_tracker(self) -> ResponseTracker:
         """An independent response tracker with this planner's settings (one per robot / world)."""
         return ResponseTracker(self.env_cfg, self.compliance_prior, pooling=self.response_pooling)
 
     def reset(self) -> None:
-        """A new episode: forget every pedestrian's observed response to beeps."""
+        """A new episode: forget every pedestrian's observed response to beeps, and the robot's progress."""
         self._tracker.reset()
+        self._guard.reset()
 
     @property
     def policy(self) -> str:
@@ -203,6 +218,10 @@ class Planner:
         A deployed robot is never stopped at the time limit: past its last step (t_lim - dt) it
         plans as at that step, so the goal reward and the value bound stop falling (a no-op in
         the simulator, whose episodes end at t_lim)."""
+        return self._lookahead(robot, humans, mask, t, gain, verified)[0]
+
+    def _lookahead(self, robot, humans, mask, t, gain=None, verified=None):
+        """(:meth:`scores`, the predictor's :class:`~.predictor.Lookahead`)."""
         t = np.minimum(np.asarray(t, dtype=float), self.env_cfg.time_limit - self.env_cfg.time_step)
         look = predict(self.env_cfg, self.actions, robot, humans, mask, t, self.predict_beep, gain, verified)
         b, a = look.reward.shape
@@ -215,7 +234,7 @@ class Planner:
                        np.broadcast_to(mask[:, None, :], (b, a, n)).reshape(b * a, n), response).numpy().reshape(b, a)
         if self.value_bound:
             v = bounded_value(v, look.robot, t[:, None] + self.env_cfg.time_step, self.env_cfg, self.discount)
-        return look.reward + np.where(look.terminal, 0.0, self.discount * v)
+        return look.reward + np.where(look.terminal, 0.0, self.discount * v), look
 
     def act_batch(self, robot, humans, mask, t, epsilon: float = 0.0, rng: np.random.Generator | None = None,
                   gain: np.ndarray | None = None, verified: np.ndarray | None = None):
@@ -242,11 +261,31 @@ class Planner:
                 self._tracker.observe(humans, ids)
             g, ver = self._tracker.gains(ids)
             gain, verified = pad_humans_rows(g, h.shape[1], 1.0), pad_humans_rows(ver, h.shape[1], True)
-        k = int(self.act_batch(robot_state, h, m, np.array([t]), gain=gain, verified=verified)[0])
+        if self._guard.window > 0.0:
+            k = self._guarded_action(robot_state, humans, h, m, t, gain, verified, observe)
+        else:
+            k = int(self.act_batch(robot_state, h, m, np.array([t]), gain=gain, verified=verified)[0])
         vx, vy, beep = self.actions[k]
         if gain is not None and record:
             self._tracker.record(robot_state[0], humans, ids, float(vx), float(vy), bool(beep > 0.5))
         return Decision(float(vx), float(vy), bool(beep > 0.5), k)
+
+    def _guarded_action(self, robot_state, humans, h, m, t, gain, verified, observe: bool) -> int:
+        """The greedy action, or with the freezing-robot guard engaged in a quiet scene the best-scored one that
+        makes progress towards the goal without a predicted collision (``learn.progress``)."""
+        robot = robot_state[0]
+        if observe:
+            self._guard.observe(t, math.hypot(robot[5] - robot[0], robot[6] - robot[1]))
+        scores, look = self._lookahead(robot_state, h, m, np.array([t]), gain, verified)
+        scores = scores[0]
+        allowed = None
+        if self._guard.engaged:
+            nxt = look.robot[0]
+            reached = np.hypot(nxt[:, 5] - nxt[:, 0], nxt[:, 6] - nxt[:, 1]) < nxt[:, 4]
+            allowed = self._guard.allowed(robot, humans, nxt, look.terminal[0] & ~reached)
+        if allowed is None:
+            return int(np.argmax(scores))
+        return int(np.flatnonzero(allowed)[np.argmax(scores[allowed])])
 
     def record(self, robot_state: np.ndarray, humans: np.ndarray, vx: float, vy: float, beep: bool, ids=None) -> None:
         """The command actually sent after ``decide(..., record=False)``: whom its beep reached."""
@@ -308,8 +347,10 @@ def train_command(policy: str, beta: float | None, path: Path | None = None) -> 
 
 
 def load_planner(policy: str | None = "l2b_sarl", beta: float | None = 0.2, model_path: str | Path | None = None,
-                 num_threads: int | None = None, bf16: bool = False) -> Planner:
-    """Load a bundled model by (policy, beta) or a file; checks it matches this code."""
+                 num_threads: int | None = None, bf16: bool = False, stall_window: float = 0.0) -> Planner:
+    """Load a bundled model by (policy, beta) or a file; checks it matches this code. ``stall_window``: the
+    freezing-robot guard of :meth:`Planner.decide` (``learn.progress``; 0 = off)."""
+    check_window(stall_window)
     if num_threads is not None:
         if int(num_threads) < 1:
             raise ValueError(f"num_threads={num_threads} is invalid: expected an integer >= 1")
@@ -350,4 +391,6 @@ def load_planner(policy: str | None = "l2b_sarl", beta: float | None = 0.2, mode
     except Exception as exc:  # noqa: BLE001
         raise ModelError(f"model file {path} has weights that do not fit the network ({exc}); "
                          f"re-train with: {how}") from None
-    return Planner.from_meta(net, meta, bf16=bf16)
+    planner = Planner.from_meta(net, meta, bf16=bf16)
+    planner.stall_window = stall_window
+    return planner

@@ -1,0 +1,89 @@
+"""The freezing-robot guard: a decision-time check that the robot still makes progress towards its goal.
+
+The value network does not see time (Eq. 10), and far from the goal beside pedestrians who stand still (people
+who reached their own goals) its values for every action can lie within a few hundredths of each other. There the
+greedy choice can be to stop, and stopping leads back to the same state: the robot stands still until the time
+limit (the 1.6-3.0 % of N = 5 timeouts of docs/results.md §T; §W). The guard watches the distance to the goal
+at each observation. When it has fallen by less than ``progress`` metres over the last ``window`` seconds, the
+guard engages, and while it is engaged and every pedestrian within ``quiet_radius`` of the robot moves slower than
+``quiet_speed`` (a scene the one-step constant-velocity prediction gets right), the planner chooses the best-scored
+action among those that bring the robot closer to its goal and are not predicted to collide. If there is no such
+action, it keeps its own choice. The guard disengages once the robot is ``release`` metres closer than where it
+engaged. It never acts among moving pedestrians, where waiting for a gap may be right (there, forcing progress
+collided: docs/results.md §W).
+
+Only observations are used (the robot's position, its goal and the pedestrians' velocities), so the same code
+runs in the evaluator and in the ROS policy node. Training does not use it: it is a layer over the learnt
+decision, like a navigation stack's progress checker.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+#: the observations kept (at the 4 Hz of the models, 16 s)
+HISTORY = 64
+#: an action counts as progress if it brings the robot at least this much closer to its goal [m]
+MIN_STEP_PROGRESS = 0.05
+
+
+def check_window(window) -> float:
+    """``stall_window`` in seconds, 0 = off: a one-line error for anything else."""
+    if isinstance(window, bool) or not isinstance(window, (int, float)) or not 0.0 <= window <= 60.0 \
+            or math.isnan(window):
+        raise ValueError(f"stall_window={window!r} is invalid: expected seconds in [0, 60] (0 = off, e.g. 2.0)")
+    return float(window)
+
+
+class ProgressGuard:
+    """Progress towards the goal of one robot over one episode; ``window`` 0 switches it off."""
+
+    def __init__(self, window: float = 0.0, progress: float = 0.5, release: float = 1.0, quiet_radius: float = 3.0,
+                 quiet_speed: float = 0.3):
+        self.window = check_window(window)
+        self.progress, self.release = float(progress), float(release)
+        self.quiet_radius, self.quiet_speed = float(quiet_radius), float(quiet_speed)
+        self.reset()
+
+    def reset(self) -> None:
+        """A new episode (or a new goal): no history, not engaged."""
+        self._history: list[tuple[float, float]] = []  # (t, distance to the goal)
+        self._engaged_at: float | None = None  # distance to the goal when the guard engaged
+
+    @property
+    def engaged(self) -> bool:
+        return self._engaged_at is not None
+
+    def observe(self, t: float, d_goal: float) -> None:
+        """The robot is ``d_goal`` metres from its goal at time ``t``; a time before the last one starts afresh."""
+        if self.window <= 0.0:
+            return
+        if self._history and t < self._history[-1][0]:
+            self.reset()
+        self._history.append((float(t), float(d_goal)))
+        del self._history[:-HISTORY]
+        if self._engaged_at is not None:
+            if d_goal < self._engaged_at - self.release:
+                self._engaged_at = None
+            return
+        past = [d for tp, d in self._history if tp <= t - self.window + 1e-9]
+        if past and past[-1] - d_goal < self.progress:
+            self._engaged_at = float(d_goal)
+
+    def quiet(self, robot: np.ndarray, humans: np.ndarray) -> bool:
+        """No pedestrian of ``humans`` (N, 5) within ``quiet_radius`` of ``robot`` moves at ``quiet_speed`` or more."""
+        near = np.hypot(humans[:, 0] - robot[0], humans[:, 1] - robot[1]) < self.quiet_radius
+        return not bool((np.hypot(humans[near, 2], humans[near, 3]) >= self.quiet_speed).any())
+
+    def allowed(self, robot: np.ndarray, humans: np.ndarray, next_robot: np.ndarray,
+                collides: np.ndarray) -> np.ndarray | None:
+        """The actions the planner may choose now, (A,) bool, or None for all of them: while engaged in a quiet
+        scene, those whose predicted robot state ``next_robot`` (A, 10) is closer to the goal and that are not
+        predicted to collide (``collides`` (A,)); None where no action is both."""
+        if self._engaged_at is None or not self.quiet(robot, humans):
+            return None
+        d_now = math.hypot(robot[5] - robot[0], robot[6] - robot[1])
+        d_next = np.hypot(next_robot[:, 5] - next_robot[:, 0], next_robot[:, 6] - next_robot[:, 1])
+        ok = (d_next < d_now - MIN_STEP_PROGRESS) & ~collides
+        return ok if ok.any() else None

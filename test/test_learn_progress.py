@@ -1,0 +1,128 @@
+"""The freezing-robot guard (learn.progress) and its use in Planner.decide."""
+import numpy as np
+import pytest
+
+from l2b_nav.eval.runner import run_case
+from l2b_nav.learn.planner import load_planner
+from l2b_nav.learn.progress import ProgressGuard, check_window
+
+
+def robot_at(x, y, goal=(0.0, 4.0)):
+    return np.array([x, y, 0.0, 0.0, 0.3, goal[0], goal[1], 1.0, 0.0, 1.0])
+
+
+def test_engages_without_progress_and_releases_after_it():
+    g = ProgressGuard(window=2.0, progress=0.5, release=1.0)
+    for k in range(8):  # 1.75 s at 8 m: too early to judge
+        g.observe(0.25 * k, 8.0)
+    assert not g.engaged
+    g.observe(2.0, 7.7)  # 0.3 m in 2 s
+    assert g.engaged
+    g.observe(2.25, 7.0)  # 0.7 m closer than where it engaged: not yet released
+    assert g.engaged
+    g.observe(2.5, 6.6)
+    assert not g.engaged
+    g.observe(2.75, 6.35)  # 2 s ago it was 8 m away: progress enough
+    assert not g.engaged
+
+
+def test_progress_keeps_it_off_and_a_new_episode_clears_it():
+    g = ProgressGuard(window=2.0)
+    for k in range(20):
+        g.observe(0.25 * k, 8.0 - 0.25 * k)  # 1 m/s towards the goal
+    assert not g.engaged
+    for k in range(9):
+        g.observe(5.0 + 0.25 * k, 3.0)
+    assert g.engaged
+    g.observe(0.0, 8.0)  # time went back: another episode
+    assert not g.engaged and len(g._history) == 1
+
+
+def test_window_zero_is_off():
+    g = ProgressGuard(window=0.0)
+    for k in range(40):
+        g.observe(0.25 * k, 8.0)
+    assert not g.engaged
+    assert g.allowed(robot_at(0, -4), np.zeros((0, 5)), np.zeros((17, 10)), np.zeros(17, bool)) is None
+
+
+@pytest.mark.parametrize("bad", [-1.0, 61.0, float("nan"), "2", True])
+def test_bad_windows_are_rejected(bad):
+    with pytest.raises(ValueError, match="stall_window=.* is invalid"):
+        check_window(bad)
+
+
+def engaged_guard():
+    g = ProgressGuard(window=1.0)
+    for k in range(6):
+        g.observe(0.25 * k, 8.0)
+    assert g.engaged
+    return g
+
+
+def test_allows_only_safe_progress_in_a_quiet_scene():
+    g = engaged_guard()
+    robot = robot_at(0.0, -4.0)
+    humans = np.array([[0.0, -3.0, 0.01, 0.0, 0.3]])  # someone stands 1 m ahead, on the way to the goal
+    nxt = np.tile(robot, (3, 1))
+    nxt[:, 0:2] = [[0.0, -3.75], [0.25, -4.0], [-0.18, -3.82]]  # north (collides), east, north-west
+    collides = np.array([True, False, False])
+    assert g.allowed(robot, humans, nxt, collides).tolist() == [False, False, True]
+    assert g.allowed(robot, humans, nxt, np.ones(3, bool)) is None  # nothing safe: the planner keeps its choice
+
+
+def test_never_acts_among_moving_pedestrians():
+    g = engaged_guard()
+    robot = robot_at(0.0, -4.0)
+    walking = np.array([[1.5, -4.0, -1.0, 0.0, 0.3]])  # 1.5 m away, walking at 1 m/s
+    far = np.array([[5.0, -4.0, -1.0, 0.0, 0.3]])  # walking, but beyond the quiet radius
+    nxt = np.tile(robot, (1, 1))
+    nxt[0, 1] = -3.75
+    assert g.allowed(robot, walking, nxt, np.zeros(1, bool)) is None
+    assert g.allowed(robot, far, nxt, np.zeros(1, bool)).tolist() == [True]
+
+
+def test_bundled_model_freezes_without_the_guard_and_arrives_with_it():
+    """Test case 43 at N = 5 (docs/results.md §W): the bundled beta = 0.2 model stops beside a pedestrian standing
+    at their goal and waits until the time limit; with the guard it reaches its goal."""
+    plain = load_planner("l2b_sarl", 0.2)
+    cfg = plain.env_cfg.replace(num_humans=5)
+    frozen = run_case(plain, cfg, 43)
+    assert frozen.metrics.outcome == "timeout"
+    guarded = run_case(load_planner("l2b_sarl", 0.2, stall_window=2.0), cfg, 43)
+    assert guarded.metrics.outcome == "success"
+
+
+def test_guard_changes_nothing_until_it_engages():
+    """Step by step, a guarded planner decides as the plain one until its guard engages (then the plain one's
+    state is no longer the same)."""
+    plain, guarded = load_planner("l2b_sarl", 0.2), load_planner("l2b_sarl", 0.2, stall_window=2.0)
+    cfg = plain.env_cfg.replace(num_humans=10)
+    from l2b_nav.sim.scenario import case_rng, circle_crossing
+    from l2b_nav.sim.world import World
+
+    world = World(cfg, circle_crossing(cfg, case_rng("test", 1)))
+    plain.reset()
+    guarded.reset()
+    steps = 0
+    while not world.done and not guarded._guard.engaged:
+        r, h = world.robot_state(), world.human_states()
+        a, b = plain.decide(r, h, world.time), guarded.decide(r, h, world.time)
+        if guarded._guard.engaged:
+            break
+        assert (a.action, a.beep) == (b.action, b.beep)
+        world.step(a.vx, a.vy, a.beep)
+        steps += 1
+    assert steps >= 8
+
+
+def test_stall_window_setting():
+    p = load_planner("l2b_sarl", 0.2)
+    assert p.stall_window == 0.0
+    p.stall_window = 3.0
+    assert p.stall_window == 3.0
+    with pytest.raises(ValueError, match="stall_window=-1.0 is invalid"):
+        p.stall_window = -1.0
+    assert p.stall_window == 3.0
+    with pytest.raises(ValueError, match="stall_window=99 is invalid"):
+        load_planner("l2b_sarl", 0.2, stall_window=99)
