@@ -39,8 +39,20 @@ $py -m l2b_nav report --rank "$d"/selection/seed2_val.json "$d"/selection/seed2_
 grid --policy l2b_sarl --model "$old" --worlds bar --cases 500 --response-pooling 0.1 --json "$d/l2b_sarl_beta0.2_unpooled_pool0.1_bar.json"
 grid --policy l2b_sarl --model "$old" --worlds evac_c0.25 steer_c0.5 gaussian_c1.0 --cases 200 --response-pooling 0.1 \
      --json "$d/l2b_sarl_beta0.2_unpooled_pool0.1_held_out.json"
-# the bundled beta = 0.1 and 0.4 (the fast recipe's sweep, results §V) on the same test grid
-for b in 0.1 0.4; do grid --policy l2b_sarl --beta "$b" --worlds bar --cases 500 --json "$d/l2b_sarl_beta${b}_bar.json"; done
+# the bundled beta = 0.1, 0.3 and 0.4 (the fast recipe's sweep, results §V) on the same test grid
+for b in 0.1 0.3 0.4; do grid --policy l2b_sarl --beta "$b" --worlds bar --cases 500 --json "$d/l2b_sarl_beta${b}_bar.json"; done
+# the freezing-robot guard (results §W): its window chosen on validation among 1, 2 and 4 s (the bar, then mean
+# success, then the longer window), SARL with the same guard beside it, then the test grids of both
+for w in 1 2 4; do
+  grid --policy l2b_sarl --beta 0.2 --worlds bar --stream val --first-case 2000 --cases 200 --stall-window "$w" \
+       --json "$d/selection/fast_s0_stall${w}_val.json"
+done
+grid --policy sarl --worlds bar --stream val --first-case 2000 --cases 200 --stall-window 2 \
+     --json "$d/selection/sarl_stall2_val.json"
+grid --policy l2b_sarl --beta 0.2 --worlds bar --cases 500 --stall-window 2 --json "$d/l2b_sarl_beta0.2_stall2_bar.json"
+grid --policy sarl --worlds bar --cases 500 --stall-window 2 --json "$d/sarl_stall2.json"
+$py -m l2b_nav report "$d/l2b_sarl_beta0.2_stall2_bar.json" "$d/l2b_sarl_beta0.2_bar.json" "$d/sarl_stall2.json" \
+    --out "$d/stall_tables.md"
 $py -m l2b_nav report "$d"/*_bar.json "$d/sarl.json" --out "$d/bar_tables.md"
 # the four-seed comparison of results §P on validation: the recipe before pooling with pooling 0.1 at decision
 # time against the pooled recipe (seeds 0 and 2 of each are the files above and of §R⁗ / §S′; SWEEP dirs of

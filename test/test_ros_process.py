@@ -91,10 +91,34 @@ def test_launcher_lockstep_equals_offline_evaluator(tmp_path, model):
         assert e["time"] == pytest.approx(m.time) and e["path_length"] == pytest.approx(m.path_length, abs=1e-5)
 
 
+def test_launcher_passes_the_freezing_robot_guard(tmp_path):
+    """Test case 43 at N = 5, where the bundled beta = 0.2 model stops beside a pedestrian who stands still
+    (test_learn_progress): over ROS with --stall-window 2 it arrives, step for step as the guarded offline
+    evaluator."""
+    from l2b_nav.eval.runner import run_case
+    from l2b_nav.learn.planner import bundled_model_path, load_planner
+
+    out_json = tmp_path / "demo.json"
+    proc = subprocess.run([sys.executable, "-m", "l2b_nav", "demo", "--humans", "5", "--episodes", "1",
+                           "--first-case", "43", "--model", str(bundled_model_path("l2b_sarl", 0.2)),
+                           "--stall-window", "2", "--json", str(out_json), "--log-dir", str(tmp_path / "logs"),
+                           "--cmd-timeout", "20", "--timeout", "180"],
+                          capture_output=True, text=True, env=env_with_repo(), cwd=REPO, timeout=240)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    (e,) = json.loads(out_json.read_text())["episodes"]
+    planner = load_planner("l2b_sarl", 0.2, num_threads=1, stall_window=2.0)
+    m = run_case(planner, planner.env_cfg.replace(num_humans=5), 43).metrics
+    assert e["result"] == m.outcome == "success"
+    assert (e["steps"], e["beeps"], e["cmd_timeouts"]) == (m.steps, m.beeps, 0)
+
+
 def test_launcher_bad_argument_is_one_line(model):
     proc = subprocess.run([sys.executable, "-m", "l2b_nav", "demo", "--humans", "60", "--model", str(model)],
                           capture_output=True, text=True, env=env_with_repo(), cwd=REPO, timeout=120)
     assert proc.returncode == 2 and "--humans=60" in proc.stderr and "Traceback" not in proc.stderr
+    proc = subprocess.run([sys.executable, "-m", "l2b_nav", "demo", "--stall-window", "-1", "--model", str(model)],
+                          capture_output=True, text=True, env=env_with_repo(), cwd=REPO, timeout=120)
+    assert proc.returncode == 2 and "--stall-window=-1.0" in proc.stderr and "Traceback" not in proc.stderr
 
 
 def test_launcher_exits_non_zero_when_a_child_dies(tmp_path, model):

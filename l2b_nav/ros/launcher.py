@@ -34,6 +34,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--cmd-timeout", type=float, default=5.0,
                    help="crowd_sim's cmd_timeout in wall seconds (default 5)")
     p.add_argument("--threads", type=int, default=1, help="torch threads of the policy node (default 1)")
+    p.add_argument("--stall-window", type=float, default=0.0, metavar="S",
+                   help="the policy node's freezing-robot guard stall_window in seconds (default 0 = off)")
     p.add_argument("--plots", type=Path, default=None, help="write one trajectory figure per episode here")
     p.add_argument("--json", type=Path, default=None, help="write episode records and the summary here")
     p.add_argument("--log-dir", type=Path, default=None, help="children's logs (default: a temporary folder)")
@@ -56,6 +58,8 @@ def _check(args) -> None:
         raise ValueError(f"--cmd-timeout={args.cmd_timeout} is invalid: expected seconds in [0.01, 600]")
     if args.threads < 1:
         raise ValueError(f"--threads={args.threads} is invalid: expected an integer >= 1")
+    if not 0.0 <= args.stall_window <= 60.0:
+        raise ValueError(f"--stall-window={args.stall_window} is invalid: expected seconds in [0, 60] (0 = off)")
 
 
 def model_env(policy: str, beta: float, model: Path | None):
@@ -218,7 +222,8 @@ def run(args) -> int:
                               log_dir, args.verbose))
         children.append(Child("policy", node_argv("l2b_nav.ros.policy_node", [
             "-p", f"policy:={args.policy}", "-p", f"beta:={float(args.beta)!r}", "-p", f"model_path:={model_path}",
-            "-p", f"num_threads:={args.threads}", "-p", "use_sim_time:=true"]), log_dir, args.verbose))
+            "-p", f"num_threads:={args.threads}", "-p", f"stall_window:={float(args.stall_window)!r}",
+            "-p", "use_sim_time:=true"]), log_dir, args.verbose))
         while len(records) < args.episodes:
             executor.spin_once(timeout_sec=0.1)
             while printed < len(records):
