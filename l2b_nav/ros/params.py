@@ -165,7 +165,7 @@ POLICY_SPECS: dict[str, Spec] = {
                                  0.05, 2.0),
     "max_human_speed": Spec(float, "clouds without vx, vy: fastest plausible pedestrian [m/s] (associates "
                                    "detections between clouds)", 0.1, 10.0),
-    "stall_window": Spec(float, "freezing-robot guard [s, of the goal's time]: after this long without 0.5 m of "
+    "stall_window": Spec(float, "freezing-robot guard [s, ROS time]: after this long without 0.5 m of "
                                 "progress towards the goal, the planner takes the best action that makes progress "
                                 "without a predicted collision, while every pedestrian within 3 m stands still "
                                 "(l2b_nav.learn.progress); 0 = off", 0.0, 60.0),

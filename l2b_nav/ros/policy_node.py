@@ -149,8 +149,9 @@ class PolicyNode(Node):
         self.clock_timer = None
         if not self._sim_time_explicit:
             self.clock_timer = self.create_timer(CLOCK_CHECK_S, self._follow_clock, clock=self.steady)
-        clock = ("simulated time (use_sim_time set)" if self._sim_time() else "wall time (use_sim_time set)") \
-            if self._sim_time_explicit else "wall time, following /clock when a publisher of it appears"
+        sim = self._sim_time()
+        given = f"{'simulated' if sim else 'wall'} time (use_sim_time:={'true' if sim else 'false'} given)"
+        clock = given if self._sim_time_explicit else "wall time, following /clock when a publisher of it appears"
         self.get_logger().info(
             f"{self._model_line()} trigger={self.p['trigger']} control_rate={rate:g} Hz "
             f"cmd_vel_frame={self.p['cmd_vel_frame']} threads={self.p['num_threads']} clock: {clock}")
