@@ -74,6 +74,9 @@ def _load_trained(policy, beta, model, override=None, env_set=None, query_env=Fa
 
     if query_env and override:
         raise ValueError("--query-env and --beep-override cannot be combined")
+    if query_env and stall_window:
+        raise ValueError(f"--stall-window={stall_window} and --query-env cannot be combined: the guard works on the "
+                         "predictor's lookahead, --query-env scores actions in a copy of the simulator")
     if env_set and "beep" in env_set:
         raise ValueError(f"--env-set beep={env_set['beep']} is invalid: a trained model's action set is fixed; "
                          "use --beep-override never to suppress its beeps")
