@@ -56,6 +56,8 @@ def test_robustness_rejects_bad_values(capsys):
     assert "--stall-window; the orca baseline has none" in capsys.readouterr().err
     assert main(["eval", "--policy", "sarl", "--stall-window", "2", "--query-env", "--cases", "1"]) == 2
     assert "--stall-window=2.0 and --query-env cannot be combined" in capsys.readouterr().err
+    assert main(["eval", "--policy", "l2b_sarl", "--stored", "--stall-window", "2"]) == 2
+    assert "--stall-window asks for another evaluation" in capsys.readouterr().err
     assert main(["robustness", "--policy", "l2b_sarl", "--env-set", "beep=false", "--cases", "1"]) == 2
     assert "--beep-override never" in capsys.readouterr().err
     assert resolve_worlds(["bar", "evac_c1.0", "gaussian_c1.0"]) == BAR_WORLDS + ["gaussian_c1.0"]

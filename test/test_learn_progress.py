@@ -38,12 +38,27 @@ def test_progress_keeps_it_off_and_a_new_episode_clears_it():
     assert not g.engaged and len(g._history) == 1
 
 
+@pytest.mark.parametrize("rate, window", [(4, 20.0), (20, 4.0), (30, 2.5)])
+def test_engages_at_any_observation_rate(rate, window):
+    """The history spans the window in time, whatever the rate (a detector at 20-30 Hz, a 20 s window)."""
+    g = ProgressGuard(window=window)
+    k = 0
+    while k / rate < window - 0.2:
+        g.observe(k / rate, 8.0)
+        k += 1
+    assert not g.engaged
+    while k / rate < window + 0.2:
+        g.observe(k / rate, 8.0)
+        k += 1
+    assert g.engaged
+    assert len(g._history) <= rate * window + 2  # bounded by the window, not by the episode
+
+
 def test_window_zero_is_off():
     g = ProgressGuard(window=0.0)
     for k in range(40):
         g.observe(0.25 * k, 8.0)
-    assert not g.engaged
-    assert g.allowed(robot_at(0, -4), np.zeros((0, 5)), np.zeros((17, 10)), np.zeros(17, bool)) is None
+    assert not g.engaged and g._history == []  # off: it keeps nothing
 
 
 @pytest.mark.parametrize("bad", [-1.0, 61.0, float("nan"), "2", True])
@@ -69,6 +84,23 @@ def test_allows_only_safe_progress_in_a_quiet_scene():
     collides = np.array([True, False, False])
     assert g.allowed(robot, humans, nxt, collides).tolist() == [False, False, True]
     assert g.allowed(robot, humans, nxt, np.ones(3, bool)) is None  # nothing safe: the planner keeps its choice
+
+
+
+def test_an_arrival_that_collides_is_not_allowed():
+    """The world scores a collision before an arrival, so a step onto the goal through someone is a collision: the
+    planner passes the predictor's own collision flags (Lookahead.collided), not 'terminal and not arrived'."""
+    from l2b_nav.learn.predictor import predict
+
+    p = load_planner("l2b_sarl", 0.2)
+    robot = robot_at(0.0, 3.8)[None]  # 0.2 m from the goal (0, 4): every step north arrives
+    humans = np.array([[[0.0, 4.1, 0.0, 0.0, 0.3]]])  # someone stands on the goal
+    look = predict(p.env_cfg, p.actions, robot, humans, np.ones((1, 1), bool), np.array([5.0]))
+    north = int(np.flatnonzero((p.actions[:, 0] == 0) & (p.actions[:, 1] > 0) & (p.actions[:, 2] < 0.5))[0])
+    assert look.terminal[0, north] and look.collided[0, north]
+    g = engaged_guard()
+    allowed = g.allowed(robot[0], humans[0], look.robot[0], look.collided[0])
+    assert allowed is None or not allowed[north]
 
 
 def test_never_acts_among_moving_pedestrians():
@@ -114,6 +146,24 @@ def test_guard_changes_nothing_until_it_engages():
         world.step(a.vx, a.vy, a.beep)
         steps += 1
     assert steps >= 8
+
+
+def test_a_decision_that_observes_nothing_leaves_the_guard_as_it_was():
+    """decide(observe=False, record=False), the policy node's prewarm, changes no guard state."""
+    p = load_planner("l2b_sarl", 0.2, stall_window=1.0)
+    p.reset()
+    robot, humans = robot_at(0.0, -4.0), np.array([[3.0, 0.0, 0.0, 0.0, 0.3]])
+    for k in range(3):
+        p.decide(robot, humans, 0.25 * k)
+    before = (list(p._guard._history), p._guard._engaged_at)
+    for k in range(10):
+        p.decide(robot, humans, 1.0 + 0.25 * k, observe=False, record=False)
+    assert (list(p._guard._history), p._guard._engaged_at) == before
+    for k in range(3):  # observed, it engages: 1 s at the same distance
+        p.decide(robot, humans, 0.75 + 0.25 * k)
+    assert p._guard.engaged
+    p.reset()
+    assert not p._guard.engaged and p._guard._history == []
 
 
 def test_stall_window_setting():

@@ -784,10 +784,15 @@ def test_stall_window_sets_the_planners_guard_live():
     from l2b_nav.learn.planner import load_planner
 
     with ros_context() as (ctx, ex):
-        node = PolicyNode(planner=load_planner("l2b_sarl", 0.2, num_threads=1), context=ctx,
-                          parameter_overrides=[Parameter("use_sim_time", value=False)])
+        default = PolicyNode(planner=load_planner("l2b_sarl", 0.2, num_threads=1), context=ctx,
+                             parameter_overrides=[Parameter("use_sim_time", value=False)])
+        ex.add_node(default)
+        assert default.get_parameter("stall_window").value == 0.0 == default.planner.stall_window
+        planner = load_planner("l2b_sarl", 0.2, num_threads=1, stall_window=7.0)  # the node's value wins
+        node = PolicyNode(planner=planner, context=ctx, parameter_overrides=[
+            Parameter("use_sim_time", value=False), Parameter("stall_window", value=1.5)])
         ex.add_node(node)
-        assert node.get_parameter("stall_window").value == 0.0 == node.planner.stall_window
+        assert node.planner.stall_window == 1.5
         assert node.set_parameters([Parameter("stall_window", value=2.5)])[0].successful
         assert node.planner.stall_window == 2.5
         res = node.set_parameters([Parameter("stall_window", value=-1.0)])[0]

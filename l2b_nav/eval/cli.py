@@ -8,6 +8,7 @@ from pathlib import Path
 
 from .. import PACKAGE_DIR
 from ..cli_args import parse_key_values
+from ..learn.progress import check_window
 from ..provenance import file_sha256
 from ..sim.config import EnvConfig
 from .metrics import density_rows, format_table, summarize
@@ -167,6 +168,7 @@ def _main_stored(args: argparse.Namespace) -> int:
                                      ("--response-tracking", args.response_tracking),
                                      ("--compliance-prior", args.compliance_prior is not None),
                                      ("--response-pooling", args.response_pooling is not None),
+                                     ("--stall-window", bool(args.stall_window)),
                                      ("--stream val", args.stream != "test"), ("--first-case", args.first_case != 0),
                                      ("--policy orca", args.policy == "orca"), ("--plots", args.plots)) if on]
     if changed:
@@ -206,8 +208,12 @@ def stored_table(model: Path, humans: list[int], cases: int) -> dict:
 def check_decision_knobs(value, pooling=None, stall_window=None) -> None:
     """--compliance-prior, --response-pooling and --stall-window, the planner's decision-time settings: one-line
     errors."""
-    if stall_window is not None and not 0.0 <= stall_window <= 60.0:
-        raise ValueError(f"--stall-window={stall_window} is invalid: expected seconds in [0, 60] (0 = off, e.g. 2)")
+    if stall_window is not None:
+        try:
+            check_window(stall_window)
+        except ValueError:
+            raise ValueError(f"--stall-window={stall_window} is invalid: expected seconds in [0, 60] (0 = off, "
+                             "e.g. 2)") from None
     if value is not None and not 0.0 <= value <= 1.0:
         raise ValueError(f"--compliance-prior={value} is invalid: expected a number in [0, 1]")
     if pooling is not None and not 0.0 <= pooling < float("inf"):

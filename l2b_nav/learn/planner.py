@@ -280,9 +280,7 @@ class Planner:
         scores = scores[0]
         allowed = None
         if self._guard.engaged:
-            nxt = look.robot[0]
-            reached = np.hypot(nxt[:, 5] - nxt[:, 0], nxt[:, 6] - nxt[:, 1]) < nxt[:, 4]
-            allowed = self._guard.allowed(robot, humans, nxt, look.terminal[0] & ~reached)
+            allowed = self._guard.allowed(robot, humans, look.robot[0], look.collided[0])
         if allowed is None:
             return int(np.argmax(scores))
         return int(np.flatnonzero(allowed)[np.argmax(scores[allowed])])

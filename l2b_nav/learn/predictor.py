@@ -22,6 +22,7 @@ class Lookahead:
     humans: np.ndarray  # (B, A, N, 5) predicted human states
     reward: np.ndarray  # (B, A) R_e + R_s of the transition
     terminal: np.ndarray  # (B, A) predicted collision or arrival
+    collided: np.ndarray  # (B, A) predicted collision (the world scores a collision before an arrival)
 
 
 def predict(cfg: EnvConfig, actions: np.ndarray, robot: np.ndarray, humans: np.ndarray, mask: np.ndarray,
@@ -70,7 +71,8 @@ def predict(cfg: EnvConfig, actions: np.ndarray, robot: np.ndarray, humans: np.n
     next_robot[..., 0:2], next_robot[..., 2:4], next_robot[..., 4:] = new_pos, v_a, robot[:, None, 4:]
     next_humans = np.empty(h_pos.shape[:-1] + (5,))
     next_humans[..., 0:2], next_humans[..., 2:4], next_humans[..., 4] = h_pos + h_vel * dt, h_vel, radii
-    return Lookahead(next_robot, next_humans, r_e + r_s, reached | (d_t < 0))
+    collided = d_t < 0
+    return Lookahead(next_robot, next_humans, r_e + r_s, reached | collided, collided)
 
 
 def _surface(pos, v_a, h_pos, h_vel, radii, robot_radius, mask, dt) -> np.ndarray:

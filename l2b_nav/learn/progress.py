@@ -22,8 +22,6 @@ import math
 
 import numpy as np
 
-#: the observations kept (at the 4 Hz of the models, 16 s)
-HISTORY = 64
 #: an action counts as progress if it brings the robot at least this much closer to its goal [m]
 MIN_STEP_PROGRESS = 0.05
 
@@ -62,13 +60,15 @@ class ProgressGuard:
         if self._history and t < self._history[-1][0]:
             self.reset()
         self._history.append((float(t), float(d_goal)))
-        del self._history[:-HISTORY]
+        # keep the newest observation at least `window` old and all after it, whatever the observation rate
+        old = [k for k, (tp, _) in enumerate(self._history) if tp <= t - self.window + 1e-9]
+        if old:
+            del self._history[:old[-1]]
         if self._engaged_at is not None:
             if d_goal < self._engaged_at - self.release:
                 self._engaged_at = None
             return
-        past = [d for tp, d in self._history if tp <= t - self.window + 1e-9]
-        if past and past[-1] - d_goal < self.progress:
+        if old and self._history[0][1] - d_goal < self.progress:
             self._engaged_at = float(d_goal)
 
     def quiet(self, robot: np.ndarray, humans: np.ndarray) -> bool:

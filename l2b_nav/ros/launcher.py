@@ -19,6 +19,8 @@ from pathlib import Path
 
 import yaml
 
+from l2b_nav.learn.progress import check_window
+
 CHILD_STOP_S = 15.0  # wall seconds a child gets to exit after SIGINT before it is killed
 
 
@@ -58,8 +60,11 @@ def _check(args) -> None:
         raise ValueError(f"--cmd-timeout={args.cmd_timeout} is invalid: expected seconds in [0.01, 600]")
     if args.threads < 1:
         raise ValueError(f"--threads={args.threads} is invalid: expected an integer >= 1")
-    if not 0.0 <= args.stall_window <= 60.0:
-        raise ValueError(f"--stall-window={args.stall_window} is invalid: expected seconds in [0, 60] (0 = off)")
+    try:
+        check_window(args.stall_window)
+    except ValueError:
+        raise ValueError(f"--stall-window={args.stall_window} is invalid: expected seconds in [0, 60] "
+                         "(0 = off)") from None
 
 
 def model_env(policy: str, beta: float, model: Path | None):
