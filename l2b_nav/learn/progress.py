@@ -46,7 +46,7 @@ class ProgressGuard:
 
     def reset(self) -> None:
         """A new episode (or a new goal): no history, not engaged."""
-        self._history: list[tuple[float, float]] = []  # (t, distance to the goal)
+        self._history: list[tuple[float, float]] = []  # (t, distance to the goal), oldest first
         self._engaged_at: float | None = None  # distance to the goal when the guard engaged
 
     @property
@@ -61,14 +61,14 @@ class ProgressGuard:
             self.reset()
         self._history.append((float(t), float(d_goal)))
         # keep the newest observation at least `window` old and all after it, whatever the observation rate
-        old = [k for k, (tp, _) in enumerate(self._history) if tp <= t - self.window + 1e-9]
-        if old:
-            del self._history[:old[-1]]
+        cutoff = t - self.window + 1e-9
+        while len(self._history) > 1 and self._history[1][0] <= cutoff:
+            del self._history[0]
         if self._engaged_at is not None:
             if d_goal < self._engaged_at - self.release:
                 self._engaged_at = None
             return
-        if old and self._history[0][1] - d_goal < self.progress:
+        if self._history[0][0] <= cutoff and self._history[0][1] - d_goal < self.progress:
             self._engaged_at = float(d_goal)
 
     def quiet(self, robot: np.ndarray, humans: np.ndarray) -> bool:
