@@ -53,10 +53,13 @@ grid --policy l2b_sarl --beta 0.2 --worlds bar --cases 500 --stall-window 2 --js
 grid --policy sarl --worlds bar --cases 500 --stall-window 2 --json "$d/sarl_stall2.json"
 $py -m l2b_nav report "$d/l2b_sarl_beta0.2_stall2_bar.json" "$d/l2b_sarl_beta0.2_bar.json" "$d/sarl_stall2.json" \
     --out "$d/stall_tables.md"
-# a second model with and without the guard, on validation: the bundled beta = 0.1
-for w in 0 2; do
-  grid --policy l2b_sarl --beta 0.1 --worlds bar --stream val --first-case 2000 --cases 200 --stall-window "$w" \
-       --json "$d/selection/beta0.1$([ "$w" = 0 ] || echo _stall$w)_val.json"
+# the other bundled models with and without the guard, on validation: beta = 0.1, 0.3 and 0.4 (results §W; with
+# these the guard became the policy node's default)
+for b in 0.1 0.3 0.4; do
+  for w in 0 2; do
+    grid --policy l2b_sarl --beta "$b" --worlds bar --stream val --first-case 2000 --cases 200 --stall-window "$w" \
+         --json "$d/selection/beta$b$([ "$w" = 0 ] || echo _stall$w)_val.json"
+  done
 done
 $py -m l2b_nav report "$d"/*_bar.json "$d/sarl.json" --out "$d/bar_tables.md"
 # the four-seed comparison of results §P on validation: the recipe before pooling with pooling 0.1 at decision

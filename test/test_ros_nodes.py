@@ -104,6 +104,19 @@ def test_params_file_matches_env_yaml():
         assert type(sim[k]) is type(v), k
 
 
+def test_packaged_params_files_match_the_builtin_defaults():
+    """A node run from an install without config/ gets the same defaults as with it (e.g. the policy node's
+    freezing-robot guard, stall_window 2.0 = learn.progress.DEPLOYED_WINDOW)."""
+    from l2b_nav.learn.progress import DEPLOYED_WINDOW
+    from l2b_nav.ros.params import BUILTIN_POLICY_DEFAULTS, BUILTIN_SIM_DEFAULTS
+
+    for name, builtin in (("crowd_sim", BUILTIN_SIM_DEFAULTS), ("policy", BUILTIN_POLICY_DEFAULTS)):
+        packaged = yaml.safe_load((REPO / "config" / f"{name}.yaml").read_text())[name]["ros__parameters"]
+        for key, value in builtin.items():
+            assert packaged[key] == value and type(packaged[key]) is type(value), (name, key, packaged.get(key))
+    assert BUILTIN_POLICY_DEFAULTS["stall_window"] == DEPLOYED_WINDOW == 2.0
+
+
 def test_params_file_works_as_ros_params_file(tmp_path):
     data = yaml.safe_load((REPO / "config" / "crowd_sim.yaml").read_text())
     data["crowd_sim"]["ros__parameters"].update(num_humans=7, reaction="gaussian", cmd_timeout=3.5)
@@ -779,15 +792,15 @@ def test_response_pooling_follows_the_model_unless_set(tmp_path):
 
 
 def test_stall_window_sets_the_planners_guard_live():
-    """stall_window (default 0 = off) reaches the planner at start, after a change and after a model switch; an
-    out-of-range value is refused with the old one kept."""
+    """stall_window (default 2.0, learn.progress.DEPLOYED_WINDOW; 0 = off) reaches the planner at start, after a
+    change and after a model switch; an out-of-range value is refused with the old one kept."""
     from l2b_nav.learn.planner import load_planner
 
     with ros_context() as (ctx, ex):
         default = PolicyNode(planner=load_planner("l2b_sarl", 0.2, num_threads=1), context=ctx,
                              parameter_overrides=[Parameter("use_sim_time", value=False)])
         ex.add_node(default)
-        assert default.get_parameter("stall_window").value == 0.0 == default.planner.stall_window
+        assert default.get_parameter("stall_window").value == 2.0 == default.planner.stall_window
         planner = load_planner("l2b_sarl", 0.2, num_threads=1, stall_window=7.0)  # the node's value wins
         node = PolicyNode(planner=planner, context=ctx, parameter_overrides=[
             Parameter("use_sim_time", value=False), Parameter("stall_window", value=1.5)])

@@ -69,6 +69,7 @@ def test_bad_model_exits_with_path_and_train_command(tmp_path, kind):
 def test_launcher_lockstep_equals_offline_evaluator(tmp_path, model):
     from l2b_nav.eval.runner import run_case
     from l2b_nav.learn.planner import load_planner
+    from l2b_nav.learn.progress import DEPLOYED_WINDOW
 
     out_json = tmp_path / "demo.json"
     first = 40
@@ -82,7 +83,8 @@ def test_launcher_lockstep_equals_offline_evaluator(tmp_path, model):
     assert data["child_exit_codes"] == {"crowd_sim": 0, "policy": 0}
     eps = data["episodes"]
     assert [e["case"] for e in eps] == list(range(first, first + 10))
-    planner = load_planner(policy="l2b_sarl", model_path=model, num_threads=1)
+    # the demo's policy node runs with its default guard (stall_window 2.0); the evaluator has it asked for
+    planner = load_planner(policy="l2b_sarl", model_path=model, num_threads=1, stall_window=DEPLOYED_WINDOW)
     cfg = planner.env_cfg.replace(num_humans=10)
     for e in eps:
         m = run_case(planner, cfg, e["case"]).metrics

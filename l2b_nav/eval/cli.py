@@ -8,7 +8,8 @@ from pathlib import Path
 
 from .. import PACKAGE_DIR
 from ..cli_args import parse_key_values
-from ..learn.progress import check_window
+from ..learn.progress import DEPLOYED_WINDOW, check_window
+from ..learn.progress import summary as guard_summary
 from ..provenance import file_sha256
 from ..sim.config import EnvConfig
 from .metrics import density_rows, format_table, summarize
@@ -59,9 +60,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def add_stall_window(p: argparse.ArgumentParser) -> None:
     """``--stall-window``, the freezing-robot guard of the planner's decisions (eval and robustness)."""
     p.add_argument("--stall-window", type=float, default=None, metavar="S",
-                   help="freezing-robot guard (learn.progress): after S seconds without 0.5 m of progress towards "
-                        "the goal, choose the best action that makes progress, among pedestrians who stand "
-                        "still; 0 = off (the default)")
+                   help=f"freezing-robot guard (learn.progress): {guard_summary('S seconds')}; 0 = off (the default "
+                        f"here, as in training; the policy node and demo default to {DEPLOYED_WINDOW:g})")
 
 
 def stall_window_of(planner) -> float | None:

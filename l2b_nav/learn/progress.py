@@ -24,6 +24,19 @@ import numpy as np
 
 #: an action counts as progress if it brings the robot at least this much closer to its goal [m]
 MIN_STEP_PROGRESS = 0.05
+#: the window chosen on validation (docs/results.md §W) and the default of the policy node and of ``demo``;
+#: ``eval``, ``robustness`` and training keep 0 (off), so every table of docs/results.md stays reproducible
+DEPLOYED_WINDOW = 2.0
+#: the guard's thresholds (ProgressGuard's defaults): progress expected per window and release distance [m], the
+#: quiet scene's radius [m] and speed [m/s]
+PROGRESS, RELEASE, QUIET_RADIUS, QUIET_SPEED = 0.5, 1.0, 3.0, 0.3
+
+
+def summary(window: str = "this long") -> str:
+    """The guard in one sentence for help texts, with its thresholds."""
+    return (f"after {window} without {PROGRESS:g} m of progress towards the goal, while every pedestrian within "
+            f"{QUIET_RADIUS:g} m moves slower than {QUIET_SPEED:g} m/s, take the best-scored action that makes "
+            f"progress without a predicted collision, until {RELEASE:g} m closer")
 
 
 def check_window(window) -> float:
@@ -37,8 +50,8 @@ def check_window(window) -> float:
 class ProgressGuard:
     """Progress towards the goal of one robot over one episode; ``window`` 0 switches it off."""
 
-    def __init__(self, window: float = 0.0, progress: float = 0.5, release: float = 1.0, quiet_radius: float = 3.0,
-                 quiet_speed: float = 0.3):
+    def __init__(self, window: float = 0.0, progress: float = PROGRESS, release: float = RELEASE,
+                 quiet_radius: float = QUIET_RADIUS, quiet_speed: float = QUIET_SPEED):
         self.window = check_window(window)
         self.progress, self.release = float(progress), float(release)
         self.quiet_radius, self.quiet_speed = float(quiet_radius), float(quiet_speed)

@@ -19,7 +19,7 @@ from pathlib import Path
 
 import yaml
 
-from l2b_nav.learn.progress import check_window
+from l2b_nav.learn.progress import DEPLOYED_WINDOW, check_window
 
 CHILD_STOP_S = 15.0  # wall seconds a child gets to exit after SIGINT before it is killed
 
@@ -36,8 +36,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--cmd-timeout", type=float, default=5.0,
                    help="crowd_sim's cmd_timeout in wall seconds (default 5)")
     p.add_argument("--threads", type=int, default=1, help="torch threads of the policy node (default 1)")
-    p.add_argument("--stall-window", type=float, default=0.0, metavar="S",
-                   help="the policy node's freezing-robot guard stall_window in seconds (default 0 = off)")
+    p.add_argument("--stall-window", type=float, default=DEPLOYED_WINDOW, metavar="S",
+                   help=f"the policy node's freezing-robot guard stall_window in seconds, 0 = off (default "
+                        f"{DEPLOYED_WINDOW:g}, the node's own; eval's default is 0)")
     p.add_argument("--plots", type=Path, default=None, help="write one trajectory figure per episode here")
     p.add_argument("--json", type=Path, default=None, help="write episode records and the summary here")
     p.add_argument("--log-dir", type=Path, default=None, help="children's logs (default: a temporary folder)")

@@ -15,6 +15,8 @@ import yaml
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType
 from rclpy.exceptions import InvalidParameterTypeException, ParameterException
 
+from l2b_nav.learn.progress import DEPLOYED_WINDOW
+from l2b_nav.learn.progress import summary as guard_summary
 from l2b_nav.sim.config import BEEP_DISTANCES, BEEP_ZONES, MAX_HUMANS, REACTIONS, EnvConfig
 
 PACKAGE = "l2b_nav"
@@ -165,10 +167,9 @@ POLICY_SPECS: dict[str, Spec] = {
                                  0.05, 2.0),
     "max_human_speed": Spec(float, "clouds without vx, vy: fastest plausible pedestrian [m/s] (associates "
                                    "detections between clouds)", 0.1, 10.0),
-    "stall_window": Spec(float, "freezing-robot guard [s, ROS time]: after this long without 0.5 m of "
-                                "progress towards the goal, the planner takes the best action that makes progress "
-                                "without a predicted collision, while every pedestrian within 3 m stands still "
-                                "(l2b_nav.learn.progress); 0 = off", 0.0, 60.0),
+    "stall_window": Spec(float, f"freezing-robot guard [s, ROS time] (l2b_nav.learn.progress): {guard_summary()}; "
+                                f"0 = off; the default {DEPLOYED_WINDOW:g} is the window chosen in docs/results.md §W",
+                          0.0, 60.0),
 }
 
 #: Declared after the model is loaded: its default is the model's own compliance_prior.
@@ -191,7 +192,7 @@ BUILTIN_SIM_DEFAULTS = {"mode": "lockstep", "real_time_factor": 1.0, "episodes":
 BUILTIN_POLICY_DEFAULTS = {"policy": "l2b_sarl", "beta": 0.2, "model_path": "", "num_threads": 1,
                            "observation_timeout": 1.0, "latency_report_period": 30.0, "trigger": "auto",
                            "control_rate": 0.0, "prewarm": 0.005, "cmd_vel_frame": "body", "default_human_radius": 0.3,
-                           "max_human_speed": 2.0, "stall_window": 0.0}
+                           "max_human_speed": 2.0, "stall_window": DEPLOYED_WINDOW}
 
 
 def find_config(filename: str) -> Path | None:
