@@ -8,7 +8,7 @@ from pathlib import Path
 
 from .. import PACKAGE_DIR
 from ..cli_args import parse_key_values
-from ..learn.progress import DEPLOYED_WINDOW, check_window
+from ..learn.progress import DEPLOYED_WINDOW, FREE_RADIUS, check_tiebreak, check_window
 from ..learn.progress import summary as guard_summary
 from ..provenance import file_sha256
 from ..sim.config import EnvConfig
@@ -50,18 +50,22 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--response-pooling", type=float, default=None,
                    help="> 0: a pedestrian not yet beeped gets the crowd's mean observed response, the prior worth "
                         "this many observations; 0 = off (default: the model's)")
-    add_stall_window(p)
+    add_decision_guards(p)
     p.add_argument("--env", type=Path, default=None, help="env YAML for the orca baseline (default config/env.yaml)")
     p.add_argument("--stored", action="store_true",
                    help="write the model's own final test table (measured by train on test cases 0..cases-1, kept "
                         "in its .json) with its sha256 instead of running it again; the request must match that table")
 
 
-def add_stall_window(p: argparse.ArgumentParser) -> None:
-    """``--stall-window``, the freezing-robot guard of the planner's decisions (eval and robustness)."""
+def add_decision_guards(p: argparse.ArgumentParser) -> None:
+    """``--stall-window`` and ``--goal-tiebreak``, the layers of learn.progress over the planner's decisions (eval
+    and robustness)."""
     p.add_argument("--stall-window", type=float, default=None, metavar="S",
                    help=f"freezing-robot guard (learn.progress): {guard_summary('S seconds')}; 0 = off (the default "
                         f"here, as in training; the policy node and demo default to {DEPLOYED_WINDOW:g})")
+    p.add_argument("--goal-tiebreak", type=float, default=None, metavar="M",
+                   help=f"goal tie-break (learn.progress): where no pedestrian is within {FREE_RADIUS:g} m, take the "
+                        "action nearest the goal among those scoring within M of the best; 0 = off (the default)")
 
 
 def stall_window_of(planner) -> float | None:
@@ -69,8 +73,14 @@ def stall_window_of(planner) -> float | None:
     return getattr(getattr(planner, "planner", planner), "stall_window", None)
 
 
+def goal_tiebreak_of(planner) -> float | None:
+    """The goal tie-break margin of a planner or of the planner an ablation wraps (None: a policy without one)."""
+    return getattr(getattr(planner, "planner", planner), "goal_tiebreak", None)
+
+
 def _load_trained(policy, beta, model, override=None, env_set=None, query_env=False, value_bound=None,
-                  response_tracking=None, compliance_prior=None, response_pooling=None, stall_window=None):
+                  response_tracking=None, compliance_prior=None, response_pooling=None, stall_window=None,
+                  goal_tiebreak=None):
     from ..learn.planner import load_planner
 
     if query_env and override:
@@ -78,6 +88,9 @@ def _load_trained(policy, beta, model, override=None, env_set=None, query_env=Fa
     if query_env and stall_window:
         raise ValueError(f"--stall-window={stall_window} and --query-env cannot be combined: the guard works on the "
                          "predictor's lookahead, --query-env scores actions in a copy of the simulator")
+    if query_env and goal_tiebreak:
+        raise ValueError(f"--goal-tiebreak={goal_tiebreak} and --query-env cannot be combined: the tie-break works on "
+                         "the predictor's lookahead, --query-env scores actions in a copy of the simulator")
     if env_set and "beep" in env_set:
         raise ValueError(f"--env-set beep={env_set['beep']} is invalid: a trained model's action set is fixed; "
                          "use --beep-override never to suppress its beeps")
@@ -100,6 +113,8 @@ def _load_trained(policy, beta, model, override=None, env_set=None, query_env=Fa
         planner.response_pooling = response_pooling
     if stall_window is not None:
         planner.stall_window = stall_window
+    if goal_tiebreak is not None:
+        planner.goal_tiebreak = goal_tiebreak
     if query_env:
         from ..learn.query_env import QueryEnvPlanner
 
@@ -169,6 +184,7 @@ def _main_stored(args: argparse.Namespace) -> int:
                                      ("--compliance-prior", args.compliance_prior is not None),
                                      ("--response-pooling", args.response_pooling is not None),
                                      ("--stall-window", bool(args.stall_window)),
+                                     ("--goal-tiebreak", bool(args.goal_tiebreak)),
                                      ("--stream val", args.stream != "test"), ("--first-case", args.first_case != 0),
                                      ("--policy orca", args.policy == "orca"), ("--plots", args.plots)) if on]
     if changed:
@@ -205,9 +221,15 @@ def stored_table(model: Path, humans: list[int], cases: int) -> dict:
             "wall_time_s": meta.get("final_eval_s")}
 
 
-def check_decision_knobs(value, pooling=None, stall_window=None) -> None:
-    """--compliance-prior, --response-pooling and --stall-window, the planner's decision-time settings: one-line
-    errors."""
+def check_decision_knobs(value, pooling=None, stall_window=None, goal_tiebreak=None) -> None:
+    """--compliance-prior, --response-pooling, --stall-window and --goal-tiebreak, the planner's decision-time
+    settings: one-line errors."""
+    if goal_tiebreak is not None:
+        try:
+            check_tiebreak(goal_tiebreak)
+        except ValueError:
+            raise ValueError(f"--goal-tiebreak={goal_tiebreak} is invalid: expected a value margin in [0, 1] (0 = off, "
+                             "e.g. 0.01)") from None
     if stall_window is not None:
         try:
             check_window(stall_window)
@@ -238,19 +260,21 @@ def main(args: argparse.Namespace) -> int:
             env_cfg = env_cfg.replace(beta=args.beta)
         env_cfg = env_cfg.replace(**env_set)
         if args.value_bound is not None or args.response_tracking is not None or args.compliance_prior is not None \
-                or args.response_pooling is not None or args.stall_window is not None:
+                or args.response_pooling is not None or args.stall_window is not None \
+                or args.goal_tiebreak is not None:
             raise ValueError("--value-bound applies to a learned value (sarl, l2b_sarl), and so do "
-                             "--response-tracking, --compliance-prior, --response-pooling and --stall-window; the "
-                             "orca baseline has none")
+                             "--response-tracking, --compliance-prior, --response-pooling, --stall-window and "
+                             "--goal-tiebreak; the orca baseline has none")
         loader, largs = _orca, (env_cfg.to_dict(),)
         planner = _orca(env_cfg.to_dict())
         model = None
     else:
         if args.policy == "sarl" and args.beta is not None and args.model is None:
             raise ValueError("--beta selects an L2B-SARL model; SARL has no beep and one bundled model")
-        check_decision_knobs(args.compliance_prior, args.response_pooling, args.stall_window)
+        check_decision_knobs(args.compliance_prior, args.response_pooling, args.stall_window, args.goal_tiebreak)
         largs = (args.policy, args.beta, args.model, args.beep_override, env_set, args.query_env, args.value_bound,
-                 args.response_tracking, args.compliance_prior, args.response_pooling, args.stall_window)
+                 args.response_tracking, args.compliance_prior, args.response_pooling, args.stall_window,
+                 args.goal_tiebreak)
         planner = _load_trained(*largs)
         loader = _load_trained
         model = str(_model_file(args))
@@ -262,7 +286,7 @@ def main(args: argparse.Namespace) -> int:
                    "response_tracking": bool(getattr(planner, "response_tracking", False)),
                    "compliance_prior": getattr(planner, "compliance_prior", None),
                    "response_pooling": getattr(planner, "response_pooling", None),
-                   "stall_window": stall_window_of(planner),
+                   "stall_window": stall_window_of(planner), "goal_tiebreak": goal_tiebreak_of(planner),
                    "lookahead": "query_env" if args.query_env else "predictor",
                    "env_set": args.env_set, "stream": args.stream, "first_case": args.first_case,
                    "wall_time_s": round(time.time() - t0, 1)})

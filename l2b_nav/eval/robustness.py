@@ -16,9 +16,10 @@ from pathlib import Path
 from .cli import (
     _load_trained,
     _parse_env_set,
-    add_stall_window,
+    add_decision_guards,
     check_decision_knobs,
     evaluate,
+    goal_tiebreak_of,
     provenance,
     stall_window_of,
 )
@@ -59,7 +60,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--response-pooling", type=float, default=None,
                    help="> 0: a pedestrian not yet beeped gets the crowd's mean observed response "
                         "(default: the model's)")
-    add_stall_window(p)
+    add_decision_guards(p)
     p.add_argument("--beep-override", choices=("never", "front"), default=None,
                    help="ablation: suppress every beep, or beep whenever someone is in the front half-disc")
     p.add_argument("--workers", type=int, default=None, help="processes (default: all cores)")
@@ -88,7 +89,7 @@ def main(args: argparse.Namespace) -> int:
     extra = _parse_env_set(args.env_set)
     if "beep" in extra:
         raise ValueError(f"--env-set beep={extra['beep']} is invalid: use --beep-override never to suppress beeps")
-    check_decision_knobs(args.compliance_prior, args.response_pooling, args.stall_window)
+    check_decision_knobs(args.compliance_prior, args.response_pooling, args.stall_window, args.goal_tiebreak)
     if args.policy == "sarl" and args.beta is not None and args.model is None:
         raise ValueError("--beta selects an L2B-SARL model; SARL has no beep and one bundled model")
     from ..learn.planner import bundled_model_path
@@ -96,7 +97,8 @@ def main(args: argparse.Namespace) -> int:
     model = args.model if args.model else bundled_model_path(args.policy, args.beta)
     model = model / "model.pt" if Path(model).is_dir() else model
     base = _load_trained(args.policy, args.beta, args.model, args.beep_override, None, False, None,
-                         args.response_tracking, args.compliance_prior, args.response_pooling, args.stall_window)
+                         args.response_tracking, args.compliance_prior, args.response_pooling, args.stall_window,
+                         args.goal_tiebreak)
     beeps = base.env_cfg.beep and args.beep_override != "never"
     out = {"policy": args.policy, "beta": base.env_cfg.beta if args.policy == "l2b_sarl" else None,
            "model": str(model), **provenance(str(model)), "stream": args.stream, "first_case": args.first_case,
@@ -104,7 +106,7 @@ def main(args: argparse.Namespace) -> int:
            "response_tracking": bool(getattr(base, "response_tracking", False)),
            "compliance_prior": getattr(base, "compliance_prior", None),
            "response_pooling": getattr(base, "response_pooling", None), "stall_window": stall_window_of(base),
-           "worlds": {}}
+           "goal_tiebreak": goal_tiebreak_of(base), "worlds": {}}
     done: dict[tuple, dict] = {}
     for name in names:
         env_set = {**WORLDS[name][0], **extra}
@@ -115,7 +117,8 @@ def main(args: argparse.Namespace) -> int:
             note = f"same episodes as {done[key]['name']} (the policy never beeps)"
         else:
             largs = (args.policy, args.beta, args.model, args.beep_override, env_set, False, None,
-                     args.response_tracking, args.compliance_prior, args.response_pooling, args.stall_window)
+                     args.response_tracking, args.compliance_prior, args.response_pooling, args.stall_window,
+                     args.goal_tiebreak)
             table = evaluate(_load_trained, largs, args.humans, args.cases, args.first_case, args.workers,
                              args.stream)
             note = None

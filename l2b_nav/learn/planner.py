@@ -20,7 +20,7 @@ from ..sim.reward import return_bound
 from .features import FEATURE_LAYOUT, FEATURE_LAYOUT_RESPONSE, HUMAN_DIM, LAYOUTS, closest_only, rotate, to_tensors
 from .network import ValueNetwork
 from .predictor import predict
-from .progress import ProgressGuard, check_window
+from .progress import ProgressGuard, check_tiebreak, check_window, free, goal_tiebreak
 from .response import ResponseTracker, check_pooling, default_ids
 
 FORMAT_VERSION = 1
@@ -90,7 +90,7 @@ class Planner:
     def __init__(self, net: ValueNetwork, env_cfg: EnvConfig, gamma: float = 0.9, closest_only: bool = False,
                  bf16: bool = False, meta: dict | None = None, predict_beep: bool = True,
                  value_bound: bool = False, response_tracking: bool = False, compliance_prior: float = 1.0,
-                 response_pooling: float = 0.0, stall_window: float = 0.0):
+                 response_pooling: float = 0.0, stall_window: float = 0.0, goal_tiebreak: float = 0.0):
         self.net = net.eval()
         self.gamma = gamma
         # per-pedestrian response estimate (learn.response): scales the predicted beep reaction and
@@ -105,6 +105,7 @@ class Planner:
         self.meta = meta or {}
         # the freezing-robot guard of single-robot decisions (learn.progress); 0 = off, as in training
         self._guard = ProgressGuard(stall_window)
+        self._tiebreak = check_tiebreak(goal_tiebreak)  # the goal tie-break in free space (learn.progress); 0 = off
 
     @property
     def env_cfg(self) -> EnvConfig:
@@ -150,6 +151,16 @@ class Planner:
     def stall_window(self, value: float) -> None:
         self._guard.window = check_window(value)
         self._guard.reset()
+
+    @property
+    def goal_tiebreak(self) -> float:
+        """Value margin within which :meth:`decide` takes the action nearest the goal where nobody is near
+        (``learn.progress``); 0 = off."""
+        return self._tiebreak
+
+    @goal_tiebreak.setter
+    def goal_tiebreak(self, value: float) -> None:
+        self._tiebreak = check_tiebreak(value)
 
     def new_tracker(self) -> ResponseTracker:
         """An independent response tracker with this planner's settings (one per robot / world)."""
@@ -261,7 +272,7 @@ class Planner:
                 self._tracker.observe(humans, ids)
             g, ver = self._tracker.gains(ids)
             gain, verified = pad_humans_rows(g, h.shape[1], 1.0), pad_humans_rows(ver, h.shape[1], True)
-        if self._guard.window > 0.0:
+        if self._guard.window > 0.0 or self._tiebreak > 0.0:
             k = self._guarded_action(robot_state, humans, h, m, t, gain, verified, observe)
         else:
             k = int(self.act_batch(robot_state, h, m, np.array([t]), gain=gain, verified=verified)[0])
@@ -272,7 +283,8 @@ class Planner:
 
     def _guarded_action(self, robot_state, humans, h, m, t, gain, verified, observe: bool) -> int:
         """The greedy action, or with the freezing-robot guard engaged in a quiet scene the best-scored one that
-        makes progress towards the goal without a predicted collision (``learn.progress``)."""
+        makes progress towards the goal without a predicted collision; with the goal tie-break on and nobody near,
+        the one of these nearest the goal among those within its margin of the best (``learn.progress``)."""
         robot = robot_state[0]
         if observe:
             self._guard.observe(t, math.hypot(robot[5] - robot[0], robot[6] - robot[1]))
@@ -281,9 +293,10 @@ class Planner:
         allowed = None
         if self._guard.engaged:
             allowed = self._guard.allowed(robot, humans, look.robot[0], look.collided[0])
-        if allowed is None:
-            return int(np.argmax(scores))
-        return int(np.flatnonzero(allowed)[np.argmax(scores[allowed])])
+        candidates = np.arange(scores.size) if allowed is None else np.flatnonzero(allowed)
+        if self._tiebreak > 0.0 and free(robot, humans):
+            return goal_tiebreak(candidates, scores, look.robot[0], self._tiebreak)
+        return int(candidates[np.argmax(scores[candidates])])
 
     def record(self, robot_state: np.ndarray, humans: np.ndarray, vx: float, vy: float, beep: bool, ids=None) -> None:
         """The command actually sent after ``decide(..., record=False)``: whom its beep reached."""
@@ -345,10 +358,13 @@ def train_command(policy: str, beta: float | None, path: Path | None = None) -> 
 
 
 def load_planner(policy: str | None = "l2b_sarl", beta: float | None = 0.2, model_path: str | Path | None = None,
-                 num_threads: int | None = None, bf16: bool = False, stall_window: float = 0.0) -> Planner:
+                 num_threads: int | None = None, bf16: bool = False, stall_window: float = 0.0,
+                 goal_tiebreak: float = 0.0) -> Planner:
     """Load a bundled model by (policy, beta) or a file; checks it matches this code. ``stall_window``: the
-    freezing-robot guard of :meth:`Planner.decide` (``learn.progress``; 0 = off)."""
+    freezing-robot guard of :meth:`Planner.decide`, ``goal_tiebreak`` its goal tie-break (``learn.progress``;
+    0 = off)."""
     check_window(stall_window)
+    check_tiebreak(goal_tiebreak)
     if num_threads is not None:
         if int(num_threads) < 1:
             raise ValueError(f"num_threads={num_threads} is invalid: expected an integer >= 1")
@@ -391,4 +407,5 @@ def load_planner(policy: str | None = "l2b_sarl", beta: float | None = 0.2, mode
                          f"re-train with: {how}") from None
     planner = Planner.from_meta(net, meta, bf16=bf16)
     planner.stall_window = stall_window
+    planner.goal_tiebreak = goal_tiebreak
     return planner

@@ -12,8 +12,15 @@ action, it keeps its own choice. The guard disengages once the robot is ``releas
 engaged. It never acts among moving pedestrians, where waiting for a gap may be right (there, forcing progress
 collided: docs/results.md §W).
 
-Only observations are used (the robot's position, its goal and the pedestrians' velocities), so the same code
-runs in the evaluator and in the ROS policy node. Training does not use it: it is a layer over the learnt
+The goal tie-break (``goal_tiebreak``, a margin of the lookahead value; 0 = off) is the same idea where nobody is
+near: when no pedestrian's centre is within ``FREE_RADIUS`` of the robot's, the planner takes, among the actions
+that score within the margin of the best one (and that the guard allows, if it is engaged), the one whose
+predicted next position is nearest the goal. The value network's scores of nearby headings differ by thousandths
+there, and the greedy choice wanders: a fifth of a second at N = 5 (docs/results.md §W). Among people the same
+margins decide how cautious the robot is, and the tie-break never acts there (where it did, it collided).
+
+Only observations are used (the robot's position, its goal and the pedestrians' positions and velocities), so the
+same code runs in the evaluator and in the ROS policy node. Training does not use it: it is a layer over the learnt
 decision, like a navigation stack's progress checker.
 """
 from __future__ import annotations
@@ -30,6 +37,34 @@ DEPLOYED_WINDOW = 2.0
 #: the guard's thresholds (ProgressGuard's defaults): progress expected per window and release distance [m], the
 #: quiet scene's radius [m] and speed [m/s]
 PROGRESS, RELEASE, QUIET_RADIUS, QUIET_SPEED = 0.5, 1.0, 3.0, 0.3
+
+
+#: the goal tie-break acts only where no pedestrian's centre is within this distance of the robot's [m]
+FREE_RADIUS = 2.0
+
+
+def check_tiebreak(margin) -> float:
+    """``goal_tiebreak``, a margin of the lookahead value in [0, 1], 0 = off: a one-line error for anything else."""
+    if isinstance(margin, bool) or not isinstance(margin, (int, float)) or not 0.0 <= margin <= 1.0 \
+            or math.isnan(margin):
+        raise ValueError(f"goal_tiebreak={margin!r} is invalid: expected a value margin in [0, 1] (0 = off, "
+                         "e.g. 0.01)")
+    return float(margin)
+
+
+def free(robot: np.ndarray, humans: np.ndarray, radius: float = FREE_RADIUS) -> bool:
+    """No pedestrian of ``humans`` (N, 5) has its centre within ``radius`` of ``robot``'s."""
+    return not bool((np.hypot(humans[:, 0] - robot[0], humans[:, 1] - robot[1]) < radius).any())
+
+
+def goal_tiebreak(candidates: np.ndarray, scores: np.ndarray, next_robot: np.ndarray, margin: float) -> int:
+    """Among the action indices ``candidates`` whose ``scores`` (A,) lie within ``margin`` of their best, the one
+    whose predicted robot state ``next_robot`` (A, 10) is nearest its goal; equal distances (a beep and its silent
+    twin): the higher score."""
+    s = scores[candidates]
+    near = candidates[s >= s.max() - margin]
+    d = np.hypot(next_robot[near, 5] - next_robot[near, 0], next_robot[near, 6] - next_robot[near, 1])
+    return int(near[np.lexsort((-scores[near], np.round(d, 9)))[0]])
 
 
 def summary(window: str = "this long") -> str:
