@@ -16,6 +16,7 @@ policy:
     default_human_radius: 0.3    # m, for /humans clouds without a radius field
     max_human_speed: 2.0         # m/s, clouds without vx, vy: association gate between clouds
     stall_window: 2.0            # s; freezing-robot guard (l2b_nav.learn.progress): force progress after this long without it, among pedestrians who stand still; 0 = off; live (2.0: docs/results.md §W)
+    goal_tiebreak: 0.01          # value margin; goal tie-break (l2b_nav.learn.progress): where nobody is within 2 m, the action nearest the goal among those within this margin of the best; 0 = off; live (0.01: docs/results.md §W)
     # assumed_compliance: default = the model's compliance_prior (0.0 .. 1.0); set it to override
     # response_pooling: default = the model's response_pooling (0.1 for the bundled L2B-SARL; 0 = off); > 0 learns the crowd's compliance
     use_sim_time: true           # crowd_sim stamps with simulated time and publishes /clock

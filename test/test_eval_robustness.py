@@ -20,7 +20,7 @@ def test_robustness_grid_json(tmp_path):
     data = json.loads(out.read_text())
     model = bundled_model_path("l2b_sarl", 0.2)
     assert data["model_sha256"] == sha(model) and data["commit"]
-    assert data["stall_window"] == 0.0  # the guard is off unless asked for
+    assert data["stall_window"] == 0.0 == data["goal_tiebreak"]  # the guard and the tie-break: off unless asked for
     assert list(data["worlds"]) == ["evac_c1.0", "nobody_c0.0"]
     for name, world in data["worlds"].items():
         assert world["env_set"] == WORLDS[name][0]
@@ -53,11 +53,19 @@ def test_robustness_rejects_bad_values(capsys):
     assert main(["eval", "--policy", "sarl", "--stall-window", "100", "--cases", "1"]) == 2
     assert "--stall-window=100.0 is invalid" in capsys.readouterr().err
     assert main(["eval", "--policy", "orca", "--stall-window", "2", "--cases", "1"]) == 2
-    assert "--stall-window; the orca baseline has none" in capsys.readouterr().err
+    assert "--stall-window: a setting of a learned value (sarl, l2b_sarl)" in capsys.readouterr().err
     assert main(["eval", "--policy", "sarl", "--stall-window", "2", "--query-env", "--cases", "1"]) == 2
     assert "--stall-window=2.0 and --query-env cannot be combined" in capsys.readouterr().err
     assert main(["eval", "--policy", "l2b_sarl", "--stored", "--stall-window", "2"]) == 2
     assert "--stall-window asks for another evaluation" in capsys.readouterr().err
+    assert main(["robustness", "--policy", "l2b_sarl", "--goal-tiebreak", "1.5", "--cases", "1"]) == 2
+    assert "--goal-tiebreak=1.5 is invalid" in capsys.readouterr().err
+    assert main(["eval", "--policy", "orca", "--goal-tiebreak", "0.01", "--cases", "1"]) == 2
+    assert "--goal-tiebreak: a setting of a learned value" in capsys.readouterr().err
+    assert main(["eval", "--policy", "sarl", "--goal-tiebreak", "0.01", "--query-env", "--cases", "1"]) == 2
+    assert "--goal-tiebreak=0.01 and --query-env cannot be combined" in capsys.readouterr().err
+    assert main(["eval", "--policy", "l2b_sarl", "--stored", "--goal-tiebreak", "0.01"]) == 2
+    assert "--goal-tiebreak asks for another evaluation" in capsys.readouterr().err
     assert main(["robustness", "--policy", "l2b_sarl", "--env-set", "beep=false", "--cases", "1"]) == 2
     assert "--beep-override never" in capsys.readouterr().err
     assert resolve_worlds(["bar", "evac_c1.0", "gaussian_c1.0"]) == BAR_WORLDS + ["gaussian_c1.0"]
@@ -72,6 +80,9 @@ def test_eval_json_names_the_model_by_sha256(tmp_path):
     assert main(["eval", "--policy", "sarl", "--humans", "5", "--cases", "1", "--workers", "1", "--stall-window", "2",
                  "--json", str(out)]) == 0
     assert json.loads(out.read_text())["stall_window"] == 2.0
+    assert main(["eval", "--policy", "sarl", "--humans", "5", "--cases", "1", "--workers", "1", "--goal-tiebreak",
+                 "0.01", "--json", str(out)]) == 0
+    assert json.loads(out.read_text())["goal_tiebreak"] == 0.01
     assert data["5"]["crowd_delay"] == 0.0 and data["5"]["reactions"] == 0.0  # SARL never beeps
 
 

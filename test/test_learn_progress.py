@@ -1,10 +1,10 @@
-"""The freezing-robot guard (learn.progress) and its use in Planner.decide."""
+"""The freezing-robot guard and the goal tie-break (learn.progress), and their use in Planner.decide."""
 import numpy as np
 import pytest
 
 from l2b_nav.eval.runner import run_case
 from l2b_nav.learn.planner import load_planner
-from l2b_nav.learn.progress import ProgressGuard, check_window
+from l2b_nav.learn.progress import FREE_RADIUS, ProgressGuard, check_tiebreak, check_window, free, goal_tiebreak
 
 
 def robot_at(x, y, goal=(0.0, 4.0)):
@@ -176,3 +176,58 @@ def test_stall_window_setting():
     assert p.stall_window == 3.0
     with pytest.raises(ValueError, match="stall_window=99 is invalid"):
         load_planner("l2b_sarl", 0.2, stall_window=99)
+
+
+# -- the goal tie-break ---------------------------------------------------------------------------------------------
+
+def test_goal_tiebreak_takes_the_nearest_to_the_goal_within_the_margin():
+    scores = np.array([0.50, 0.495, 0.48, 0.499])
+    # predicted robot states: x, y at 0, 1 and the goal (0, 4) at 5, 6; distances to the goal 3.0, 2.5, 1.0, 2.5
+    nxt = np.array([robot_at(0.0, y) for y in (1.0, 1.5, 3.0, 1.5)])
+    every = np.arange(4)
+    assert goal_tiebreak(every, scores, nxt, 0.0) == 0  # margin 0: the greedy choice
+    assert goal_tiebreak(every, scores, nxt, 0.01) == 3  # 1 and 3 equally near: the higher score
+    assert goal_tiebreak(every, scores, nxt, 0.05) == 2
+    assert goal_tiebreak(np.array([0, 1]), scores, nxt, 0.05) == 1  # only among the candidates
+
+
+def test_free_space_is_about_centres_within_the_radius():
+    robot = robot_at(0.0, 0.0)
+    assert free(robot, np.zeros((0, 5)))
+    assert free(robot, np.array([[FREE_RADIUS + 0.01, 0.0, 0.0, 0.0, 0.3]]))
+    assert not free(robot, np.array([[0.0, FREE_RADIUS - 0.01, 1.0, 0.0, 0.3]]))
+
+
+def test_goal_tiebreak_heads_at_the_goal_in_an_empty_scene_and_leaves_crowded_ones_alone():
+    plain, tie = load_planner("l2b_sarl", 0.2), load_planner("l2b_sarl", 0.2, goal_tiebreak=1.0)
+    robot = robot_at(0.0, -4.0)
+    d = tie.decide(robot, np.zeros((0, 5)), 0.0)  # every action ties at margin 1: straight at the goal
+    assert (d.vx, d.vy) == pytest.approx((0.0, 1.0), abs=1e-9)
+    near = np.array([[0.8, -3.0, -0.5, 0.2, 0.3], [-1.0, -2.5, 0.3, -0.4, 0.3]])  # within 2 m: greedy as plain
+    for t in (0.0, 0.25, 0.5):
+        a, b = plain.decide(robot, near, t), tie.decide(robot, near, t)
+        assert (a.action, a.beep) == (b.action, b.beep)
+
+
+def test_goal_tiebreak_trades_nothing_for_a_faster_arrival_on_a_quiet_case():
+    """Test case 0 at N = 5 (the tie-break measured on validation, docs/results.md §W): the same outcome, and
+    not slower."""
+    plain = load_planner("l2b_sarl", 0.2, stall_window=2.0)
+    cfg = plain.env_cfg.replace(num_humans=5)
+    a = run_case(plain, cfg, 0).metrics
+    b = run_case(load_planner("l2b_sarl", 0.2, stall_window=2.0, goal_tiebreak=0.01), cfg, 0).metrics
+    assert a.outcome == b.outcome == "success"
+    assert b.time <= a.time and b.path_length <= a.path_length + 1e-9
+
+
+def test_goal_tiebreak_setting():
+    p = load_planner("l2b_sarl", 0.2)
+    assert p.goal_tiebreak == 0.0
+    p.goal_tiebreak = 0.01
+    assert p.goal_tiebreak == 0.01
+    for bad in (1.5, -0.1, float("nan"), True):
+        with pytest.raises(ValueError, match="goal_tiebreak=.* is invalid"):
+            p.goal_tiebreak = bad
+    assert p.goal_tiebreak == 0.01 and check_tiebreak(0) == 0.0
+    with pytest.raises(ValueError, match="goal_tiebreak=2 is invalid"):
+        load_planner("l2b_sarl", 0.2, goal_tiebreak=2)

@@ -199,7 +199,8 @@ def test_eval_cli_rejects_bad_values(capsys):
     assert main(["eval", "--policy", "orca", "--cases", "0"]) == 2
     assert "--cases=0" in capsys.readouterr().err
     assert main(["eval", "--policy", "orca", "--cases", "1", "--value-bound", "on"]) == 2
-    assert "--value-bound applies to a learned value" in capsys.readouterr().err
+    assert "--value-bound: a setting of a learned value (sarl, l2b_sarl); the orca baseline has none" in \
+        capsys.readouterr().err
 
 
 def test_eval_cli_val_stream_is_not_the_test_stream(tmp_path):

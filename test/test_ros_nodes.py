@@ -107,7 +107,7 @@ def test_params_file_matches_env_yaml():
 def test_packaged_params_files_match_the_builtin_defaults():
     """A node run from an install without config/ gets the same defaults as with it (e.g. the policy node's
     freezing-robot guard, stall_window 2.0 = learn.progress.DEPLOYED_WINDOW)."""
-    from l2b_nav.learn.progress import DEPLOYED_WINDOW
+    from l2b_nav.learn.progress import DEPLOYED_TIEBREAK, DEPLOYED_WINDOW
     from l2b_nav.ros.params import BUILTIN_POLICY_DEFAULTS, BUILTIN_SIM_DEFAULTS
 
     for name, builtin in (("crowd_sim", BUILTIN_SIM_DEFAULTS), ("policy", BUILTIN_POLICY_DEFAULTS)):
@@ -115,6 +115,7 @@ def test_packaged_params_files_match_the_builtin_defaults():
         for key, value in builtin.items():
             assert packaged[key] == value and type(packaged[key]) is type(value), (name, key, packaged.get(key))
     assert BUILTIN_POLICY_DEFAULTS["stall_window"] == DEPLOYED_WINDOW == 2.0
+    assert BUILTIN_POLICY_DEFAULTS["goal_tiebreak"] == DEPLOYED_TIEBREAK == 0.01
 
 
 def test_params_file_works_as_ros_params_file(tmp_path):
@@ -812,6 +813,25 @@ def test_stall_window_sets_the_planners_guard_live():
         assert not res.successful and node.planner.stall_window == 2.5
         assert node.set_parameters([Parameter("beta", value=0.4)])[0].successful  # a new model keeps the guard
         assert node.planner.meta["beta"] == 0.4 and node.planner.stall_window == 2.5
+
+
+def test_goal_tiebreak_reaches_the_planner_live():
+    """goal_tiebreak (default 0.01, learn.progress.DEPLOYED_TIEBREAK; 0 = off) reaches the planner at start, after
+    a change and after a model switch; an out-of-range value is refused with the old one kept."""
+    from l2b_nav.learn.planner import load_planner
+
+    with ros_context() as (ctx, ex):
+        node = PolicyNode(planner=load_planner("l2b_sarl", 0.2, num_threads=1, goal_tiebreak=0.5), context=ctx,
+                          parameter_overrides=[Parameter("use_sim_time", value=False)])
+        ex.add_node(node)
+        assert node.get_parameter("goal_tiebreak").value == 0.01 == node.planner.goal_tiebreak  # the node's value
+        assert node.set_parameters([Parameter("goal_tiebreak", value=0.0)])[0].successful
+        assert node.planner.goal_tiebreak == 0.0
+        assert node.set_parameters([Parameter("goal_tiebreak", value=0.02)])[0].successful
+        res = node.set_parameters([Parameter("goal_tiebreak", value=1.5)])[0]
+        assert not res.successful and node.planner.goal_tiebreak == 0.02
+        assert node.set_parameters([Parameter("beta", value=0.4)])[0].successful
+        assert node.planner.meta["beta"] == 0.4 and node.planner.goal_tiebreak == 0.02
 
 
 # -- end to end --------------------------------------------------------------------------------------

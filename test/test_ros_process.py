@@ -69,7 +69,7 @@ def test_bad_model_exits_with_path_and_train_command(tmp_path, kind):
 def test_launcher_lockstep_equals_offline_evaluator(tmp_path, model):
     from l2b_nav.eval.runner import run_case
     from l2b_nav.learn.planner import load_planner
-    from l2b_nav.learn.progress import DEPLOYED_WINDOW
+    from l2b_nav.learn.progress import DEPLOYED_TIEBREAK, DEPLOYED_WINDOW
 
     out_json = tmp_path / "demo.json"
     first = 40
@@ -83,8 +83,10 @@ def test_launcher_lockstep_equals_offline_evaluator(tmp_path, model):
     assert data["child_exit_codes"] == {"crowd_sim": 0, "policy": 0}
     eps = data["episodes"]
     assert [e["case"] for e in eps] == list(range(first, first + 10))
-    # the demo's policy node runs with its default guard (stall_window 2.0); the evaluator has it asked for
-    planner = load_planner(policy="l2b_sarl", model_path=model, num_threads=1, stall_window=DEPLOYED_WINDOW)
+    # the demo's policy node runs with its defaults (stall_window 2.0, goal_tiebreak 0.01); the evaluator has them
+    # asked for
+    planner = load_planner(policy="l2b_sarl", model_path=model, num_threads=1, stall_window=DEPLOYED_WINDOW,
+                           goal_tiebreak=DEPLOYED_TIEBREAK)
     cfg = planner.env_cfg.replace(num_humans=10)
     for e in eps:
         m = run_case(planner, cfg, e["case"]).metrics
@@ -95,16 +97,16 @@ def test_launcher_lockstep_equals_offline_evaluator(tmp_path, model):
 
 def test_launcher_passes_the_freezing_robot_guard(tmp_path):
     """Test case 43 at N = 5, where the bundled beta = 0.2 model stops beside a pedestrian who stands still
-    (test_learn_progress): over ROS with --stall-window 2 it arrives, step for step as the guarded offline
-    evaluator."""
+    (test_learn_progress): over ROS with --stall-window 2 (and the goal tie-break off) it arrives, step for step as
+    the guarded offline evaluator."""
     from l2b_nav.eval.runner import run_case
     from l2b_nav.learn.planner import bundled_model_path, load_planner
 
     out_json = tmp_path / "demo.json"
     proc = subprocess.run([sys.executable, "-m", "l2b_nav", "demo", "--humans", "5", "--episodes", "1",
                            "--first-case", "43", "--model", str(bundled_model_path("l2b_sarl", 0.2)),
-                           "--stall-window", "2", "--json", str(out_json), "--log-dir", str(tmp_path / "logs"),
-                           "--cmd-timeout", "20", "--timeout", "180"],
+                           "--stall-window", "2", "--goal-tiebreak", "0", "--json", str(out_json),
+                           "--log-dir", str(tmp_path / "logs"), "--cmd-timeout", "20", "--timeout", "180"],
                           capture_output=True, text=True, env=env_with_repo(), cwd=REPO, timeout=240)
     assert proc.returncode == 0, proc.stdout + proc.stderr
     (e,) = json.loads(out_json.read_text())["episodes"]

@@ -8,7 +8,7 @@ from pathlib import Path
 
 from .. import PACKAGE_DIR
 from ..cli_args import parse_key_values
-from ..learn.progress import DEPLOYED_WINDOW, FREE_RADIUS, check_tiebreak, check_window
+from ..learn.progress import DEPLOYED_TIEBREAK, DEPLOYED_WINDOW, FREE_RADIUS, check_tiebreak, check_window
 from ..learn.progress import summary as guard_summary
 from ..provenance import file_sha256
 from ..sim.config import EnvConfig
@@ -65,7 +65,8 @@ def add_decision_guards(p: argparse.ArgumentParser) -> None:
                         f"here, as in training; the policy node and demo default to {DEPLOYED_WINDOW:g})")
     p.add_argument("--goal-tiebreak", type=float, default=None, metavar="M",
                    help=f"goal tie-break (learn.progress): where no pedestrian is within {FREE_RADIUS:g} m, take the "
-                        "action nearest the goal among those scoring within M of the best; 0 = off (the default)")
+                        "action nearest the goal among those scoring within M of the best; 0 = off (the default "
+                        f"here; the policy node and demo default to {DEPLOYED_TIEBREAK:g})")
 
 
 def stall_window_of(planner) -> float | None:
@@ -259,12 +260,15 @@ def main(args: argparse.Namespace) -> int:
         if args.beta is not None:
             env_cfg = env_cfg.replace(beta=args.beta)
         env_cfg = env_cfg.replace(**env_set)
-        if args.value_bound is not None or args.response_tracking is not None or args.compliance_prior is not None \
-                or args.response_pooling is not None or args.stall_window is not None \
-                or args.goal_tiebreak is not None:
-            raise ValueError("--value-bound applies to a learned value (sarl, l2b_sarl), and so do "
-                             "--response-tracking, --compliance-prior, --response-pooling, --stall-window and "
-                             "--goal-tiebreak; the orca baseline has none")
+        given = [flag for flag, value in (("--value-bound", args.value_bound),
+                                          ("--response-tracking", args.response_tracking),
+                                          ("--compliance-prior", args.compliance_prior),
+                                          ("--response-pooling", args.response_pooling),
+                                          ("--stall-window", args.stall_window),
+                                          ("--goal-tiebreak", args.goal_tiebreak)) if value is not None]
+        if given:
+            raise ValueError(f"{', '.join(given)}: a setting of a learned value (sarl, l2b_sarl); the orca baseline "
+                             "has none")
         loader, largs = _orca, (env_cfg.to_dict(),)
         planner = _orca(env_cfg.to_dict())
         model = None

@@ -41,6 +41,9 @@ PROGRESS, RELEASE, QUIET_RADIUS, QUIET_SPEED = 0.5, 1.0, 3.0, 0.3
 
 #: the goal tie-break acts only where no pedestrian's centre is within this distance of the robot's [m]
 FREE_RADIUS = 2.0
+#: the goal tie-break's margin chosen on validation (docs/results.md §W) and the default of the policy node and of
+#: ``demo``; ``eval``, ``robustness`` and training keep 0 (off)
+DEPLOYED_TIEBREAK = 0.01
 
 
 def check_tiebreak(margin) -> float:

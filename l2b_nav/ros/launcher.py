@@ -19,7 +19,7 @@ from pathlib import Path
 
 import yaml
 
-from l2b_nav.learn.progress import DEPLOYED_WINDOW, check_window
+from l2b_nav.learn.progress import DEPLOYED_TIEBREAK, DEPLOYED_WINDOW, check_tiebreak, check_window
 
 CHILD_STOP_S = 15.0  # wall seconds a child gets to exit after SIGINT before it is killed
 
@@ -39,6 +39,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--stall-window", type=float, default=DEPLOYED_WINDOW, metavar="S",
                    help=f"the policy node's freezing-robot guard stall_window in seconds, 0 = off (default "
                         f"{DEPLOYED_WINDOW:g}, the node's own; eval's default is 0)")
+    p.add_argument("--goal-tiebreak", type=float, default=DEPLOYED_TIEBREAK, metavar="M",
+                   help=f"the policy node's goal tie-break goal_tiebreak, a value margin, 0 = off (default "
+                        f"{DEPLOYED_TIEBREAK:g}, the node's own; eval's default is 0)")
     p.add_argument("--plots", type=Path, default=None, help="write one trajectory figure per episode here")
     p.add_argument("--json", type=Path, default=None, help="write episode records and the summary here")
     p.add_argument("--log-dir", type=Path, default=None, help="children's logs (default: a temporary folder)")
@@ -65,6 +68,11 @@ def _check(args) -> None:
         check_window(args.stall_window)
     except ValueError:
         raise ValueError(f"--stall-window={args.stall_window} is invalid: expected seconds in [0, 60] "
+                         "(0 = off)") from None
+    try:
+        check_tiebreak(args.goal_tiebreak)
+    except ValueError:
+        raise ValueError(f"--goal-tiebreak={args.goal_tiebreak} is invalid: expected a value margin in [0, 1] "
                          "(0 = off)") from None
 
 
@@ -229,6 +237,7 @@ def run(args) -> int:
         children.append(Child("policy", node_argv("l2b_nav.ros.policy_node", [
             "-p", f"policy:={args.policy}", "-p", f"beta:={float(args.beta)!r}", "-p", f"model_path:={model_path}",
             "-p", f"num_threads:={args.threads}", "-p", f"stall_window:={float(args.stall_window)!r}",
+            "-p", f"goal_tiebreak:={float(args.goal_tiebreak)!r}",
             "-p", "use_sim_time:=true"]), log_dir, args.verbose))
         while len(records) < args.episodes:
             executor.spin_once(timeout_sec=0.1)

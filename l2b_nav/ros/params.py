@@ -15,7 +15,7 @@ import yaml
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType
 from rclpy.exceptions import InvalidParameterTypeException, ParameterException
 
-from l2b_nav.learn.progress import DEPLOYED_WINDOW
+from l2b_nav.learn.progress import DEPLOYED_TIEBREAK, DEPLOYED_WINDOW, FREE_RADIUS
 from l2b_nav.learn.progress import summary as guard_summary
 from l2b_nav.sim.config import BEEP_DISTANCES, BEEP_ZONES, MAX_HUMANS, REACTIONS, EnvConfig
 
@@ -170,6 +170,10 @@ POLICY_SPECS: dict[str, Spec] = {
     "stall_window": Spec(float, f"freezing-robot guard [s, ROS time] (l2b_nav.learn.progress): {guard_summary()}; "
                                 f"0 = off; the default {DEPLOYED_WINDOW:g} is the window chosen in docs/results.md §W",
                           0.0, 60.0),
+    "goal_tiebreak": Spec(float, f"goal tie-break [value margin] (l2b_nav.learn.progress): where no pedestrian is "
+                                 f"within {FREE_RADIUS:g} m, take the action nearest the goal among those scoring "
+                                 f"within this margin of the best; 0 = off; the default {DEPLOYED_TIEBREAK:g} is the "
+                                 "margin chosen in docs/results.md §W", 0.0, 1.0),
 }
 
 #: Declared after the model is loaded: its default is the model's own compliance_prior.
@@ -192,7 +196,8 @@ BUILTIN_SIM_DEFAULTS = {"mode": "lockstep", "real_time_factor": 1.0, "episodes":
 BUILTIN_POLICY_DEFAULTS = {"policy": "l2b_sarl", "beta": 0.2, "model_path": "", "num_threads": 1,
                            "observation_timeout": 1.0, "latency_report_period": 30.0, "trigger": "auto",
                            "control_rate": 0.0, "prewarm": 0.005, "cmd_vel_frame": "body", "default_human_radius": 0.3,
-                           "max_human_speed": 2.0, "stall_window": DEPLOYED_WINDOW}
+                           "max_human_speed": 2.0, "stall_window": DEPLOYED_WINDOW,
+                           "goal_tiebreak": DEPLOYED_TIEBREAK}
 
 
 def find_config(filename: str) -> Path | None:

@@ -172,14 +172,17 @@ class PolicyNode(Node):
             self._decide_takes_record = self._decide_takes_observe and "record" in params  # side-effect free
         except (TypeError, ValueError):
             self._decide_takes_ids = self._decide_takes_observe = self._decide_takes_record = False
-        self._apply_stall_window()
+        self._apply_decision_guards()
         self._warm_up()
         self._reset_planner()
 
-    def _apply_stall_window(self) -> None:
-        """The freezing-robot guard of the planner (a planner without one, e.g. a test double, is left as it is)."""
+    def _apply_decision_guards(self) -> None:
+        """The freezing-robot guard and the goal tie-break of the planner (learn.progress; a planner without them,
+        e.g. a test double, is left as it is)."""
         if hasattr(self.planner, "stall_window"):
             self.planner.stall_window = float(self.p["stall_window"])
+        if hasattr(self.planner, "goal_tiebreak"):
+            self.planner.goal_tiebreak = float(self.p["goal_tiebreak"])
 
     def _model_line(self) -> str:
         meta = getattr(self.planner, "meta", {}) or {}
@@ -286,8 +289,8 @@ class PolicyNode(Node):
                 self.p[prm.name] = prm.value
         if "use_sim_time" in names and not self._auto_clock:
             self._sim_time_explicit = True  # the user chose: stop following /clock on our own
-        if "stall_window" in names:
-            self._apply_stall_window()
+        if names & {"stall_window", "goal_tiebreak"}:
+            self._apply_decision_guards()
         if names & {"max_human_speed", "observation_timeout"}:
             self.estimator.max_speed = self.p["max_human_speed"]
             self.estimator.forget_s = self.p["observation_timeout"]
