@@ -61,6 +61,21 @@ for b in 0.1 0.3 0.4; do
          --json "$d/selection/beta$b$([ "$w" = 0 ] || echo _stall$w)_val.json"
   done
 done
+# the goal tie-break (results §W): its margin chosen on validation among 0.005, 0.01 and 0.02 with the guard on
+# (the bar, then mean success), then the test grids of the deployed setting (guard and tie-break), and the held-out
+# worlds with the guard alone and with both
+for m in 0.005 0.01 0.02; do
+  grid --policy l2b_sarl --beta 0.2 --worlds bar --stream val --first-case 2000 --cases 200 --stall-window 2 \
+       --goal-tiebreak "$m" --json "$d/selection/fast_s0_stall2_tie${m}_val.json"
+done
+$py -m l2b_nav report --rank "$d"/selection/fast_s0_stall2_val.json "$d"/selection/fast_s0_stall2_tie*_val.json \
+    "$d/selection/sarl_val.json"
+grid --policy l2b_sarl --beta 0.2 --worlds bar --cases 500 --stall-window 2 --goal-tiebreak 0.01 \
+     --json "$d/l2b_sarl_beta0.2_stall2_tie0.01_bar.json"
+held="evac_c0.25 steer_c0.5 gaussian_c1.0"
+grid --policy l2b_sarl --beta 0.2 --worlds $held --cases 200 --stall-window 2 --goal-tiebreak 0.01 \
+     --json "$d/l2b_sarl_beta0.2_stall2_tie0.01_held_out.json"
+grid --policy l2b_sarl --beta 0.2 --worlds $held --cases 200 --stall-window 2 --json "$d/l2b_sarl_beta0.2_stall2_held_out.json"
 $py -m l2b_nav report "$d"/*_bar.json "$d/sarl.json" --out "$d/bar_tables.md"
 # the four-seed comparison of results §P on validation: the recipe before pooling with pooling 0.1 at decision
 # time against the pooled recipe (seeds 0 and 2 of each are the files above and of §R⁗ / §S′; SWEEP dirs of

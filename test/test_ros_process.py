@@ -123,6 +123,9 @@ def test_launcher_bad_argument_is_one_line(model):
     proc = subprocess.run([sys.executable, "-m", "l2b_nav", "demo", "--stall-window", "-1", "--model", str(model)],
                           capture_output=True, text=True, env=env_with_repo(), cwd=REPO, timeout=120)
     assert proc.returncode == 2 and "--stall-window=-1.0" in proc.stderr and "Traceback" not in proc.stderr
+    proc = subprocess.run([sys.executable, "-m", "l2b_nav", "demo", "--goal-tiebreak", "2", "--model", str(model)],
+                          capture_output=True, text=True, env=env_with_repo(), cwd=REPO, timeout=120)
+    assert proc.returncode == 2 and "--goal-tiebreak=2.0 is invalid" in proc.stderr and "Traceback" not in proc.stderr
 
 
 def test_launcher_exits_non_zero_when_a_child_dies(tmp_path, model):

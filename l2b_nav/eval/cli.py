@@ -226,17 +226,9 @@ def check_decision_knobs(value, pooling=None, stall_window=None, goal_tiebreak=N
     """--compliance-prior, --response-pooling, --stall-window and --goal-tiebreak, the planner's decision-time
     settings: one-line errors."""
     if goal_tiebreak is not None:
-        try:
-            check_tiebreak(goal_tiebreak)
-        except ValueError:
-            raise ValueError(f"--goal-tiebreak={goal_tiebreak} is invalid: expected a value margin in [0, 1] (0 = off, "
-                             "e.g. 0.01)") from None
+        check_tiebreak(goal_tiebreak, "--goal-tiebreak")
     if stall_window is not None:
-        try:
-            check_window(stall_window)
-        except ValueError:
-            raise ValueError(f"--stall-window={stall_window} is invalid: expected seconds in [0, 60] (0 = off, "
-                             "e.g. 2)") from None
+        check_window(stall_window, "--stall-window")
     if value is not None and not 0.0 <= value <= 1.0:
         raise ValueError(f"--compliance-prior={value} is invalid: expected a number in [0, 1]")
     if pooling is not None and not 0.0 <= pooling < float("inf"):

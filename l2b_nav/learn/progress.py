@@ -46,12 +46,12 @@ FREE_RADIUS = 2.0
 DEPLOYED_TIEBREAK = 0.01
 
 
-def check_tiebreak(margin) -> float:
-    """``goal_tiebreak``, a margin of the lookahead value in [0, 1], 0 = off: a one-line error for anything else."""
+def check_tiebreak(margin, name: str = "goal_tiebreak") -> float:
+    """``goal_tiebreak``, a margin of the lookahead value in [0, 1], 0 = off: a one-line error naming ``name`` (the
+    setting or its command-line flag) for anything else."""
     if isinstance(margin, bool) or not isinstance(margin, (int, float)) or not 0.0 <= margin <= 1.0 \
             or math.isnan(margin):
-        raise ValueError(f"goal_tiebreak={margin!r} is invalid: expected a value margin in [0, 1] (0 = off, "
-                         "e.g. 0.01)")
+        raise ValueError(f"{name}={margin!r} is invalid: expected a value margin in [0, 1] (0 = off, e.g. 0.01)")
     return float(margin)
 
 
@@ -77,11 +77,12 @@ def summary(window: str = "this long") -> str:
             f"progress without a predicted collision, until {RELEASE:g} m closer")
 
 
-def check_window(window) -> float:
-    """``stall_window`` in seconds, 0 = off: a one-line error for anything else."""
+def check_window(window, name: str = "stall_window") -> float:
+    """``stall_window`` in seconds, 0 = off: a one-line error naming ``name`` (the setting or its command-line flag)
+    for anything else."""
     if isinstance(window, bool) or not isinstance(window, (int, float)) or not 0.0 <= window <= 60.0 \
             or math.isnan(window):
-        raise ValueError(f"stall_window={window!r} is invalid: expected seconds in [0, 60] (0 = off, e.g. 2.0)")
+        raise ValueError(f"{name}={window!r} is invalid: expected seconds in [0, 60] (0 = off, e.g. 2.0)")
     return float(window)
 
 

@@ -64,16 +64,8 @@ def _check(args) -> None:
         raise ValueError(f"--cmd-timeout={args.cmd_timeout} is invalid: expected seconds in [0.01, 600]")
     if args.threads < 1:
         raise ValueError(f"--threads={args.threads} is invalid: expected an integer >= 1")
-    try:
-        check_window(args.stall_window)
-    except ValueError:
-        raise ValueError(f"--stall-window={args.stall_window} is invalid: expected seconds in [0, 60] "
-                         "(0 = off)") from None
-    try:
-        check_tiebreak(args.goal_tiebreak)
-    except ValueError:
-        raise ValueError(f"--goal-tiebreak={args.goal_tiebreak} is invalid: expected a value margin in [0, 1] "
-                         "(0 = off)") from None
+    check_window(args.stall_window, "--stall-window")
+    check_tiebreak(args.goal_tiebreak, "--goal-tiebreak")
 
 
 def model_env(policy: str, beta: float, model: Path | None):
