@@ -64,12 +64,11 @@ done
 # the goal tie-break (results §W): its margin chosen on validation among 0.005, 0.01 and 0.02 with the guard on
 # (the bar, then mean success), then the test grids of the deployed setting (guard and tie-break), and the held-out
 # worlds with the guard alone and with both
-for m in 0.005 0.01 0.02; do
+for m in 0 0.005 0.01 0.02; do  # 0: the guard alone, again with this code (fast_s0_stall2_val.json predates a6c2817)
   grid --policy l2b_sarl --beta 0.2 --worlds bar --stream val --first-case 2000 --cases 200 --stall-window 2 \
        --goal-tiebreak "$m" --json "$d/selection/fast_s0_stall2_tie${m}_val.json"
 done
-$py -m l2b_nav report --rank "$d"/selection/fast_s0_stall2_val.json "$d"/selection/fast_s0_stall2_tie*_val.json \
-    "$d/selection/sarl_val.json"
+$py -m l2b_nav report --rank "$d"/selection/fast_s0_stall2_tie*_val.json "$d/selection/sarl_val.json"
 grid --policy l2b_sarl --beta 0.2 --worlds bar --cases 500 --stall-window 2 --goal-tiebreak 0.01 \
      --json "$d/l2b_sarl_beta0.2_stall2_tie0.01_bar.json"
 held="evac_c0.25 steer_c0.5 gaussian_c1.0"
