@@ -1,4 +1,4 @@
-"""The freezing-robot guard: a decision-time check that the robot still makes progress towards its goal.
+"""The freezing-robot guard and the goal tie-break: decision-time checks that the robot makes progress to its goal.
 
 The value network does not see time (Eq. 10), and far from the goal beside pedestrians who stand still (people
 who reached their own goals) its values for every action can lie within a few hundredths of each other. There the
@@ -16,8 +16,9 @@ The goal tie-break (``goal_tiebreak``, a margin of the lookahead value; 0 = off)
 near: when no pedestrian's centre is within ``FREE_RADIUS`` of the robot's, the planner takes, among the actions
 that score within the margin of the best one (and that the guard allows, if it is engaged), the one whose
 predicted next position is nearest the goal. The value network's scores of nearby headings differ by thousandths
-there, and the greedy choice wanders: a fifth of a second at N = 5 (docs/results.md §W). Among people the same
-margins decide how cautious the robot is, and the tie-break never acts there (where it did, it collided).
+there, and the greedy choice wanders (0.1-0.15 s of the N = 5 time on validation, 0.02-0.05 s on test:
+docs/results.md §W). Among people the same margins decide how cautious the robot is, and the tie-break never acts
+there (where it did, it collided).
 
 Only observations are used (the robot's position, its goal and the pedestrians' positions and velocities), so the
 same code runs in the evaluator and in the ROS policy node. Training does not use it: it is a layer over the learnt
