@@ -200,9 +200,12 @@ def test_free_space_is_about_centres_within_the_radius():
 
 def test_goal_tiebreak_heads_at_the_goal_in_an_empty_scene_and_leaves_crowded_ones_alone():
     plain, tie = load_planner("l2b_sarl", 0.2), load_planner("l2b_sarl", 0.2, goal_tiebreak=1.0)
-    robot = robot_at(0.0, -4.0)
-    d = tie.decide(robot, np.zeros((0, 5)), 0.0)  # every action ties at margin 1: straight at the goal
-    assert (d.vx, d.vy) == pytest.approx((0.0, 1.0), abs=1e-9)
+    robot, nobody = robot_at(0.0, -4.0, goal=(3.0, 4.0)), np.zeros((0, 5))
+    dt = plain.env_cfg.time_step
+    d_next = [np.hypot(3.0 - vx * dt, 4.0 - (-4.0 + vy * dt)) for vx, vy, _ in plain.actions]
+    d = tie.decide(robot, nobody, 0.0)  # every action ties at margin 1: the step that ends nearest the goal
+    assert d_next[d.action] == pytest.approx(min(d_next))
+    assert plain.decide(robot, nobody, 0.0).action != d.action  # the greedy choice is another heading here
     near = np.array([[0.8, -3.0, -0.5, 0.2, 0.3], [-1.0, -2.5, 0.3, -0.4, 0.3]])  # within 2 m: greedy as plain
     for t in (0.0, 0.25, 0.5):
         a, b = plain.decide(robot, near, t), tie.decide(robot, near, t)

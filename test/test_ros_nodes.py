@@ -825,8 +825,10 @@ def test_goal_tiebreak_reaches_the_planner_live():
                           parameter_overrides=[Parameter("use_sim_time", value=False)])
         ex.add_node(node)
         assert node.get_parameter("goal_tiebreak").value == 0.01 == node.planner.goal_tiebreak  # the node's value
+        node.planner._guard.observe(0.0, 8.0)
+        node.planner._guard.observe(2.0, 8.0)  # engaged: 2 s without progress
         assert node.set_parameters([Parameter("goal_tiebreak", value=0.0)])[0].successful
-        assert node.planner.goal_tiebreak == 0.0
+        assert node.planner.goal_tiebreak == 0.0 and node.planner._guard.engaged  # the guard's history is kept
         assert node.set_parameters([Parameter("goal_tiebreak", value=0.02)])[0].successful
         res = node.set_parameters([Parameter("goal_tiebreak", value=1.5)])[0]
         assert not res.successful and node.planner.goal_tiebreak == 0.02

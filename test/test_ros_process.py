@@ -187,6 +187,9 @@ def test_bench_ros_quick_runs(tmp_path, model):
     data = json.loads(out.read_text())
     assert data["latency_p99_ms"] >= data["latency_p50_ms"] > 0 and data["sim_s_per_wall_s"] > 1
     assert data["runs"][0]["cmd_timeouts"] == 0 and data["runs"][0]["decisions"] > 0
+    off = data["guards_off"]  # the same cases with the guard and the tie-break off, measured in the same run
+    assert off["policy_params"] == {"stall_window": 0.0, "goal_tiebreak": 0.0} and off["runs"][0]["decisions"] > 0
+    assert off["p50_ratio_default_over_off"] > 0
     robot = data["robot"]  # the robot-like feed: rate trigger, one decision per control tick
     assert robot["latency_p99_ms"] >= robot["latency_p50_ms"] > 0 and robot["control_rate_hz"] == 4.0
     assert robot["runs"][0]["decisions"] > 0 and robot["cmd_vel_hz"] > 0

@@ -312,7 +312,9 @@ def test_smoke_sweep_on_local_ray_resumes_without_retraining(tmp_path, capsys):
     assert "nearest l2b_sarl_b0.2_s0, differing in ['env']" in capsys.readouterr().err
     assert main(["sweep", "--out", str(tmp_path / "other"), *other, "--adopt", str(tmp_path)]) == 2
     assert "no model.pt, model.json, config.json there" in capsys.readouterr().err
-    fixed = ["--policy", "l2b_sarl", "--beta", "0.2", "--seeds", "0", "--set", *TINY, "bf16_acting=false"]
+    # bf16_acting fixed to what this host's auto gave, which the by-hand run no longer has (either host kind)
+    fixed = ["--policy", "l2b_sarl", "--beta", "0.2", "--seeds", "0", "--set", *TINY,
+             f"bf16_acting={str(config['bf16_acting']).lower()}"]
     assert main(["sweep", "--out", str(tmp_path / "other"), *fixed, "--adopt", str(by_hand)]) == 2  # not auto:
     assert "differing in ['bf16_acting']" in capsys.readouterr().err  # the precision must then be equal too
     assert main(["sweep", "--out", str(tmp_path / "other"), *grid, "--adopt", str(by_hand), "--dry-run"]) == 2

@@ -10,7 +10,8 @@ process, N = 20, episodes from the test cases; every figure is the median of ``r
   both /humans and /odom of a stamp to the publication of /cmd_vel and /beep (conversion + planner).
   Target p99 <= 5 ms (the control period is 250 ms). ``sim_s_per_wall_s``: simulated seconds of
   finished episodes per wall second, from the first decision to the last episode record (start-up
-  excluded). Target >= 20.
+  excluded). Target >= 20. Each repeat also runs the same cases with the node's freezing-robot guard and goal
+  tie-break off (``guards_off``, the baseline of the defaults since 2026-12-20), in alternating order.
 - **robot** (``trigger`` rate, wall time, no /clock): crowd_sim in realtime mode (real_time_factor 1, substeps 5)
   behind ``sensor_relay`` (both child processes), which re-publishes /odom at 50 Hz and /humans at
   10 Hz on stamps of their own, without velocities or ids (a leg detector: the policy estimates
@@ -74,8 +75,13 @@ def _sim_child(tmp: Path, env_cfg, humans: int, episodes: int, first_case: int, 
                  tmp, False)
 
 
-def measure(model: Path, humans: int, episodes: int, first_case: int, tmp: Path) -> dict:
-    """One run over ROS; returns latency percentiles and throughput."""
+#: the policy node's decision-time layers switched off (learn.progress), the lockstep baseline of each run
+GUARDS_OFF = {"stall_window": 0.0, "goal_tiebreak": 0.0}
+
+def measure(model: Path, humans: int, episodes: int, first_case: int, tmp: Path,
+            policy_params: dict | None = None) -> dict:
+    """One run over ROS; returns latency percentiles and throughput. ``policy_params``: policy node parameters
+    other than its defaults."""
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.node import Node
@@ -98,7 +104,7 @@ def measure(model: Path, humans: int, episodes: int, first_case: int, tmp: Path)
                                      EPISODE_QOS)
         policy = PolicyNode(planner=planner, context=ctx, parameter_overrides=[
             Parameter("use_sim_time", value=True), Parameter("num_threads", value=1),
-            Parameter("trigger", value="stamp")])
+            Parameter("trigger", value="stamp"), *(Parameter(k, value=v) for k, v in (policy_params or {}).items())])
         ex = SingleThreadedExecutor(context=ctx)
         ex.add_node(listener)
         ex.add_node(policy)
@@ -241,7 +247,11 @@ def run(repeats: int = 5, quick: bool = False, model: Path | None = None, prewar
         tmp = Path(d)
         model, what = _model(tmp, model)
         sha = file_sha256(model)
-        runs = [measure(model, HUMANS, episodes, 1000 + 100 * i, tmp) for i in range(repeats)]
+        runs, off_runs = [], []
+        for i in range(repeats):  # the node's default and its decision guards off, same cases, in turn
+            for mode in (("default", "off") if i % 2 == 0 else ("off", "default")):
+                (runs if mode == "default" else off_runs).append(measure(
+                    model, HUMANS, episodes, 1000 + 100 * i, tmp, GUARDS_OFF if mode == "off" else None))
         modes = {"default": [], "prewarm_off": [], "pinned": []}
         pin = len(os.sched_getaffinity(0)) >= 2
         order = [m for m in modes if pin or m != "pinned"]
@@ -255,6 +265,7 @@ def run(repeats: int = 5, quick: bool = False, model: Path | None = None, prewar
         return {k: statistics.median(r[k] for r in rs) for k in keys} if rs else {}
 
     med = medians(runs, "latency_p50_ms", "latency_p99_ms", "sim_s_per_wall_s")
+    omed = medians(off_runs, "latency_p50_ms", "latency_p99_ms", "sim_s_per_wall_s")
     ends = ("tick_late_p50_ms", "tick_late_p99_ms", "tick_to_publish_p50_ms", "tick_to_publish_p99_ms")
     rmed = medians(robot_runs, "latency_p50_ms", "latency_p99_ms", "cmd_vel_hz", *ends)
     cmed = medians(cold_runs, "latency_p50_ms", "latency_p99_ms", *ends)
@@ -265,6 +276,10 @@ def run(repeats: int = 5, quick: bool = False, model: Path | None = None, prewar
            "model_sha256": sha, "commit": git_commit(), "threads": 1,
            "cpus": os.cpu_count(), "loadavg_1min_after": load,
            **med, "runs": runs,
+           "guards_off": {**omed, "runs": off_runs, "policy_params": GUARDS_OFF,
+                          "p50_ratio_default_over_off": med["latency_p50_ms"] / omed["latency_p50_ms"],
+                          "what": "lockstep, the policy node's freezing-robot guard and goal tie-break off "
+                                  "(learn.progress), the same cases"},
            "robot": {**rmed, "control_rate_hz": rate, "episodes_per_run": robot_episodes, "runs": robot_runs,
                      "prewarm_s": robot_runs[0]["prewarm_s"],
                      "prewarm_off": {**cmed, "runs": cold_runs,
@@ -286,6 +301,8 @@ def run(repeats: int = 5, quick: bool = False, model: Path | None = None, prewar
     print(f"{'lockstep: decision latency p50 [ms]':<42} {med['latency_p50_ms']:>10.2f} {'':>12}")
     print(f"{'lockstep: decision latency p99 [ms]':<42} {med['latency_p99_ms']:>10.2f} {'<= 5':>12}")
     print(f"{'lockstep: sim s per wall s':<42} {med['sim_s_per_wall_s']:>10.1f} {'>= 20':>12}")
+    print(f"{'lockstep, guards off: latency p50 [ms]':<42} {omed['latency_p50_ms']:>10.2f} {'':>12}")
+    print(f"{'lockstep, guards off: latency p99 [ms]':<42} {omed['latency_p99_ms']:>10.2f} {'':>12}")
     print(f"{'robot feed: decision latency p50 [ms]':<42} {rmed['latency_p50_ms']:>10.2f} {'':>12}")
     print(f"{'robot feed: decision latency p99 [ms]':<42} {rmed['latency_p99_ms']:>10.2f} {'<= 5':>12}")
     print(f"{'robot feed: tick -> publication p50 [ms]':<42} {rmed['tick_to_publish_p50_ms']:>10.2f} {'':>12}")

@@ -219,6 +219,7 @@ def stored_table(model: Path, humans: list[int], cases: int) -> dict:
     return {**rows, "policy": meta.get("policy"), "beta": meta.get("beta"), "model": str(model),
             "model_sha256": file_sha256(model), "commit": meta.get("commit"), "stream": "test", "first_case": 0,
             "source": "the model's metadata (evaluation: train's final table on these cases)",
+            "stall_window": 0.0, "goal_tiebreak": 0.0,  # train evaluates the learnt decision alone
             "wall_time_s": meta.get("final_eval_s")}
 
 
