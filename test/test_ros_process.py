@@ -187,8 +187,8 @@ def test_bench_ros_quick_runs(tmp_path, model):
     data = json.loads(out.read_text())
     assert data["latency_p99_ms"] >= data["latency_p50_ms"] > 0 and data["sim_s_per_wall_s"] > 1
     assert data["runs"][0]["cmd_timeouts"] == 0 and data["runs"][0]["decisions"] > 0
-    off = data["guards_off"]  # the same cases with the guard and the tie-break off, measured in the same run
-    assert off["policy_params"] == {"stall_window": 0.0, "goal_tiebreak": 0.0} and off["runs"][0]["decisions"] > 0
+    off, off_params = data["guards_off"], {"stall_window": 0.0, "goal_tiebreak": 0.0}  # the same cases, the guard
+    assert off["policy_params"] == off_params and off["runs"][0]["decisions"] > 0  # and the tie-break off
     assert off["p50_ratio_default_over_off"] > 0
     robot = data["robot"]  # the robot-like feed: rate trigger, one decision per control tick
     assert robot["latency_p99_ms"] >= robot["latency_p50_ms"] > 0 and robot["control_rate_hz"] == 4.0
@@ -198,6 +198,8 @@ def test_bench_ros_quick_runs(tmp_path, model):
     assert off["runs"][0]["prewarm_s"] == 0.0 and off["runs"][0]["decisions"] > 0
     for r in (robot["runs"][0], off["runs"][0]):  # scheduled tick -> publication includes the tick's lateness
         assert r["tick_to_publish_p50_ms"] >= r["tick_late_p50_ms"] >= 0.0 and r["tick_to_publish_p50_ms"] > 0
+    unguarded = robot["guards_off"]  # the robot feed's baseline without the guard and the tie-break
+    assert unguarded["policy_params"] == off_params and unguarded["runs"][0]["decisions"] > 0
     pinned = robot["pinned"]  # the default again, the policy on a core of its own (this machine has >= 2)
     assert len(os.sched_getaffinity(0)) < 2 or pinned["runs"][0]["decisions"] > 0
     if pinned:

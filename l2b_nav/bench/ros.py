@@ -21,7 +21,8 @@ process, N = 20, episodes from the test cases; every figure is the median of ``r
   between the first and the last decision, target the control rate (1 / time_step = 4 Hz) +- 10 %.
   Each repeat runs, on the same cases and in rotating order, the node's default (``prewarm`` 0.005 s: the
   planner scores the latest inputs 5 ms before each tick and discards the result), ``prewarm`` 0
-  (``robot.prewarm_off``) and, with 2 CPUs or more, the default with the policy node on a core of its own
+  (``robot.prewarm_off``), the freezing-robot guard and goal tie-break off (``robot.guards_off``) and, with
+  2 CPUs or more, the default with the policy node on a core of its own
   and crowd_sim and the relay on the others, as ``taskset -c`` would on a robot (``robot.pinned``; other
   processes of the machine are not kept off the policy's core). ``robot.tick_late_*``: how late the
   tick's callback began after its scheduled time (executor delays; not part of the latency).
@@ -252,15 +253,17 @@ def run(repeats: int = 5, quick: bool = False, model: Path | None = None, prewar
             for mode in (("default", "off") if i % 2 == 0 else ("off", "default")):
                 (runs if mode == "default" else off_runs).append(measure(
                     model, HUMANS, episodes, 1000 + 100 * i, tmp, GUARDS_OFF if mode == "off" else None))
-        modes = {"default": [], "prewarm_off": [], "pinned": []}
+        modes = {"default": [], "prewarm_off": [], "guards_off": [], "pinned": []}
         pin = len(os.sched_getaffinity(0)) >= 2
         order = [m for m in modes if pin or m != "pinned"]
-        for i in range(repeats):  # the node's default, prewarm 0 and the default pinned, same cases, in turn
+        for i in range(repeats):  # the default, prewarm 0, guards off and the default pinned, same cases, in turn
             for mode in order[i % len(order):] + order[:i % len(order)]:
+                params = {"prewarm": 0.0 if mode == "prewarm_off" else prewarm,
+                          **(GUARDS_OFF if mode == "guards_off" else {})}
                 modes[mode].append(measure_robot(model, HUMANS, robot_episodes, 2000 + 100 * i, tmp,
-                                                 policy_params={"prewarm": 0.0 if mode == "prewarm_off" else prewarm},
-                                                 pin=mode == "pinned"))
+                                                 policy_params=params, pin=mode == "pinned"))
         robot_runs, cold_runs, pinned_runs = modes["default"], modes["prewarm_off"], modes["pinned"]
+        unguarded_runs = modes["guards_off"]
     def medians(rs: list[dict], *keys: str) -> dict:
         return {k: statistics.median(r[k] for r in rs) for k in keys} if rs else {}
 
@@ -270,6 +273,7 @@ def run(repeats: int = 5, quick: bool = False, model: Path | None = None, prewar
     rmed = medians(robot_runs, "latency_p50_ms", "latency_p99_ms", "cmd_vel_hz", *ends)
     cmed = medians(cold_runs, "latency_p50_ms", "latency_p99_ms", *ends)
     pmed = medians(pinned_runs, "latency_p50_ms", "latency_p99_ms", "cmd_vel_hz", *ends)
+    gmed = medians(unguarded_runs, "latency_p50_ms", "latency_p99_ms", "cmd_vel_hz", *ends)
     rate = robot_runs[0]["control_rate_hz"]
     load = os.getloadavg()[0]
     out = {"humans": HUMANS, "episodes_per_run": episodes, "repeats": repeats, "model": what,
@@ -286,6 +290,9 @@ def run(repeats: int = 5, quick: bool = False, model: Path | None = None, prewar
                                      "p99_ratio_off_over_on": cmed["latency_p99_ms"] / rmed["latency_p99_ms"],
                                      "tick_to_publish_p99_ratio_off_over_on":
                                          cmed["tick_to_publish_p99_ms"] / rmed["tick_to_publish_p99_ms"]},
+                     "guards_off": {**gmed, "runs": unguarded_runs, "policy_params": GUARDS_OFF,
+                                    "p50_ratio_default_over_off": rmed["latency_p50_ms"] / gmed["latency_p50_ms"],
+                                    "p99_ratio_default_over_off": rmed["latency_p99_ms"] / gmed["latency_p99_ms"]},
                      "pinned": {**pmed, "runs": pinned_runs,
                                 "p99_ratio_shared_over_pinned": rmed["latency_p99_ms"] / pmed["latency_p99_ms"],
                                 "what": "the default, the policy node pinned to one core and crowd_sim and the relay "
@@ -310,6 +317,8 @@ def run(repeats: int = 5, quick: bool = False, model: Path | None = None, prewar
     for k, what in (("latency_p50_ms", "latency p50"), ("latency_p99_ms", "latency p99"),
                     ("tick_to_publish_p50_ms", "tick -> pub. p50"), ("tick_to_publish_p99_ms", "tick -> pub. p99")):
         print(f"{f'robot feed, prewarm 0: {what} [ms]':<42} {cmed[k]:>10.2f} {'':>12}")
+    for k, what in (("latency_p50_ms", "latency p50"), ("latency_p99_ms", "latency p99")):
+        print(f"{f'robot feed, guards off: {what} [ms]':<42} {gmed[k]:>10.2f} {'':>12}")
     for k, what in (("latency_p50_ms", "latency p50"), ("latency_p99_ms", "latency p99"),
                     ("tick_to_publish_p99_ms", "tick -> pub. p99")) if pmed else ():
         print(f"{f'robot feed, policy pinned: {what} [ms]':<42} {pmed[k]:>10.2f} "
