@@ -75,6 +75,12 @@ held="evac_c0.25 steer_c0.5 gaussian_c1.0"
 grid --policy l2b_sarl --beta 0.2 --worlds $held --cases 200 --stall-window 2 --goal-tiebreak 0.01 \
      --json "$d/l2b_sarl_beta0.2_stall2_tie0.01_held_out.json"
 grid --policy l2b_sarl --beta 0.2 --worlds $held --cases 200 --stall-window 2 --json "$d/l2b_sarl_beta0.2_stall2_held_out.json"
+# the other bundled models in the deployed setting, and beta = 0.3 with the guard alone (results §W)
+for b in 0.1 0.3 0.4; do
+  grid --policy l2b_sarl --beta "$b" --worlds bar --cases 500 --stall-window 2 --goal-tiebreak 0.01 \
+       --json "$d/l2b_sarl_beta${b}_stall2_tie0.01_bar.json"
+done
+grid --policy l2b_sarl --beta 0.3 --worlds bar --cases 500 --stall-window 2 --json "$d/l2b_sarl_beta0.3_stall2_bar.json"
 $py -m l2b_nav report "$d"/*_bar.json "$d/sarl.json" --out "$d/bar_tables.md"
 # the four-seed comparison of results §P on validation: the recipe before pooling with pooling 0.1 at decision
 # time against the pooled recipe (seeds 0 and 2 of each are the files above and of §R⁗ / §S′; SWEEP dirs of
