@@ -79,6 +79,7 @@ def _sim_child(tmp: Path, env_cfg, humans: int, episodes: int, first_case: int, 
 #: the policy node's decision-time layers switched off (learn.progress), the lockstep baseline of each run
 GUARDS_OFF = {"stall_window": 0.0, "goal_tiebreak": 0.0}
 
+
 def measure(model: Path, humans: int, episodes: int, first_case: int, tmp: Path,
             policy_params: dict | None = None) -> dict:
     """One run over ROS; returns latency percentiles and throughput. ``policy_params``: policy node parameters
@@ -237,6 +238,12 @@ def _robot_run(planner, sim, relay, episodes: int, policy_params: dict | None, s
             "substeps": substeps, "policy_cpu": policy_cpu}
 
 
+def _rotated(order: list[str], i: int) -> list[str]:
+    """``order`` started at its ``i``-th entry (mod its length): repeat i's sequence of variants."""
+    k = i % len(order)
+    return order[k:] + order[:k]
+
+
 def run(repeats: int = 5, quick: bool = False, model: Path | None = None, prewarm: float = 0.005) -> dict:
     from l2b_nav.provenance import file_sha256, git_commit
 
@@ -248,16 +255,17 @@ def run(repeats: int = 5, quick: bool = False, model: Path | None = None, prewar
         tmp = Path(d)
         model, what = _model(tmp, model)
         sha = file_sha256(model)
-        runs, off_runs = [], []
+        lock = {"default": [], "guards_off": []}
         for i in range(repeats):  # the node's default and its decision guards off, same cases, in turn
-            for mode in (("default", "off") if i % 2 == 0 else ("off", "default")):
-                (runs if mode == "default" else off_runs).append(measure(
-                    model, HUMANS, episodes, 1000 + 100 * i, tmp, GUARDS_OFF if mode == "off" else None))
+            for mode in _rotated(list(lock), i):
+                lock[mode].append(measure(model, HUMANS, episodes, 1000 + 100 * i, tmp,
+                                          GUARDS_OFF if mode == "guards_off" else None))
+        runs, off_runs = lock["default"], lock["guards_off"]
         modes = {"default": [], "prewarm_off": [], "guards_off": [], "pinned": []}
         pin = len(os.sched_getaffinity(0)) >= 2
         order = [m for m in modes if pin or m != "pinned"]
         for i in range(repeats):  # the default, prewarm 0, guards off and the default pinned, same cases, in turn
-            for mode in order[i % len(order):] + order[:i % len(order)]:
+            for mode in _rotated(order, i):
                 params = {"prewarm": 0.0 if mode == "prewarm_off" else prewarm,
                           **(GUARDS_OFF if mode == "guards_off" else {})}
                 modes[mode].append(measure_robot(model, HUMANS, robot_episodes, 2000 + 100 * i, tmp,

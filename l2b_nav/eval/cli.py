@@ -69,14 +69,11 @@ def add_decision_guards(p: argparse.ArgumentParser) -> None:
                         f"here; the policy node and demo default to {DEPLOYED_TIEBREAK:g})")
 
 
-def stall_window_of(planner) -> float | None:
-    """The guard setting of a planner or of the planner an ablation wraps (None: a policy without one)."""
-    return getattr(getattr(planner, "planner", planner), "stall_window", None)
-
-
-def goal_tiebreak_of(planner) -> float | None:
-    """The goal tie-break margin of a planner or of the planner an ablation wraps (None: a policy without one)."""
-    return getattr(getattr(planner, "planner", planner), "goal_tiebreak", None)
+def decision_guards_of(planner) -> dict:
+    """The eval JSON's ``stall_window`` and ``goal_tiebreak`` of a planner or of the planner an ablation wraps
+    (None: a policy without them)."""
+    inner = getattr(planner, "planner", planner)
+    return {name: getattr(inner, name, None) for name in ("stall_window", "goal_tiebreak")}
 
 
 def _load_trained(policy, beta, model, override=None, env_set=None, query_env=False, value_bound=None,
@@ -86,12 +83,10 @@ def _load_trained(policy, beta, model, override=None, env_set=None, query_env=Fa
 
     if query_env and override:
         raise ValueError("--query-env and --beep-override cannot be combined")
-    if query_env and stall_window:
-        raise ValueError(f"--stall-window={stall_window} and --query-env cannot be combined: the guard works on the "
-                         "predictor's lookahead, --query-env scores actions in a copy of the simulator")
-    if query_env and goal_tiebreak:
-        raise ValueError(f"--goal-tiebreak={goal_tiebreak} and --query-env cannot be combined: the tie-break works on "
-                         "the predictor's lookahead, --query-env scores actions in a copy of the simulator")
+    for flag, value in (("--stall-window", stall_window), ("--goal-tiebreak", goal_tiebreak)):
+        if query_env and value:
+            raise ValueError(f"{flag}={value} and --query-env cannot be combined: it works on the predictor's "
+                             "lookahead, --query-env scores actions in a copy of the simulator")
     if env_set and "beep" in env_set:
         raise ValueError(f"--env-set beep={env_set['beep']} is invalid: a trained model's action set is fixed; "
                          "use --beep-override never to suppress its beeps")
@@ -283,7 +278,7 @@ def main(args: argparse.Namespace) -> int:
                    "response_tracking": bool(getattr(planner, "response_tracking", False)),
                    "compliance_prior": getattr(planner, "compliance_prior", None),
                    "response_pooling": getattr(planner, "response_pooling", None),
-                   "stall_window": stall_window_of(planner), "goal_tiebreak": goal_tiebreak_of(planner),
+                   **decision_guards_of(planner),
                    "lookahead": "query_env" if args.query_env else "predictor",
                    "env_set": args.env_set, "stream": args.stream, "first_case": args.first_case,
                    "wall_time_s": round(time.time() - t0, 1)})

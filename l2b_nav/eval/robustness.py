@@ -18,10 +18,9 @@ from .cli import (
     _parse_env_set,
     add_decision_guards,
     check_decision_knobs,
+    decision_guards_of,
     evaluate,
-    goal_tiebreak_of,
     provenance,
-    stall_window_of,
 )
 from .metrics import density_rows, wilson
 
@@ -105,8 +104,7 @@ def main(args: argparse.Namespace) -> int:
            "cases": args.cases, "beep_override": args.beep_override,
            "response_tracking": bool(getattr(base, "response_tracking", False)),
            "compliance_prior": getattr(base, "compliance_prior", None),
-           "response_pooling": getattr(base, "response_pooling", None), "stall_window": stall_window_of(base),
-           "goal_tiebreak": goal_tiebreak_of(base), "worlds": {}}
+           "response_pooling": getattr(base, "response_pooling", None), **decision_guards_of(base), "worlds": {}}
     done: dict[tuple, dict] = {}
     for name in names:
         env_set = {**WORLDS[name][0], **extra}

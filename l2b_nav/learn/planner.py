@@ -149,8 +149,11 @@ class Planner:
 
     @stall_window.setter
     def stall_window(self, value: float) -> None:
-        self._guard.window = check_window(value)
-        self._guard.reset()
+        """A new window restarts the guard's progress history; setting the same one again keeps it."""
+        value = check_window(value)
+        if value != self._guard.window:
+            self._guard.window = value
+            self._guard.reset()
 
     @property
     def goal_tiebreak(self) -> float:

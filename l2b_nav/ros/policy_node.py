@@ -176,11 +176,10 @@ class PolicyNode(Node):
         self._warm_up()
         self._reset_planner()
 
-    def _apply_decision_guards(self, names=("stall_window", "goal_tiebreak")) -> None:
-        """The freezing-robot guard and the goal tie-break of the planner (learn.progress), those of ``names``
-        (a new window restarts the guard's progress history, a new margin does not); a planner without them, e.g. a
-        test double, is left as it is."""
-        for name in names:
+    def _apply_decision_guards(self) -> None:
+        """The freezing-robot guard and the goal tie-break of the planner (learn.progress; only a changed window
+        restarts the guard's history); a planner without them, e.g. a test double, is left as it is."""
+        for name in ("stall_window", "goal_tiebreak"):
             if hasattr(self.planner, name):
                 setattr(self.planner, name, float(self.p[name]))
 
@@ -290,7 +289,7 @@ class PolicyNode(Node):
         if "use_sim_time" in names and not self._auto_clock:
             self._sim_time_explicit = True  # the user chose: stop following /clock on our own
         if names & {"stall_window", "goal_tiebreak"}:
-            self._apply_decision_guards(sorted(names & {"stall_window", "goal_tiebreak"}))
+            self._apply_decision_guards()
         if names & {"max_human_speed", "observation_timeout"}:
             self.estimator.max_speed = self.p["max_human_speed"]
             self.estimator.forget_s = self.p["observation_timeout"]
