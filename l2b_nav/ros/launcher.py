@@ -167,12 +167,16 @@ def format_summary(s: dict, humans: int, policy: str, beta: float) -> str:
     return head + "\n" + row
 
 
-class _Stop(Exception):
-    pass
+class _StopRequest:
+    """SIGINT / SIGTERM handler that only records the signal; the launcher's loop checks it between spins. (An
+    exception raised from the handler can land inside rclpy's C++ calls, where pybind11 turns it into an unrelated
+    RuntimeError and a traceback.)"""
 
+    def __init__(self):
+        self.signum: int | None = None
 
-def _raise_stop(signum, frame):
-    raise _Stop()
+    def __call__(self, signum, frame) -> None:
+        self.signum = signum
 
 
 def run(args) -> int:
@@ -214,8 +218,9 @@ def run(args) -> int:
     executor.add_node(node)
     # Explicit handlers: a launcher started from a non-interactive shell in the background inherits
     # SIGINT as ignored, and Python then never raises KeyboardInterrupt.
-    old_term = signal.signal(signal.SIGTERM, _raise_stop)
-    old_int = signal.signal(signal.SIGINT, _raise_stop)
+    stop = _StopRequest()
+    old_term = signal.signal(signal.SIGTERM, stop)
+    old_int = signal.signal(signal.SIGINT, stop)
     children: list[Child] = []
     rc = 0
     t0 = time.monotonic()
@@ -233,6 +238,8 @@ def run(args) -> int:
             "-p", "use_sim_time:=true"]), log_dir, args.verbose))
         while len(records) < args.episodes:
             executor.spin_once(timeout_sec=0.1)
+            if stop.signum is not None:  # before the children's exit codes: a terminal's Ctrl-C reaches them too
+                break
             while printed < len(records):
                 print(format_episode(records[printed], args.episodes), flush=True)
                 printed += 1
@@ -248,10 +255,12 @@ def run(args) -> int:
                       f"logs in {log_dir}", file=sys.stderr)
                 rc = 3
                 break
-    except (KeyboardInterrupt, _Stop):
-        print("interrupted: stopping the nodes", file=sys.stderr)
-        rc = 130
+    except KeyboardInterrupt:
+        stop.signum = signal.SIGINT
     finally:
+        if stop.signum is not None:
+            print("interrupted: stopping the nodes", file=sys.stderr)
+            rc = 130
         signal.signal(signal.SIGTERM, old_term)
         signal.signal(signal.SIGINT, old_int)
         codes = {c.name: c.stop() for c in children}
