@@ -318,3 +318,63 @@ def test_reaction_computed_once_per_robot_equals_the_reaction_per_action(reactio
     expected, mask = _reaction_per_action(cfg, actions, robot, humans, gain)
     assert mask.any() and not mask.all()  # the scene has pedestrians reached and not reached
     np.testing.assert_array_equal(look.humans[..., 2:4], expected)
+
+
+@pytest.mark.parametrize("pooling", [0.0, 1.0])
+def test_beep_outcomes_value_is_the_expectation_over_react_and_ignore(pooling):
+    """``beep_outcomes``: V(s') of a beep reaching an unverified pedestrian is p V(react) + (1 - p) V(ignore),
+    each s' with the response features that outcome would show; silent actions, beeps that reach nobody
+    unverified and scenes where everyone is verified keep the plain lookahead."""
+    import torch
+
+    from l2b_nav.learn.features import HUMAN_DIM
+    from l2b_nav.learn.network import ValueNetwork
+
+    torch.manual_seed(3)
+    p0 = 0.6
+    planner = Planner(ValueNetwork(human_dim=HUMAN_DIM + 2), EnvConfig(), response_tracking=True,
+                      compliance_prior=p0, response_pooling=pooling)
+    w = moving_world(EnvConfig())
+    h, m = pad_humans([w.human_states()])
+    robot, t = w.robot_state()[None], np.array([w.time])
+    gain, unverified = np.full((1, 3), p0), np.zeros((1, 3), dtype=bool)
+    plain = planner.scores(robot, h, m, t, gain, unverified)
+    planner.beep_outcomes = True
+    both = planner.scores(robot, h, m, t, gain, unverified)
+    silent = planner.actions[:, 2] < 0.5
+    np.testing.assert_array_equal(both[:, silent], plain[:, silent])
+    np.testing.assert_array_equal(both[:, 14], plain[:, 14])  # beeping towards -y: the pedestrian ahead is behind it
+    # the beep moving +y (action 10) reaches pedestrian 0, 0.9 m ahead: the expectation, computed here by hand
+    a, k0 = 10, 0.25
+    look = predict(planner.env_cfg, planner.actions[[a]], robot, h, m, t, True, gain, unverified)
+    values = []
+    for r in (1.0, 0.0):
+        branch = predict(planner.env_cfg, planner.actions[[a]], robot, h, m, t, True, np.full((1, 3), r))
+        crowd = (p0 * pooling + r) / (pooling + 1.0) if pooling else p0  # one new observation, none before
+        est = np.array([[(k0 * crowd + r) / (k0 + 1.0), crowd, crowd]])
+        seen = np.array([[True, False, False]])
+        values.append(float(planner.value(branch.robot[:, 0], branch.humans[:, 0], m, (est, seen))[0]))
+    expected = look.reward[0, 0] + planner.discount * (p0 * values[0] + (1 - p0) * values[1])
+    assert not look.terminal[0, 0]
+    assert both[0, a] == pytest.approx(expected, rel=1e-5, abs=1e-6)
+    assert both[0, a] != pytest.approx(plain[0, a], rel=1e-5, abs=1e-6)
+    # everyone verified: nothing to learn from a beep, the plain lookahead
+    verified = np.ones((1, 3), dtype=bool)
+    planner.beep_outcomes = False
+    plain_known = planner.scores(robot, h, m, t, gain, verified)
+    planner.beep_outcomes = True
+    np.testing.assert_array_equal(planner.scores(robot, h, m, t, gain, verified), plain_known)
+
+
+def test_beep_outcomes_saved_in_the_model_and_checked_in_training(tmp_path):
+    from l2b_nav.learn.features import HUMAN_DIM
+    from l2b_nav.learn.network import ValueNetwork
+    from l2b_nav.learn.planner import load_planner
+    from l2b_nav.learn.train import TrainConfig
+
+    planner = Planner(ValueNetwork(human_dim=HUMAN_DIM + 2), EnvConfig(), response_tracking=True,
+                      beep_outcomes=True, meta={"policy": "l2b_sarl"})
+    assert load_planner("l2b_sarl", model_path=planner.save(tmp_path / "m.pt")).beep_outcomes
+    assert not load_planner("l2b_sarl", 0.2).beep_outcomes  # the bundled model's metadata predates the key
+    with pytest.raises(ValueError, match="beep_outcomes='yes' is invalid: expected true or false"):
+        TrainConfig(beep_outcomes="yes")

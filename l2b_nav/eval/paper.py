@@ -126,7 +126,8 @@ def _seed_label(model_file: Path | None, sha: str | None) -> str:
 NOT_RECIPE = ("seed", "beta", "policy", "final_eval_cases", "final_eval_densities", "val_from", "bf16_acting",
               "bf16_learning")
 # without beeps these change nothing a SARL robot sees or learns (no beep: no reaction, no response)
-BEEP_ONLY = ("env_mix", "response_tracking", "response_feature", "compliance_prior", "response_pooling", "predict_beep")
+BEEP_ONLY = ("env_mix", "response_tracking", "response_feature", "compliance_prior", "response_pooling", "predict_beep",
+             "beep_outcomes")
 
 
 def recipe_of(config: dict | None, policy: str) -> dict | None:

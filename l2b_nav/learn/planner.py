@@ -21,7 +21,7 @@ from .features import FEATURE_LAYOUT, FEATURE_LAYOUT_RESPONSE, HUMAN_DIM, LAYOUT
 from .network import ValueNetwork
 from .predictor import predict
 from .progress import ProgressGuard, check_tiebreak, check_window, free, goal_tiebreak
-from .response import ResponseTracker, check_pooling, default_ids
+from .response import MIN_PUSH, ResponseTracker, check_pooling, default_ids
 
 FORMAT_VERSION = 1
 MODELS_DIR = PACKAGE_DIR / "models"
@@ -90,7 +90,8 @@ class Planner:
     def __init__(self, net: ValueNetwork, env_cfg: EnvConfig, gamma: float = 0.9, closest_only: bool = False,
                  bf16: bool = False, meta: dict | None = None, predict_beep: bool = True,
                  value_bound: bool = False, response_tracking: bool = False, compliance_prior: float = 1.0,
-                 response_pooling: float = 0.0, stall_window: float = 0.0, goal_tiebreak: float = 0.0):
+                 response_pooling: float = 0.0, stall_window: float = 0.0, goal_tiebreak: float = 0.0,
+                 beep_outcomes: bool = False):
         self.net = net.eval()
         self.gamma = gamma
         # per-pedestrian response estimate (learn.response): scales the predicted beep reaction and
@@ -101,6 +102,9 @@ class Planner:
         self.closest_only = closest_only
         self.predict_beep = predict_beep  # ablation: False = the lookahead ignores the beep's effect
         self.value_bound = value_bound  # clip V(s') to the return Eq. 6 still allows at t' (sim.reward.return_bound)
+        # V(s'_a) of a beep that reaches unverified pedestrians: the expectation over "they react" and "they do
+        # not", each s' with the response features that outcome would show (:meth:`_outcome_values`)
+        self.beep_outcomes = bool(beep_outcomes)
         self.bf16 = bf16
         self.meta = meta or {}
         # the freezing-robot guard of single-robot decisions (learn.progress); 0 = off, as in training
@@ -186,7 +190,8 @@ class Planner:
                    predict_beep=meta.get("predict_beep", True), value_bound=meta.get("value_bound", False),
                    response_tracking=meta.get("response_tracking", False),
                    compliance_prior=meta.get("compliance_prior", 1.0),
-                   response_pooling=meta.get("response_pooling", 0.0))
+                   response_pooling=meta.get("response_pooling", 0.0),
+                   beep_outcomes=meta.get("beep_outcomes", False))
 
     @classmethod
     def untrained(cls, policy: str = "l2b_sarl", env_cfg: EnvConfig | None = None, seed: int = 0) -> Planner:
@@ -248,7 +253,51 @@ class Planner:
                        np.broadcast_to(mask[:, None, :], (b, a, n)).reshape(b * a, n), response).numpy().reshape(b, a)
         if self.value_bound:
             v = bounded_value(v, look.robot, t[:, None] + self.env_cfg.time_step, self.env_cfg, self.discount)
+        if self.beep_outcomes and gain is not None and verified is not None and self.predict_beep:
+            self._outcome_values(v, look, robot, humans, mask, t, gain, verified)
         return look.reward + np.where(look.terminal, 0.0, self.discount * v), look
+
+    def _outcome_values(self, v, look, robot, humans, mask, t, gain, verified) -> None:
+        """Replace V(s'_a) in ``v`` (B, A), in place, for beeps that reach unverified pedestrians, by
+        p V(s'_react) + (1 - p) V(s'_ignore): p is those pedestrians' response estimate (the crowd's, with
+        pooling), s'_react has them pushed with the full reaction and observed to respond, s'_ignore has
+        them walk on and observed not to. The beep's value so includes what it reveals; both outcomes are
+        the same for everyone else; with pooling, the pedestrians not reached get the crowd estimate that
+        outcome would leave. Approximations: the pedestrians reached react or ignore together, and the
+        crowd's observations so far are counted as its verified pedestrians. R(s, a) keeps
+        the step's collision check, which never trusts an unverified pedestrian (``predictor.predict``)."""
+        beeping = np.flatnonzero(self.actions[:, 2] > 0.5)
+        unverified = ~verified & mask
+        if not len(beeping) or not unverified.any():
+            return
+        cfg, acts = self.env_cfg, self.actions[beeping]
+        react = predict(cfg, acts, robot, humans, mask, t, True, np.where(unverified, 1.0, gain))
+        ignore = predict(cfg, acts, robot, humans, mask, t, True, np.where(unverified, 0.0, gain))
+        step = np.hypot(*np.moveaxis(react.humans[..., 0:2] - ignore.humans[..., 0:2], -1, 0))  # (B, Ab, N)
+        reached = step > 0.5 * MIN_PUSH * cfg.time_step  # unverified pedestrians this beep pushes
+        rows = np.flatnonzero(reached.any(axis=-1))  # flat (b, a') with someone to learn about
+        if not len(rows):
+            return
+        bi, ai = np.unravel_index(rows, reached.shape[:2])
+        hit = reached[bi, ai]  # (R, N)
+        k0, pool = self._tracker.pseudo_count, self._tracker.pooling
+        g, unv = gain[bi], unverified[bi]
+        m = hit.sum(-1)  # (R,) pedestrians the beep would score
+        p = np.where(hit, g, 0.0).sum(-1) / m  # their estimate: the crowd prior (unobserved)
+        # with pooling, the crowd prior after the beep: observations so far ~ the verified pedestrians
+        weight = pool + (verified[bi] & mask[bi]).sum(-1)
+        observed = verified[bi] | hit
+        values = []
+        for branch, r in ((react, 1.0), (ignore, 0.0)):
+            crowd = (p * weight + r * m) / (weight + m) if pool > 0.0 else p
+            est = np.where(unv, crowd[:, None], g)
+            est = np.where(hit, (k0 * est + r) / (k0 + 1.0), est)
+            resp = (est, observed) if self.response_feature else None
+            vb = self.value(branch.robot[bi, ai], branch.humans[bi, ai], mask[bi], resp).numpy()
+            if self.value_bound:
+                vb = bounded_value(vb, branch.robot[bi, ai], t[bi] + cfg.time_step, cfg, self.discount)
+            values.append(vb)
+        v[bi, beeping[ai]] = p * values[0] + (1.0 - p) * values[1]
 
     def act_batch(self, robot, humans, mask, t, epsilon: float = 0.0, rng: np.random.Generator | None = None,
                   gain: np.ndarray | None = None, verified: np.ndarray | None = None):
@@ -326,7 +375,8 @@ class Planner:
                 "network": self.net.sizes, "env": self.env_cfg.to_dict(),
                 "gamma": self.gamma, "closest_only": self.closest_only, "predict_beep": self.predict_beep,
                 "value_bound": self.value_bound, "response_tracking": self.response_tracking,
-                "compliance_prior": self.compliance_prior, "response_pooling": self.response_pooling}
+                "compliance_prior": self.compliance_prior, "response_pooling": self.response_pooling,
+                "beep_outcomes": self.beep_outcomes}
 
 
 def _jsonable(x):

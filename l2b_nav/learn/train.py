@@ -106,6 +106,8 @@ class TrainConfig:
     compliance_prior: float = 1.0  # assumed response of a pedestrian not yet beeped (response_tracking)
     response_pooling: float = 0.1  # > 0: unobserved pedestrians get the crowd's observed response (learn.response;
     # 0.1 chosen on validation, docs/results.md §R⁗ and §P)
+    beep_outcomes: bool = False  # lookahead: V(s') of a beep reaching unverified pedestrians = its expectation over
+    # "they react" and "they do not", each with the response features it would show (learn.planner)
     # validation / checkpoints
     val_every: int = 500
     val_from: float = 0.75  # validate (and select) from this fraction of rl_episodes on; earlier rows log no score
@@ -131,7 +133,7 @@ class TrainConfig:
             if getattr(self, name) == "auto":
                 setattr(self, name, native_bf16())
         for name in ("il_in_replay", "bf16_acting", "bf16_learning", "pack_humans", "closest_only", "predict_beep",
-                     "value_bound", "td_value_bound", "response_tracking", "response_feature"):
+                     "value_bound", "td_value_bound", "response_tracking", "response_feature", "beep_outcomes"):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"{name}={getattr(self, name)!r} is invalid: expected true"
                                  + (", false or auto" if name.startswith("bf16") else " or false"))
@@ -178,7 +180,8 @@ class TrainConfig:
 #: response tracking, padded updates, no pooling, validation from the start), and the report reads such a
 #: config as that recipe (``eval.paper.recipe_of``)
 BEFORE_KEYS = {"value_bound": False, "td_value_bound": False, "env_mix": [], "response_tracking": False,
-               "response_feature": False, "pack_humans": False, "response_pooling": 0.0, "val_from": 0.0}
+               "response_feature": False, "pack_humans": False, "response_pooling": 0.0, "val_from": 0.0,
+               "beep_outcomes": False}
 
 
 # ---------------------------------------------------------------------------------------------
@@ -388,7 +391,8 @@ def train(cfg: TrainConfig, out: Path, resume: bool = False, progress: bool = Tr
     planner_for = functools.partial(Planner, env_cfg=env_cfg, gamma=cfg.gamma, bf16=cfg.bf16_acting,
                                     closest_only=cfg.closest_only, predict_beep=cfg.predict_beep,
                                     value_bound=cfg.value_bound, response_tracking=cfg.response_tracking,
-                                    compliance_prior=cfg.compliance_prior, response_pooling=cfg.response_pooling)
+                                    compliance_prior=cfg.compliance_prior, response_pooling=cfg.response_pooling,
+                                    beep_outcomes=cfg.beep_outcomes)
     planner = planner_for(net, meta={"policy": cfg.policy, "beta": cfg.beta})
     state = {"episode": 0, "step": 0, "grad_steps": 0, "best_score": -1e9, "wall_time": 0.0, "il": None}
     ckpt = out / "checkpoint.pt"
