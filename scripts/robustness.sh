@@ -93,3 +93,22 @@ for s in 0 1 2 3; do
   grid --policy l2b_sarl --model runs/sweep_pool/l2b_sarl_b0.2_s$s/model.pt --worlds bar --stream val --first-case 2000 \
        --cases 200 --json "$d/selection/pooled_seed${s}_val.json"
 done
+# results §X: four training-side tries at the speed criteria (seed 0 of the fast recipe, one or two keys changed;
+# seeds 1 and 2 of the last), each kept as an ablation file under l2b_nav/models/ (these lines re-train them into
+# $out/try_*; train is deterministic, so the grids below name the same weights), judged on the validation grid of
+# the deployed setting, then the test grid of the candidate (seed 0, the bundled model's seed)
+m=l2b_nav/models
+try() { $py -m l2b_nav train --policy l2b_sarl --beta 0.2 --seed "$1" --out "$out/try_$2" --quiet --set "${@:3}"; }
+try 0 mixpaper50 'env_mix=[{}, {compliance: 0.5}, {}, {compliance: 0.0}, {}, {reaction: steer}]'
+try 0 trainprior0.5 compliance_prior=0.5
+try 0 outcomes beep_outcomes=true
+for s in 0 1 2; do try "$s" "outcomes_prior0.5_s$s" beep_outcomes=true compliance_prior=0.5; done
+for f in mixpaper50 trainprior0.5 outcomes outcomes_prior0.5 outcomes_prior0.5_seed1 outcomes_prior0.5_seed2; do
+  grid --policy l2b_sarl --model "$m/l2b_sarl_beta0.2_$f.pt" --worlds bar --stream val --first-case 2000 --cases 200 \
+       --stall-window 2 --goal-tiebreak 0.01 --json "$d/selection/try_${f}_val.json"
+done  # (all but try_outcomes_val.json were run from the run folders before the copy: the same files, the same sha256)
+$py -m l2b_nav report --rank "$d"/selection/try_*_val.json "$d/selection/fast_s0_stall2_tie0.01_val.json" \
+    "$d/selection/sarl_val.json"
+grid --policy l2b_sarl --model "$m/l2b_sarl_beta0.2_outcomes_prior0.5.pt" --worlds bar --cases 500 --stall-window 2 \
+     --goal-tiebreak 0.01 --json "$d/l2b_sarl_beta0.2_outcomes_prior0.5_stall2_tie0.01_bar.json"
+$py -m l2b_nav report "$d"/*_bar.json "$d/sarl.json" --out "$d/bar_tables.md"
