@@ -19,7 +19,7 @@ from ..sim.config import EnvConfig
 from ..sim.reward import return_bound
 from .features import FEATURE_LAYOUT, FEATURE_LAYOUT_RESPONSE, HUMAN_DIM, LAYOUTS, closest_only, rotate, to_tensors
 from .network import ValueNetwork
-from .predictor import predict
+from .predictor import crowd_velocities, predict, step_humans
 from .progress import ProgressGuard, check_tiebreak, check_window, free, goal_tiebreak
 from .response import MIN_PUSH, ResponseTracker, check_pooling, default_ids
 
@@ -266,15 +266,14 @@ class Planner:
         outcome would leave. Approximations: the pedestrians reached react or ignore together, and the
         crowd's observations so far are counted as its verified pedestrians. R(s, a) keeps
         the step's collision check, which never trusts an unverified pedestrian (``predictor.predict``)."""
-        beeping = np.flatnonzero(self.actions[:, 2] > 0.5)
         unverified = ~verified & mask
-        if not len(beeping) or not unverified.any():
+        if not unverified.any():
             return
-        cfg, acts = self.env_cfg, self.actions[beeping]
-        react = predict(cfg, acts, robot, humans, mask, t, True, np.where(unverified, 1.0, gain))
-        ignore = predict(cfg, acts, robot, humans, mask, t, True, np.where(unverified, 0.0, gain))
-        step = np.hypot(*np.moveaxis(react.humans[..., 0:2] - ignore.humans[..., 0:2], -1, 0))  # (B, Ab, N)
-        reached = step > 0.5 * MIN_PUSH * cfg.time_step  # unverified pedestrians this beep pushes
+        cfg, beeping = self.env_cfg, np.flatnonzero(self.actions[:, 2] > 0.5)
+        # the pedestrians' velocities in the two outcomes (only the unverified differ; R(s, a) is look's)
+        vel = [crowd_velocities(cfg, self.actions[beeping], robot, humans, np.where(unverified, r, gain))
+               for r in (1.0, 0.0)]
+        reached = np.hypot(*np.moveaxis(vel[0] - vel[1], -1, 0)) > 0.5 * MIN_PUSH  # (B, Ab, N): pushed by the beep
         rows = np.flatnonzero(reached.any(axis=-1))  # flat (b, a') with someone to learn about
         if not len(rows):
             return
@@ -287,15 +286,16 @@ class Planner:
         # with pooling, the crowd prior after the beep: observations so far ~ the verified pedestrians
         weight = pool + (verified[bi] & mask[bi]).sum(-1)
         observed = verified[bi] | hit
+        robot_next = look.robot[bi, beeping[ai]]  # the robot moves alike in both outcomes
         values = []
-        for branch, r in ((react, 1.0), (ignore, 0.0)):
+        for h_vel, r in zip(vel, (1.0, 0.0)):
             crowd = (p * weight + r * m) / (weight + m) if pool > 0.0 else p
             est = np.where(unv, crowd[:, None], g)
             est = np.where(hit, (k0 * est + r) / (k0 + 1.0), est)
             resp = (est, observed) if self.response_feature else None
-            vb = self.value(branch.robot[bi, ai], branch.humans[bi, ai], mask[bi], resp).numpy()
+            vb = self.value(robot_next, step_humans(humans[bi], h_vel[bi, ai], cfg.time_step), mask[bi], resp).numpy()
             if self.value_bound:
-                vb = bounded_value(vb, branch.robot[bi, ai], t[bi] + cfg.time_step, cfg, self.discount)
+                vb = bounded_value(vb, robot_next, t[bi] + cfg.time_step, cfg, self.discount)
             values.append(vb)
         v[bi, beeping[ai]] = p * values[0] + (1.0 - p) * values[1]
 

@@ -45,15 +45,8 @@ def predict(cfg: EnvConfig, actions: np.ndarray, robot: np.ndarray, humans: np.n
     v_a = np.broadcast_to(actions[None, :, :2], (b, a, 2))
     beeps = np.broadcast_to(actions[None, :, 2] > 0.5, (b, a))
     h_pos = np.broadcast_to(humans[:, None, :, 0:2], (b, a) + humans.shape[1:2] + (2,))
-    h_vel = np.broadcast_to(humans[:, None, :, 2:4], h_pos.shape)
-    h_vel_still = h_vel
-    if beep_reaction and beeps.any():
-        # A beep sounds from the robot's current position whatever the action, so distances and escape
-        # directions are computed once per robot (B, 1, N); only the front half-disc differs per action.
-        front = beep_model.front_direction(actions[None, :, :2], goal - pos)  # (B, A, 2)
-        h_vel, _ = beep_model.react(humans[:, None, :, 0:2], humans[:, None, :, 2:4], pos, front, beeps,
-                                    cfg.beep_range, cfg.reaction, cfg.beep_zone, cfg.escape_speed,
-                                    None if gain is None else gain[:, None, :])
+    h_vel_still = np.broadcast_to(humans[:, None, :, 2:4], h_pos.shape)
+    h_vel = crowd_velocities(cfg, actions, robot, humans, gain) if beep_reaction else h_vel_still
     radii = humans[:, None, :, 4]
     surface = _surface(pos, v_a, h_pos, h_vel, radii, robot[:, None, None, 4], mask, dt)  # (B, A, N)
     if verified is not None and beep_reaction and beeps.any() and not verified[mask].all():
@@ -69,10 +62,34 @@ def predict(cfg: EnvConfig, actions: np.ndarray, robot: np.ndarray, humans: np.n
     r_e, r_s = reward(d_t, reached, beeps, t[:, None] + dt, cfg)
     next_robot = np.empty((b, a, 10))
     next_robot[..., 0:2], next_robot[..., 2:4], next_robot[..., 4:] = new_pos, v_a, robot[:, None, 4:]
-    next_humans = np.empty(h_pos.shape[:-1] + (5,))
-    next_humans[..., 0:2], next_humans[..., 2:4], next_humans[..., 4] = h_pos + h_vel * dt, h_vel, radii
     collided = d_t < 0
-    return Lookahead(next_robot, next_humans, r_e + r_s, reached | collided, collided)
+    return Lookahead(next_robot, step_humans(humans[:, None], h_vel, dt), r_e + r_s, reached | collided, collided)
+
+
+def crowd_velocities(cfg: EnvConfig, actions: np.ndarray, robot: np.ndarray, humans: np.ndarray,
+                     gain: np.ndarray | None = None) -> np.ndarray:
+    """(B, A, N, 2) the velocity :func:`predict` gives each pedestrian under each action: its own, plus for a
+    beep the reaction of ``cfg.reaction`` (``sim.beep.react``) scaled by ``gain`` (B, N)."""
+    b, a = robot.shape[0], actions.shape[0]
+    h_vel = np.broadcast_to(humans[:, None, :, 2:4], (b, a) + humans.shape[1:2] + (2,))
+    beeps = np.broadcast_to(actions[None, :, 2] > 0.5, (b, a))
+    if not beeps.any():
+        return h_vel
+    # A beep sounds from the robot's current position whatever the action, so distances and escape
+    # directions are computed once per robot (B, 1, N); only the front half-disc differs per action.
+    pos, goal = robot[:, None, 0:2], robot[:, None, 5:7]  # (B, 1, 2)
+    front = beep_model.front_direction(actions[None, :, :2], goal - pos)  # (B, A, 2)
+    scale = None if gain is None else gain[:, None, :]
+    h_vel, _ = beep_model.react(humans[:, None, :, 0:2], humans[:, None, :, 2:4], pos, front, beeps, cfg.beep_range,
+                                cfg.reaction, cfg.beep_zone, cfg.escape_speed, scale)
+    return h_vel
+
+
+def step_humans(humans: np.ndarray, h_vel: np.ndarray, dt: float) -> np.ndarray:
+    """Pedestrian states (..., N, 5) after one step at velocities ``h_vel`` (..., N, 2); ``humans`` broadcasts."""
+    out = np.empty(h_vel.shape[:-1] + (5,))
+    out[..., 0:2], out[..., 2:4], out[..., 4] = humans[..., 0:2] + h_vel * dt, h_vel, humans[..., 4]
+    return out
 
 
 def _surface(pos, v_a, h_pos, h_vel, radii, robot_radius, mask, dt) -> np.ndarray:
