@@ -27,10 +27,38 @@ def test_bench_planner_quick_times_both_settings(tmp_path):
         assert len(idle["runs"][mode]) == 1
     assert abs(idle["p50_ratio"] - idle["after_idle"]["p50_ms"] / idle["back_to_back"]["p50_ms"]) < 1e-9
     assert "after 0.25 s idle" in proc.stdout
+    outcomes = json.loads(out.read_text())["decide_outcomes"]
+    from l2b_nav.learn.planner import load_planner
+
+    assert outcomes["decisions_per_run"] == 12
+    assert outcomes["model_setting"] is load_planner("l2b_sarl", 0.2).beep_outcomes  # the bundled model's own
+    for mode in ("off", "on"):
+        assert 0 < outcomes[mode]["p50_ms"] <= outcomes[mode]["p99_ms"] <= outcomes[mode]["max_ms"]
+    assert abs(outcomes["p50_ratio"] - outcomes["on"]["p50_ms"] / outcomes["off"]["p50_ms"]) < 1e-9
+    assert "beep_outcomes off / on" in proc.stdout
     from l2b_nav.learn.planner import bundled_model_path
     from l2b_nav.provenance import file_sha256
 
     assert json.loads(out.read_text())["model_sha256"] == file_sha256(bundled_model_path("l2b_sarl", 0.2))
+
+
+def test_bench_outcomes_restores_the_models_setting_and_model_is_checked(tmp_path):
+    """``run_outcomes`` toggles beep_outcomes run by run and leaves the model's own setting; ``--model`` names
+    a file for planner / ros only, with a one-line error otherwise."""
+    from l2b_nav.bench import planner as bench
+    from l2b_nav.learn.planner import load_planner
+
+    planner = load_planner("l2b_sarl", 0.2)
+    planner.beep_outcomes = True
+    states = bench._episode_states(planner, 5, 4)
+    out = bench.run_outcomes(planner, 2, states)
+    assert planner.beep_outcomes is True and out["model_setting"] is True
+    assert len(out["runs"]["off"]) == len(out["runs"]["on"]) == 2
+    for argv, message in ((["sim", "--model", "x.pt"], "--model is invalid for bench sim"),
+                          (["planner", "--model", str(tmp_path / "none.pt")], "is not a file")):
+        proc = subprocess.run([sys.executable, "-m", "l2b_nav", "bench", *argv], capture_output=True, text=True,
+                              timeout=120)
+        assert proc.returncode != 0 and message in proc.stderr and "Traceback" not in proc.stderr
 
 
 def test_idle_decisions_follow_the_planners_own_episode(monkeypatch):

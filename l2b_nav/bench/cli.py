@@ -8,6 +8,7 @@ from pathlib import Path
 
 TARGETS = {"sim": "l2b_nav.bench.sim", "train": "l2b_nav.bench.train", "ros": "l2b_nav.bench.ros",
            "planner": "l2b_nav.bench.planner"}
+MODEL_TARGETS = ("planner", "ros")
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -15,12 +16,22 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--json", type=Path, default=None, help="also write the figures to this JSON file")
     p.add_argument("--repeats", type=int, default=5, help="runs per figure; the median is reported")
     p.add_argument("--quick", action="store_true", help="shorter runs (smoke test)")
+    p.add_argument("--model", type=Path, default=None,
+                   help="planner, ros: an L2B-SARL model file to measure instead of the bundled beta = 0.2")
 
 
 def main(args: argparse.Namespace) -> int:
     if args.repeats < 1:
         raise ValueError(f"--repeats={args.repeats} is invalid: expected an integer >= 1")
-    result = importlib.import_module(TARGETS[args.target]).run(repeats=args.repeats, quick=args.quick)
+    extra = {}
+    if args.model is not None:
+        if args.target not in MODEL_TARGETS:
+            raise ValueError(f"--model is invalid for bench {args.target}: only {' and '.join(MODEL_TARGETS)} "
+                             "measure a model; drop --model")
+        if not args.model.is_file():
+            raise ValueError(f"--model {args.model} is not a file: give an l2b_sarl model file (.pt)")
+        extra["model"] = args.model
+    result = importlib.import_module(TARGETS[args.target]).run(repeats=args.repeats, quick=args.quick, **extra)
     if args.json is not None:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(result, indent=2) + "\n")

@@ -18,6 +18,11 @@ and once with the process idle for one control period (the model's time step, 0.
 decision, as the ROS policy node decides at a fixed rate and sleeps in between. The two modes alternate
 run by run; each reports p50 and p99 per decision, medians over the runs. The difference is what an idle
 CPU costs a decision (cold caches, a halted virtual CPU waking up), not planner code.
+
+And it times ``decide`` along the same episodes back to back with ``beep_outcomes`` off and on (the lookahead
+that scores a beep reaching unverified pedestrians by both outcomes, ``Planner._outcome_values``), the two
+alternating run by run on the same states, whatever the model was trained with: the ratio is what scoring both
+outcomes costs the ROS node per decision. ``--model FILE`` measures another L2B-SARL model than the bundled one.
 """
 from __future__ import annotations
 
@@ -25,6 +30,7 @@ import os
 import platform
 import statistics
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -119,25 +125,49 @@ def _decide_latencies_ms(planner, states: list[tuple], idle_s: float) -> list[fl
     return out
 
 
-def run_idle(planner, repeats: int, decisions: int) -> dict:
+def _p50_p99(lat: list[float]) -> dict:
+    p50, p99 = np.percentile(lat, [50, 99])
+    return {"p50_ms": float(p50), "p99_ms": float(p99), "max_ms": max(lat)}
+
+
+def _medians(runs: dict) -> dict:
+    return {mode: {k: statistics.median(r[k] for r in rs) for k in ("p50_ms", "p99_ms", "max_ms")}
+            for mode, rs in runs.items()}
+
+
+def run_idle(planner, repeats: int, states: list[tuple]) -> dict:
     """``decide`` back to back against after one control period idle: p50 / p99 ms, medians over runs."""
-    states = _episode_states(planner, IDLE_HUMANS, decisions)
     idle_s = planner.env_cfg.time_step
     runs = {"back_to_back": [], "after_idle": []}
     for _ in range(repeats):
         for mode, gap in (("back_to_back", 0.0), ("after_idle", idle_s)):
-            lat = _decide_latencies_ms(planner, states, gap)
-            p50, p99 = np.percentile(lat, [50, 99])
-            runs[mode].append({"p50_ms": float(p50), "p99_ms": float(p99), "max_ms": max(lat)})
-    out = {mode: {k: statistics.median(r[k] for r in rs) for k in ("p50_ms", "p99_ms", "max_ms")}
-           for mode, rs in runs.items()}
+            runs[mode].append(_p50_p99(_decide_latencies_ms(planner, states, gap)))
+    out = _medians(runs)
     out["after_idle"]["idle_s"] = idle_s
     out["p50_ratio"] = out["after_idle"]["p50_ms"] / out["back_to_back"]["p50_ms"]
     out.update(humans=IDLE_HUMANS, decisions_per_run=len(states), runs=runs)
     return out
 
 
-def run(repeats: int = 5, quick: bool = False) -> dict:
+def run_outcomes(planner, repeats: int, states: list[tuple]) -> dict:
+    """``decide`` back to back on ``states`` with ``beep_outcomes`` off and on in turn: p50 / p99 ms, medians over
+    runs, and the ratio of the p50s (on / off). The planner's own setting is restored afterwards."""
+    own = planner.beep_outcomes
+    runs = {"off": [], "on": []}
+    try:
+        for i in range(repeats):
+            for mode in (("off", "on") if i % 2 == 0 else ("on", "off")):
+                planner.beep_outcomes = mode == "on"
+                runs[mode].append(_p50_p99(_decide_latencies_ms(planner, states, 0.0)))
+    finally:
+        planner.beep_outcomes = own
+    out = _medians(runs)
+    out["p50_ratio"] = statistics.median(b["p50_ms"] / a["p50_ms"] for a, b in zip(runs["off"], runs["on"]))
+    out.update(model_setting=own, humans=IDLE_HUMANS, decisions_per_run=len(states), runs=runs)
+    return out
+
+
+def run(repeats: int = 5, quick: bool = False, model=None) -> dict:
     """Median microseconds per ``scores`` call, bound off and on; prints a table, returns the figures."""
     import torch
 
@@ -147,7 +177,9 @@ def run(repeats: int = 5, quick: bool = False) -> dict:
     if repeats < 1:
         raise ValueError(f"repeats={repeats} is invalid: expected an integer >= 1")
     torch.set_num_threads(1)
-    planner = load_planner("l2b_sarl", 0.2)
+    path = bundled_model_path("l2b_sarl", 0.2) if model is None else Path(model)
+    what = "bundled l2b_sarl beta=0.2" if model is None else f"model file {model}"
+    planner = load_planner("l2b_sarl", model_path=path)
     calls = 20 if quick else 200
     rows = {}
     for batch, n in CASES:
@@ -170,7 +202,9 @@ def run(repeats: int = 5, quick: bool = False) -> dict:
             on.append(_time_decide(planner, n, True, calls))
         decide[f"N{n}"] = {"tracking_off_us": statistics.median(off), "tracking_on_us": statistics.median(on),
                            "ratio": statistics.median(b / a for a, b in zip(off, on))}
-    idle = run_idle(planner, repeats, 12 if quick else 80)
+    states = _episode_states(planner, IDLE_HUMANS, 12 if quick else 80)
+    idle = run_idle(planner, repeats, states)
+    outcomes = run_outcomes(planner, repeats, states)
     print(f"Planner.scores, 17 actions, {calls} calls per run, median of {repeats} runs (one thread)")
     print("(clip only: the bound and the clip alone, which is all that 'on' adds)")
     print(f"{'case':>8} {'bound off us':>13} {'bound on us':>12} {'on/off':>7} {'clip only us':>13}")
@@ -187,11 +221,17 @@ def run(repeats: int = 5, quick: bool = False) -> dict:
     for mode, label in (("back_to_back", "back to back"), ("after_idle", idle_label)):
         r = idle[mode]
         print(f"{label:>24} {r['p50_ms']:>7.2f} {r['p99_ms']:>7.2f} {r['max_ms']:>7.2f}")
+    print(f"Planner.decide along the same episodes, beep_outcomes off / on (the model's own: "
+          f"{'on' if outcomes['model_setting'] else 'off'}), median of {repeats} runs; p50 on/off "
+          f"{outcomes['p50_ratio']:.3f}")
+    for mode in ("off", "on"):
+        r = outcomes[mode]
+        print(f"{'beep_outcomes ' + mode:>24} {r['p50_ms']:>7.2f} {r['p99_ms']:>7.2f} {r['max_ms']:>7.2f}")
     return {"scores_us": {k: {kk: round(vv, 3) for kk, vv in r.items()} for k, r in rows.items()},
             "decide_us": {k: {kk: round(vv, 3) for kk, vv in r.items()} for k, r in decide.items()},
-            "decide_idle": idle,
+            "decide_idle": idle, "decide_outcomes": outcomes,
             "calls_per_run": calls, "repeats": repeats, "quick": quick, "threads": 1,
-            "model": "bundled l2b_sarl beta=0.2", "model_sha256": file_sha256(bundled_model_path("l2b_sarl", 0.2)),
+            "model": what, "model_sha256": file_sha256(path),
             "commit": git_commit(),
             "machine": {"python": platform.python_version(), "numpy": np.__version__, "torch": torch.__version__,
                         "processor": platform.processor() or platform.machine(), "cpus": os.cpu_count()}}
