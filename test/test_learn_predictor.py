@@ -4,7 +4,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from l2b_nav.learn.planner import Planner, pad_humans
+from l2b_nav.learn.planner import MODELS_DIR, Planner, pad_humans
 from l2b_nav.learn.predictor import predict
 from l2b_nav.learn.response import ResponseTracker, default_ids
 from l2b_nav.sim.actions import action_table
@@ -375,6 +375,7 @@ def test_beep_outcomes_saved_in_the_model_and_checked_in_training(tmp_path):
     planner = Planner(ValueNetwork(human_dim=HUMAN_DIM + 2), EnvConfig(), response_tracking=True,
                       beep_outcomes=True, meta={"policy": "l2b_sarl"})
     assert load_planner("l2b_sarl", model_path=planner.save(tmp_path / "m.pt")).beep_outcomes
-    assert not load_planner("l2b_sarl", 0.2).beep_outcomes  # the bundled model's metadata predates the key
+    old = load_planner("l2b_sarl", model_path=MODELS_DIR / "l2b_sarl_beta0.2_paperworld.pt")
+    assert "beep_outcomes" not in old.meta and not old.beep_outcomes  # a model that predates the key: off
     with pytest.raises(ValueError, match="beep_outcomes='yes' is invalid: expected true or false"):
         TrainConfig(beep_outcomes="yes")

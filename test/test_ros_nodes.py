@@ -789,7 +789,8 @@ def test_response_pooling_follows_the_model_unless_set(tmp_path):
         assert node.planner.response_pooling == 0.5 and node.planner.new_tracker().pooling == 0.5
         assert node.set_parameters([Parameter("model_path", value="")])[0].successful  # explicit: survives
         assert node.get_parameter("response_pooling").value == 0.5 == node.planner.response_pooling
-        assert node.get_parameter("assumed_compliance").value == node.planner.compliance_prior == 1.0
+        prior = json.loads(bundled_model_path("l2b_sarl", 0.2).with_suffix(".json").read_text())["compliance_prior"]
+        assert node.get_parameter("assumed_compliance").value == node.planner.compliance_prior == prior
 
 
 def test_stall_window_sets_the_planners_guard_live():
