@@ -1,0 +1,44 @@
+#!/usr/bin/env bash
+# The bundled recipe since docs/results.md §Y (issue 11): the fast recipe of config/train.yaml with the
+# beep_outcomes lookahead and compliance_prior 0.5 (`train --set beep_outcomes=true compliance_prior=0.5`), swept
+# over beta 0.1-0.4 x seeds 0-2, then the four bundled L2B-SARL models by the rule of l2b_nav/sweep/publish.py (the
+# fast recipe's four kept as l2b_sarl_beta<B>_fast.pt), their test tables, the export to docs/sweep_outcomes, the
+# report (docs/report_outcomes) and the bar grids of the newly bundled models in the deployed setting.
+# Evaluation plan as scripts/sweep.sh: train's final table (500 test cases per N) is the test stage, 100 validation
+# cases per N from case 2000, the robustness grid on 100 test cases per N in the three worlds where a beep may fail.
+# About 1.9 h on the 2-core machine, two trainings side by side (docs/results.md §Y); it resumes.
+# Usage: scripts/sweep_outcomes.sh [SWEEP_DIR] [TIME_BUDGET_S]   (default runs/sweep_outcomes, no budget)
+# Seeds 0-2 of beta 0.2 were trained by hand first (scripts/robustness.sh, results §X) and adopted
+# (`sweep --adopt runs/.../op05_s0 ...`): the same config as the grid point, so the same weights (train is
+# deterministic); run from a new checkout, the grid trains them itself.
+source "$(dirname "$0")/_lib.sh"
+out=${1:-runs/sweep_outcomes}
+budget=()
+if [ -n "${2:-}" ]; then budget=(--time-budget "$2"); fi
+grid=(--policy l2b_sarl --beta 0.1 0.2 0.3 0.4 --seeds 0 1 2 --set beep_outcomes=true compliance_prior=0.5
+      --val-cases 100 --val-first-case 2000
+      --robustness --robustness-args='--worlds evac_c0.5 steer_c1.0 nobody_c0.0 --stream test --cases 100')
+if [ -d docs/sweep_outcomes ]; then $py -m l2b_nav sweep --out "$out" --restore docs/sweep_outcomes; fi
+rc=0
+$py -m l2b_nav sweep --out "$out" "${grid[@]}" --num-cpus 2 --cpus-per-run 1 "${budget[@]}" || rc=$?
+listing=$($py -m l2b_nav sweep --out "$out" "${grid[@]}" --dry-run)
+if [ $rc -ne 0 ] || ! grep -q "^sweep .*: \([0-9]*\) runs, \1 done" <<<"$listing"; then
+    $py -m l2b_nav sweep --out "$out" --export docs/sweep_outcomes
+    echo "sweep_outcomes.sh: runs are left (see $out/sweep.json); exported the finished ones" >&2
+    exit $rc
+fi
+$py -m l2b_nav sweep --out "$out" --bundle 0.1 0.2 0.3 0.4 --bundle-keep fast \
+    --bundle-record docs/sweep_outcomes/bundled.json
+for b in 0.1 0.2 0.3 0.4; do
+  $py -m l2b_nav eval --policy l2b_sarl --beta "$b" --stored --json "docs/eval/l2b_sarl_beta$b.json"
+done
+$py -m l2b_nav sweep --out "$out" --export docs/sweep_outcomes
+$py -m l2b_nav report --paper docs/sweep_outcomes --out docs/report_outcomes
+# issue 11's bar grids (500 test cases per N, the deployed setting) of the newly bundled models; beta = 0.2 is
+# seed 1 (l2b_sarl_beta0.2_outcomes_prior0.5_seed1.pt, the same weights; its grids are written by robustness.sh)
+d=docs/eval/robustness
+for b in 0.1 0.3 0.4; do
+  $py -m l2b_nav robustness --policy l2b_sarl --beta "$b" --worlds bar --cases 500 --stall-window 2 \
+      --goal-tiebreak 0.01 --json "$d/l2b_sarl_beta${b}_outcomes_prior0.5_stall2_tie0.01_bar.json"
+done
+$py -m l2b_nav report "$d"/*_bar.json "$d/sarl.json" --out "$d/bar_tables.md"
