@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.stamp-install
 
-.PHONY: all venv test lint demo bench report report-pool colcon clean
+.PHONY: all venv test lint demo bench report report-pool report-outcomes colcon clean
 
 all: test
 
@@ -42,6 +42,11 @@ report: $(STAMP)
 # docs/report_pool/: the same from the pooled recipe's sweep (docs/results.md section P)
 report-pool: $(STAMP)
 	$(BIN)/python -m l2b_nav report --paper docs/sweep_pool --out docs/report_pool
+
+# docs/report_outcomes/: the same from the sweep of the bundled recipe since docs/results.md section Y
+# (scripts/sweep_outcomes.sh: beep_outcomes and compliance_prior 0.5, L2B-SARL only)
+report-outcomes: $(STAMP)
+	$(BIN)/python -m l2b_nav report --paper docs/sweep_outcomes --out docs/report_outcomes
 
 colcon: $(STAMP)
 	. $(BIN)/activate && colcon build --base-paths . --build-base build --install-base install

@@ -29,7 +29,8 @@ if [ $rc -ne 0 ] || ! grep -q "^sweep .*: \([0-9]*\) runs, \1 done" <<<"$listing
 fi
 $py -m l2b_nav sweep --out "$out" --bundle 0.1 0.2 0.3 0.4 --bundle-keep fast \
     --bundle-record docs/sweep_outcomes/bundled.json
-for b in 0.1 0.2 0.3 0.4; do
+for b in 0.1 0.2 0.3 0.4; do  # the fast recipe's tables stay beside its kept files
+  [ -f "docs/eval/l2b_sarl_beta${b}_fast.json" ] || cp "docs/eval/l2b_sarl_beta$b.json" "docs/eval/l2b_sarl_beta${b}_fast.json"
   $py -m l2b_nav eval --policy l2b_sarl --beta "$b" --stored --json "docs/eval/l2b_sarl_beta$b.json"
 done
 $py -m l2b_nav sweep --out "$out" --export docs/sweep_outcomes
