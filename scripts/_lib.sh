@@ -24,3 +24,17 @@ train_once() {  # train_once DIR [--set KEY=VALUE ...]: L2B-SARL beta=0.2 into D
   shift
   [ -f "$dir/model.pt" ] || $py -m l2b_nav train --policy l2b_sarl --beta 0.2 --out "$dir" --quiet "$@"
 }
+
+sweep_or_export() {  # sweep_or_export SWEEP_DIR EXPORT_DIR: the sweep of the caller's ${grid[@]} (${budget[@]})
+  # after putting back the runs exported to EXPORT_DIR; with runs left (deferred by the budget, or failed) the
+  # finished ones are exported to EXPORT_DIR for a later session and the script exits
+  local out=$1 export=$2 rc=0 listing
+  if [ -d "$export" ]; then $py -m l2b_nav sweep --out "$out" --restore "$export"; fi
+  $py -m l2b_nav sweep --out "$out" "${grid[@]}" --num-cpus 2 --cpus-per-run 1 "${budget[@]}" || rc=$?
+  listing=$($py -m l2b_nav sweep --out "$out" "${grid[@]}" --dry-run)
+  if [ $rc -ne 0 ] || ! grep -q "^sweep .*: \([0-9]*\) runs, \1 done" <<<"$listing"; then
+    $py -m l2b_nav sweep --out "$out" --export "$export"
+    echo "$(basename "$0"): runs are left (see $out/sweep.json); exported the finished ones to $export" >&2
+    exit $rc
+  fi
+}

@@ -27,25 +27,21 @@ if [ -n "${2:-}" ]; then budget=(--time-budget "$2"); fi
 grid=(--policy l2b_sarl sarl --beta 0.1 0.2 0.3 0.4 --seeds 0 1 2 3 --val-cases 100 --val-first-case 2000
       --robustness --robustness-args='--worlds evac_c0.5 steer_c1.0 nobody_c0.0 --stream test --cases 100')
 # a new checkout has no runs/: put back the exported runs (weights sha256-checked where the export or
-# l2b_nav/models has them, the others archived: done, tables only)
-$py -m l2b_nav sweep --out "$out" --restore docs/sweep_fast
-rc=0
-$py -m l2b_nav sweep --out "$out" "${grid[@]}" --num-cpus 2 --cpus-per-run 1 "${budget[@]}" || rc=$?
-listing=$($py -m l2b_nav sweep --out "$out" "${grid[@]}" --dry-run)
-if [ $rc -ne 0 ] || ! grep -q "^sweep .*: \([0-9]*\) runs, \1 done" <<<"$listing"; then
-    # runs left for a later session (deferred by the budget, or failed): keep what is finished
-    $py -m l2b_nav sweep --out "$out" --export docs/sweep_fast
-    echo "sweep.sh: runs are left (see $out/sweep.json); exported the finished ones to docs/sweep_fast" >&2
-    exit $rc
-fi
+# l2b_nav/models has them, the others archived: done, tables only); runs left: export the finished ones, stop
+sweep_or_export "$out" docs/sweep_fast
 # bundle first: the export then keeps no second copy of a bundled choice's weights. beta 0.2 stays the rule's
 # choice among the four seeds of docs/sweep_fastval (the same recipe, chosen on 200 validation cases per N instead
 # of 100; issue 11's bar grids measure it): decided on 2026-12-20 before this sweep's last beta 0.2 seed was
 # trained (docs/results.md §V). The pooled sweep's SARL is kept for docs/report_pool's figures.
-record=(--bundle-record docs/sweep_fast/bundled.json)
-$py -m l2b_nav sweep --out "$out" --bundle 0.1 0.3 0.4 "${record[@]}"
-$py -m l2b_nav sweep --out "$out" --bundle-sarl --bundle-keep pooled "${record[@]}"
-# the test tables of the newly bundled files, as docs/eval keeps one per bundled model (train's own final table)
-for b in 0.1 0.3 0.4; do $py -m l2b_nav eval --policy l2b_sarl --beta "$b" --stored --json "docs/eval/l2b_sarl_beta$b.json"; done
+# Since docs/results.md §Y the bundled L2B-SARL models are those of scripts/sweep_outcomes.sh (the fast recipe's
+# choices are kept as l2b_sarl_beta<B>_fast.pt): these bundling lines, which installed them here on 2026-12-19,
+# run only with SWEEP_FAST_BUNDLE=1, so that re-running the sweep does not put a second recipe among the four.
+if [ "${SWEEP_FAST_BUNDLE:-0}" = 1 ]; then
+  record=(--bundle-record docs/sweep_fast/bundled.json)
+  $py -m l2b_nav sweep --out "$out" --bundle 0.1 0.3 0.4 "${record[@]}"
+  $py -m l2b_nav sweep --out "$out" --bundle-sarl --bundle-keep pooled "${record[@]}"
+  # the test tables of the newly bundled files, as docs/eval keeps one per bundled model (train's own final table)
+  for b in 0.1 0.3 0.4; do $py -m l2b_nav eval --policy l2b_sarl --beta "$b" --stored --json "docs/eval/l2b_sarl_beta$b.json"; done
+fi
 $py -m l2b_nav sweep --out "$out" --export docs/sweep_fast
 $py -m l2b_nav report --paper docs/sweep_fast --out docs/report

@@ -18,15 +18,7 @@ if [ -n "${2:-}" ]; then budget=(--time-budget "$2"); fi
 grid=(--policy l2b_sarl --beta 0.1 0.2 0.3 0.4 --seeds 0 1 2 --set beep_outcomes=true compliance_prior=0.5
       --val-cases 100 --val-first-case 2000
       --robustness --robustness-args='--worlds evac_c0.5 steer_c1.0 nobody_c0.0 --stream test --cases 100')
-if [ -d docs/sweep_outcomes ]; then $py -m l2b_nav sweep --out "$out" --restore docs/sweep_outcomes; fi
-rc=0
-$py -m l2b_nav sweep --out "$out" "${grid[@]}" --num-cpus 2 --cpus-per-run 1 "${budget[@]}" || rc=$?
-listing=$($py -m l2b_nav sweep --out "$out" "${grid[@]}" --dry-run)
-if [ $rc -ne 0 ] || ! grep -q "^sweep .*: \([0-9]*\) runs, \1 done" <<<"$listing"; then
-    $py -m l2b_nav sweep --out "$out" --export docs/sweep_outcomes
-    echo "sweep_outcomes.sh: runs are left (see $out/sweep.json); exported the finished ones" >&2
-    exit $rc
-fi
+sweep_or_export "$out" docs/sweep_outcomes
 $py -m l2b_nav sweep --out "$out" --bundle 0.1 0.2 0.3 0.4 --bundle-keep fast \
     --bundle-record docs/sweep_outcomes/bundled.json
 for b in 0.1 0.2 0.3 0.4; do  # the fast recipe's tables stay beside its kept files
