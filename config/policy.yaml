@@ -19,4 +19,5 @@ policy:
     goal_tiebreak: 0.01          # value margin; goal tie-break (l2b_nav.learn.progress): where nobody is within 2 m, the action nearest the goal among those within this margin of the best; 0 = off; live (0.01: docs/results.md §W)
     # assumed_compliance: default = the model's compliance_prior (0.0 .. 1.0); set it to override
     # response_pooling: default = the model's response_pooling (0.1 for the bundled L2B-SARL; 0 = off); > 0 learns the crowd's compliance
+    # beep_outcomes: default = the model's beep_outcomes (true for the bundled L2B-SARL since docs/results.md §Y); false scores a beep by one predicted step with each reaction scaled by its response estimate
     use_sim_time: true           # crowd_sim stamps with simulated time and publishes /clock

@@ -793,6 +793,30 @@ def test_response_pooling_follows_the_model_unless_set(tmp_path):
         assert node.get_parameter("assumed_compliance").value == node.planner.compliance_prior == prior
 
 
+def test_beep_outcomes_follows_the_model_unless_set():
+    """beep_outcomes (the lookahead that scores a beep by both outcomes) defaults to the loaded model's setting,
+    follows a model switch, a value the user set reaches the planner and survives a switch, and a non-boolean
+    value is refused with the old one kept."""
+    from l2b_nav.learn.planner import MODELS_DIR, bundled_model_path, load_planner
+
+    own = bool(json.loads(bundled_model_path("l2b_sarl", 0.2).with_suffix(".json").read_text()).get("beep_outcomes", False))
+    old = str(MODELS_DIR / "l2b_sarl_beta0.2_paperworld.pt")  # a model that predates the key: off
+    with ros_context() as (ctx, ex):
+        node = PolicyNode(planner=load_planner("l2b_sarl", 0.2, num_threads=1), context=ctx,
+                          parameter_overrides=[Parameter("use_sim_time", value=False)])
+        ex.add_node(node)
+        assert node.get_parameter("beep_outcomes").value is own is node.planner.beep_outcomes
+        assert node.set_parameters([Parameter("model_path", value=old)])[0].successful  # not set: follows
+        assert node.get_parameter("beep_outcomes").value is False is node.planner.beep_outcomes
+        assert node.set_parameters([Parameter("beep_outcomes", value=True)])[0].successful
+        assert node.planner.beep_outcomes is True
+        res = node.set_parameters([Parameter("beep_outcomes", value="yes")])[0]
+        assert not res.successful and node.planner.beep_outcomes is True
+        assert node.set_parameters([Parameter("beep_outcomes", value=not own)])[0].successful
+        assert node.set_parameters([Parameter("model_path", value="")])[0].successful  # explicit: survives
+        assert node.get_parameter("beep_outcomes").value is (not own) is node.planner.beep_outcomes
+
+
 def test_stall_window_sets_the_planners_guard_live():
     """stall_window (default 2.0, learn.progress.DEPLOYED_WINDOW; 0 = off) reaches the planner at start, after a
     change and after a model switch; an out-of-range value is refused with the old one kept."""

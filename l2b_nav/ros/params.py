@@ -184,10 +184,15 @@ RESPONSE_POOLING = Spec(float, "> 0: a pedestrian never beeped before is expecte
                                "far (its mean observed response, the assumed compliance worth this many "
                                "observations); 0 = off (default: the model's response_pooling; an explicit value "
                                "survives a model switch)", 0.0, 100.0)
+BEEP_OUTCOMES = Spec(bool, "score a beep that reaches pedestrians not yet seen to respond by both outcomes, "
+                           "p V(they react) + (1 - p) V(they do not) (l2b_nav.learn.planner; default: the model's "
+                           "beep_outcomes, on for the bundled L2B-SARL models; false costs half the decision time "
+                           "where such a beep is scored; an explicit value survives a model switch)")
 #: policy parameters whose default is a setting of the loaded model: parameter -> (planner attribute, spec,
 #: the value of a planner without that setting, i.e. what models from before it did)
 MODEL_KNOBS = {"assumed_compliance": ("compliance_prior", ASSUMED_COMPLIANCE, 1.0),
-               "response_pooling": ("response_pooling", RESPONSE_POOLING, 0.0)}
+               "response_pooling": ("response_pooling", RESPONSE_POOLING, 0.0),
+               "beep_outcomes": ("beep_outcomes", BEEP_OUTCOMES, False)}
 MODEL_KNOB_SPECS = {name: spec for name, (_, spec, _) in MODEL_KNOBS.items()}
 
 BUILTIN_SIM_DEFAULTS = {"mode": "lockstep", "real_time_factor": 1.0, "episodes": 0, "first_case": 0,

@@ -212,18 +212,18 @@ class PolicyNode(Node):
     def _model_knobs(planner) -> dict:
         """The model's own value of each :data:`MODEL_KNOBS` parameter (a planner without the setting: what
         a model that predates it did)."""
-        return {name: float(getattr(planner, attr, legacy)) for name, (attr, _, legacy) in MODEL_KNOBS.items()}
+        return {name: spec.type(getattr(planner, attr, legacy)) for name, (attr, spec, legacy) in MODEL_KNOBS.items()}
 
     def _apply_knobs(self) -> None:
-        for name, (attr, _, _) in MODEL_KNOBS.items():
+        for name, (attr, spec, _) in MODEL_KNOBS.items():
             if hasattr(self.planner, attr):
-                setattr(self.planner, attr, float(self.get_parameter(name).value))
+                setattr(self.planner, attr, spec.type(self.get_parameter(name).value))
 
     # -- parameters --------------------------------------------------------------------------------
     def _pre_set_parameters(self, params: list[Parameter]) -> list[Parameter]:
         """Load the model a policy/beta/model_path change asks for (before validation, so that the new
-        model's compliance_prior and response_pooling can be set alongside unless the user chose
-        assumed_compliance / response_pooling)."""
+        model's compliance_prior, response_pooling and beep_outcomes can be set alongside unless the user chose
+        assumed_compliance / response_pooling / beep_outcomes)."""
         self._pending, self._auto_knobs = None, set()
         names = {prm.name for prm in params}
         if not names & set(MODEL_PARAMS):
