@@ -51,7 +51,7 @@ env_mix:
   - {reaction: steer}     # the push goes through ORCA (pedestrians cannot step into each other), <= escape_speed
 response_tracking: true   # per-pedestrian response estimate from observed velocities after beeps (learn.response)
 response_feature: true    # the value network sees each pedestrian's estimate and whether it was observed (learn.features)
-compliance_prior: 1.0     # assumed response of a pedestrian not yet beeped; the step's collision check never trusts it
+compliance_prior: 1.0     # assumed response of a pedestrian not yet beeped; the step's collision check never trusts it; 0.5 in the bundled recipe (see beep_outcomes)
 response_pooling: 0.1     # > 0: a pedestrian not yet beeped gets the crowd's mean observed response, the prior worth this many observations (learn.response); 0.1 chosen on validation (docs/results.md §R⁗, §P); 0 = the recipe before it
-beep_outcomes: false      # ablation: V(s') of a beep reaching unverified pedestrians = p V(they react) + (1 - p) V(they do not), each s' with the response features it would show (learn.planner); alone no faster, with compliance_prior 0.5 the candidate recipe of docs/results.md §X
+beep_outcomes: false      # V(s') of a beep reaching unverified pedestrians = p V(they react) + (1 - p) V(they do not), each s' with the response features it would show (learn.planner); true with compliance_prior 0.5 is the bundled recipe since docs/results.md §Y (train --set beep_outcomes=true compliance_prior=0.5); this file stays the fast recipe of docs/sweep_fast
 timeouts: bootstrap       # time-limit transitions: bootstrap (no terminal state) | terminal (y = r, CrowdNav's last state) | drop (CrowdNav's explorer stores only success/collision episodes)

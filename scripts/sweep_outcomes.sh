@@ -1,21 +1,22 @@
 #!/usr/bin/env bash
 # The bundled recipe since docs/results.md §Y (issue 11): the fast recipe of config/train.yaml with the
 # beep_outcomes lookahead and compliance_prior 0.5 (`train --set beep_outcomes=true compliance_prior=0.5`), swept
-# over beta 0.1-0.4 x seeds 0-2, then the four bundled L2B-SARL models by the rule of l2b_nav/sweep/publish.py (the
-# fast recipe's four kept as l2b_sarl_beta<B>_fast.pt), their test tables, the export to docs/sweep_outcomes, the
+# over beta 0.1-0.4 x seeds 0-1 (more seeds: a later session, --seeds 0 1 2 resumes this grid), then the four
+# bundled L2B-SARL models by the rule of l2b_nav/sweep/publish.py (the fast recipe's four kept as
+# l2b_sarl_beta<B>_fast.pt), their test tables, the export to docs/sweep_outcomes, the
 # report (docs/report_outcomes) and the bar grids of the newly bundled models in the deployed setting.
 # Evaluation plan as scripts/sweep.sh: train's final table (500 test cases per N) is the test stage, 100 validation
 # cases per N from case 2000, the robustness grid on 100 test cases per N in the three worlds where a beep may fail.
-# About 1.9 h on the 2-core machine, two trainings side by side (docs/results.md §Y); it resumes.
+# About 1.5 h on the 2-core machine, two runs side by side (docs/results.md §Y); it resumes.
 # Usage: scripts/sweep_outcomes.sh [SWEEP_DIR] [TIME_BUDGET_S]   (default runs/sweep_outcomes, no budget)
-# Seeds 0-2 of beta 0.2 were trained by hand first (scripts/robustness.sh, results §X) and adopted
+# Seeds 0-1 of beta 0.2 were trained by hand first (scripts/robustness.sh, results §X) and adopted
 # (`sweep --adopt runs/.../op05_s0 ...`): the same config as the grid point, so the same weights (train is
-# deterministic); run from a new checkout, the grid trains them itself.
+# deterministic); run from a new checkout without docs/sweep_outcomes, the grid trains them itself.
 source "$(dirname "$0")/_lib.sh"
 out=${1:-runs/sweep_outcomes}
 budget=()
 if [ -n "${2:-}" ]; then budget=(--time-budget "$2"); fi
-grid=(--policy l2b_sarl --beta 0.1 0.2 0.3 0.4 --seeds 0 1 2 --set beep_outcomes=true compliance_prior=0.5
+grid=(--policy l2b_sarl --beta 0.1 0.2 0.3 0.4 --seeds 0 1 --set beep_outcomes=true compliance_prior=0.5
       --val-cases 100 --val-first-case 2000
       --robustness --robustness-args='--worlds evac_c0.5 steer_c1.0 nobody_c0.0 --stream test --cases 100')
 sweep_or_export "$out" docs/sweep_outcomes

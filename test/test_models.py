@@ -81,6 +81,7 @@ def test_bundled_l2b_model_is_the_robust_recipe_and_the_paper_world_model_stays(
     assert robust.response_tracking and robust.response_feature
     assert robust.meta["config"]["env_mix"]  # trained in worlds where a beep may fail
     assert robust.env_cfg.compliance == 1.0 and robust.env_cfg.reaction == "evac"  # what it assumes
+    assert robust.beep_outcomes and robust.compliance_prior == 0.5  # the bundled recipe since results.md §Y
     paper = load_planner("l2b_sarl", model_path=MODELS_DIR / "l2b_sarl_beta0.2_paperworld.pt")
     assert not paper.response_tracking and not paper.response_feature
     meta = json.loads((MODELS_DIR / "l2b_sarl_beta0.2_paperworld.json").read_text())
