@@ -111,4 +111,10 @@ $py -m l2b_nav report --rank "$d"/selection/try_*_val.json "$d/selection/fast_s0
     "$d/selection/sarl_val.json"
 grid --policy l2b_sarl --model "$m/l2b_sarl_beta0.2_outcomes_prior0.5.pt" --worlds bar --cases 500 --stall-window 2 \
      --goal-tiebreak 0.01 --json "$d/l2b_sarl_beta0.2_outcomes_prior0.5_stall2_tie0.01_bar.json"
+# results §Y: the test grids of seed 1, the seed the bundling rule picks (the bundled beta = 0.2 since §Y, the same
+# weights), bar worlds and held-out worlds in the deployed setting
+for pair in "bar:--worlds bar --cases 500" "held_out:--worlds evac_c0.25 steer_c0.5 gaussian_c1.0 --cases 200"; do
+  grid --policy l2b_sarl --model "$m/l2b_sarl_beta0.2_outcomes_prior0.5_seed1.pt" ${pair#*:} --stall-window 2 \
+       --goal-tiebreak 0.01 --json "$d/l2b_sarl_beta0.2_outcomes_prior0.5_seed1_stall2_tie0.01_${pair%%:*}.json"
+done
 $py -m l2b_nav report "$d"/*_bar.json "$d/sarl.json" --out "$d/bar_tables.md"

@@ -3,8 +3,10 @@ import numpy as np
 import pytest
 
 from l2b_nav.eval.runner import run_case
-from l2b_nav.learn.planner import load_planner
+from l2b_nav.learn.planner import MODELS_DIR, load_planner
 from l2b_nav.learn.progress import FREE_RADIUS, ProgressGuard, check_tiebreak, check_window, free, goal_tiebreak
+
+FAST = MODELS_DIR / "l2b_sarl_beta0.2_fast.pt"  # the beta = 0.2 model bundled until docs/results.md §Y, that of §W
 
 
 def robot_at(x, y, goal=(0.0, 4.0)):
@@ -115,13 +117,13 @@ def test_never_acts_among_moving_pedestrians():
 
 
 def test_bundled_model_freezes_without_the_guard_and_arrives_with_it():
-    """Test case 43 at N = 5 (docs/results.md §W): the bundled beta = 0.2 model stops beside a pedestrian standing
-    at their goal and waits until the time limit; with the guard it reaches its goal."""
-    plain = load_planner("l2b_sarl", 0.2)
+    """Test case 43 at N = 5 (docs/results.md §W): the fast recipe's beta = 0.2 model (bundled until §Y) stops beside
+    a pedestrian standing at their goal and waits until the time limit; with the guard it reaches its goal."""
+    plain = load_planner("l2b_sarl", model_path=FAST)
     cfg = plain.env_cfg.replace(num_humans=5)
     frozen = run_case(plain, cfg, 43)
     assert frozen.metrics.outcome == "timeout"
-    guarded = run_case(load_planner("l2b_sarl", 0.2, stall_window=2.0), cfg, 43)
+    guarded = run_case(load_planner("l2b_sarl", model_path=FAST, stall_window=2.0), cfg, 43)
     assert guarded.metrics.outcome == "success"
 
 
@@ -199,7 +201,7 @@ def test_free_space_is_about_centres_within_the_radius():
 
 
 def test_goal_tiebreak_heads_at_the_goal_in_an_empty_scene_and_leaves_crowded_ones_alone():
-    plain, tie = load_planner("l2b_sarl", 0.2), load_planner("l2b_sarl", 0.2, goal_tiebreak=1.0)
+    plain, tie = load_planner("l2b_sarl", model_path=FAST), load_planner("l2b_sarl", model_path=FAST, goal_tiebreak=1.0)
     robot, nobody = robot_at(0.0, -4.0, goal=(3.0, 4.0)), np.zeros((0, 5))
     dt = plain.env_cfg.time_step
     d_next = [np.hypot(3.0 - vx * dt, 4.0 - (-4.0 + vy * dt)) for vx, vy, _ in plain.actions]

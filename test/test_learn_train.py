@@ -503,7 +503,7 @@ def test_resume_keeps_the_multi_tensor_adam_update(smoke_run, tmp_path, monkeypa
 
 def test_a_config_from_before_a_later_key_reads_as_that_keys_old_value():
     """Models trained before ``pack_humans`` and ``response_pooling`` existed did the padded updates without
-    pooling: the report reads their configs so (``train.BEFORE_KEYS``). The bundled beta = 0.2 model is the
+    pooling: the report reads their configs so (``train.BEFORE_KEYS``). The fast recipe's beta = 0.2 model is the
     default recipe (its config predates ``val_from``, which is no part of a recipe: ``paper.NOT_RECIPE``). The
     pooled model bundled before it is the default recipe with the TD update before the fast recipe; the one
     before that (no pooling, a config without either key) has no pooling either: three recipes."""
@@ -513,9 +513,12 @@ def test_a_config_from_before_a_later_key_reads_as_that_keys_old_value():
     from l2b_nav.learn.train import DEFAULT_CONFIG
 
     new = dataclasses.asdict(TrainConfig.load(DEFAULT_CONFIG, seed=7))
+    fast = json.loads((MODELS_DIR / "l2b_sarl_beta0.2_fast.json").read_text())["config"]  # bundled until §Y
+    assert "val_from" not in fast and new["val_from"] == 0.75
+    assert recipe_of(fast, "l2b_sarl") == recipe_of(new, "l2b_sarl")
     bundled = json.loads(bundled_model_path("l2b_sarl", 0.2).with_suffix(".json").read_text())["config"]
-    assert "val_from" not in bundled and new["val_from"] == 0.75
-    assert recipe_of(bundled, "l2b_sarl") == recipe_of(new, "l2b_sarl")
+    assert recipe_of(bundled, "l2b_sarl") == recipe_of({**new, "beep_outcomes": True, "compliance_prior": 0.5},
+                                                       "l2b_sarl")  # the bundled recipe since results.md §Y
     pooled = json.loads((MODELS_DIR / "l2b_sarl_beta0.2_pooled.json").read_text())["config"]
     assert recipe_of(pooled, "l2b_sarl") == recipe_of({**new, **PADDED}, "l2b_sarl")
     before = json.loads((MODELS_DIR / "l2b_sarl_beta0.2_unpooled.json").read_text())["config"]

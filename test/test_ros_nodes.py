@@ -799,7 +799,7 @@ def test_beep_outcomes_follows_the_model_unless_set():
     value is refused with the old one kept."""
     from l2b_nav.learn.planner import MODELS_DIR, bundled_model_path, load_planner
 
-    own = bool(json.loads(bundled_model_path("l2b_sarl", 0.2).with_suffix(".json").read_text()).get("beep_outcomes", False))
+    own = json.loads(bundled_model_path("l2b_sarl", 0.2).with_suffix(".json").read_text())["beep_outcomes"]
     old = str(MODELS_DIR / "l2b_sarl_beta0.2_paperworld.pt")  # a model that predates the key: off
     with ros_context() as (ctx, ex):
         node = PolicyNode(planner=load_planner("l2b_sarl", 0.2, num_threads=1), context=ctx,
