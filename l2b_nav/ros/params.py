@@ -186,8 +186,8 @@ RESPONSE_POOLING = Spec(float, "> 0: a pedestrian never beeped before is expecte
                                "survives a model switch)", 0.0, 100.0)
 BEEP_OUTCOMES = Spec(bool, "score a beep that reaches pedestrians not yet seen to respond by both outcomes, "
                            "p V(they react) + (1 - p) V(they do not) (l2b_nav.learn.planner; default: the model's "
-                           "beep_outcomes, on for the bundled L2B-SARL models; false costs half the decision time "
-                           "where such a beep is scored; an explicit value survives a model switch)")
+                           "beep_outcomes, on for the bundled L2B-SARL models; false skips the two extra value passes "
+                           "of each such beep; an explicit value survives a model switch)")
 #: policy parameters whose default is a setting of the loaded model: parameter -> (planner attribute, spec,
 #: the value of a planner without that setting, i.e. what models from before it did)
 MODEL_KNOBS = {"assumed_compliance": ("compliance_prior", ASSUMED_COMPLIANCE, 1.0),
