@@ -342,8 +342,9 @@ def test_beep_outcomes_value_is_the_expectation_over_react_and_ignore(pooling):
     planner.beep_outcomes = True
     both = planner.scores(robot, h, m, t, gain, unverified)
     silent = planner.actions[:, 2] < 0.5
-    np.testing.assert_array_equal(both[:, silent], plain[:, silent])
-    np.testing.assert_array_equal(both[:, 14], plain[:, 14])  # beeping towards -y: the pedestrian ahead is behind it
+    # (a decision computes all values in one forward pass, which may round the last bits otherwise)
+    np.testing.assert_allclose(both[:, silent], plain[:, silent], rtol=1e-6, atol=1e-9)
+    np.testing.assert_allclose(both[:, 14], plain[:, 14], rtol=1e-6, atol=1e-9)  # beeping towards -y: nobody ahead
     # the beep moving +y (action 10) reaches pedestrian 0, 0.9 m ahead: the expectation, computed here by hand
     a, k0 = 10, 0.25
     look = predict(planner.env_cfg, planner.actions[[a]], robot, h, m, t, True, gain, unverified)
@@ -364,6 +365,56 @@ def test_beep_outcomes_value_is_the_expectation_over_react_and_ignore(pooling):
     plain_known = planner.scores(robot, h, m, t, gain, verified)
     planner.beep_outcomes = True
     np.testing.assert_array_equal(planner.scores(robot, h, m, t, gain, verified), plain_known)
+
+
+@pytest.mark.parametrize("reaction", ["evac", "gaussian", "steer"])
+def test_beep_geometry_reused_for_other_gains_equals_it_computed_afresh(reaction):
+    """The lookahead tries several gains on one beep with the geometry ``predict`` computed (``Lookahead.reach``,
+    sliced to the beeping actions): the velocities are bit for bit those computed from scratch for those actions."""
+    from l2b_nav.learn.predictor import crowd_velocities
+
+    cfg = EnvConfig(reaction=reaction)
+    actions = action_table(True, cfg.v_pref)
+    rng = np.random.default_rng(5)
+    robot, humans = _random_scene(cfg, rng, 4, 7)
+    look = predict(cfg, actions, robot, humans, np.ones((4, 7), bool), np.zeros(4), gain=rng.uniform(size=(4, 7)))
+    beeping = np.flatnonzero(actions[:, 2] > 0.5)
+    reach_mask, d, unit = look.reach
+    for gain in (None, np.ones((4, 7)), np.zeros((4, 7)), rng.uniform(size=(4, 7))):
+        fresh = crowd_velocities(cfg, actions[beeping], robot, humans, gain)
+        reused = crowd_velocities(cfg, actions[beeping], robot, humans, gain, (reach_mask[:, beeping], d, unit))
+        np.testing.assert_array_equal(reused, fresh)
+    assert predict(cfg, actions, robot, humans, np.ones((4, 7), bool), np.zeros(4), beep_reaction=False).reach is None
+
+
+def test_beep_outcomes_decision_and_batch_agree():
+    """With ``beep_outcomes`` a decision (B = 1) computes V of s'_a and of both outcomes in one forward pass, a
+    batch in one pass per outcome: each row of a batch scores as that world alone, also with padding."""
+    import torch
+
+    from l2b_nav.learn.features import HUMAN_DIM
+    from l2b_nav.learn.network import ValueNetwork
+
+    torch.manual_seed(4)
+    cfg = EnvConfig()
+    planner = Planner(ValueNetwork(human_dim=HUMAN_DIM + 2), cfg, response_tracking=True, compliance_prior=0.5,
+                      response_pooling=0.1, beep_outcomes=True)
+    rng = np.random.default_rng(8)
+    robot, humans = _random_scene(cfg, rng, 3, 6)
+    robot[:, 0:2] = humans[:, 0, 0:2] + 0.7  # next to a pedestrian: some beeps reach someone unverified
+    mask = np.ones((3, 6), bool)
+    mask[2, 4:] = False  # a world with two rows of padding
+    gain, verified = rng.uniform(size=(3, 6)), rng.uniform(size=(3, 6)) < 0.3
+    t = np.array([1.0, 4.0, 8.0])
+    batch = planner.scores(robot, humans, mask, t, gain, verified)
+    planner.beep_outcomes = False
+    assert not np.allclose(planner.scores(robot, humans, mask, t, gain, verified), batch)  # outcomes were scored
+    planner.beep_outcomes = True
+    for i in range(3):
+        n = int(mask[i].sum())
+        alone = planner.scores(robot[i:i + 1], humans[i:i + 1, :n], mask[i:i + 1, :n], t[i:i + 1],
+                               gain[i:i + 1, :n], verified[i:i + 1, :n])
+        np.testing.assert_allclose(alone[0], batch[i], rtol=1e-5, atol=1e-6)
 
 
 def test_beep_outcomes_saved_in_the_model_and_checked_in_training(tmp_path):

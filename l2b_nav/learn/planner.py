@@ -1,7 +1,9 @@
 """The one-step-lookahead planner shared by training, evaluation and the ROS policy node.
 
 value(a) = R(s, a) + gamma^(dt * v_pref) * V(s'_a)   (paper Eq. 2), s'_a from the crowd
-predictor (``predictor.predict``); all actions of all environments in one forward pass.
+predictor (``predictor.predict``); all actions of all environments in one forward pass. With
+``beep_outcomes`` a decision (one environment) adds the states after both outcomes of its beeps to that
+pass; a batch (training) values them in one pass per outcome, as before the two were merged.
 """
 from __future__ import annotations
 
@@ -82,6 +84,35 @@ def bounded_value(v: np.ndarray, robot_next: np.ndarray, t_next: np.ndarray, cfg
     d_goal = np.hypot(robot_next[..., 5] - robot_next[..., 0], robot_next[..., 6] - robot_next[..., 1])
     bound = value_ceiling(d_goal, robot_next[..., 4], t_next, cfg, discount)
     return np.where(v > bound, bound + 1e-6 * (v - bound), v)
+
+
+@dataclass
+class _Outcomes:
+    """Beeps scored by their two outcomes (``Planner._outcome_states``): rows (bi, ai) of (B, A), the estimate
+    p, and the value-call arguments of the states after each outcome (react, then ignore)."""
+    bi: np.ndarray
+    ai: np.ndarray
+    p: np.ndarray
+    robot_next: np.ndarray
+    rows: tuple
+
+    def apply(self, v: np.ndarray, v_out: np.ndarray, t: np.ndarray, planner: Planner) -> None:
+        """Replace V(s'_a) in ``v`` (B, A), in place, by p V(s'_react) + (1 - p) V(s'_ignore)."""
+        if planner.value_bound:
+            cfg = planner.env_cfg
+            robot = np.concatenate([self.robot_next, self.robot_next])
+            t_next = np.concatenate([t[self.bi], t[self.bi]]) + cfg.time_step
+            v_out = bounded_value(v_out, robot, t_next, cfg, planner.discount)
+        react, ignore = v_out[:len(self.p)], v_out[len(self.p):]
+        v[self.bi, self.ai] = self.p * react + (1.0 - self.p) * ignore
+
+
+def _stack_rows(*parts: tuple) -> tuple:
+    """Concatenate value-call arguments (robot, humans, mask, response or None) along the batch axis."""
+    response = None
+    if parts[0][3] is not None:
+        response = tuple(np.concatenate([part[3][k] for part in parts]) for k in range(2))
+    return tuple(np.concatenate([part[k] for part in parts]) for k in range(3)) + (response,)
 
 
 class Planner:
@@ -249,35 +280,47 @@ class Planner:
         if self.response_feature:  # s'_a keeps the current estimates (the next observation updates them)
             g, ver = self.default_response(mask) if gain is None else (gain, verified)
             response = tuple(np.broadcast_to(x[:, None, :], (b, a, n)).reshape(b * a, n) for x in (g, ver))
-        v = self.value(look.robot.reshape(b * a, 10), look.humans.reshape(b * a, n, 5),
-                       np.broadcast_to(mask[:, None, :], (b, a, n)).reshape(b * a, n), response).numpy().reshape(b, a)
+        rows = (look.robot.reshape(b * a, 10), look.humans.reshape(b * a, n, 5),
+                np.broadcast_to(mask[:, None, :], (b, a, n)).reshape(b * a, n), response)
+        outcomes = None
+        if self.beep_outcomes and gain is not None and verified is not None and self.predict_beep:
+            outcomes = self._outcome_states(look, robot, humans, mask, gain, verified)
+        if outcomes is None or b > 1:
+            v = self.value(*rows).numpy().reshape(b, a)
+            # batched calls (training) keep a pass per outcome, so that training stays what it was bit for bit
+            v_out = None if outcomes is None else np.concatenate([self.value(*o).numpy() for o in outcomes.rows])
+        else:  # a decision (B = 1): V of s'_a and of both outcomes in one forward pass
+            v = self.value(*_stack_rows(rows, *outcomes.rows)).numpy()
+            v, v_out = v[:a].reshape(1, a), v[a:]
         if self.value_bound:
             v = bounded_value(v, look.robot, t[:, None] + self.env_cfg.time_step, self.env_cfg, self.discount)
-        if self.beep_outcomes and gain is not None and verified is not None and self.predict_beep:
-            self._outcome_values(v, look, robot, humans, mask, t, gain, verified)
+        if outcomes is not None:
+            outcomes.apply(v, v_out, t, self)
         return look.reward + np.where(look.terminal, 0.0, self.discount * v), look
 
-    def _outcome_values(self, v, look, robot, humans, mask, t, gain, verified) -> None:
-        """Replace V(s'_a) in ``v`` (B, A), in place, for beeps that reach unverified pedestrians, by
-        p V(s'_react) + (1 - p) V(s'_ignore): p is those pedestrians' response estimate (the crowd's, with
-        pooling), s'_react has them pushed with the full reaction and observed to respond, s'_ignore has
-        them walk on and observed not to. The beep's value so includes what it reveals; both outcomes are
+    def _outcome_states(self, look, robot, humans, mask, gain, verified) -> _Outcomes | None:
+        """The beeps whose V(s'_a) is p V(s'_react) + (1 - p) V(s'_ignore), and those two states (None: no such
+        beep). A beep is scored so when it reaches unverified pedestrians: p is their response estimate (the
+        crowd's, with pooling), s'_react has them pushed with the full reaction and observed to respond, s'_ignore
+        has them walk on and observed not to. The beep's value so includes what it reveals; both outcomes are
         the same for everyone else; with pooling, the pedestrians not reached get the crowd estimate that
         outcome would leave. Approximations: the pedestrians reached react or ignore together, and the
         crowd's observations so far are counted as its verified pedestrians. R(s, a) keeps
         the step's collision check, which never trusts an unverified pedestrian (``predictor.predict``)."""
         unverified = ~verified & mask
-        if not unverified.any():
-            return
+        if not unverified.any() or look.reach is None:
+            return None
         cfg, beeping = self.env_cfg, np.flatnonzero(self.actions[:, 2] > 0.5)
+        reach_mask, d, unit = look.reach
+        reach = (reach_mask[:, beeping], d, unit)  # the beep's geometry, computed once by predict
         # the pedestrians' velocities in the two outcomes (only the unverified differ; R(s, a) is look's)
-        vel = [crowd_velocities(cfg, self.actions[beeping], robot, humans, np.where(unverified, r, gain))
+        vel = [crowd_velocities(cfg, self.actions[beeping], robot, humans, np.where(unverified, r, gain), reach)
                for r in (1.0, 0.0)]
         reached = np.hypot(*np.moveaxis(vel[0] - vel[1], -1, 0)) > 0.5 * MIN_PUSH  # (B, Ab, N): pushed by the beep
-        rows = np.flatnonzero(reached.any(axis=-1))  # flat (b, a') with someone to learn about
-        if not len(rows):
-            return
-        bi, ai = np.unravel_index(rows, reached.shape[:2])
+        flat = np.flatnonzero(reached.any(axis=-1))  # flat (b, a') with someone to learn about
+        if not len(flat):
+            return None
+        bi, ai = np.unravel_index(flat, reached.shape[:2])
         hit = reached[bi, ai]  # (R, N)
         k0, pool = self._tracker.pseudo_count, self._tracker.pooling
         g, unv = gain[bi], unverified[bi]
@@ -287,17 +330,14 @@ class Planner:
         weight = pool + (verified[bi] & mask[bi]).sum(-1)
         observed = verified[bi] | hit
         robot_next = look.robot[bi, beeping[ai]]  # the robot moves alike in both outcomes
-        values = []
+        rows = []
         for h_vel, r in zip(vel, (1.0, 0.0)):
             crowd = (p * weight + r * m) / (weight + m) if pool > 0.0 else p
             est = np.where(unv, crowd[:, None], g)
             est = np.where(hit, (k0 * est + r) / (k0 + 1.0), est)
             resp = (est, observed) if self.response_feature else None
-            vb = self.value(robot_next, step_humans(humans[bi], h_vel[bi, ai], cfg.time_step), mask[bi], resp).numpy()
-            if self.value_bound:
-                vb = bounded_value(vb, robot_next, t[bi] + cfg.time_step, cfg, self.discount)
-            values.append(vb)
-        v[bi, beeping[ai]] = p * values[0] + (1.0 - p) * values[1]
+            rows.append((robot_next, step_humans(humans[bi], h_vel[bi, ai], cfg.time_step), mask[bi], resp))
+        return _Outcomes(bi, beeping[ai], p, robot_next, tuple(rows))
 
     def act_batch(self, robot, humans, mask, t, epsilon: float = 0.0, rng: np.random.Generator | None = None,
                   gain: np.ndarray | None = None, verified: np.ndarray | None = None):

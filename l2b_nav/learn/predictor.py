@@ -23,6 +23,7 @@ class Lookahead:
     reward: np.ndarray  # (B, A) R_e + R_s of the transition
     terminal: np.ndarray  # (B, A) predicted collision or arrival
     collided: np.ndarray  # (B, A) predicted collision (the world scores a collision before an arrival)
+    reach: tuple | None = None  # the beep's geometry (:func:`beep_reach`) when the reaction was predicted
 
 
 def predict(cfg: EnvConfig, actions: np.ndarray, robot: np.ndarray, humans: np.ndarray, mask: np.ndarray,
@@ -46,7 +47,8 @@ def predict(cfg: EnvConfig, actions: np.ndarray, robot: np.ndarray, humans: np.n
     beeps = np.broadcast_to(actions[None, :, 2] > 0.5, (b, a))
     h_pos = np.broadcast_to(humans[:, None, :, 0:2], (b, a) + humans.shape[1:2] + (2,))
     h_vel_still = np.broadcast_to(humans[:, None, :, 2:4], h_pos.shape)
-    h_vel = crowd_velocities(cfg, actions, robot, humans, gain) if beep_reaction else h_vel_still
+    reach = beep_reach(cfg, actions, robot, humans) if beep_reaction else None
+    h_vel = crowd_velocities(cfg, actions, robot, humans, gain, reach) if reach is not None else h_vel_still
     radii = humans[:, None, :, 4]
     surface = _surface(pos, v_a, h_pos, h_vel, radii, robot[:, None, None, 4], mask, dt)  # (B, A, N)
     if verified is not None and beep_reaction and beeps.any() and not verified[mask].all():
@@ -63,26 +65,36 @@ def predict(cfg: EnvConfig, actions: np.ndarray, robot: np.ndarray, humans: np.n
     next_robot = np.empty((b, a, 10))
     next_robot[..., 0:2], next_robot[..., 2:4], next_robot[..., 4:] = new_pos, v_a, robot[:, None, 4:]
     collided = d_t < 0
-    return Lookahead(next_robot, step_humans(humans[:, None], h_vel, dt), r_e + r_s, reached | collided, collided)
+    return Lookahead(next_robot, step_humans(humans[:, None], h_vel, dt), r_e + r_s, reached | collided, collided,
+                     reach)
 
 
 def crowd_velocities(cfg: EnvConfig, actions: np.ndarray, robot: np.ndarray, humans: np.ndarray,
-                     gain: np.ndarray | None = None) -> np.ndarray:
+                     gain: np.ndarray | None = None, reach: tuple | None = None) -> np.ndarray:
     """(B, A, N, 2) the velocity :func:`predict` gives each pedestrian under each action: its own, plus for a
-    beep the reaction of ``cfg.reaction`` (``sim.beep.react``) scaled by ``gain`` (B, N)."""
+    beep the reaction of ``cfg.reaction`` (``sim.beep.respond``) scaled by ``gain`` (B, N). ``reach`` is the
+    beep's geometry from :func:`beep_reach` for these actions (computed here when None): the planner passes it
+    to try several gains on one beep without recomputing the directions and distances."""
     b, a = robot.shape[0], actions.shape[0]
     h_vel = np.broadcast_to(humans[:, None, :, 2:4], (b, a) + humans.shape[1:2] + (2,))
-    beeps = np.broadcast_to(actions[None, :, 2] > 0.5, (b, a))
-    if not beeps.any():
+    if reach is None:
+        reach = beep_reach(cfg, actions, robot, humans)
+    if reach is None:  # no beeping action
         return h_vel
-    # A beep sounds from the robot's current position whatever the action, so distances and escape
-    # directions are computed once per robot (B, 1, N); only the front half-disc differs per action.
+    scale = None if gain is None else gain[:, None, :]
+    return beep_model.respond(humans[:, None, :, 2:4], *reach, cfg.beep_range, cfg.reaction, cfg.escape_speed, scale)
+
+
+def beep_reach(cfg: EnvConfig, actions: np.ndarray, robot: np.ndarray, humans: np.ndarray) -> tuple | None:
+    """(mask (B, A, N), d (B, 1, N), unit (B, 1, N, 2)) of ``sim.beep.reached`` for each action, or None when no
+    action beeps. A beep sounds from the robot's current position whatever the action, so distances and escape
+    directions are computed once per robot; only the front half-disc differs per action."""
+    beeps = np.broadcast_to(actions[None, :, 2] > 0.5, (robot.shape[0], actions.shape[0]))
+    if not beeps.any():
+        return None
     pos, goal = robot[:, None, 0:2], robot[:, None, 5:7]  # (B, 1, 2)
     front = beep_model.front_direction(actions[None, :, :2], goal - pos)  # (B, A, 2)
-    scale = None if gain is None else gain[:, None, :]
-    h_vel, _ = beep_model.react(humans[:, None, :, 0:2], humans[:, None, :, 2:4], pos, front, beeps, cfg.beep_range,
-                                cfg.reaction, cfg.beep_zone, cfg.escape_speed, scale)
-    return h_vel
+    return beep_model.reached(humans[:, None, :, 0:2], pos, front, beeps, cfg.beep_range, cfg.beep_zone)
 
 
 def step_humans(humans: np.ndarray, h_vel: np.ndarray, dt: float) -> np.ndarray:

@@ -86,14 +86,14 @@ class ResponseTracker:
             return
         pos, goal = robot[0:2], robot[5:7]
         front = beep_model.front_direction(np.array([vx, vy]), goal - pos)
-        mask, _, unit = beep_model.affected(humans[:, 0:2], pos, front, self.cfg.beep_range, self.cfg.beep_zone)
+        mask, d, unit = beep_model.affected(humans[:, 0:2], pos, front, self.cfg.beep_range, self.cfg.beep_zone)
         if not mask.any():
             return
         rows = np.flatnonzero(mask)
         before = np.array([self._free.get(int(ids[i]), tuple(humans[i, 2:4])) for i in rows],
                           dtype=float).reshape(-1, 2)
-        full, _ = beep_model.react(humans[rows, 0:2], before, pos, front, True, self.cfg.beep_range,
-                                   self.cfg.reaction, "full", self.cfg.escape_speed)
+        full = beep_model.respond(before, mask[rows], d[rows], unit[rows], self.cfg.beep_range, self.cfg.reaction,
+                                  self.cfg.escape_speed)
         push = np.einsum("nk,nk->n", full - before, unit[rows])
         for i, u, b, f in zip(rows.tolist(), unit[rows].tolist(), before.tolist(), push.tolist()):
             if f >= MIN_PUSH:

@@ -54,19 +54,34 @@ def affected(human_pos: np.ndarray, robot_pos: np.ndarray, front: np.ndarray, be
 def react(human_pos: np.ndarray, human_vel: np.ndarray, robot_pos: np.ndarray, front: np.ndarray,
           beep: np.ndarray | bool, beep_range: float, reaction: str, zone: str, escape_speed: float = 1.5,
           gain: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """Velocity of each human after a beep.
+    """Velocity of each human after a beep, and which humans it reached: :func:`reached` then :func:`respond`.
+
+    ``human_vel`` is what the human would do otherwise (preferred velocity in the simulator,
+    current velocity in the constant-velocity predictor). Returns (velocity, mask).
+    """
+    mask, d, unit = reached(human_pos, robot_pos, front, beep, beep_range, zone)
+    return respond(human_vel, mask, d, unit, beep_range, reaction, escape_speed, gain), mask
+
+
+def reached(human_pos: np.ndarray, robot_pos: np.ndarray, front: np.ndarray, beep: np.ndarray | bool,
+            beep_range: float, zone: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(mask, d, unit) of :func:`affected`, the mask cleared where ``beep`` (...) is False: the geometry of a
+    beep, which depends on no pedestrian's response (the planner computes it once for every gain it tries)."""
+    mask, d, unit = affected(human_pos, robot_pos, front, beep_range, zone)
+    return mask & np.asarray(beep, dtype=bool)[..., None], d, unit
+
+
+def respond(human_vel: np.ndarray, mask: np.ndarray, d: np.ndarray, unit: np.ndarray, beep_range: float,
+            reaction: str, escape_speed: float = 1.5, gain: np.ndarray | None = None) -> np.ndarray:
+    """Velocity of each human given the beep's geometry (:func:`reached`); humans outside ``mask`` keep ``human_vel``.
 
     ``gaussian`` (Eq. 9): v_i <- Gamma(p_i) (p_i - p)/d_i for affected humans.
     ``evac`` (authors' ERVO simulator): v_i <- v_i + (p_i - p)/d_i, not clipped.
     ``steer``: v_i <- v_i + (p_i - p)/d_i capped at ``escape_speed`` (in the simulator this is the
     preferred velocity ORCA then makes collision-free; the predictor has no ORCA step).
-    ``human_vel`` is what the human would do otherwise (preferred velocity in the simulator,
-    current velocity in the constant-velocity predictor). ``gain`` (..., N) in [0, 1] scales the
-    reaction (the planner's belief that a pedestrian responds; None = the full reaction).
-    Returns (velocity, mask).
+    ``gain`` (..., N) in [0, 1] scales the reaction (the planner's belief that a pedestrian responds;
+    None = the full reaction).
     """
-    mask, d, unit = affected(human_pos, robot_pos, front, beep_range, zone)
-    mask = mask & np.asarray(beep, dtype=bool)[..., None]
     push = unit if gain is None else np.asarray(gain, dtype=float)[..., None] * unit
     if reaction == "gaussian":
         new = gaussian_influence(d, beep_range)[..., None] * unit
@@ -76,4 +91,4 @@ def react(human_pos: np.ndarray, human_vel: np.ndarray, robot_pos: np.ndarray, f
         new = capped(human_vel + push, escape_speed)
     else:
         new = human_vel + push
-    return np.where(mask[..., None], new, human_vel), mask
+    return np.where(mask[..., None], new, human_vel)
