@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # The bundled recipe since docs/results.md §Y (issue 11): the fast recipe of config/train.yaml with the
 # beep_outcomes lookahead and compliance_prior 0.5 (`train --set beep_outcomes=true compliance_prior=0.5`), swept
-# over beta 0.1-0.4 x seeds 0-1 (more seeds: a later session, --seeds 0 1 2 resumes this grid), then the four
+# over beta 0.1-0.4 x seeds 0-2 (seeds 0-1 in §Y, seed 2 a session later; it resumes), then the four
 # bundled L2B-SARL models by the rule of l2b_nav/sweep/publish.py (the fast recipe's four kept as
 # l2b_sarl_beta<B>_fast.pt), their test tables, the export to docs/sweep_outcomes, the
 # report (docs/report_outcomes) and the bar grids of the newly bundled models in the deployed setting.
@@ -16,7 +16,7 @@ source "$(dirname "$0")/_lib.sh"
 out=${1:-runs/sweep_outcomes}
 budget=()
 if [ -n "${2:-}" ]; then budget=(--time-budget "$2"); fi
-grid=(--policy l2b_sarl --beta 0.1 0.2 0.3 0.4 --seeds 0 1 --set beep_outcomes=true compliance_prior=0.5
+grid=(--policy l2b_sarl --beta 0.1 0.2 0.3 0.4 --seeds 0 1 2 --set beep_outcomes=true compliance_prior=0.5
       --val-cases 100 --val-first-case 2000
       --robustness --robustness-args='--worlds evac_c0.5 steer_c1.0 nobody_c0.0 --stream test --cases 100')
 sweep_or_export "$out" docs/sweep_outcomes
