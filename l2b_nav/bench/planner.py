@@ -20,7 +20,7 @@ run by run; each reports p50 and p99 per decision, medians over the runs. The di
 CPU costs a decision (cold caches, a halted virtual CPU waking up), not planner code.
 
 And it times ``decide`` along the same episodes back to back with ``beep_outcomes`` off and on (the lookahead
-that scores a beep reaching unverified pedestrians by both outcomes, ``Planner._outcome_values``), the two
+that scores a beep reaching unverified pedestrians by both outcomes, ``Planner._outcome_states``), the two
 alternating run by run on the same states, whatever the model was trained with: the ratio is what scoring both
 outcomes costs the ROS node per decision. ``--model FILE`` measures another L2B-SARL model than the bundled one.
 """

@@ -134,7 +134,7 @@ class Planner:
         self.predict_beep = predict_beep  # ablation: False = the lookahead ignores the beep's effect
         self.value_bound = value_bound  # clip V(s') to the return Eq. 6 still allows at t' (sim.reward.return_bound)
         # V(s'_a) of a beep that reaches unverified pedestrians: the expectation over "they react" and "they do
-        # not", each s' with the response features that outcome would show (:meth:`_outcome_values`)
+        # not", each s' with the response features that outcome would show (:meth:`_outcome_states`)
         self.beep_outcomes = bool(beep_outcomes)
         self.bf16 = bf16
         self.meta = meta or {}
