@@ -7,9 +7,10 @@
 # report (docs/report_outcomes) and the bar grids of the newly bundled models in the deployed setting.
 # Evaluation plan as scripts/sweep.sh: train's final table (500 test cases per N) is the test stage, 100 validation
 # cases per N from case 2000, the robustness grid on 100 test cases per N in the three worlds where a beep may fail.
-# About 1.5 h on the 2-core machine, two runs side by side (docs/results.md §Y); it resumes.
+# About 3.3 h on the 2-core machine, two runs side by side (docs/results.md §Y: seeds 0-1, 7,697 s; §Z: seed 2,
+# 4,093 s); it resumes.
 # Usage: scripts/sweep_outcomes.sh [SWEEP_DIR] [TIME_BUDGET_S]   (default runs/sweep_outcomes, no budget)
-# Seeds 0-1 of beta 0.2 were trained by hand first (scripts/robustness.sh, results §X) and adopted
+# Seeds 0-2 of beta 0.2 were trained by hand first (scripts/robustness.sh, results §X) and adopted
 # (`sweep --adopt runs/.../op05_s0 ...`): the same config as the grid point, so the same weights (train is
 # deterministic); run from a new checkout without docs/sweep_outcomes, the grid trains them itself.
 source "$(dirname "$0")/_lib.sh"

@@ -89,19 +89,19 @@ def bounded_value(v: np.ndarray, robot_next: np.ndarray, t_next: np.ndarray, cfg
 @dataclass
 class _Outcomes:
     """Beeps scored by their two outcomes (``Planner._outcome_states``): rows (bi, ai) of (B, A), the estimate
-    p, and the value-call arguments of the states after each outcome (react, then ignore)."""
+    p, and the value-call arguments (robot, humans, mask, response) of the states after each outcome (react, then
+    ignore)."""
     bi: np.ndarray
     ai: np.ndarray
     p: np.ndarray
-    robot_next: np.ndarray
     rows: tuple
 
     def apply(self, v: np.ndarray, v_out: np.ndarray, t: np.ndarray, planner: Planner) -> None:
         """Replace V(s'_a) in ``v`` (B, A), in place, by p V(s'_react) + (1 - p) V(s'_ignore)."""
         if planner.value_bound:
             cfg = planner.env_cfg
-            robot = np.concatenate([self.robot_next, self.robot_next])
-            t_next = np.concatenate([t[self.bi], t[self.bi]]) + cfg.time_step
+            robot = np.concatenate([row[0] for row in self.rows])
+            t_next = np.concatenate([t[self.bi]] * len(self.rows)) + cfg.time_step
             v_out = bounded_value(v_out, robot, t_next, cfg, planner.discount)
         react, ignore = v_out[:len(self.p)], v_out[len(self.p):]
         v[self.bi, self.ai] = self.p * react + (1.0 - self.p) * ignore
@@ -337,7 +337,7 @@ class Planner:
             est = np.where(hit, (k0 * est + r) / (k0 + 1.0), est)
             resp = (est, observed) if self.response_feature else None
             rows.append((robot_next, step_humans(humans[bi], h_vel[bi, ai], cfg.time_step), mask[bi], resp))
-        return _Outcomes(bi, beeping[ai], p, robot_next, tuple(rows))
+        return _Outcomes(bi, beeping[ai], p, tuple(rows))
 
     def act_batch(self, robot, humans, mask, t, epsilon: float = 0.0, rng: np.random.Generator | None = None,
                   gain: np.ndarray | None = None, verified: np.ndarray | None = None):

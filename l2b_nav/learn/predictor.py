@@ -75,12 +75,11 @@ def crowd_velocities(cfg: EnvConfig, actions: np.ndarray, robot: np.ndarray, hum
     beep the reaction of ``cfg.reaction`` (``sim.beep.respond``) scaled by ``gain`` (B, N). ``reach`` is the
     beep's geometry from :func:`beep_reach` for these actions (computed here when None): the planner passes it
     to try several gains on one beep without recomputing the directions and distances."""
-    b, a = robot.shape[0], actions.shape[0]
-    h_vel = np.broadcast_to(humans[:, None, :, 2:4], (b, a) + humans.shape[1:2] + (2,))
     if reach is None:
         reach = beep_reach(cfg, actions, robot, humans)
-    if reach is None:  # no beeping action
-        return h_vel
+        if reach is None:  # no beeping action: everyone keeps their velocity
+            shape = (robot.shape[0], actions.shape[0]) + humans.shape[1:2] + (2,)
+            return np.broadcast_to(humans[:, None, :, 2:4], shape)
     scale = None if gain is None else gain[:, None, :]
     return beep_model.respond(humans[:, None, :, 2:4], *reach, cfg.beep_range, cfg.reaction, cfg.escape_speed, scale)
 
