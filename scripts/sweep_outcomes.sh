@@ -17,7 +17,7 @@ source "$(dirname "$0")/_lib.sh"
 out=${1:-runs/sweep_outcomes}
 budget=()
 if [ -n "${2:-}" ]; then budget=(--time-budget "$2"); fi
-grid=(--policy l2b_sarl --beta 0.1 0.2 0.3 0.4 --seeds 0 1 2 --set beep_outcomes=true compliance_prior=0.5
+grid=(--policy l2b_sarl --beta 0.1 0.2 0.3 0.4 --seeds 0 1 2 3 --set beep_outcomes=true compliance_prior=0.5
       --val-cases 100 --val-first-case 2000
       --robustness --robustness-args='--worlds evac_c0.5 steer_c1.0 nobody_c0.0 --stream test --cases 100')
 sweep_or_export "$out" docs/sweep_outcomes

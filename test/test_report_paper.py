@@ -6,7 +6,16 @@ import pytest
 
 from l2b_nav.__main__ import main
 from l2b_nav.eval.metrics import wilson
-from l2b_nav.eval.paper import Record, claims, compare_rates, load_source, stat, verdict
+from l2b_nav.eval.paper import (
+    CROWD_DELAY_FLOOR,
+    Record,
+    claims,
+    compare_means,
+    compare_rates,
+    load_source,
+    stat,
+    verdict,
+)
 from l2b_nav.eval.report import PAPER
 from l2b_nav.learn.planner import MODELS_DIR, bundled_model_path
 from l2b_nav.sweep.grid import file_sha256
@@ -19,7 +28,8 @@ def _row(success, collision=None, timeout=0.0, time=10.0, beep=0.1, cases=500, p
     row = {"success": success, "collision": collision, "timeout": timeout, "time": time, "beep_frequency": beep,
            "discomfort_frequency": 0.05, "min_separation": 0.2, "path_length": path, "cases": cases}
     if crowd is not None:
-        row.update({"crowd_delay": crowd, "human_overlaps": 2 * crowd, "reactions": 10 * crowd})
+        row.update({"crowd_delay": crowd, "crowd_delay_ci95": [crowd - 0.2, crowd + 0.2], "human_overlaps": 2 * crowd,
+                    "reactions": 10 * crowd})
     return row
 
 
@@ -54,6 +64,44 @@ def test_seed_statistics_use_the_spread_over_seeds():
     other = [_rec("l2b_sarl", 0.1, {"20": _row(s)}, f"seed {i}") for i, s in enumerate([0.80, 0.81, 0.79, 0.80])]
     c = compare_rates(other, recs, ["20"], "success")
     assert c["significant"] and c["diff"] == pytest.approx(-0.13) and "Welch" in c["test"]
+
+
+def test_mean_comparison_over_seeds_from_row_intervals_and_untested():
+    def recs(beta, delays, half=0.2):
+        return [_rec("l2b_sarl", beta, {n: {**_row(0.95, crowd=d), "crowd_delay_ci95": [d - half, d + half]}
+                                        for n in NS}, f"seed {i}") for i, d in enumerate(delays)]
+
+    c = compare_means(recs(0.1, [0.50, 0.55, 0.60]), recs(0.4, [0.10, 0.12, 0.08]), NS, "crowd_delay")
+    assert c["diff"] == pytest.approx(0.45) and c["significant"] and "Welch" in c["test"]
+    noisy = compare_means(recs(0.1, [0.0, 1.0]), recs(0.4, [0.2, 0.3]), NS, "crowd_delay")
+    assert not noisy["significant"]  # the seeds disagree more than the means differ
+    one = compare_means(recs(0.1, [0.30]), recs(0.4, [0.10]), NS, "crowd_delay")
+    # one seed each: se of a row 0.2 / 1.96, of the mean over 4 rows half that; 0.2 > 1.96 * sqrt(2) * 0.051
+    assert one["significant"] and "intervals" in one["test"]
+    assert not compare_means(recs(0.1, [0.30], half=2.0), recs(0.4, [0.10], half=2.0), NS, "crowd_delay")[
+        "significant"]
+    bare = [_rec("l2b_sarl", 0.1, {n: _row(0.95, crowd=0.3) for n in NS})]
+    for r in bare:
+        for row in r.rows.values():
+            del row["crowd_delay_ci95"]
+    untested = compare_means(bare, recs(0.4, [0.1]), NS, "crowd_delay")
+    assert untested["diff"] == pytest.approx(0.2) and untested["significant"] is None
+
+
+def test_crowd_flow_claim_needs_a_difference_above_the_floor():
+    def verdict_of(lo, hi, half):
+        recs = [_rec("sarl", None, {n: _row(0.95) for n in NS})]
+        for beta, d in ((0.1, lo), (0.4, hi)):
+            recs += [_rec("l2b_sarl", beta, {n: {**_row(0.95, crowd=d + 0.001 * i), "crowd_delay_ci95":
+                                                 [d - half, d + half]} for n in NS}, f"seed {i}") for i in range(3)]
+        found = {c["claim"]: c for c in claims(recs, [0.1, 0.4], [])}
+        return found["Frequent path clearing harms the crowd flow (Sec. III)"]["verdict"]
+
+    assert verdict_of(0.5, 0.1, 0.05) == "reproduced"
+    assert verdict_of(0.1, 0.5, 0.05) == "reversed"
+    # significant over seeds (they agree to 1 ms) but smaller than the floor: no harm to speak of
+    assert verdict_of(0.1 + CROWD_DELAY_FLOOR / 2, 0.1, 0.05) == "not reproduced"
+    assert verdict_of(-0.00, -0.01, 0.01) == "not reproduced"  # §Z's two near-zero delays
 
 
 def test_claims_follow_the_data():

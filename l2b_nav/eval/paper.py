@@ -34,6 +34,8 @@ from .report import PAPER
 REPO_ROOT = PACKAGE_DIR.parent
 DENSITIES = ["5", "10", "15", "20"]
 PAPER_WORLD = "paper"  # the world of the reproduction: the model's own environment, no --env-set
+#: claim 10: a difference in mean crowd delay below this (s per episode) counts as none, significant or not
+CROWD_DELAY_FLOOR = 0.05
 #: two-sided 95 % Student t quantiles by degrees of freedom (intervals over seeds)
 T95 = {1: 12.706, 2: 4.303, 3: 3.182, 4: 2.776, 5: 2.571, 6: 2.447, 7: 2.365, 8: 2.306, 9: 2.262, 10: 2.228,
        12: 2.179, 15: 2.131, 20: 2.086, 30: 2.042}
@@ -312,32 +314,65 @@ def stat(recs: list[Record], n: str, key: str) -> dict | None:
     return out
 
 
+def _per_seed(recs: list[Record], ns: list[str], key: str) -> list[float]:
+    """Each seed's mean of rows[n][key] over the densities ``ns`` (seeds lacking a row or its key are left out)."""
+    return [float(np.mean([r.rows[n][key] for n in ns])) for r in recs
+            if all(r.rows.get(n, {}).get(key) is not None for n in ns)]
+
+
+def _welch(sa: list[float], sb: list[float]) -> tuple[float, float, str]:
+    """(se of the difference of means, its 95 % critical value, the test's name): Welch's t over seeds."""
+    va, vb = np.var(sa, ddof=1) / len(sa), np.var(sb, ddof=1) / len(sb)
+    df = (va + vb) ** 2 / max(va ** 2 / (len(sa) - 1) + vb ** 2 / (len(sb) - 1), 1e-300)
+    return math.sqrt(va + vb), t95(int(df)), f"Welch t over seeds ({len(sa)} vs {len(sb)})"
+
+
 def compare_rates(a: list[Record], b: list[Record], ns: list[str], key: str) -> dict:
     """Rate of ``key`` in group a minus group b over densities ``ns``; significant at 95 %: Welch's t
     over seeds when both groups have >= 2 seeds, else a two-proportion z test on the pooled cases."""
-    def per_seed(recs):
-        return [float(np.mean([r.rows[n][key] for n in ns])) for r in recs if all(n in r.rows for n in ns)]
-
     def pooled(recs):
         hits = sum(r.rows[n][key] * r.rows[n]["cases"] for r in recs for n in ns if n in r.rows)
         cases = sum(r.rows[n]["cases"] for r in recs for n in ns if n in r.rows)
         return hits, cases
 
-    sa, sb = per_seed(a), per_seed(b)
+    sa, sb = _per_seed(a, ns, key), _per_seed(b, ns, key)
     if not sa or not sb:
         return {"diff": None}
     diff = float(np.mean(sa) - np.mean(sb))
     if len(sa) >= 2 and len(sb) >= 2:
-        va, vb = np.var(sa, ddof=1) / len(sa), np.var(sb, ddof=1) / len(sb)
-        se = math.sqrt(va + vb)
-        df = (va + vb) ** 2 / max(va ** 2 / (len(sa) - 1) + vb ** 2 / (len(sb) - 1), 1e-300)
-        crit, test = t95(int(df)), f"Welch t over seeds ({len(sa)} vs {len(sb)})"
+        se, crit, test = _welch(sa, sb)
     else:
         (ha, na), (hb, nb) = pooled(a), pooled(b)
         p = (ha + hb) / (na + nb)
         se = math.sqrt(max(p * (1 - p) * (1 / na + 1 / nb), 0.0))
         crit, test = 1.96, f"two-proportion z test ({na} vs {nb} episodes)"
     significant = se > 0 and abs(diff) > crit * se if se > 0 else diff != 0
+    return {"diff": diff, "se": se, "significant": bool(significant), "test": test}
+
+
+def compare_means(a: list[Record], b: list[Record], ns: list[str], key: str) -> dict:
+    """Mean of ``key`` (a per-episode mean such as ``crowd_delay``) in group a minus group b over densities
+    ``ns``; significant at 95 %: Welch's t over seeds when both groups have >= 2 seeds, else a z test with
+    each row's standard error from its ``<key>_ci95`` (normal interval of the episodes); rows without one
+    leave the difference untested (``significant`` None)."""
+    sa, sb = _per_seed(a, ns, key), _per_seed(b, ns, key)
+    if not sa or not sb:
+        return {"diff": None}
+    diff = float(np.mean(sa) - np.mean(sb))
+    if len(sa) >= 2 and len(sb) >= 2:
+        se, crit, test = _welch(sa, sb)
+    else:
+        def var_of_mean(recs):  # of the mean over seeds and densities, from each row's interval
+            cis = [r.rows[n].get(f"{key}_ci95") for r in recs for n in ns if n in r.rows]
+            if not cis or any(ci is None for ci in cis):
+                return None
+            return sum(((hi - lo) / (2 * 1.96)) ** 2 for lo, hi in cis) / len(cis) ** 2
+
+        va, vb = var_of_mean(a), var_of_mean(b)
+        if va is None or vb is None:
+            return {"diff": diff, "se": None, "significant": None, "test": f"no {key}_ci95 in the rows"}
+        se, crit, test = math.sqrt(va + vb), 1.96, "z test from the rows' 95 % intervals"
+    significant = abs(diff) > crit * se if se > 0 else diff != 0
     return {"diff": diff, "se": se, "significant": bool(significant), "test": test}
 
 
@@ -606,16 +641,22 @@ def claims(records: list[Record], betas: list[float], scan: list[dict]) -> list[
             rate_claim(lo, hi, ["15"], "success", 1), "Fig. 4b")
         add("At N=20, success decreases as β becomes lower", f"success {pair} at N=20 < 0, significant",
             rate_claim(lo, hi, ["20"], "success", -1), "Fig. 4b")
-        delay = [(stat(lo, n, "crowd_delay"), stat(hi, n, "crowd_delay")) for n in DENSITIES]
-        if all(a and b for a, b in delay):
-            da, db = np.mean([a["mean"] for a, _ in delay]), np.mean([b["mean"] for _, b in delay])
-            rel = (da - db) / max(abs(db), 1e-9)
-            v = "reproduced" if rel > 0.10 else ("reversed" if rel < -0.10 else "not reproduced")
-            res = {"verdict": v, "evidence": f"crowd delay {da:.2f} vs {db:.2f} s per episode ({100 * rel:+.0f} %)"}
-        else:
+        c = compare_means(lo, hi, DENSITIES, "crowd_delay")
+        if c["diff"] is None:
             res = {"verdict": "not measured", "evidence": "no crowd_delay in these eval JSON files"}
-        add("Frequent path clearing harms the crowd flow (Sec. III)", f"mean crowd delay over N, {pair}, more than "
-            "10 % higher (10 % lower: reversed)", res, "crowd cost")
+        else:
+            da = np.mean(_per_seed(lo, DENSITIES, "crowd_delay"))
+            db = np.mean(_per_seed(hi, DENSITIES, "crowd_delay"))
+            v = verdict(c["diff"], bool(c["significant"]), 1)
+            if abs(c["diff"]) < CROWD_DELAY_FLOOR:  # a difference this small is no harm to anyone's walk
+                v = "not reproduced"
+            tested = ("untested" if c["significant"] is None
+                      else "significant" if c["significant"] else "not significant")
+            res = {"verdict": v, "evidence": f"crowd delay {da:.2f} vs {db:.2f} s per episode, difference "
+                                             f"{c['diff']:+.3f} s ({c['test']}, {tested})"}
+        add("Frequent path clearing harms the crowd flow (Sec. III)", f"mean crowd delay over N, {pair}, higher by "
+            f"at least {CROWD_DELAY_FLOOR:g} s per episode, significant (as much lower, significant: reversed)",
+            res, "crowd cost")
     # Fig. 5
     path = [(stat(sarl, n, "path_length"), stat(l2b, n, "path_length")) for n in ("15", "20")]
     if all(a and b for a, b in path):
