@@ -15,7 +15,8 @@ obeys every beep). Modes:
   response below ``--refute``.
 
 After a handover the paper-world model plans with the shared tracker's estimates and the step's collision
-check that never trusts a pedestrian not yet seen to respond (``predictor.predict``). Both models run in the
+check that never trusts a pedestrian not yet seen to respond (``predictor.predict``); with ``--unguarded`` it
+plans as it was trained (every beep obeyed at once, no such check). Both models run in the
 deployed setting (``--stall-window 2 --goal-tiebreak 0.01``). The JSON has the layout of ``robustness --json``
 (so ``report`` reads it and prints the bar), names the robust model by sha256 and the paper-world model
 beside it, and adds per density how often the robot handed over and back, and when.
@@ -53,11 +54,12 @@ MODES = ("oracle", "probe", "optimistic")
 class Handover:
     """The robust planner and the paper-world planner behind one ``decide``, switched on observed responses."""
 
-    def __init__(self, world_set: dict, mode: str, answers: int, trust: float, refute: float):
+    def __init__(self, world_set: dict, mode: str, answers: int, trust: float, refute: float,
+                 unguarded: bool = False):
         self.robust = load_planner("l2b_sarl", 0.2, stall_window=2.0, goal_tiebreak=0.01)
         self.paper = load_planner("l2b_sarl", 0.2, model_path=PAPER_MODEL, stall_window=2.0, goal_tiebreak=0.01)
         # one tracker and one freezing-robot guard for both: the evidence and the progress are the robot's
-        self.paper.response_tracking = True
+        self.paper.response_tracking = not unguarded  # unguarded: it plans as trained, trusting every beep
         self.paper._tracker, self.paper._guard = self.robust._tracker, self.robust._guard
         self.tracker, self.guard = self.robust._tracker, self.robust._guard
         self.env_cfg, self.world_set = self.robust.env_cfg, world_set
@@ -129,7 +131,7 @@ def _init(args_dict):
 def _chunk(job):
     name, n, cases, stream = job
     a = _WORKER["args"]
-    planner = Handover(WORLDS[name][0], a["mode"], a["answers"], a["trust"], a["refute"])
+    planner = Handover(WORLDS[name][0], a["mode"], a["answers"], a["trust"], a["refute"], a["unguarded"])
     cfg = episode_env(planner, n)
     out = []
     for k in cases:
@@ -152,6 +154,8 @@ def main() -> int:
     p.add_argument("--answers", type=int, default=2, help="probe: responses seen before the handover")
     p.add_argument("--trust", type=float, default=0.8, help="probe: every seen response at least this")
     p.add_argument("--refute", type=float, default=0.5, help="a response below this hands back for good")
+    p.add_argument("--unguarded", action="store_true",
+                   help="after a handover the paper-world model plans as trained (every beep obeyed, no check)")
     p.add_argument("--worlds", nargs="+", default=BAR_WORLDS, choices=sorted(WORLDS))
     p.add_argument("--humans", type=int, nargs="+", default=[5, 10, 15, 20])
     p.add_argument("--stream", default="val", choices=["val", "test"])
@@ -176,7 +180,8 @@ def main() -> int:
     result = {"policy": "l2b_sarl", "beta": 0.2, "model": str(robust), **provenance(str(robust)),
               "handover_model": str(PAPER_MODEL), "handover_model_sha256": file_sha256(PAPER_MODEL),
               "probe": "scripts/probe_handover.py", "mode": a.mode, "answers": a.answers, "trust": a.trust,
-              "refute": a.refute, "stream": a.stream, "first_case": a.first_case, "cases": a.cases,
+              "refute": a.refute, "unguarded": a.unguarded, "stream": a.stream, "first_case": a.first_case,
+              "cases": a.cases,
               "stall_window": 2.0, "goal_tiebreak": 0.01, "worlds": {}}
     for name in a.worlds:
         table = {}
