@@ -82,16 +82,17 @@ def run_cases(loader, loader_args: tuple, densities: list[int], cases: list[int]
 
 # -- batched evaluation (training-time validation) --------------------------------------------
 def run_batched(planner, base_cfg: EnvConfig, densities: list[int], cases: list[int], stream: str = "val",
-                num_envs: int = 64, variant=None) -> dict[int, list[dict]]:
+                num_envs: int = 64, variant=None, warm_up=None) -> dict[int, list[dict]]:
     """Greedy episodes of all (N, case) pairs, many worlds per forward pass (fast, not bit-exact).
-    ``variant(case)``: environment overrides of a case's world (``VecWorlds``)."""
+    ``variant(case)``: environment overrides of a case's world, ``warm_up(world)``: its first phase
+    (``VecWorlds``; a case it skips has no episode)."""
     from ..learn.vec import VecWorlds
 
     out: dict[int, list[dict]] = {}
     tracking = getattr(planner, "response_tracking", False) and base_cfg.beep
     for n in densities:
         vec = VecWorlds(base_cfg, min(num_envs, len(cases)), stream, list(cases), lambda n=n: n, max(n, 1),
-                        variant, planner.new_tracker if tracking else None)
+                        variant, planner.new_tracker if tracking else None, warm_up)
         eps = []
         while vec.active:
             idx = vec.active

@@ -25,11 +25,12 @@ from .. import PACKAGE_DIR
 from ..cli_args import parse_key_values
 from ..eval.metrics import format_table, selection_score, summarize
 from ..eval.runner import run_batched
-from ..provenance import git_commit
+from ..provenance import file_sha256, git_commit
 from ..sim.config import EnvConfig
 from ..sim.scenario import case_rng, circle_crossing
 from ..sim.world import World
 from .features import HUMAN_DIM, RESPONSE_FIELDS, rotate, to_tensors
+from .handover import check_answers, judge, model_file, warm_up
 from .network import ValueNetwork
 from .orca_policy import OrcaPolicy
 from .planner import POLICIES, Planner, pad_humans, value_ceiling
@@ -108,6 +109,11 @@ class TrainConfig:
     # 0.1 chosen on validation, docs/results.md §R⁗ and §P)
     beep_outcomes: bool = False  # lookahead: V(s') of a beep reaching unverified pedestrians = its expectation over
     # "they react" and "they do not", each with the response features it would show (learn.planner)
+    # a trusting planner for the handover (learn.handover): each episode first runs the judging phase of this
+    # robust model (a path or a file of l2b_nav/models), and the learner acts from the handover on ("" = off;
+    # episodes that end before it are skipped); validation episodes do the same
+    handover_from: str = ""
+    handover_answers: int = 2  # observed responses (all >= learn.handover.TRUST) before the handover
     # validation / checkpoints
     val_every: int = 500
     val_from: float = 0.75  # validate (and select) from this fraction of rl_episodes on; earlier rows log no score
@@ -148,6 +154,13 @@ class TrainConfig:
         if not (isinstance(self.compliance_prior, (int, float)) and 0.0 <= self.compliance_prior <= 1.0):
             raise ValueError(f"compliance_prior={self.compliance_prior!r} is invalid: expected a number in [0, 1]")
         check_pooling(self.response_pooling)
+        if not isinstance(self.handover_from, str):
+            raise ValueError(f"handover_from={self.handover_from!r} is invalid: expected a model file "
+                             "(e.g. l2b_sarl_beta0.2.pt) or \"\" (off)")
+        check_answers(self.handover_answers)
+        if self.handover_from and self.policy != "l2b_sarl":
+            raise ValueError(f"handover_from={self.handover_from!r} needs policy l2b_sarl (a handover is "
+                             "decided on beeps)")
         if not isinstance(self.env_mix, list) or not all(isinstance(w, dict) for w in self.env_mix):
             raise ValueError(f"env_mix={self.env_mix!r} is invalid: expected a list of env overrides, "
                              "e.g. [{compliance: 0.5}, {reaction: steer}]")
@@ -181,7 +194,7 @@ class TrainConfig:
 #: config as that recipe (``eval.paper.recipe_of``)
 BEFORE_KEYS = {"value_bound": False, "td_value_bound": False, "env_mix": [], "response_tracking": False,
                "response_feature": False, "pack_humans": False, "response_pooling": 0.0, "val_from": 0.0,
-               "beep_outcomes": False}
+               "beep_outcomes": False, "handover_from": "", "handover_answers": 2}
 
 
 # ---------------------------------------------------------------------------------------------
@@ -337,10 +350,11 @@ def densities_at(cfg: TrainConfig, episode: int) -> list[int]:
     return list(choice)
 
 
-def validate(planner: Planner, cfg: TrainConfig, env_cfg: EnvConfig) -> dict:
-    """Greedy validation on the val stream, each case in its ``env_mix`` world."""
+def validate(planner: Planner, cfg: TrainConfig, env_cfg: EnvConfig, warm=None) -> dict:
+    """Greedy validation on the val stream, each case in its ``env_mix`` world (``warm``: its first phase,
+    ``learn.handover.warm_up``)."""
     eps = run_batched(planner, env_cfg, cfg.val_densities, list(range(cfg.val_cases)), stream="val",
-                      variant=cfg.world_variant if cfg.env_mix else None)
+                      variant=cfg.world_variant if cfg.env_mix else None, warm_up=warm)
     table = {str(n): summarize(e) for n, e in eps.items()}
     table["score"] = selection_score(table)
     return table
@@ -444,9 +458,12 @@ def train(cfg: TrainConfig, out: Path, resume: bool = False, progress: bool = Tr
                       "loss", "val_score", "wall_s"])
     case_counter = iter(range(state["episode"] * 7 + 1, 10**9))  # fresh train cases after a resume
     tracking = cfg.response_tracking and env_cfg.beep
+    # handover_from: the robust model drives each episode until it would hand over (learn.handover)
+    warm = functools.partial(warm_up, driver=judge(cfg.handover_from, cfg.handover_answers)) \
+        if cfg.handover_from else None
     vec = VecWorlds(env_cfg, cfg.num_envs, "train", case_counter,
                     lambda: int(rng.choice(densities_at(cfg, state["episode"]))), n_max,
-                    cfg.world_variant if cfg.env_mix else None, planner.new_tracker if tracking else None)
+                    cfg.world_variant if cfg.env_mix else None, planner.new_tracker if tracking else None, warm)
     recent: list[str] = []
     beeps = steps = 0
     loss_val = float("nan")
@@ -542,7 +559,7 @@ def train(cfg: TrainConfig, out: Path, resume: bool = False, progress: bool = Tr
             table = None
             if state["episode"] >= val_start:
                 shipped = ema.module if ema is not None else net
-                table = validate(planner_for(shipped), cfg, env_cfg)
+                table = validate(planner_for(shipped), cfg, env_cfg, warm)
                 if table["score"] > state["best_score"]:
                     state["best_score"] = table["score"]
                     state["best_episode"] = state["episode"]
@@ -591,6 +608,8 @@ def train(cfg: TrainConfig, out: Path, resume: bool = False, progress: bool = Tr
                        "env_steps_per_s": round(steps / max(t_act, 1e-9), 1),
                        "grad_steps_per_s": round(state["grad_steps"] / max(t_learn, 1e-9), 1)},
             "best_episode": state.get("best_episode"),
+            **({"handover_from_sha256": file_sha256(model_file(cfg.handover_from)),
+                "handover_skipped": vec.skipped} if cfg.handover_from else {}),
             "validation": state.get("best_val"), "evaluation": final, "torch": torch.__version__,
             "cpu": cpu_info(),  # the host of the session that finished the run
             "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}

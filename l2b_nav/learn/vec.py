@@ -18,13 +18,17 @@ class VecWorlds:
     case indices (so train, validation and test episodes come from disjoint, fixed streams).
     ``variant(case)`` returns environment overrides of that case's world (e.g. a compliance);
     ``tracker`` makes one :class:`~l2b_nav.learn.response.ResponseTracker` per world (the planner's
-    ``new_tracker``), fed with every decision and observation of its world.
+    ``new_tracker``), fed with every decision and observation of its world. ``warm_up(world)`` runs on each
+    new world before its first observation (``learn.handover.warm_up``); a world it returns False for is
+    skipped for the next case.
     """
 
     def __init__(self, cfg: EnvConfig, num: int, stream: str, cases, density: Callable[[], int], n_max: int,
-                 variant: Callable[[int], dict] | None = None, tracker: Callable | None = None):
+                 variant: Callable[[int], dict] | None = None, tracker: Callable | None = None,
+                 warm_up: Callable[[World], bool] | None = None):
         self.cfg, self.stream, self.cases, self.density, self.n_max = cfg, stream, iter(cases), density, n_max
-        self.variant = variant
+        self.variant, self.warm_up = variant, warm_up
+        self.skipped = 0  # cases whose warm-up ended the episode
         self.worlds: list[World | None] = [None] * num
         self.trackers = [tracker() for _ in range(num)] if tracker is not None else None
         self.case_of = [-1] * num
@@ -32,12 +36,17 @@ class VecWorlds:
             self._restart(i)
 
     def _restart(self, i: int) -> None:
-        k = next(self.cases, None)
-        if k is None:
-            self.worlds[i] = None
-            return
-        cfg = self.cfg.replace(num_humans=int(self.density()), **(self.variant(k) if self.variant else {}))
-        self.worlds[i] = World(cfg, circle_crossing(cfg, case_rng(self.stream, k)))
+        while True:
+            k = next(self.cases, None)
+            if k is None:
+                self.worlds[i] = None
+                return
+            cfg = self.cfg.replace(num_humans=int(self.density()), **(self.variant(k) if self.variant else {}))
+            world = World(cfg, circle_crossing(cfg, case_rng(self.stream, k)))
+            if self.warm_up is None or self.warm_up(world):
+                break
+            self.skipped += 1
+        self.worlds[i] = world
         self.case_of[i] = k
         if self.trackers is not None:
             self.trackers[i].reset()

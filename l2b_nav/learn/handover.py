@@ -1,0 +1,139 @@
+"""Two planners behind one robot: the robust model until the crowd is seen to obey beeps, then a beep-trusting one.
+
+A robot cannot tell from positions alone whether the crowd around it obeys beeps; it learns it from the
+responses it observes after its beeps (``learn.response``). The :class:`Handover` decides with the *robust*
+planner (trained where a beep may fail) while it judges the crowd, probing with a beep a pedestrian not yet
+seen to respond when a step would otherwise be silent, and hands over to the *trusting* planner (trained
+where every beep works, e.g. ``l2b_sarl_beta0.2_paperworld.pt``) once ``answers`` observed responses are all
+at least ``TRUST``. One response below ``REFUTE`` hands back to the robust planner for the rest of the episode.
+Both share one response tracker and one freezing-robot guard (the evidence and the progress are the robot's).
+After a handover the trusting planner plans, by default, with the tracker's estimates and the step's collision
+check that never trusts a pedestrian not yet seen to respond (``predictor.predict``); ``guarded=False`` lets
+it plan as it was trained.
+
+:func:`warm_up` runs the judging phase alone on a simulated world, so that a trusting planner can be trained
+on the states in which a handover happens (``TrainConfig.handover_from``).
+"""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+from ..sim import beep as beep_model
+from .planner import MODELS_DIR, Decision, Planner, load_planner
+from .progress import DEPLOYED_TIEBREAK, DEPLOYED_WINDOW
+from .response import default_ids
+
+#: every observed response at least this: the crowd is judged to obey beeps
+TRUST = 0.8
+#: a response below this: the crowd does not (the pedestrian ignored a beep it was reached by)
+REFUTE = 0.5
+STATES = ("judging", "trusting", "robust")
+
+
+def check_answers(value, name: str = "handover_answers") -> int:
+    """``answers`` is an integer >= 1 (observed responses before a handover)."""
+    if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+        raise ValueError(f"{name}={value!r} is invalid: expected an integer >= 1 (observed responses before "
+                         "the handover, e.g. 2)")
+    return value
+
+
+class Handover:
+    """``decide`` of the robust planner while judging (with probes), of the trusting one after a handover."""
+
+    def __init__(self, robust: Planner, trusting: Planner | None, answers: int = 2, probe: bool = True,
+                 guarded: bool = True):
+        """``trusting`` None: the judging phase alone (:func:`warm_up`)."""
+        if not (robust.response_tracking and robust.env_cfg.beep) or (trusting and not trusting.env_cfg.beep):
+            raise ValueError("a handover needs L2B-SARL planners, the robust one with response tracking "
+                             "(e.g. the bundled l2b_sarl_beta0.2.pt)")
+        self.robust, self.trusting = robust, trusting
+        self.answers, self.probe = check_answers(answers), bool(probe)
+        self.tracker, self.guard = robust._tracker, robust._guard
+        if trusting is not None:  # it reads the shared tracker (guarded: its estimates and the unverified check)
+            trusting.response_tracking = bool(guarded)
+            trusting._tracker, trusting._guard = self.tracker, self.guard
+        self.env_cfg = robust.env_cfg
+        self.reset()
+
+    def reset(self) -> None:
+        """A new episode: nothing observed, judging."""
+        self.robust.reset()
+        self.state, self.handed_over, self.handed_back = "judging", None, None
+
+    def responses(self) -> list[float]:
+        """Each observed pedestrian's mean observed response (``learn.response``)."""
+        return [self.tracker._sum[i] / self.tracker._n[i] for i in self.tracker._n]
+
+    def observe(self, robot: np.ndarray, humans: np.ndarray, t: float, ids) -> str:
+        """Feed the observation to the tracker and the guard, and judge the crowd; returns the state."""
+        self.tracker.observe(humans, ids)
+        self.guard.observe(t, math.hypot(robot[5] - robot[0], robot[6] - robot[1]))
+        seen = self.responses()
+        if self.state != "robust" and any(r < REFUTE for r in seen):
+            self.state, self.handed_back = "robust", t
+        elif self.state == "judging" and len(seen) >= self.answers and min(seen) >= TRUST:
+            self.state, self.handed_over = "trusting", t
+        return self.state
+
+    def decide(self, robot_state, humans, t: float = 0.0, ids=None) -> Decision:
+        """One decision (the :meth:`Planner.decide` contract, one robot; call :meth:`reset` per episode)."""
+        robot = np.asarray(robot_state, dtype=float).reshape(10)
+        humans = np.asarray(humans, dtype=float).reshape(-1, 5)
+        if not (np.isfinite(robot).all() and np.isfinite(humans).all() and math.isfinite(t)):
+            raise ValueError("observation contains NaN or infinite values")
+        ids = default_ids(humans, ids)
+        self.observe(robot, humans, t, ids)
+        return self.act(robot, humans, t, ids)
+
+    def act(self, robot: np.ndarray, humans: np.ndarray, t: float, ids) -> Decision:
+        """The decision of the current state on an observation :meth:`observe` has seen, recorded for the
+        tracker (whom its beep reached)."""
+        planner = self.trusting if self.state == "trusting" else self.robust
+        d = planner.decide(robot, humans, t, ids=ids, observe=False, record=False)
+        if self.probe and self.state == "judging" and not d.beep and len(humans):
+            d = self._probe(d, robot, humans, ids)
+        self.tracker.record(robot, humans, ids, d.vx, d.vy, d.beep)
+        return d
+
+    def _probe(self, d: Decision, robot: np.ndarray, humans: np.ndarray, ids) -> Decision:
+        """The same velocity with a beep, when that beep reaches a pedestrian not yet seen to respond."""
+        acts = self.robust.actions
+        same = np.flatnonzero(np.isclose(acts[:, 0], d.vx) & np.isclose(acts[:, 1], d.vy) & (acts[:, 2] > 0.5))
+        if not len(same):  # standing still: no beeping action
+            return d
+        _, observed = self.tracker.gains(ids)
+        front = beep_model.front_direction(np.array([d.vx, d.vy]), robot[5:7] - robot[0:2])
+        reached, _, _ = beep_model.affected(humans[:, 0:2], robot[0:2], front, self.env_cfg.beep_range,
+                                            self.env_cfg.beep_zone)
+        return Decision(d.vx, d.vy, True, int(same[0])) if (reached & ~observed).any() else d
+
+
+def model_file(name: str | Path) -> Path:
+    """A model given as a path, or as the name of a file of ``l2b_nav/models`` (e.g. l2b_sarl_beta0.2.pt)."""
+    path = Path(name)
+    return path if path.is_file() or path.is_absolute() or len(path.parts) > 1 else MODELS_DIR / path
+
+
+def judge(robust_model: str | Path, answers: int = 2) -> Handover:
+    """The judging phase of :class:`Handover` with the robust model of a file, in the deployed setting (the
+    freezing-robot guard and the goal tie-break of the policy node): the driver of :func:`warm_up`."""
+    robust = load_planner(None, None, model_file(robust_model), stall_window=DEPLOYED_WINDOW,
+                          goal_tiebreak=DEPLOYED_TIEBREAK)
+    return Handover(robust, None, answers)
+
+
+def warm_up(world, driver: Handover) -> bool:
+    """Step ``world`` (a fresh ``sim.world.World``) with ``driver`` while it judges the crowd; True once it would
+    hand over (the world is left at that observation), False if the episode ended or the crowd refuted first."""
+    driver.reset()
+    while not world.done:
+        robot, humans, ids = world.robot_state(), world.human_states(), np.arange(world.crowd.n)
+        if driver.observe(robot, humans, world.time, ids) != "judging":
+            return driver.state == "trusting"
+        d = driver.act(robot, humans, world.time, ids)
+        world.step(d.vx, d.vy, d.beep)
+    return False
