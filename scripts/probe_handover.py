@@ -1,25 +1,22 @@
 """Probe (docs/results.md §AA, issue 11): can a robot that tells the worlds apart within an episode get the
 paper-world model's speed where every beep works, and stay as safe as the robust model where beeps fail?
 
-Two bundled models share one response tracker (``learn.response``): the robust default (β = 0.2, trained over
-the four worlds) and the paper-world model (``l2b_sarl_beta0.2_paperworld.pt``, trained where every pedestrian
-obeys every beep). Modes:
+The robust default (β = 0.2, trained over the four worlds) and a trusting model (``--trusting``, by default
+``l2b_sarl_beta0.2_paperworld.pt``, trained where every pedestrian obeys every beep) behind one robot
+(``l2b_nav.learn.handover``). Modes:
 
-- ``oracle``: told the world, the paper-world model in the paper's world (evac, compliance 1) and the robust
-  model elsewhere; the upper bound of any handover.
-- ``probe``: the robust model decides, and while the crowd is not judged, a step it would take silently is
-  taken beeping when the beep reaches a pedestrian not yet seen to respond (a probe). Once ``--answers``
-  observed responses are all >= ``--trust`` it hands over to the paper-world model; one response below
-  ``--refute`` hands back to the robust model for good.
-- ``optimistic``: the paper-world model from the first step, handing back to the robust model at the first
-  response below ``--refute``.
+- ``oracle``: told the world, the trusting model alone in the paper's world (evac, compliance 1) and the robust
+  model elsewhere, each as it was trained; the upper bound of any handover.
+- ``probe``: ``Handover``: the robust model decides and probes with beeps, hands over to the trusting model once
+  ``--answers`` observed responses are all >= ``handover.TRUST``, and back for good at the first below
+  ``handover.REFUTE``.
+- ``optimistic``: the trusting model from the first step, handing back at the first ignored beep.
 
-After a handover the paper-world model plans with the shared tracker's estimates and the step's collision
-check that never trusts a pedestrian not yet seen to respond (``predictor.predict``); with ``--unguarded`` it
-plans as it was trained (every beep obeyed at once, no such check). Both models run in the
-deployed setting (``--stall-window 2 --goal-tiebreak 0.01``). The JSON has the layout of ``robustness --json``
-(so ``report`` reads it and prints the bar), names the robust model by sha256 and the paper-world model
-beside it, and adds per density how often the robot handed over and back, and when.
+After a handover the trusting model plans with the shared tracker's estimates and the step's collision check
+that never trusts a pedestrian not yet seen to respond; with ``--unguarded`` it plans as it was trained. Both
+run in the deployed setting (the policy node's freezing-robot guard and goal tie-break). The JSON has the layout
+of ``robustness --json`` (``report`` reads it and prints the bar), names the robust model by sha256 and the
+trusting one beside it, and adds per density how often the robot handed over and back, and when.
 
 Usage: .venv/bin/python scripts/probe_handover.py --mode probe --answers 2 --json OUT.json
 """
@@ -27,7 +24,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import os
 import sys
 import time
@@ -42,80 +38,45 @@ from l2b_nav.eval.cli import provenance  # noqa: E402
 from l2b_nav.eval.metrics import episode_dict, summarize  # noqa: E402
 from l2b_nav.eval.robustness import BAR_WORLDS, WORLDS  # noqa: E402
 from l2b_nav.eval.runner import episode_env, run_case  # noqa: E402
-from l2b_nav.learn.planner import Decision, bundled_model_path, load_planner  # noqa: E402
-from l2b_nav.learn.response import default_ids  # noqa: E402
+from l2b_nav.learn.handover import REFUTE, TRUST, Handover  # noqa: E402
+from l2b_nav.learn.planner import MODELS_DIR, bundled_model_path, load_planner  # noqa: E402
+from l2b_nav.learn.progress import DEPLOYED_TIEBREAK, DEPLOYED_WINDOW  # noqa: E402
 from l2b_nav.provenance import file_sha256  # noqa: E402
-from l2b_nav.sim import beep as beep_model  # noqa: E402
 
-PAPER_MODEL = bundled_model_path("l2b_sarl", 0.2).with_name("l2b_sarl_beta0.2_paperworld.pt")
+PAPER_MODEL = MODELS_DIR / "l2b_sarl_beta0.2_paperworld.pt"
 MODES = ("oracle", "probe", "optimistic")
 
 
-class Handover:
-    """The robust planner and the paper-world planner behind one ``decide``, switched on observed responses."""
+class Probe:
+    """The decision maker of a mode: a ``Handover`` (probe, optimistic) or, told the world, one of its two
+    planners as trained (oracle)."""
 
-    def __init__(self, world_set: dict, mode: str, answers: int, trust: float, refute: float,
-                 unguarded: bool = False):
-        self.robust = load_planner("l2b_sarl", 0.2, stall_window=2.0, goal_tiebreak=0.01)
-        self.paper = load_planner("l2b_sarl", 0.2, model_path=PAPER_MODEL, stall_window=2.0, goal_tiebreak=0.01)
-        # one tracker and one freezing-robot guard for both: the evidence and the progress are the robot's
-        self.paper.response_tracking = not unguarded  # unguarded: it plans as trained, trusting every beep
-        self.paper._tracker, self.paper._guard = self.robust._tracker, self.robust._guard
-        self.tracker, self.guard = self.robust._tracker, self.robust._guard
-        self.env_cfg, self.world_set = self.robust.env_cfg, world_set
-        self.mode, self.answers, self.trust, self.refute = mode, answers, trust, refute
-        paper_world = world_set.get("reaction", "evac") == "evac" and world_set.get("compliance", 1.0) == 1.0
-        self.oracle_paper = mode == "oracle" and paper_world
+    def __init__(self, world_set: dict, mode: str, answers: int, trusting: Path, unguarded: bool):
+        robust = load_planner("l2b_sarl", 0.2, stall_window=DEPLOYED_WINDOW, goal_tiebreak=DEPLOYED_TIEBREAK)
+        trust = load_planner("l2b_sarl", None, trusting, stall_window=DEPLOYED_WINDOW,
+                             goal_tiebreak=DEPLOYED_TIEBREAK)
+        self.env_cfg, self.world_set, self.mode = robust.env_cfg, world_set, mode
+        self.paper_world = world_set.get("reaction", "evac") == "evac" and world_set.get("compliance", 1.0) == 1.0
+        self.alone = (trust if self.paper_world else robust) if mode == "oracle" else None
+        self.handover = None if mode == "oracle" else Handover(robust, trust, answers, probe=mode == "probe",
+                                                               guarded=not unguarded)
 
     def reset(self) -> None:
-        self.robust.reset()
-        if self.oracle_paper:
-            self.paper_alone.reset()
-        self.state = "paper" if self.mode == "optimistic" or self.oracle_paper else "judging"
-        self.handed_over = 0.0 if self.state == "paper" else None
-        self.handed_back = None
+        if self.alone is not None:
+            self.alone.reset()
+            return
+        self.handover.reset()
+        if self.mode == "optimistic":  # trusting from the first step, until the first ignored beep
+            self.handover.state, self.handover.handed_over = "trusting", 0.0
 
-    def _responses(self) -> list[float]:
-        return [self.tracker._sum[i] / self.tracker._n[i] for i in self.tracker._n]
+    def decide(self, robot, humans, t: float):
+        return (self.alone or self.handover).decide(robot, humans, t)
 
-    def decide(self, robot, humans, t: float) -> Decision:
-        robot, humans = np.asarray(robot, float), np.asarray(humans, float).reshape(-1, 5)
-        if self.mode == "oracle":
-            return (self.paper_alone if self.oracle_paper else self.robust).decide(robot, humans, t)
-        ids = default_ids(humans, None)
-        self.tracker.observe(humans, ids)
-        self.guard.observe(t, math.hypot(robot[5] - robot[0], robot[6] - robot[1]))
-        seen = self._responses()
-        if self.state != "robust" and any(r < self.refute for r in seen):
-            self.state, self.handed_back = "robust", t
-        elif self.state == "judging" and len(seen) >= self.answers and min(seen) >= self.trust:
-            self.state, self.handed_over = "paper", t
-        planner = self.paper if self.state == "paper" else self.robust
-        d = planner.decide(robot, humans, t, observe=False, record=False)
-        if self.mode == "probe" and self.state == "judging" and not d.beep and len(humans):
-            d = self._probe(d, robot, humans, ids)
-        self.tracker.record(robot, humans, ids, d.vx, d.vy, d.beep)
-        return d
-
-    def _probe(self, d: Decision, robot, humans, ids) -> Decision:
-        """The same velocity with a beep, when that beep reaches a pedestrian not yet seen to respond."""
-        same = np.flatnonzero(np.isclose(self.robust.actions[:, 0], d.vx) & np.isclose(self.robust.actions[:, 1], d.vy)
-                              & (self.robust.actions[:, 2] > 0.5))
-        if not len(same):  # standing still: no beeping action
-            return d
-        _, verified = self.tracker.gains(ids)
-        front = beep_model.front_direction(np.array([d.vx, d.vy]), robot[5:7] - robot[0:2])
-        reached, _, _ = beep_model.affected(humans[:, 0:2], robot[0:2], front, self.env_cfg.beep_range,
-                                            self.env_cfg.beep_zone)
-        return Decision(d.vx, d.vy, True, int(same[0])) if (reached & ~verified).any() else d
-
-    @property
-    def paper_alone(self):
-        """The oracle's paper-world model as it was trained: no tracker, its own lookahead."""
-        if not hasattr(self, "_paper_alone"):
-            self._paper_alone = load_planner("l2b_sarl", 0.2, model_path=PAPER_MODEL, stall_window=2.0,
-                                             goal_tiebreak=0.01)
-        return self._paper_alone
+    def handed(self) -> tuple:
+        """(time of the handover, time of the hand-back), None where it did not happen."""
+        if self.alone is not None:
+            return (0.0 if self.paper_world else None), None
+        return self.handover.handed_over, self.handover.handed_back
 
 
 _WORKER: dict = {}
@@ -131,13 +92,13 @@ def _init(args_dict):
 def _chunk(job):
     name, n, cases, stream = job
     a = _WORKER["args"]
-    planner = Handover(WORLDS[name][0], a["mode"], a["answers"], a["trust"], a["refute"], a["unguarded"])
+    planner = Probe(WORLDS[name][0], a["mode"], a["answers"], a["trusting"], a["unguarded"])
     cfg = episode_env(planner, n)
     out = []
     for k in cases:
         world = run_case(planner, cfg, k, stream, crowd_cost=True)
-        out.append({**episode_dict(k, world.metrics), "handed_over": planner.handed_over,
-                    "handed_back": planner.handed_back})
+        over, back = planner.handed()
+        out.append({**episode_dict(k, world.metrics), "handed_over": over, "handed_back": back})
     return name, n, out
 
 
@@ -152,8 +113,7 @@ def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--mode", choices=MODES, required=True)
     p.add_argument("--answers", type=int, default=2, help="probe: responses seen before the handover")
-    p.add_argument("--trust", type=float, default=0.8, help="probe: every seen response at least this")
-    p.add_argument("--refute", type=float, default=0.5, help="a response below this hands back for good")
+    p.add_argument("--trusting", type=Path, default=PAPER_MODEL, help="the trusting model (default: %(default)s)")
     p.add_argument("--unguarded", action="store_true",
                    help="after a handover the paper-world model plans as trained (every beep obeyed, no check)")
     p.add_argument("--worlds", nargs="+", default=BAR_WORLDS, choices=sorted(WORLDS))
@@ -164,9 +124,8 @@ def main() -> int:
     p.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     p.add_argument("--json", type=Path, required=True)
     a = p.parse_args()
-    if a.answers < 0 or not 0.0 <= a.refute <= a.trust <= 1.0:
-        p.error(f"--answers {a.answers} --refute {a.refute} --trust {a.trust}: expected answers >= 0 and "
-                "0 <= refute <= trust <= 1")
+    if a.answers < 1:
+        p.error(f"--answers {a.answers} is invalid: expected an integer >= 1")
     t0 = time.time()
     cases = list(range(a.first_case, a.first_case + a.cases))
     chunk = max(1, len(cases) // (2 * a.workers))
@@ -178,11 +137,11 @@ def main() -> int:
             eps.setdefault(name, {}).setdefault(n, []).extend(out)
     robust = bundled_model_path("l2b_sarl", 0.2)
     result = {"policy": "l2b_sarl", "beta": 0.2, "model": str(robust), **provenance(str(robust)),
-              "handover_model": str(PAPER_MODEL), "handover_model_sha256": file_sha256(PAPER_MODEL),
-              "probe": "scripts/probe_handover.py", "mode": a.mode, "answers": a.answers, "trust": a.trust,
-              "refute": a.refute, "unguarded": a.unguarded, "stream": a.stream, "first_case": a.first_case,
+              "handover_model": str(a.trusting), "handover_model_sha256": file_sha256(a.trusting),
+              "probe": "scripts/probe_handover.py", "mode": a.mode, "answers": a.answers, "trust": TRUST,
+              "refute": REFUTE, "unguarded": a.unguarded, "stream": a.stream, "first_case": a.first_case,
               "cases": a.cases,
-              "stall_window": 2.0, "goal_tiebreak": 0.01, "worlds": {}}
+              "stall_window": DEPLOYED_WINDOW, "goal_tiebreak": DEPLOYED_TIEBREAK, "worlds": {}}
     for name in a.worlds:
         table = {}
         for n in a.humans:

@@ -1,0 +1,146 @@
+"""learn.handover: the robust planner judges the crowd by its responses to beeps, probes with beeps, hands over
+to a trusting planner only on evidence, hands back on the first ignored beep; warm_up and training from it."""
+import json
+
+import numpy as np
+import pytest
+
+from l2b_nav.learn.handover import REFUTE, TRUST, Handover, check_answers, judge, warm_up
+from l2b_nav.learn.planner import MODELS_DIR, Planner, load_planner
+from l2b_nav.learn.train import TrainConfig, train
+from l2b_nav.learn.vec import VecWorlds
+from l2b_nav.provenance import file_sha256
+from l2b_nav.sim import beep as beep_model
+from l2b_nav.sim.config import EnvConfig
+from l2b_nav.sim.scenario import case_rng, circle_crossing
+from l2b_nav.sim.world import World
+
+from .test_learn_train import PAPER_WORLD, SMOKE
+
+
+def _world(n: int, case: int, **env) -> World:
+    cfg = EnvConfig(num_humans=n).replace(**env)
+    return World(cfg, circle_crossing(cfg, case_rng("val", case)))
+
+
+def _untrained(tracking: bool = True) -> Planner:
+    planner = Planner.untrained("l2b_sarl", seed=3)
+    planner.response_tracking = tracking
+    return planner
+
+
+def test_warm_up_hands_over_only_in_a_crowd_that_obeys_and_on_enough_answers():
+    driver = judge("l2b_sarl_beta0.2.pt", answers=2)
+    over = []
+    for case in range(8):
+        world = _world(15, case)
+        if warm_up(world, driver):
+            over.append(case)
+            seen = driver.responses()
+            assert driver.state == "trusting" and len(seen) >= 2 and min(seen) >= TRUST
+            assert not world.done and world.time == driver.handed_over > 0.0
+    assert len(over) >= 4, over  # a crowd that obeys every beep is recognised in most N = 15 cases
+    for case in range(8):  # nobody reacts: every probe is answered by nothing, never a handover
+        world = _world(15, case, compliance=0.0)
+        assert not warm_up(world, driver) and driver.state != "trusting"
+        assert driver.state == "judging" or min(driver.responses()) < REFUTE
+
+
+def test_the_first_ignored_beep_hands_back_for_good():
+    robust = load_planner("l2b_sarl", 0.2, stall_window=2.0, goal_tiebreak=0.01)
+    handover = Handover(robust, _untrained(False), answers=1)
+    world = _world(15, 0, compliance=0.0)
+    handover.reset()
+    states = []
+    while not world.done:
+        d = handover.decide(world.robot_state(), world.human_states(), world.time)
+        states.append(handover.state)
+        world.step(d.vx, d.vy, d.beep)
+    assert "trusting" not in states and states[-1] == "robust" and handover.handed_back is not None
+    assert states.index("robust") == len(states) - states[::-1].index("judging")  # never judging again
+
+
+def test_a_probe_beeps_a_silent_step_that_would_reach_someone_not_yet_observed():
+    robust = _untrained()
+    handover = Handover(robust, _untrained(False), answers=2)
+    probed = silent = 0
+    for case in range(6):
+        world = _world(10, case)
+        handover.reset()
+        twin = _untrained()  # the same weights, deciding alone on the same observations
+        for _ in range(12):
+            if world.done:
+                break
+            robot, humans = world.robot_state(), world.human_states()
+            _, observed = handover.tracker.gains(np.arange(len(humans)))
+            alone = twin.decide(robot, humans, world.time, observe=False, record=False)
+            d = handover.decide(robot, humans, world.time)
+            assert (d.vx, d.vy) == (alone.vx, alone.vy)  # judging: the robust planner's velocity
+            front = beep_model.front_direction(np.array([d.vx, d.vy]), robot[5:7] - robot[0:2])
+            reached, _, _ = beep_model.affected(humans[:, :2], robot[:2], front, 1.0, "front")
+            reach_new = bool((reached & ~observed).any()) and (d.vx, d.vy) != (0.0, 0.0)
+            if not alone.beep:
+                assert d.beep == reach_new
+                probed += reach_new
+                silent += not reach_new
+            twin._tracker = handover.tracker  # keep the twin's evidence equal to the handover's
+            world.step(d.vx, d.vy, d.beep)
+    assert probed and silent
+
+
+def test_a_trusting_planner_decides_after_the_handover_with_the_shared_evidence():
+    robust = load_planner("l2b_sarl", 0.2, stall_window=2.0, goal_tiebreak=0.01)
+    trusting = _untrained(False)
+    handover = Handover(robust, trusting, answers=1)
+    assert trusting.response_tracking and trusting._tracker is robust._tracker  # guarded by default
+    assert not Handover(robust, _untrained(True), guarded=False).trusting.response_tracking
+    world = _world(15, 1)
+    handover.reset()
+    while not world.done and handover.state == "judging":
+        d = handover.decide(world.robot_state(), world.human_states(), world.time)
+        world.step(d.vx, d.vy, d.beep)
+    assert handover.state == "trusting"
+    robot, humans = world.robot_state(), world.human_states()
+    d = handover.decide(robot, humans, world.time)
+    assert d.action == trusting.decide(robot, humans, world.time, observe=False, record=False).action
+
+
+@pytest.mark.parametrize("bad", [0, -1, 1.5, True, "2"])
+def test_bad_handover_settings_give_one_line_errors(bad):
+    with pytest.raises(ValueError, match=f"handover_answers={bad!r}"):
+        check_answers(bad)
+    with pytest.raises(ValueError, match=f"handover_answers={bad!r}"):
+        TrainConfig(**{**SMOKE, "handover_from": "l2b_sarl_beta0.2.pt", "handover_answers": bad})
+    with pytest.raises(ValueError, match="handover_from=3"):
+        TrainConfig(**{**SMOKE, "handover_from": 3})
+    with pytest.raises(ValueError, match="needs policy l2b_sarl"):
+        TrainConfig(**{**SMOKE, "policy": "sarl", "handover_from": "l2b_sarl_beta0.2.pt"})
+    with pytest.raises(ValueError, match="response tracking"):
+        Handover(_untrained(False), _untrained(False))
+
+
+def test_vec_worlds_skip_the_cases_a_warm_up_ends():
+    def warm(world):  # skips every second case, steps the others twice
+        if warm.calls % 2:
+            warm.calls += 1
+            return False
+        warm.calls += 1
+        world.step(0.0, 0.0, False)
+        world.step(0.0, 0.0, False)
+        return True
+
+    warm.calls = 0
+    vec = VecWorlds(EnvConfig(), 2, "val", list(range(6)), lambda: 5, 5, warm_up=warm)
+    assert vec.case_of == [0, 2] and vec.skipped == 1
+    assert np.allclose(vec.observe(vec.active)[3], 0.5)  # their first observation comes after the warm-up
+
+
+def test_training_from_the_handover_states_records_the_driver(tmp_path):
+    cfg = TrainConfig(**{**SMOKE, **PAPER_WORLD, "curriculum": [[0.0, [15]]], "val_densities": [15],
+                         "final_eval_densities": [15], "handover_from": "l2b_sarl_beta0.2.pt"})
+    path = train(cfg, tmp_path, progress=False, workers=1)
+    meta = json.loads(path.with_suffix(".json").read_text())
+    assert meta["handover_from_sha256"] == file_sha256(MODELS_DIR / "l2b_sarl_beta0.2.pt")
+    assert meta["config"]["handover_from"] == "l2b_sarl_beta0.2.pt" and meta["handover_skipped"] >= 0
+    log = (tmp_path / "log.csv").read_text().splitlines()
+    assert len(log) > 1
