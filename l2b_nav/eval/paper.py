@@ -327,53 +327,54 @@ def _welch(sa: list[float], sb: list[float]) -> tuple[float, float, str]:
     return math.sqrt(va + vb), t95(int(df)), f"Welch t over seeds ({len(sa)} vs {len(sb)})"
 
 
+def _compare(a: list[Record], b: list[Record], ns: list[str], key: str, one_seed) -> dict:
+    """Group a minus group b of the per-seed means of ``key`` over densities ``ns``; significant at 95 %: Welch's t
+    over seeds when both groups have >= 2 seeds, else ``one_seed(a, b)`` = (se, critical value, test name), or
+    None where that cannot test (``significant`` None)."""
+    sa, sb = _per_seed(a, ns, key), _per_seed(b, ns, key)
+    if not sa or not sb:
+        return {"diff": None}
+    diff = float(np.mean(sa) - np.mean(sb))
+    tested = _welch(sa, sb) if len(sa) >= 2 and len(sb) >= 2 else one_seed(a, b)
+    if tested is None:
+        return {"diff": diff, "se": None, "significant": None, "test": f"no {key}_ci95 in the rows"}
+    se, crit, test = tested
+    significant = abs(diff) > crit * se if se > 0 else diff != 0
+    return {"diff": diff, "se": se, "significant": bool(significant), "test": test}
+
+
 def compare_rates(a: list[Record], b: list[Record], ns: list[str], key: str) -> dict:
-    """Rate of ``key`` in group a minus group b over densities ``ns``; significant at 95 %: Welch's t
-    over seeds when both groups have >= 2 seeds, else a two-proportion z test on the pooled cases."""
+    """Rate of ``key`` in group a minus group b over densities ``ns`` (:func:`_compare`); with fewer than 2 seeds
+    a side, a two-proportion z test on the pooled cases."""
     def pooled(recs):
         hits = sum(r.rows[n][key] * r.rows[n]["cases"] for r in recs for n in ns if n in r.rows)
         cases = sum(r.rows[n]["cases"] for r in recs for n in ns if n in r.rows)
         return hits, cases
 
-    sa, sb = _per_seed(a, ns, key), _per_seed(b, ns, key)
-    if not sa or not sb:
-        return {"diff": None}
-    diff = float(np.mean(sa) - np.mean(sb))
-    if len(sa) >= 2 and len(sb) >= 2:
-        se, crit, test = _welch(sa, sb)
-    else:
+    def z_test(a, b):
         (ha, na), (hb, nb) = pooled(a), pooled(b)
         p = (ha + hb) / (na + nb)
         se = math.sqrt(max(p * (1 - p) * (1 / na + 1 / nb), 0.0))
-        crit, test = 1.96, f"two-proportion z test ({na} vs {nb} episodes)"
-    significant = se > 0 and abs(diff) > crit * se if se > 0 else diff != 0
-    return {"diff": diff, "se": se, "significant": bool(significant), "test": test}
+        return se, 1.96, f"two-proportion z test ({na} vs {nb} episodes)"
+
+    return _compare(a, b, ns, key, z_test)
 
 
 def compare_means(a: list[Record], b: list[Record], ns: list[str], key: str) -> dict:
-    """Mean of ``key`` (a per-episode mean such as ``crowd_delay``) in group a minus group b over densities
-    ``ns``; significant at 95 %: Welch's t over seeds when both groups have >= 2 seeds, else a z test with
-    each row's standard error from its ``<key>_ci95`` (normal interval of the episodes); rows without one
-    leave the difference untested (``significant`` None)."""
-    sa, sb = _per_seed(a, ns, key), _per_seed(b, ns, key)
-    if not sa or not sb:
-        return {"diff": None}
-    diff = float(np.mean(sa) - np.mean(sb))
-    if len(sa) >= 2 and len(sb) >= 2:
-        se, crit, test = _welch(sa, sb)
-    else:
-        def var_of_mean(recs):  # of the mean over seeds and densities, from each row's interval
-            cis = [r.rows[n].get(f"{key}_ci95") for r in recs for n in ns if n in r.rows]
-            if not cis or any(ci is None for ci in cis):
-                return None
-            return sum(((hi - lo) / (2 * 1.96)) ** 2 for lo, hi in cis) / len(cis) ** 2
+    """Mean of ``key`` (a per-episode mean such as ``crowd_delay``) in group a minus group b over densities ``ns``
+    (:func:`_compare`); with fewer than 2 seeds a side, a z test with each row's standard error from its
+    ``<key>_ci95`` (normal interval of the episodes); rows without one leave it untested."""
+    def var_of_mean(recs):  # of the mean over seeds and densities, from each row's interval
+        cis = [r.rows[n].get(f"{key}_ci95") for r in recs for n in ns if n in r.rows]
+        if not cis or any(ci is None for ci in cis):
+            return None
+        return sum(((hi - lo) / (2 * 1.96)) ** 2 for lo, hi in cis) / len(cis) ** 2
 
+    def z_test(a, b):
         va, vb = var_of_mean(a), var_of_mean(b)
-        if va is None or vb is None:
-            return {"diff": diff, "se": None, "significant": None, "test": f"no {key}_ci95 in the rows"}
-        se, crit, test = math.sqrt(va + vb), 1.96, "z test from the rows' 95 % intervals"
-    significant = abs(diff) > crit * se if se > 0 else diff != 0
-    return {"diff": diff, "se": se, "significant": bool(significant), "test": test}
+        return None if va is None or vb is None else (math.sqrt(va + vb), 1.96, "z test from the rows' 95 % intervals")
+
+    return _compare(a, b, ns, key, z_test)
 
 
 def verdict(diff: float | None, significant: bool, expected_sign: int) -> str:
