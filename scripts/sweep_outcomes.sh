@@ -1,14 +1,14 @@
 #!/usr/bin/env bash
 # The bundled recipe since docs/results.md §Y (issue 11): the fast recipe of config/train.yaml with the
 # beep_outcomes lookahead and compliance_prior 0.5 (`train --set beep_outcomes=true compliance_prior=0.5`), swept
-# over beta 0.1-0.4 x seeds 0-2 (seeds 0-1 in §Y, seed 2 a session later; it resumes), then the four
+# over beta 0.1-0.4 x seeds 0-3 (seeds 0-1 in §Y, seed 2 in §Z, seed 3 in §AA; it resumes), then the four
 # bundled L2B-SARL models by the rule of l2b_nav/sweep/publish.py (the fast recipe's four kept as
 # l2b_sarl_beta<B>_fast.pt), their test tables, the export to docs/sweep_outcomes, the
 # report (docs/report_outcomes) and the bar grids of the newly bundled models in the deployed setting.
 # Evaluation plan as scripts/sweep.sh: train's final table (500 test cases per N) is the test stage, 100 validation
 # cases per N from case 2000, the robustness grid on 100 test cases per N in the three worlds where a beep may fail.
-# About 3.3 h on the 2-core machine, two runs side by side (docs/results.md §Y: seeds 0-1, 7,697 s; §Z: seed 2,
-# 4,093 s); it resumes.
+# About 4.5 h on the 2-core machine, two runs side by side (docs/results.md §Y: seeds 0-1, 7,697 s; §Z: seed 2,
+# 4,093 s; §AA: seed 3, 4,298 s beside other jobs); it resumes.
 # Usage: scripts/sweep_outcomes.sh [SWEEP_DIR] [TIME_BUDGET_S]   (default runs/sweep_outcomes, no budget)
 # Seeds 0-2 of beta 0.2 were trained by hand first (scripts/robustness.sh, results §X) and adopted
 # (`sweep --adopt runs/.../op05_s0 ...`): the same config as the grid point, so the same weights (train is

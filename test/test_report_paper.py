@@ -215,6 +215,23 @@ def test_paper_report_from_a_sweep_folder_without_model_files(tmp_path, capsys):
     assert found["At N=20, success decreases as β becomes lower"]["verdict"] == "reproduced"
 
 
+def test_an_exported_run_finds_its_weights_beside_its_table(tmp_path):
+    """An export (``sweep --export``) keeps a run's weights as <run>/model.pt; its test.json names the path the
+    sweep wrote (runs/..., gone in a later session). The figures must find the file beside the table."""
+    run_dir = tmp_path / "l2b_sarl_b0.2_s0"
+    run_dir.mkdir()
+    (run_dir / "model.pt").write_bytes(b"the weights of an exported run")  # found by its sha256, not loaded here
+    sha = file_sha256(run_dir / "model.pt")
+    table = _eval_json("l2b_sarl", 0.2, _tables(0.9, 0.3), "/gone/runs/sweep/l2b_sarl_b0.2_s0/model.pt")
+    (run_dir / "test.json").write_text(json.dumps(table))
+    run = {"name": run_dir.name, "dir": run_dir.name, "seed": 0, "state": "done", "model_sha256": sha}
+    (tmp_path / "sweep.json").write_text(json.dumps({"format": 1, "runs": [run]}))
+    records, _, _ = load_source(tmp_path)
+    assert records[0].model_path == (run_dir / "model.pt").resolve()
+    (run_dir / "model.pt").write_bytes(b"other weights")  # not the file the table measured: not used
+    assert load_source(tmp_path)[0][0].model_path is None
+
+
 def test_report_without_files_or_paper_is_an_error(capsys):
     assert main(["report"]) == 2
     assert "--paper SRC" in capsys.readouterr().err

@@ -77,7 +77,9 @@ def _model_candidates(model: str | None, base: Path) -> list[Path]:
     if not model:
         return []
     p = Path(model)
-    out = [p, base / p, REPO_ROOT / p]
+    # beside the table: an exported sweep run keeps its weights as <run>/model.pt, while its table names the path
+    # the sweep wrote them to (runs/..., gone in a later session)
+    out = [p, base / p, REPO_ROOT / p, base / p.name]
     if "l2b_nav/models/" in model:  # a bundled file, written on another checkout
         out.append(REPO_ROOT / "l2b_nav" / "models" / p.name)
     return out
