@@ -34,7 +34,7 @@ def test_warm_up_hands_over_only_in_a_crowd_that_obeys_and_on_enough_answers():
     over = []
     for case in range(8):
         world = _world(15, case)
-        if warm_up(world, driver):
+        if warm_up(world, None, driver):
             over.append(case)
             seen = driver.responses()
             assert driver.state == "trusting" and len(seen) >= 2 and min(seen) >= TRUST
@@ -42,7 +42,7 @@ def test_warm_up_hands_over_only_in_a_crowd_that_obeys_and_on_enough_answers():
     assert len(over) >= 4, over  # a crowd that obeys every beep is recognised in most N = 15 cases
     for case in range(8):  # nobody reacts: every probe is answered by nothing, never a handover
         world = _world(15, case, compliance=0.0)
-        assert not warm_up(world, driver) and driver.state != "trusting"
+        assert not warm_up(world, None, driver) and driver.state != "trusting"
         assert driver.state == "judging" or min(driver.responses()) < REFUTE
 
 
@@ -77,7 +77,8 @@ def test_a_probe_beeps_a_silent_step_that_would_reach_someone_not_yet_observed()
             d = handover.decide(robot, humans, world.time)
             assert (d.vx, d.vy) == (alone.vx, alone.vy)  # judging: the robust planner's velocity
             front = beep_model.front_direction(np.array([d.vx, d.vy]), robot[5:7] - robot[0:2])
-            reached, _, _ = beep_model.affected(humans[:, :2], robot[:2], front, 1.0, "front")
+            reached, _, _ = beep_model.affected(humans[:, :2], robot[:2], front, robust.env_cfg.beep_range,
+                                                robust.env_cfg.beep_zone)
             reach_new = bool((reached & ~observed).any()) and (d.vx, d.vy) != (0.0, 0.0)
             if not alone.beep:
                 assert d.beep == reach_new
@@ -120,7 +121,7 @@ def test_bad_handover_settings_give_one_line_errors(bad):
 
 
 def test_vec_worlds_skip_the_cases_a_warm_up_ends():
-    def warm(world):  # skips every second case, steps the others twice
+    def warm(world, tracker):  # skips every second case, steps the others twice
         if warm.calls % 2:
             warm.calls += 1
             return False
@@ -141,6 +142,35 @@ def test_training_from_the_handover_states_records_the_driver(tmp_path):
     path = train(cfg, tmp_path, progress=False, workers=1)
     meta = json.loads(path.with_suffix(".json").read_text())
     assert meta["handover_from_sha256"] == file_sha256(MODELS_DIR / "l2b_sarl_beta0.2.pt")
-    assert meta["config"]["handover_from"] == "l2b_sarl_beta0.2.pt" and meta["handover_skipped"] >= 0
-    log = (tmp_path / "log.csv").read_text().splitlines()
-    assert len(log) > 1
+    assert meta["config"]["handover_from"] == "l2b_sarl_beta0.2.pt" and "handover_skipped" in meta
+    assert len((tmp_path / "log.csv").read_text().splitlines()) > 1
+
+
+def test_the_learner_starts_at_the_handover_with_the_drivers_evidence():
+    """Training worlds begin where the judging phase handed over, and the learner's tracker continues the
+    driver's (its settings and observations), as the deployed trusting planner reads the driver's tracker."""
+
+    driver = judge("l2b_sarl_beta0.2.pt", answers=2)
+    learner = _untrained()  # prior 1.0, no pooling: replaced by the driver's 0.5 and 0.1
+    seen = []
+
+    def warm(world, tracker):
+        ok = warm_up(world, tracker, driver=driver)
+        if ok:
+            seen.append((world.time, dict(driver.tracker._n), dict(driver.tracker._sum)))
+        return ok
+
+    vec = VecWorlds(EnvConfig(), 3, "val", list(range(12)), lambda: 15, 15, tracker=learner.new_tracker,
+                    warm_up=warm)
+    assert vec.skipped + 3 <= 12 and len(seen) == 3
+    for (t, n, total), world, tracker in zip(seen, vec.worlds, vec.trackers):
+        assert world.time == t > 0.0 and not world.done
+        assert tracker._n == n and tracker._sum == total and len(n) >= 2
+        assert (tracker.prior, tracker.pooling) == (driver.tracker.prior, driver.tracker.pooling) == (0.5, 0.1)
+    with pytest.raises(RuntimeError, match="in a row ended before their warm-up handed over"):
+        VecWorlds(EnvConfig(), 1, "train", iter(range(10**6)), lambda: 5, 5, warm_up=lambda w, t: False)
+
+
+def test_a_handover_model_that_is_missing_is_refused_before_training():
+    with pytest.raises(ValueError, match="handover_from='nope.pt' is invalid: .*does not exist"):
+        TrainConfig(**{**SMOKE, "handover_from": "nope.pt"})

@@ -653,6 +653,8 @@ def claims(records: list[Record], betas: list[float], scan: list[dict]) -> list[
             v = verdict(c["diff"], bool(c["significant"]), 1)
             if abs(c["diff"]) < CROWD_DELAY_FLOOR:  # a difference this small is no harm to anyone's walk
                 v = "not reproduced"
+            elif c["significant"] is None:  # no spread to test it against
+                v = "not measured"
             tested = ("untested" if c["significant"] is None
                       else "significant" if c["significant"] else "not significant")
             res = {"verdict": v, "evidence": f"crowd delay {da:.2f} vs {db:.2f} s per episode, difference "

@@ -84,7 +84,7 @@ def run_cases(loader, loader_args: tuple, densities: list[int], cases: list[int]
 def run_batched(planner, base_cfg: EnvConfig, densities: list[int], cases: list[int], stream: str = "val",
                 num_envs: int = 64, variant=None, warm_up=None) -> dict[int, list[dict]]:
     """Greedy episodes of all (N, case) pairs, many worlds per forward pass (fast, not bit-exact).
-    ``variant(case)``: environment overrides of a case's world, ``warm_up(world)``: its first phase
+    ``variant(case)``: environment overrides of a case's world, ``warm_up(world, tracker)``: its first phase
     (``VecWorlds``; a case it skips has no episode)."""
     from ..learn.vec import VecWorlds
 

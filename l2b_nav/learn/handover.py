@@ -4,15 +4,18 @@ A robot cannot tell from positions alone whether the crowd around it obeys beeps
 responses it observes after its beeps (``learn.response``). The :class:`Handover` decides with the *robust*
 planner (trained where a beep may fail) while it judges the crowd, probing with a beep a pedestrian not yet
 seen to respond when a step would otherwise be silent, and hands over to the *trusting* planner (trained
-where every beep works, e.g. ``l2b_sarl_beta0.2_paperworld.pt``) once ``answers`` observed responses are all
-at least ``TRUST``. One response below ``REFUTE`` hands back to the robust planner for the rest of the episode.
-Both share one response tracker and one freezing-robot guard (the evidence and the progress are the robot's).
-After a handover the trusting planner plans, by default, with the tracker's estimates and the step's collision
-check that never trusts a pedestrian not yet seen to respond (``predictor.predict``); ``guarded=False`` lets
-it plan as it was trained.
+where every beep works, e.g. ``l2b_sarl_beta0.2_paperworld.pt``) once ``answers`` pedestrians have been observed,
+each with a mean observed response of at least ``TRUST``. A pedestrian whose mean observed response is below
+``REFUTE`` hands the robot back to the robust planner for the rest of the episode.
+Both share one response tracker and one freezing-robot guard (the evidence and the progress are the robot's):
+the trusting planner reads the robust planner's tracker, with *its* compliance prior and pooling. After a
+handover it plans, by default (guarded), with that tracker's estimates and the step's collision check that never
+trusts a pedestrian not yet seen to respond (``predictor.predict``); ``guarded=False`` plans without a tracker
+(every beep obeyed at once, no such check), as a model trained without response tracking was.
 
 :func:`warm_up` runs the judging phase alone on a simulated world, so that a trusting planner can be trained
-on the states in which a handover happens (``TrainConfig.handover_from``).
+on the states in which a handover happens (``TrainConfig.handover_from``); the learner's tracker then continues
+the driver's evidence and settings, as the deployed trusting planner reads the driver's tracker.
 """
 from __future__ import annotations
 
@@ -105,7 +108,7 @@ class Handover:
         same = np.flatnonzero(np.isclose(acts[:, 0], d.vx) & np.isclose(acts[:, 1], d.vy) & (acts[:, 2] > 0.5))
         if not len(same):  # standing still: no beeping action
             return d
-        _, observed = self.tracker.gains(ids)
+        _, observed = self.tracker.gains(ids)  # (a pedestrian whose push is below MIN_PUSH stays unobserved)
         front = beep_model.front_direction(np.array([d.vx, d.vy]), robot[5:7] - robot[0:2])
         reached, _, _ = beep_model.affected(humans[:, 0:2], robot[0:2], front, self.env_cfg.beep_range,
                                             self.env_cfg.beep_zone)
@@ -126,13 +129,16 @@ def judge(robust_model: str | Path, answers: int = 2) -> Handover:
     return Handover(robust, None, answers)
 
 
-def warm_up(world, driver: Handover) -> bool:
+def warm_up(world, tracker, driver: Handover) -> bool:
     """Step ``world`` (a fresh ``sim.world.World``) with ``driver`` while it judges the crowd; True once it would
-    hand over (the world is left at that observation), False if the episode ended or the crowd refuted first."""
+    hand over (the world is left at that observation, and ``tracker``, the learner's response tracker or None,
+    continues the driver's), False if the episode ended or the crowd refuted first."""
     driver.reset()
     while not world.done:
         robot, humans, ids = world.robot_state(), world.human_states(), np.arange(world.crowd.n)
         if driver.observe(robot, humans, world.time, ids) != "judging":
+            if driver.state == "trusting" and tracker is not None:
+                tracker.adopt(driver.tracker)
             return driver.state == "trusting"
         d = driver.act(robot, humans, world.time, ids)
         world.step(d.vx, d.vy, d.beep)

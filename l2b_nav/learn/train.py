@@ -113,7 +113,7 @@ class TrainConfig:
     # robust model (a path or a file of l2b_nav/models), and the learner acts from the handover on ("" = off;
     # episodes that end before it are skipped); validation episodes do the same
     handover_from: str = ""
-    handover_answers: int = 2  # observed responses (all >= learn.handover.TRUST) before the handover
+    handover_answers: int = 2  # pedestrians observed, each with a mean response >= learn.handover.TRUST, before it
     # validation / checkpoints
     val_every: int = 500
     val_from: float = 0.75  # validate (and select) from this fraction of rl_episodes on; earlier rows log no score
@@ -161,6 +161,9 @@ class TrainConfig:
         if self.handover_from and self.policy != "l2b_sarl":
             raise ValueError(f"handover_from={self.handover_from!r} needs policy l2b_sarl (a handover is "
                              "decided on beeps)")
+        if self.handover_from and not model_file(self.handover_from).is_file():
+            raise ValueError(f"handover_from={self.handover_from!r} is invalid: {model_file(self.handover_from)} "
+                             "does not exist; give a robust model file, e.g. l2b_sarl_beta0.2.pt")
         if not isinstance(self.env_mix, list) or not all(isinstance(w, dict) for w in self.env_mix):
             raise ValueError(f"env_mix={self.env_mix!r} is invalid: expected a list of env overrides, "
                              "e.g. [{compliance: 0.5}, {reaction: steer}]")
@@ -355,7 +358,10 @@ def validate(planner: Planner, cfg: TrainConfig, env_cfg: EnvConfig, warm=None) 
     ``learn.handover.warm_up``)."""
     eps = run_batched(planner, env_cfg, cfg.val_densities, list(range(cfg.val_cases)), stream="val",
                       variant=cfg.world_variant if cfg.env_mix else None, warm_up=warm)
-    table = {str(n): summarize(e) for n, e in eps.items()}
+    table = {str(n): summarize(e) for n, e in eps.items() if e}  # a warm-up may skip every case of an N
+    if not table:
+        raise RuntimeError(f"no validation episode: the warm-up of handover_from={cfg.handover_from!r} handed over "
+                           f"in none of the {cfg.val_cases} cases per N")
     table["score"] = selection_score(table)
     return table
 
@@ -396,6 +402,12 @@ def train(cfg: TrainConfig, out: Path, resume: bool = False, progress: bool = Tr
     gen = torch.Generator().manual_seed(cfg.seed)
     rng = np.random.default_rng(cfg.seed + 1)
     env_cfg = cfg.env_config()
+    # handover_from: the robust model drives each episode until it would hand over (learn.handover); loaded and
+    # hashed first, so that a file that cannot drive fails before any work
+    warm, driver_sha = None, None
+    if cfg.handover_from:
+        warm = functools.partial(warm_up, driver=judge(cfg.handover_from, cfg.handover_answers))
+        driver_sha = file_sha256(model_file(cfg.handover_from))
     n_max = max([max(d) for _, d in cfg.curriculum] + list(cfg.il_densities) + [1])
     (out / "config.json").write_text(json.dumps(dataclasses.asdict(cfg), indent=2) + "\n")
     # the value network sees the robot's response estimates only where it tracks them (L2B-SARL)
@@ -458,9 +470,6 @@ def train(cfg: TrainConfig, out: Path, resume: bool = False, progress: bool = Tr
                       "loss", "val_score", "wall_s"])
     case_counter = iter(range(state["episode"] * 7 + 1, 10**9))  # fresh train cases after a resume
     tracking = cfg.response_tracking and env_cfg.beep
-    # handover_from: the robust model drives each episode until it would hand over (learn.handover)
-    warm = functools.partial(warm_up, driver=judge(cfg.handover_from, cfg.handover_answers)) \
-        if cfg.handover_from else None
     vec = VecWorlds(env_cfg, cfg.num_envs, "train", case_counter,
                     lambda: int(rng.choice(densities_at(cfg, state["episode"]))), n_max,
                     cfg.world_variant if cfg.env_mix else None, planner.new_tracker if tracking else None, warm)
@@ -608,8 +617,7 @@ def train(cfg: TrainConfig, out: Path, resume: bool = False, progress: bool = Tr
                        "env_steps_per_s": round(steps / max(t_act, 1e-9), 1),
                        "grad_steps_per_s": round(state["grad_steps"] / max(t_learn, 1e-9), 1)},
             "best_episode": state.get("best_episode"),
-            **({"handover_from_sha256": file_sha256(model_file(cfg.handover_from)),
-                "handover_skipped": vec.skipped} if cfg.handover_from else {}),
+            **({"handover_from_sha256": driver_sha, "handover_skipped": vec.skipped} if cfg.handover_from else {}),
             "validation": state.get("best_val"), "evaluation": final, "torch": torch.__version__,
             "cpu": cpu_info(),  # the host of the session that finished the run
             "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}

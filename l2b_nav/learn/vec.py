@@ -10,6 +10,9 @@ from ..sim.scenario import case_rng, circle_crossing
 from ..sim.world import World
 from .planner import pad_humans
 
+#: consecutive cases a warm-up may skip before :class:`VecWorlds` gives up (no handover in that world)
+MAX_SKIPS = 1000
+
 
 class VecWorlds:
     """``num`` worlds; a finished world restarts on the next case of its seed stream.
@@ -18,9 +21,9 @@ class VecWorlds:
     case indices (so train, validation and test episodes come from disjoint, fixed streams).
     ``variant(case)`` returns environment overrides of that case's world (e.g. a compliance);
     ``tracker`` makes one :class:`~l2b_nav.learn.response.ResponseTracker` per world (the planner's
-    ``new_tracker``), fed with every decision and observation of its world. ``warm_up(world)`` runs on each
-    new world before its first observation (``learn.handover.warm_up``); a world it returns False for is
-    skipped for the next case.
+    ``new_tracker``), fed with every decision and observation of its world. ``warm_up(world, tracker)`` runs on
+    each new world (and its reset tracker, or None) before its first observation (``learn.handover.warm_up``); a
+    world it returns False for is skipped for the next case, and :data:`MAX_SKIPS` in a row are an error.
     """
 
     def __init__(self, cfg: EnvConfig, num: int, stream: str, cases, density: Callable[[], int], n_max: int,
@@ -36,20 +39,25 @@ class VecWorlds:
             self._restart(i)
 
     def _restart(self, i: int) -> None:
-        while True:
+        tracker = self.trackers[i] if self.trackers is not None else None
+        for _ in range(MAX_SKIPS):
             k = next(self.cases, None)
             if k is None:
                 self.worlds[i] = None
                 return
             cfg = self.cfg.replace(num_humans=int(self.density()), **(self.variant(k) if self.variant else {}))
             world = World(cfg, circle_crossing(cfg, case_rng(self.stream, k)))
-            if self.warm_up is None or self.warm_up(world):
+            if tracker is not None:
+                tracker.reset()
+            if self.warm_up is None or self.warm_up(world, tracker):
                 break
             self.skipped += 1
+        else:
+            raise RuntimeError(f"{MAX_SKIPS} {self.stream} cases in a row ended before their warm-up handed over "
+                               f"(the last at N = {world.crowd.n}, {self.variant(k) if self.variant else 'no variant'}"
+                               "): a handover needs a crowd that answers beeps; check handover_from and env_mix")
         self.worlds[i] = world
         self.case_of[i] = k
-        if self.trackers is not None:
-            self.trackers[i].reset()
 
     @property
     def active(self) -> list[int]:
