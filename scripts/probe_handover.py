@@ -8,9 +8,9 @@ The robust default (β = 0.2, trained over the four worlds) and a trusting model
 - ``oracle``: told the world, the trusting model alone in the paper's world (evac, compliance 1) and the robust
   model elsewhere, each as it was trained; the upper bound of any handover.
 - ``probe``: ``Handover``: the robust model decides and probes with beeps, hands over to the trusting model once
-  ``--answers`` observed responses are all >= ``handover.TRUST``, and back for good at the first below
-  ``handover.REFUTE``.
-- ``optimistic``: the trusting model from the first step, handing back at the first ignored beep.
+  ``--answers`` pedestrians were observed, each with a mean response >= ``handover.TRUST``, and back for good once
+  a pedestrian's mean observed response is below ``handover.REFUTE``.
+- ``optimistic``: the trusting model from the first step, handing back as ``probe`` does.
 
 After a handover the trusting model plans with the shared tracker's estimates and the step's collision check
 that never trusts a pedestrian not yet seen to respond; with ``--unguarded`` it plans as it was trained. Both
@@ -112,7 +112,7 @@ def handover_stats(episodes: list[dict]) -> dict:
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--mode", choices=MODES, required=True)
-    p.add_argument("--answers", type=int, default=2, help="probe: responses seen before the handover")
+    p.add_argument("--answers", type=int, default=2, help="probe: pedestrians seen to respond before the handover")
     p.add_argument("--trusting", type=Path, default=PAPER_MODEL, help="the trusting model (default: %(default)s)")
     p.add_argument("--unguarded", action="store_true",
                    help="after a handover the paper-world model plans as trained (every beep obeyed, no check)")
