@@ -10,7 +10,6 @@ from l2b_nav.learn.planner import MODELS_DIR, Planner, load_planner
 from l2b_nav.learn.train import TrainConfig, train
 from l2b_nav.learn.vec import VecWorlds
 from l2b_nav.provenance import file_sha256
-from l2b_nav.sim import beep as beep_model
 from l2b_nav.sim.config import EnvConfig
 from l2b_nav.sim.scenario import case_rng, circle_crossing
 from l2b_nav.sim.world import World
@@ -60,6 +59,27 @@ def test_the_first_ignored_beep_hands_back_for_good():
     assert states.index("robust") == len(states) - states[::-1].index("judging")  # never judging again
 
 
+def test_a_beep_scores_whom_it_reaches_with_a_measurable_push():
+    """``ResponseTracker.scored``: the pedestrians the next observation scores (what ``record`` queues and what a
+    probe asks for): reached by the beep, with a predicted push of at least MIN_PUSH. In steer a pedestrian
+    already walking away at escape_speed cannot be pushed any further, so it tells nothing."""
+    from l2b_nav.learn.response import ResponseTracker
+
+    tracker = ResponseTracker(EnvConfig().replace(reaction="steer"))
+    robot = np.array([0.0, 0.0, 0.0, 1.0, 0.3, 0.0, 4.0, 1.0, 0.0, 0.0])
+    humans = np.array([[0.0, 0.8, 0.0, 0.0, 0.3],  # ahead, standing: pushed away
+                       [0.0, 0.8, 0.0, 1.5, 0.3],  # ahead, already walking away at escape_speed
+                       [0.0, -0.8, 0.0, 0.0, 0.3],  # behind: not reached by a front beep
+                       [3.0, 0.0, 0.0, 0.0, 0.3]])  # out of range
+    assert [i for i, *_ in tracker.scored(robot, humans, np.arange(4), 0.0, 1.0)] == [0]
+    evac = ResponseTracker(EnvConfig())  # evac adds the whole escape: both ahead are scored
+    assert [i for i, *_ in evac.scored(robot, humans, np.arange(4), 0.0, 1.0)] == [0, 1]
+    tracker.record(robot, humans, np.arange(4) + 10, 0.0, 1.0, beep=True)
+    assert [p[0] for p in tracker._pending] == [10]
+    tracker.record(robot, humans, np.arange(4) + 10, 0.0, 1.0, beep=False)  # no beep: nothing more to score
+    assert len(tracker._pending) == 1
+
+
 def test_a_probe_beeps_a_silent_step_that_would_reach_someone_not_yet_observed():
     robust = _untrained()
     handover = Handover(robust, _untrained(False), answers=2)
@@ -76,10 +96,8 @@ def test_a_probe_beeps_a_silent_step_that_would_reach_someone_not_yet_observed()
             alone = twin.decide(robot, humans, world.time, observe=False, record=False)
             d = handover.decide(robot, humans, world.time)
             assert (d.vx, d.vy) == (alone.vx, alone.vy)  # judging: the robust planner's velocity
-            front = beep_model.front_direction(np.array([d.vx, d.vy]), robot[5:7] - robot[0:2])
-            reached, _, _ = beep_model.affected(humans[:, :2], robot[:2], front, robust.env_cfg.beep_range,
-                                                robust.env_cfg.beep_zone)
-            reach_new = bool((reached & ~observed).any()) and (d.vx, d.vy) != (0.0, 0.0)
+            scored = [i for i, *_ in handover.tracker.scored(robot, humans, np.arange(len(humans)), d.vx, d.vy)]
+            reach_new = any(not observed[i] for i in scored) and (d.vx, d.vy) != (0.0, 0.0)
             if not alone.beep:
                 assert d.beep == reach_new
                 probed += reach_new

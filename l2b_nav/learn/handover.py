@@ -24,7 +24,6 @@ from pathlib import Path
 
 import numpy as np
 
-from ..sim import beep as beep_model
 from .planner import MODELS_DIR, Decision, Planner, load_planner
 from .progress import DEPLOYED_TIEBREAK, DEPLOYED_WINDOW
 from .response import default_ids
@@ -103,16 +102,15 @@ class Handover:
         return d
 
     def _probe(self, d: Decision, robot: np.ndarray, humans: np.ndarray, ids) -> Decision:
-        """The same velocity with a beep, when that beep reaches a pedestrian not yet seen to respond."""
+        """The same velocity with a beep, when that beep would score a pedestrian not yet seen to respond (one it
+        reaches with a push the tracker can measure, ``ResponseTracker.scored``)."""
         acts = self.robust.actions
         same = np.flatnonzero(np.isclose(acts[:, 0], d.vx) & np.isclose(acts[:, 1], d.vy) & (acts[:, 2] > 0.5))
         if not len(same):  # standing still: no beeping action
             return d
-        _, observed = self.tracker.gains(ids)  # (a pedestrian whose push is below MIN_PUSH stays unobserved)
-        front = beep_model.front_direction(np.array([d.vx, d.vy]), robot[5:7] - robot[0:2])
-        reached, _, _ = beep_model.affected(humans[:, 0:2], robot[0:2], front, self.env_cfg.beep_range,
-                                            self.env_cfg.beep_zone)
-        return Decision(d.vx, d.vy, True, int(same[0])) if (reached & ~observed).any() else d
+        _, observed = self.tracker.gains(ids)
+        new = any(not observed[i] for i, *_ in self.tracker.scored(robot, humans, ids, d.vx, d.vy))
+        return Decision(d.vx, d.vy, True, int(same[0])) if new else d
 
 
 def model_file(name: str | Path) -> Path:

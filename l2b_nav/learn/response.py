@@ -88,22 +88,28 @@ class ResponseTracker:
     def record(self, robot: np.ndarray, humans: np.ndarray, ids: np.ndarray, vx: float, vy: float,
                beep: bool) -> None:
         """The decision taken on this observation: remember whom a beep reached, to score them next."""
-        if not beep or len(humans) == 0:
-            return
+        if beep:
+            self._pending += [(int(ids[i]), u, b, f) for i, u, b, f in self.scored(robot, humans, ids, vx, vy)]
+
+    def scored(self, robot: np.ndarray, humans: np.ndarray, ids: np.ndarray, vx: float,
+               vy: float) -> list[tuple[int, list, list, float]]:
+        """Whom a beep sent with velocity (vx, vy) on this observation would score next: (row, escape unit,
+        velocity before, predicted push) of each pedestrian it reaches with a push of at least :data:`MIN_PUSH`."""
+        if len(humans) == 0:
+            return []
         pos, goal = robot[0:2], robot[5:7]
         front = beep_model.front_direction(np.array([vx, vy]), goal - pos)
         mask, d, unit = beep_model.affected(humans[:, 0:2], pos, front, self.cfg.beep_range, self.cfg.beep_zone)
         if not mask.any():
-            return
+            return []
         rows = np.flatnonzero(mask)
         before = np.array([self._free.get(int(ids[i]), tuple(humans[i, 2:4])) for i in rows],
                           dtype=float).reshape(-1, 2)
         full = beep_model.respond(before, mask[rows], d[rows], unit[rows], self.cfg.beep_range, self.cfg.reaction,
                                   self.cfg.escape_speed)
         push = np.einsum("nk,nk->n", full - before, unit[rows])
-        for i, u, b, f in zip(rows.tolist(), unit[rows].tolist(), before.tolist(), push.tolist()):
-            if f >= MIN_PUSH:
-                self._pending.append((int(ids[i]), u, b, f))
+        return [(i, u, b, f) for i, u, b, f in zip(rows.tolist(), unit[rows].tolist(), before.tolist(), push.tolist())
+                if f >= MIN_PUSH]
 
 
 def check_pooling(value) -> None:
