@@ -27,7 +27,6 @@ import json
 import os
 import sys
 import time
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -35,9 +34,9 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from l2b_nav.eval.cli import provenance  # noqa: E402
-from l2b_nav.eval.metrics import episode_dict, summarize  # noqa: E402
+from l2b_nav.eval.metrics import summarize  # noqa: E402
 from l2b_nav.eval.robustness import BAR_WORLDS, WORLDS  # noqa: E402
-from l2b_nav.eval.runner import episode_env, run_case  # noqa: E402
+from l2b_nav.eval.runner import run_cases  # noqa: E402
 from l2b_nav.learn.handover import REFUTE, TRUST, Handover  # noqa: E402
 from l2b_nav.learn.planner import MODELS_DIR, bundled_model_path, load_planner  # noqa: E402
 from l2b_nav.learn.progress import DEPLOYED_TIEBREAK, DEPLOYED_WINDOW  # noqa: E402
@@ -72,34 +71,12 @@ class Probe:
     def decide(self, robot, humans, t: float):
         return (self.alone or self.handover).decide(robot, humans, t)
 
-    def handed(self) -> tuple:
-        """(time of the handover, time of the hand-back), None where it did not happen."""
+    def episode_extra(self) -> dict:
+        """When the episode just run handed over and back (s; None where it did not): ``eval.runner.run_cases``
+        adds it to the episode's record."""
         if self.alone is not None:
-            return (0.0 if self.paper_world else None), None
-        return self.handover.handed_over, self.handover.handed_back
-
-
-_WORKER: dict = {}
-
-
-def _init(args_dict):
-    import torch
-
-    torch.set_num_threads(1)
-    _WORKER["args"] = args_dict
-
-
-def _chunk(job):
-    name, n, cases, stream = job
-    a = _WORKER["args"]
-    planner = Probe(WORLDS[name][0], a["mode"], a["answers"], a["trusting"], a["unguarded"])
-    cfg = episode_env(planner, n)
-    out = []
-    for k in cases:
-        world = run_case(planner, cfg, k, stream, crowd_cost=True)
-        over, back = planner.handed()
-        out.append({**episode_dict(k, world.metrics), "handed_over": over, "handed_back": back})
-    return name, n, out
+            return {"handed_over": 0.0 if self.paper_world else None, "handed_back": None}
+        return {"handed_over": self.handover.handed_over, "handed_back": self.handover.handed_back}
 
 
 def handover_stats(episodes: list[dict]) -> dict:
@@ -128,13 +105,8 @@ def main() -> int:
         p.error(f"--answers {a.answers} is invalid: expected an integer >= 1")
     t0 = time.time()
     cases = list(range(a.first_case, a.first_case + a.cases))
-    chunk = max(1, len(cases) // (2 * a.workers))
-    jobs = [(w, n, cases[i:i + chunk], a.stream)
-            for w in a.worlds for n in a.humans for i in range(0, len(cases), chunk)]
-    eps: dict = {}
-    with ProcessPoolExecutor(a.workers, initializer=_init, initargs=(vars(a) | {"json": None},)) as ex:
-        for name, n, out in ex.map(_chunk, jobs):
-            eps.setdefault(name, {}).setdefault(n, []).extend(out)
+    eps = {name: run_cases(Probe, (WORLDS[name][0], a.mode, a.answers, a.trusting, a.unguarded), a.humans, cases,
+                           a.stream, a.workers) for name in a.worlds}
     robust = bundled_model_path("l2b_sarl", 0.2)
     result = {"policy": "l2b_sarl", "beta": 0.2, "model": str(robust), **provenance(str(robust)),
               "handover_model": str(a.trusting), "handover_model_sha256": file_sha256(a.trusting),
@@ -145,7 +117,7 @@ def main() -> int:
     for name in a.worlds:
         table = {}
         for n in a.humans:
-            rows = sorted(eps[name][n], key=lambda e: e["case"])
+            rows = eps[name][n]
             table[str(n)] = {**summarize(rows), **handover_stats(rows)}
         result["worlds"][name] = {"env_set": WORLDS[name][0], "held_out": WORLDS[name][1], **table}
         print(name, {n: (round(r["success"], 3), None if r["time"] is None else round(r["time"], 2),

@@ -111,7 +111,8 @@ def test_a_trusting_planner_decides_after_the_handover_with_the_shared_evidence(
     robust = load_planner("l2b_sarl", 0.2, stall_window=2.0, goal_tiebreak=0.01)
     trusting = _untrained(False)
     handover = Handover(robust, trusting, answers=1)
-    assert trusting.response_tracking and trusting._tracker is robust._tracker  # guarded by default
+    assert trusting.response_tracking and trusting.tracker is robust.tracker  # guarded by default
+    assert trusting.guard is robust.guard
     assert not Handover(robust, _untrained(True), guarded=False).trusting.response_tracking
     world = _world(15, 1)
     handover.reset()
@@ -122,6 +123,48 @@ def test_a_trusting_planner_decides_after_the_handover_with_the_shared_evidence(
     robot, humans = world.robot_state(), world.human_states()
     d = handover.decide(robot, humans, world.time)
     assert d.action == trusting.decide(robot, humans, world.time, observe=False, record=False).action
+
+
+def test_the_beeping_twin_of_each_action():
+    from l2b_nav.sim.actions import action_table, with_beep
+
+    acts = action_table(True)
+    for k in range(16):
+        twin = with_beep(k)
+        assert acts[twin, 2] == 1.0 and np.array_equal(acts[twin, :2], acts[k, :2])
+    assert with_beep(16) is None  # standing still has no beeping action
+    with pytest.raises(ValueError, match="action 17 is invalid"):
+        with_beep(17)
+
+
+def test_run_cases_keeps_what_a_decision_maker_adds_to_each_episode():
+    from l2b_nav.eval.runner import run_cases
+
+    eps = run_cases(_counting, (), [5], [0, 1, 2], "val", workers=1)[5]
+    assert [e["case"] for e in eps] == [0, 1, 2] and [e["episode"] for e in eps] == [1, 2, 3]
+    assert all(e["outcome"] in ("success", "collision", "timeout") for e in eps)
+
+
+class _Counting:
+    """Decides like the bundled model and numbers its episodes (``episode_extra``)."""
+
+    def __init__(self):
+        self.planner, self.episodes = load_planner("l2b_sarl", 0.2), 0
+        self.env_cfg = self.planner.env_cfg
+
+    def reset(self):
+        self.planner.reset()
+        self.episodes += 1
+
+    def decide(self, robot, humans, t):
+        return self.planner.decide(robot, humans, t)
+
+    def episode_extra(self):
+        return {"episode": self.episodes}
+
+
+def _counting():
+    return _Counting()
 
 
 @pytest.mark.parametrize("bad", [0, -1, 1.5, True, "2"])

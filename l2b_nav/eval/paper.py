@@ -330,19 +330,20 @@ def _welch(sa: list[float], sb: list[float]) -> tuple[float, float, str]:
 
 
 def _compare(a: list[Record], b: list[Record], ns: list[str], key: str, one_seed) -> dict:
-    """Group a minus group b of the per-seed means of ``key`` over densities ``ns``; significant at 95 %: Welch's t
-    over seeds when both groups have >= 2 seeds, else ``one_seed(a, b)`` = (se, critical value, test name), or
-    None where that cannot test (``significant`` None)."""
+    """Group a minus group b of the per-seed means of ``key`` over densities ``ns`` (``diff``, and the two means
+    ``a`` and ``b``); significant at 95 %: Welch's t over seeds when both groups have >= 2 seeds, else
+    ``one_seed(a, b)`` = (se, critical value, test name), or None where that cannot test (``significant`` None)."""
     sa, sb = _per_seed(a, ns, key), _per_seed(b, ns, key)
     if not sa or not sb:
         return {"diff": None}
-    diff = float(np.mean(sa) - np.mean(sb))
+    means = {"a": float(np.mean(sa)), "b": float(np.mean(sb))}
+    diff = means["a"] - means["b"]
     tested = _welch(sa, sb) if len(sa) >= 2 and len(sb) >= 2 else one_seed(a, b)
     if tested is None:
-        return {"diff": diff, "se": None, "significant": None, "test": f"no {key}_ci95 in the rows"}
+        return {"diff": diff, **means, "se": None, "significant": None, "test": f"no {key}_ci95 in the rows"}
     se, crit, test = tested
     significant = abs(diff) > crit * se if se > 0 else diff != 0
-    return {"diff": diff, "se": se, "significant": bool(significant), "test": test}
+    return {"diff": diff, **means, "se": se, "significant": bool(significant), "test": test}
 
 
 def compare_rates(a: list[Record], b: list[Record], ns: list[str], key: str) -> dict:
@@ -648,8 +649,6 @@ def claims(records: list[Record], betas: list[float], scan: list[dict]) -> list[
         if c["diff"] is None:
             res = {"verdict": "not measured", "evidence": "no crowd_delay in these eval JSON files"}
         else:
-            da = np.mean(_per_seed(lo, DENSITIES, "crowd_delay"))
-            db = np.mean(_per_seed(hi, DENSITIES, "crowd_delay"))
             v = verdict(c["diff"], bool(c["significant"]), 1)
             if abs(c["diff"]) < CROWD_DELAY_FLOOR:  # a difference this small is no harm to anyone's walk
                 v = "not reproduced"
@@ -657,7 +656,7 @@ def claims(records: list[Record], betas: list[float], scan: list[dict]) -> list[
                 v = "not measured"
             tested = ("untested" if c["significant"] is None
                       else "significant" if c["significant"] else "not significant")
-            res = {"verdict": v, "evidence": f"crowd delay {da:.2f} vs {db:.2f} s per episode, difference "
+            res = {"verdict": v, "evidence": f"crowd delay {c['a']:.2f} vs {c['b']:.2f} s per episode, difference "
                                              f"{c['diff']:+.3f} s ({c['test']}, {tested})"}
         add("Frequent path clearing harms the crowd flow (Sec. III)", f"mean crowd delay over N, {pair}, higher by "
             f"at least {CROWD_DELAY_FLOOR:g} s per episode, significant (as much lower, significant: reversed)",

@@ -52,14 +52,17 @@ def _run_chunk(job):
     n, cases, stream = job
     planner = _WORKER["planner"]
     cfg = episode_env(planner, n)
-    return n, [episode_dict(k, run_case(planner, cfg, k, stream, crowd_cost=True).metrics) for k in cases]
+    extra = getattr(planner, "episode_extra", None)  # what a decision maker adds to each episode's record
+    return n, [{**episode_dict(k, run_case(planner, cfg, k, stream, crowd_cost=True).metrics),
+                **(extra() if extra else {})} for k in cases]
 
 
 def run_cases(loader, loader_args: tuple, densities: list[int], cases: list[int], stream: str = "test",
               workers: int | None = None) -> dict[int, list[dict]]:
     """Exact episodes for every (N, case), spread over ``workers`` processes (default: all cores).
 
-    ``loader(*loader_args)`` builds the planner inside each worker (models are not pickled).
+    ``loader(*loader_args)`` builds the planner inside each worker (models are not pickled); a planner with an
+    ``episode_extra()`` method adds its dict to each episode's record (e.g. when a ``learn.handover`` handed over).
     Results do not depend on the number of workers: every episode is decided on its own.
     """
     workers = workers or os.cpu_count() or 1

@@ -24,7 +24,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .planner import MODELS_DIR, Decision, Planner, load_planner
+from ..sim.actions import with_beep
+from .planner import MODELS_DIR, Decision, Planner, check_observation, load_planner
 from .progress import DEPLOYED_TIEBREAK, DEPLOYED_WINDOW
 from .response import default_ids
 
@@ -32,7 +33,6 @@ from .response import default_ids
 TRUST = 0.8
 #: a response below this: the crowd does not (the pedestrian ignored a beep it was reached by)
 REFUTE = 0.5
-STATES = ("judging", "trusting", "robust")
 
 
 def check_answers(value, name: str = "handover_answers") -> int:
@@ -54,12 +54,16 @@ class Handover:
                              "(e.g. the bundled l2b_sarl_beta0.2.pt)")
         self.robust, self.trusting = robust, trusting
         self.answers, self.probe = check_answers(answers), bool(probe)
-        self.tracker, self.guard = robust._tracker, robust._guard
+        self.tracker, self.guard = robust.tracker, robust.guard
         if trusting is not None:  # it reads the shared tracker (guarded: its estimates and the unverified check)
             trusting.response_tracking = bool(guarded)
-            trusting._tracker, trusting._guard = self.tracker, self.guard
-        self.env_cfg = robust.env_cfg
+            trusting.share_robot(robust)
         self.reset()
+
+    @property
+    def env_cfg(self):
+        """The robust planner's environment (what ``eval.runner`` builds the evaluation world from)."""
+        return self.robust.env_cfg
 
     def reset(self) -> None:
         """A new episode: nothing observed, judging."""
@@ -85,8 +89,7 @@ class Handover:
         """One decision (the :meth:`Planner.decide` contract, one robot; call :meth:`reset` per episode)."""
         robot = np.asarray(robot_state, dtype=float).reshape(10)
         humans = np.asarray(humans, dtype=float).reshape(-1, 5)
-        if not (np.isfinite(robot).all() and np.isfinite(humans).all() and math.isfinite(t)):
-            raise ValueError("observation contains NaN or infinite values")
+        check_observation(robot, humans, t)  # before the tracker learns from it
         ids = default_ids(humans, ids)
         self.observe(robot, humans, t, ids)
         return self.act(robot, humans, t, ids)
@@ -104,13 +107,12 @@ class Handover:
     def _probe(self, d: Decision, robot: np.ndarray, humans: np.ndarray, ids) -> Decision:
         """The same velocity with a beep, when that beep would score a pedestrian not yet seen to respond (one it
         reaches with a push the tracker can measure, ``ResponseTracker.scored``)."""
-        acts = self.robust.actions
-        same = np.flatnonzero(np.isclose(acts[:, 0], d.vx) & np.isclose(acts[:, 1], d.vy) & (acts[:, 2] > 0.5))
-        if not len(same):  # standing still: no beeping action
+        loud = with_beep(d.action)
+        if loud is None:  # standing still: no beeping action
             return d
         _, observed = self.tracker.gains(ids)
         new = any(not observed[i] for i, *_ in self.tracker.scored(robot, humans, ids, d.vx, d.vy))
-        return Decision(d.vx, d.vy, True, int(same[0])) if new else d
+        return Decision(d.vx, d.vy, True, loud) if new else d
 
 
 def model_file(name: str | Path) -> Path:
@@ -134,10 +136,11 @@ def warm_up(world, tracker, driver: Handover) -> bool:
     driver.reset()
     while not world.done:
         robot, humans, ids = world.robot_state(), world.human_states(), np.arange(world.crowd.n)
-        if driver.observe(robot, humans, world.time, ids) != "judging":
-            if driver.state == "trusting" and tracker is not None:
-                tracker.adopt(driver.tracker)
-            return driver.state == "trusting"
+        state = driver.observe(robot, humans, world.time, ids)
+        if state == "trusting" and tracker is not None:
+            tracker.adopt(driver.tracker)
+        if state != "judging":
+            return state == "trusting"
         d = driver.act(robot, humans, world.time, ids)
         world.step(d.vx, d.vy, d.beep)
     return False

@@ -61,6 +61,12 @@ def pad_humans_rows(values: np.ndarray, n_max: int, fill) -> np.ndarray:
     return out
 
 
+def check_observation(robot_state: np.ndarray, humans: np.ndarray, t: float) -> None:
+    """A decision's observation holds finite numbers only (a node never decides, nor learns, on NaN)."""
+    if not (np.isfinite(robot_state).all() and np.isfinite(humans).all() and math.isfinite(t)):
+        raise ValueError("observation contains NaN or infinite values")
+
+
 def epsilon_greedy(scores: np.ndarray, epsilon: float = 0.0, rng: np.random.Generator | None = None) -> np.ndarray:
     """Best action per row of ``scores`` (B, A); with probability epsilon a uniform random one."""
     best = np.argmax(scores, axis=1)
@@ -199,6 +205,21 @@ class Planner:
     @goal_tiebreak.setter
     def goal_tiebreak(self, value: float) -> None:
         self._tiebreak = check_tiebreak(value)
+
+    @property
+    def tracker(self) -> ResponseTracker:
+        """The response tracker of this planner's robot (``learn.response``)."""
+        return self._tracker
+
+    @property
+    def guard(self) -> ProgressGuard:
+        """The freezing-robot guard of this planner's robot (``learn.progress``)."""
+        return self._guard
+
+    def share_robot(self, other: Planner) -> None:
+        """Decide for ``other``'s robot: its response tracker and freezing-robot guard from now on (two planners,
+        one robot: ``learn.handover``)."""
+        self._tracker, self._guard = other._tracker, other._guard
 
     def new_tracker(self) -> ResponseTracker:
         """An independent response tracker with this planner's settings (one per robot / world)."""
@@ -354,8 +375,7 @@ class Planner:
         state is left as it was (the policy node's ``prewarm`` relies on it)."""
         robot_state = np.asarray(robot_state, dtype=float).reshape(1, 10)
         humans = np.asarray(humans, dtype=float).reshape(-1, 5)
-        if not (np.isfinite(robot_state).all() and np.isfinite(humans).all() and math.isfinite(t)):
-            raise ValueError("observation contains NaN or infinite values")
+        check_observation(robot_state, humans, t)
         h, m = pad_humans([humans])
         gain = verified = None
         if self.response_tracking and self.env_cfg.beep:

@@ -9,6 +9,7 @@ from ..sim.config import EnvConfig
 from ..sim.scenario import case_rng, circle_crossing
 from ..sim.world import World
 from .planner import pad_humans
+from .response import ResponseTracker
 
 #: consecutive cases a warm-up may skip before :class:`VecWorlds` gives up (no handover in that world)
 MAX_SKIPS = 1000
@@ -28,7 +29,7 @@ class VecWorlds:
 
     def __init__(self, cfg: EnvConfig, num: int, stream: str, cases, density: Callable[[], int], n_max: int,
                  variant: Callable[[int], dict] | None = None, tracker: Callable | None = None,
-                 warm_up: Callable[[World], bool] | None = None):
+                 warm_up: Callable[[World, ResponseTracker | None], bool] | None = None):
         self.cfg, self.stream, self.cases, self.density, self.n_max = cfg, stream, iter(cases), density, n_max
         self.variant, self.warm_up = variant, warm_up
         self.skipped = 0  # cases whose warm-up ended the episode
