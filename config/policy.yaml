@@ -17,6 +17,10 @@ policy:
     max_human_speed: 2.0         # m/s, clouds without vx, vy: association gate between clouds
     stall_window: 2.0            # s; freezing-robot guard (l2b_nav.learn.progress): force progress after this long without it, among pedestrians who stand still; 0 = off; live (2.0: docs/results.md §W)
     goal_tiebreak: 0.01          # value margin; goal tie-break (l2b_nav.learn.progress): where nobody is within 2 m, the action nearest the goal among those within this margin of the best; 0 = off; live (0.01: docs/results.md §W)
+    site_memory: false           # remember over the goals whether this site's crowd obeys beeps (l2b_nav.learn.site, docs/results.md §AB); set at start
+    trusting_model_path: ""      # site_memory: the beep-trusting model; "" = l2b_sarl_beta0.2_paperworld.pt; set at start
+    site_trust: 0.95             # site_memory: responsive share to exceed (95 % Wilson lower bound) before beeps are trusted; set at start
+    site_window: 250             # site_memory: observed pedestrians remembered; set at start
     # assumed_compliance: default = the model's compliance_prior (0.0 .. 1.0); set it to override
     # response_pooling: default = the model's response_pooling (0.1 for the bundled L2B-SARL; 0 = off); > 0 learns the crowd's compliance
     # beep_outcomes: default = the model's beep_outcomes (true for the bundled L2B-SARL since docs/results.md §Y); false scores a beep by one predicted step with each reaction scaled by its response estimate

@@ -11,6 +11,13 @@ The robust default (β = 0.2, trained over the four worlds) and a trusting model
   ``--answers`` pedestrians were observed, each with a mean response >= ``handover.TRUST``, and back for good once
   a pedestrian's mean observed response is below ``handover.REFUTE``.
 - ``optimistic``: the trusting model from the first step, handing back as ``probe`` does.
+- ``site``: a robot that has worked at the site (``learn.site.SiteMemory``). First a *calibration*: episodes of
+  the validation stream from ``--calibration-first-case`` (the densities in turn) with ``probe``'s handover, each
+  episode's observed pedestrians joining the site's memory, until the site is trusted or distrusted (at most
+  ``--calibration-cap`` episodes). Then the grid with that verdict kept: a trusted site starts every episode with
+  the trusting model as trained (handing back as ``probe`` does), a distrusted one with the robust model alone.
+- ``calibrate``: ``site``'s calibration alone, ``--calibrations`` times per world (each from its own validation
+  cases, ``--calibration-cap`` apart): how many episodes a site takes to judge, and how often it judges wrongly.
 
 After a handover the trusting model plans with the shared tracker's estimates and the step's collision check
 that never trusts a pedestrian not yet seen to respond; with ``--unguarded`` it plans as it was trained. Both
@@ -25,6 +32,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import re
 import sys
 import time
 from pathlib import Path
@@ -36,21 +44,23 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from l2b_nav.eval.cli import provenance  # noqa: E402
 from l2b_nav.eval.metrics import summarize  # noqa: E402
 from l2b_nav.eval.robustness import BAR_WORLDS, WORLDS  # noqa: E402
-from l2b_nav.eval.runner import run_cases  # noqa: E402
+from l2b_nav.eval.runner import episode_env, run_case, run_cases  # noqa: E402
 from l2b_nav.learn.handover import REFUTE, TRUST, Handover  # noqa: E402
 from l2b_nav.learn.planner import MODELS_DIR, bundled_model_path, load_planner  # noqa: E402
 from l2b_nav.learn.progress import DEPLOYED_TIEBREAK, DEPLOYED_WINDOW  # noqa: E402
+from l2b_nav.learn.site import SITE_TRUST, SITE_WINDOW, SiteMemory  # noqa: E402
 from l2b_nav.provenance import file_sha256  # noqa: E402
 
 PAPER_MODEL = MODELS_DIR / "l2b_sarl_beta0.2_paperworld.pt"
-MODES = ("oracle", "probe", "optimistic")
+MODES = ("oracle", "probe", "optimistic", "site", "calibrate")
 
 
 class Probe:
     """The decision maker of a mode: a ``Handover`` (probe, optimistic) or, told the world, one of its two
     planners as trained (oracle)."""
 
-    def __init__(self, world_set: dict, mode: str, answers: int, trusting: Path, unguarded: bool):
+    def __init__(self, world_set: dict, mode: str, answers: int, trusting: Path, unguarded: bool,
+                 site: SiteMemory | None = None):
         robust = load_planner("l2b_sarl", 0.2, stall_window=DEPLOYED_WINDOW, goal_tiebreak=DEPLOYED_TIEBREAK)
         trust = load_planner("l2b_sarl", None, trusting, stall_window=DEPLOYED_WINDOW,
                              goal_tiebreak=DEPLOYED_TIEBREAK)
@@ -58,7 +68,7 @@ class Probe:
         self.paper_world = world_set.get("reaction", "evac") == "evac" and world_set.get("compliance", 1.0) == 1.0
         self.alone = (trust if self.paper_world else robust) if mode == "oracle" else None
         self.handover = None if mode == "oracle" else Handover(robust, trust, answers, probe=mode == "probe",
-                                                               guarded=not unguarded)
+                                                               guarded=not unguarded, site=site)
 
     def reset(self) -> None:
         if self.alone is not None:
@@ -86,6 +96,60 @@ def handover_stats(episodes: list[dict]) -> dict:
             "handed_back": len(back) / len(episodes)}
 
 
+def world(name: str) -> str:
+    """A world of ``eval.robustness.WORLDS``, or one named ``<reaction>_c<compliance>`` (held out)."""
+    if name not in WORLDS:
+        m = re.fullmatch(r"(evac|steer|gaussian)_c(0(\.\d+)?|1(\.0+)?)", name)
+        if m is None:
+            raise argparse.ArgumentTypeError(f"world {name!r} is invalid: expected one of {', '.join(WORLDS)} or "
+                                             "<evac|steer|gaussian>_c<compliance in [0, 1]>, e.g. evac_c0.9")
+        WORLDS[name] = ({"reaction": m.group(1), "compliance": float(m.group(2))}, True)
+    return name
+
+
+def calibrate(world_set: dict, a: argparse.Namespace, first_case: int | None = None) -> tuple[SiteMemory, dict]:
+    """The site's memory after the calibration episodes (frozen), and what they cost."""
+    import torch
+
+    first_case = a.calibration_first_case if first_case is None else first_case
+
+    torch.set_num_threads(1)  # one robot, one episode at a time (as eval.runner's workers)
+    site = SiteMemory(a.site_trust, a.site_window)
+    robot = Probe(world_set, "site", a.answers, a.trusting, a.unguarded, site)
+    outcomes = []
+    while site.verdict() == "unknown" and len(outcomes) < a.calibration_cap:
+        k = len(outcomes)
+        n = a.humans[k % len(a.humans)]
+        world = run_case(robot, episode_env(robot, n), first_case + k, "val")
+        robot.reset()  # the episode's pedestrians join the site's memory
+        outcomes.append(world.metrics.outcome)
+    site.frozen = True
+    cost = {"calibration_episodes": len(outcomes), "calibration_first_case": first_case,
+            **{f"calibration_{o}": outcomes.count(o) for o in ("success", "collision", "timeout")}}
+    return site, {**site.summary(), **cost}
+
+
+def _calibration(job: tuple) -> dict:
+    world_set, a, first_case = job
+    return calibrate(world_set, a, first_case)[1]
+
+
+def calibrations(world_set: dict, a: argparse.Namespace) -> dict:
+    """``--calibrations`` independent calibrations of one world, and what they say together."""
+    from concurrent.futures import ProcessPoolExecutor
+
+    jobs = [(world_set, a, a.calibration_first_case + k * a.calibration_cap) for k in range(a.calibrations)]
+    with ProcessPoolExecutor(a.workers) as ex:
+        runs = list(ex.map(_calibration, jobs))
+    verdicts = [r["verdict"] for r in runs]
+    return {"calibrations": runs, **{v: verdicts.count(v) for v in ("trusted", "distrusted", "unknown")},
+            "episodes_median": float(np.median([r["calibration_episodes"] for r in runs])),
+            "episodes_max": max(r["calibration_episodes"] for r in runs),
+            "calibration_episodes": sum(r["calibration_episodes"] for r in runs),
+            **{f"calibration_{o}": sum(r[f"calibration_{o}"] for r in runs) for o in ("success", "collision",
+                                                                                       "timeout")}}
+
+
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--mode", choices=MODES, required=True)
@@ -93,39 +157,72 @@ def main() -> int:
     p.add_argument("--trusting", type=Path, default=PAPER_MODEL, help="the trusting model (default: %(default)s)")
     p.add_argument("--unguarded", action="store_true",
                    help="after a handover the paper-world model plans as trained (every beep obeyed, no check)")
-    p.add_argument("--worlds", nargs="+", default=BAR_WORLDS, choices=sorted(WORLDS))
+    p.add_argument("--worlds", nargs="+", default=BAR_WORLDS, type=world,
+                   help="worlds of eval.robustness, or REACTION_cCOMPLIANCE (e.g. evac_c0.9); default: the bar's")
     p.add_argument("--humans", type=int, nargs="+", default=[5, 10, 15, 20])
     p.add_argument("--stream", default="val", choices=["val", "test"])
     p.add_argument("--first-case", type=int, default=2000)
     p.add_argument("--cases", type=int, default=200)
     p.add_argument("--workers", type=int, default=os.cpu_count() or 1)
+    p.add_argument("--site-trust", type=float, default=SITE_TRUST, help="site: learn.site trust (%(default)s)")
+    p.add_argument("--site-window", type=int, default=SITE_WINDOW, help="site: pedestrians remembered")
+    p.add_argument("--calibration-first-case", type=int, default=3000,
+                   help="site: first validation case of the calibration (not in the grid's cases)")
+    p.add_argument("--calibration-cap", type=int, default=400, help="site: most calibration episodes")
+    p.add_argument("--calibrations", type=int, default=10, help="calibrate: calibrations per world")
     p.add_argument("--json", type=Path, required=True)
     a = p.parse_args()
     if a.answers < 1:
         p.error(f"--answers {a.answers} is invalid: expected an integer >= 1")
+    if not 0.0 < a.site_trust < 1.0 or a.site_window < 1 or a.calibration_cap < 1:
+        p.error("--site-trust must be in (0, 1), --site-window and --calibration-cap >= 1")
+    if a.mode == "site" and a.stream == "val" and a.first_case < a.calibration_first_case + a.calibration_cap \
+            and a.calibration_first_case < a.first_case + a.cases:
+        p.error("the calibration cases overlap the grid's: move --calibration-first-case")
     t0 = time.time()
-    cases = list(range(a.first_case, a.first_case + a.cases))
-    eps = {name: run_cases(Probe, (WORLDS[name][0], a.mode, a.answers, a.trusting, a.unguarded), a.humans, cases,
-                           a.stream, a.workers) for name in a.worlds}
     robust = bundled_model_path("l2b_sarl", 0.2)
     result = {"policy": "l2b_sarl", "beta": 0.2, "model": str(robust), **provenance(str(robust)),
               "handover_model": str(a.trusting), "handover_model_sha256": file_sha256(a.trusting),
               "probe": "scripts/probe_handover.py", "mode": a.mode, "answers": a.answers, "trust": TRUST,
-              "refute": REFUTE, "unguarded": a.unguarded, "stream": a.stream, "first_case": a.first_case,
-              "cases": a.cases,
-              "stall_window": DEPLOYED_WINDOW, "goal_tiebreak": DEPLOYED_TIEBREAK, "worlds": {}}
+              "refute": REFUTE, "unguarded": a.unguarded, "stall_window": DEPLOYED_WINDOW,
+              "goal_tiebreak": DEPLOYED_TIEBREAK}
+    if a.mode == "calibrate":
+        result.update(site_trust=a.site_trust, site_window=a.site_window, calibration_cap=a.calibration_cap,
+                      worlds={})
+        for name in a.worlds:
+            result["worlds"][name] = {"env_set": WORLDS[name][0], "held_out": WORLDS[name][1],
+                                      **calibrations(WORLDS[name][0], a)}
+            w = result["worlds"][name]
+            print(name, {k: w[k] for k in ("trusted", "distrusted", "unknown", "episodes_median", "episodes_max")},
+                  flush=True)
+        return write(result, a.json, t0)
+    cases = list(range(a.first_case, a.first_case + a.cases))
+    eps, sites = {}, {}
+    for name in a.worlds:
+        site = None
+        if a.mode == "site":
+            site, sites[name] = calibrate(WORLDS[name][0], a)
+            print(name, "site", sites[name], flush=True)
+        eps[name] = run_cases(Probe, (WORLDS[name][0], a.mode, a.answers, a.trusting, a.unguarded, site), a.humans,
+                              cases, a.stream, a.workers)
+    result.update(stream=a.stream, first_case=a.first_case, cases=a.cases, worlds={})
     for name in a.worlds:
         table = {}
         for n in a.humans:
             rows = eps[name][n]
             table[str(n)] = {**summarize(rows), **handover_stats(rows)}
-        result["worlds"][name] = {"env_set": WORLDS[name][0], "held_out": WORLDS[name][1], **table}
+        result["worlds"][name] = {"env_set": WORLDS[name][0], "held_out": WORLDS[name][1], **table,
+                                  **({"site": sites[name]} if name in sites else {})}
         print(name, {n: (round(r["success"], 3), None if r["time"] is None else round(r["time"], 2),
                          round(r["handed_over"], 2), round(r["handed_back"], 2)) for n, r in table.items()}, flush=True)
+    return write(result, a.json, t0)
+
+
+def write(result: dict, path: Path, t0: float) -> int:
     result["wall_time_s"] = round(time.time() - t0, 1)
-    a.json.parent.mkdir(parents=True, exist_ok=True)
-    a.json.write_text(json.dumps(result, indent=2) + "\n")
-    print(f"wrote {a.json} ({result['wall_time_s']} s)")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(result, indent=2) + "\n")
+    print(f"wrote {path} ({result['wall_time_s']} s)")
     return 0
 
 

@@ -887,3 +887,54 @@ def test_beep_reaches_crowd_sim_end_to_end_without_use_sim_time():
         xs = [m.pose.pose.position.x for m in fake.odom]
         ys = [m.pose.pose.position.y for m in fake.odom]
         assert max(map(abs, xs)) < 1e-9 and np.diff(ys) == pytest.approx(0.25)
+
+
+def test_site_memory_starts_a_trusted_site_with_the_trusting_model_and_survives_a_model_switch(capfd):
+    """site_memory: the node decides with a learn.handover.Handover whose learn.site.SiteMemory lasts across goals
+    and model switches; the model knobs and guards reach the loaded (robust) model; the site settings are set at
+    start; the verdict is logged when it changes."""
+    from l2b_nav.learn.handover import Handover
+
+    with ros_context() as (ctx, ex):
+        node = PolicyNode(context=ctx, parameter_overrides=[
+            Parameter("site_memory", value=True), Parameter("site_trust", value=0.6),
+            Parameter("use_sim_time", value=False), Parameter("stall_window", value=3.0)])
+        ex.add_node(node)
+        h = node.planner
+        assert isinstance(h, Handover) and h.verdict == "unknown" and h.state == "judging"
+        assert h.site.episodes == 0  # the warm-up decisions are no goal of the site
+        assert h.robust.meta["beta"] == 0.2 and h.meta["handover_to"]["beta"] == 0.2 and h.trusting is not h.robust
+        assert h.robust.stall_window == 3.0 and h.robust.guard is h.trusting.guard
+        assert node.get_parameter("assumed_compliance").value == h.robust.compliance_prior == 0.5
+        assert node.set_parameters([Parameter("assumed_compliance", value=0.35)])[0].successful
+        assert h.tracker.prior == 0.35  # the shared tracker: what both planners read
+        assert node.set_parameters([Parameter("goal_tiebreak", value=0.05)])[0].successful
+        assert h.robust.goal_tiebreak == h.trusting.goal_tiebreak == 0.05
+        site = h.site
+        site.remember([1.0] * 30)  # thirty pedestrians seen to respond over the past goals
+        node._reset_planner()  # a new goal
+        assert h.state == "trusting" and h.handed_over == 0.0 and not h.trusting.response_tracking
+        assert node.set_parameters([Parameter("beta", value=0.4)])[0].successful  # a model switch
+        assert node.planner is not h and node.planner.site is site and node.planner.state == "trusting"
+        assert node.planner.robust.meta["beta"] == 0.4
+        res = node.set_parameters([Parameter("site_trust", value=0.9)])[0]
+        assert not res.successful and "read-only" in res.reason and node.planner.site.trust == 0.6
+    err = capfd.readouterr().err
+    assert "site: unknown (0 of 0 observed" in err and "site: trusted (30 of 30 observed" in err
+    assert "site_memory: trusting_model=bundled paper-world site_trust=0.6" in err
+
+
+def test_site_memory_needs_an_l2b_sarl_model_and_a_trusting_file(tmp_path):
+    with ros_context() as (ctx, _ex):
+        with pytest.raises(ParameterError, match="site_memory=True is invalid with policy='sarl'") as e:
+            PolicyNode(context=ctx, parameter_overrides=[Parameter("site_memory", value=True),
+                                                         Parameter("policy", value="sarl")])
+        assert "\n" not in str(e.value) and "site_memory:=false" in str(e.value)
+        from l2b_nav.learn.planner import ModelError
+        missing = tmp_path / "nope.pt"
+        with pytest.raises(ModelError, match=str(missing)):
+            PolicyNode(context=ctx, parameter_overrides=[Parameter("site_memory", value=True),
+                                                         Parameter("trusting_model_path", value=str(missing))])
+        with pytest.raises(ParameterError, match="site_trust"):
+            PolicyNode(context=ctx, parameter_overrides=[Parameter("site_memory", value=True),
+                                                         Parameter("site_trust", value=1.0)])

@@ -16,6 +16,11 @@ trusts a pedestrian not yet seen to respond (``predictor.predict``); ``guarded=F
 :func:`warm_up` runs the judging phase alone on a simulated world, so that a trusting planner can be trained
 on the states in which a handover happens (``TrainConfig.handover_from``); the learner's tracker then continues
 the driver's evidence and settings, as the deployed trusting planner reads the driver's tracker.
+
+With a ``site`` (``learn.site.SiteMemory``) the handover also remembers across episodes: each episode's observed
+pedestrians join the site's memory when the next one starts, and a *trusted* site starts the episode with the
+trusting planner as it was trained (the site's evidence stands in for the tracker's; a refuting pedestrian still
+hands back), a *distrusted* one with the robust planner alone (no probes, no handover).
 """
 from __future__ import annotations
 
@@ -29,6 +34,8 @@ from .planner import MODELS_DIR, Decision, Planner, check_observation, load_plan
 from .progress import DEPLOYED_TIEBREAK, DEPLOYED_WINDOW
 from .response import default_ids
 
+#: the beep-trusting model of a handover by default (trained where every pedestrian obeys every beep)
+TRUSTING_MODEL = "l2b_sarl_beta0.2_paperworld.pt"
 #: every observed response at least this: the crowd is judged to obey beeps
 TRUST = 0.8
 #: a response below this: the crowd does not (the pedestrian ignored a beep it was reached by)
@@ -43,21 +50,44 @@ def check_answers(value, name: str = "handover_answers") -> int:
     return value
 
 
+def _robust_setting(name: str, both: bool = False) -> property:
+    """A setting of the robust planner (of both planners with ``both``), as on a :class:`Planner`: the policy
+    node sets a decision maker's knobs and guards by these names."""
+    def get(self):
+        return getattr(self.robust, name)
+
+    def put(self, value) -> None:
+        setattr(self.robust, name, value)
+        if both and self.trusting is not None:
+            setattr(self.trusting, name, value)
+    return property(get, put, doc=f"``{name}`` of the robust planner{' and the trusting one' if both else ''}.")
+
+
 class Handover:
     """``decide`` of the robust planner while judging (with probes), of the trusting one after a handover."""
 
+    # the shared tracker's settings (the trusting planner reads that tracker), the robust planner's lookahead,
+    # the shared guard's window, and each planner's goal tie-break
+    compliance_prior = _robust_setting("compliance_prior")
+    response_pooling = _robust_setting("response_pooling")
+    beep_outcomes = _robust_setting("beep_outcomes")
+    stall_window = _robust_setting("stall_window")
+    goal_tiebreak = _robust_setting("goal_tiebreak", both=True)
+
     def __init__(self, robust: Planner, trusting: Planner | None, answers: int = 2, probe: bool = True,
-                 guarded: bool = True):
-        """``trusting`` None: the judging phase alone (:func:`warm_up`)."""
+                 guarded: bool = True, site=None):
+        """``trusting`` None: the judging phase alone (:func:`warm_up`); ``site``: a ``learn.site.SiteMemory``."""
         if not (robust.response_tracking and robust.env_cfg.beep) or (trusting and not trusting.env_cfg.beep):
             raise ValueError("a handover needs L2B-SARL planners, the robust one with response tracking "
                              "(e.g. the bundled l2b_sarl_beta0.2.pt)")
-        self.robust, self.trusting = robust, trusting
-        self.answers, self.probe = check_answers(answers), bool(probe)
+        if site is not None and trusting is None:
+            raise ValueError("a site memory needs a trusting planner to hand a trusted site to")
+        self.robust, self.trusting, self.site = robust, trusting, site
+        self.answers, self.probe, self.guarded = check_answers(answers), bool(probe), bool(guarded)
         self.tracker, self.guard = robust.tracker, robust.guard
         if trusting is not None:  # it reads the shared tracker (guarded: its estimates and the unverified check)
-            trusting.response_tracking = bool(guarded)
             trusting.share_robot(robust)
+        self._decided = False
         self.reset()
 
     @property
@@ -65,10 +95,36 @@ class Handover:
         """The robust planner's environment (what ``eval.runner`` builds the evaluation world from)."""
         return self.robust.env_cfg
 
+    @property
+    def actions(self):
+        return self.robust.actions
+
+    @property
+    def meta(self) -> dict:
+        """The robust model's metadata, with the trusting model's beside it."""
+        trusting = getattr(self.trusting, "meta", None) or {}
+        return {**(self.robust.meta or {}), "handover_to": {k: trusting.get(k) for k in ("policy", "beta", "env")}}
+
     def reset(self) -> None:
-        """A new episode: nothing observed, judging."""
+        """A new episode: the last one's pedestrians join the site's memory; nothing observed; judging, or as the
+        site's verdict says."""
+        if self.site is not None and self._decided:
+            self.site.remember(self.responses())
+        self._decided = False
         self.robust.reset()
+        self.verdict = self.site.verdict() if self.site is not None else "unknown"
         self.state, self.handed_over, self.handed_back = "judging", None, None
+        if self.verdict == "trusted":
+            self.state, self.handed_over = "trusting", 0.0
+        elif self.verdict == "distrusted":
+            self.state = "robust"
+        if self.trusting is not None:  # a trusted site: as trained; within the episode: as ``guarded`` says
+            self.trusting.response_tracking = self.guarded and self.verdict != "trusted"
+
+    def discard_episode(self) -> None:
+        """Forget the decisions since :meth:`reset` without remembering them at the site (a warm-up, no episode)."""
+        self._decided = False
+        self.reset()
 
     def responses(self) -> list[float]:
         """Each observed pedestrian's mean observed response (``learn.response``)."""
@@ -85,24 +141,34 @@ class Handover:
             self.state, self.handed_over = "trusting", t
         return self.state
 
-    def decide(self, robot_state, humans, t: float = 0.0, ids=None) -> Decision:
-        """One decision (the :meth:`Planner.decide` contract, one robot; call :meth:`reset` per episode)."""
+    def decide(self, robot_state, humans, t: float = 0.0, ids=None, observe: bool = True,
+               record: bool = True) -> Decision:
+        """One decision (the :meth:`Planner.decide` contract, one robot; call :meth:`reset` per episode):
+        ``observe=False`` on an observation already seen, ``record=False`` when the caller reports the command
+        it sent with :meth:`record`; with both False nothing changes (the policy node's prewarm)."""
         robot = np.asarray(robot_state, dtype=float).reshape(10)
         humans = np.asarray(humans, dtype=float).reshape(-1, 5)
         check_observation(robot, humans, t)  # before the tracker learns from it
         ids = default_ids(humans, ids)
-        self.observe(robot, humans, t, ids)
-        return self.act(robot, humans, t, ids)
+        if observe:
+            self._decided = True
+            self.observe(robot, humans, t, ids)
+        return self.act(robot, humans, t, ids, record)
 
-    def act(self, robot: np.ndarray, humans: np.ndarray, t: float, ids) -> Decision:
+    def act(self, robot: np.ndarray, humans: np.ndarray, t: float, ids, record: bool = True) -> Decision:
         """The decision of the current state on an observation :meth:`observe` has seen, recorded for the
         tracker (whom its beep reached)."""
         planner = self.trusting if self.state == "trusting" else self.robust
         d = planner.decide(robot, humans, t, ids=ids, observe=False, record=False)
         if self.probe and self.state == "judging" and not d.beep and len(humans):
             d = self._probe(d, robot, humans, ids)
-        self.tracker.record(robot, humans, ids, d.vx, d.vy, d.beep)
+        if record:
+            self.tracker.record(robot, humans, ids, d.vx, d.vy, d.beep)
         return d
+
+    def record(self, robot_state, humans, vx: float, vy: float, beep: bool, ids=None) -> None:
+        """The command actually sent after ``decide(..., record=False)`` (:meth:`Planner.record`)."""
+        self.robust.record(robot_state, humans, vx, vy, beep, ids)
 
     def _probe(self, d: Decision, robot: np.ndarray, humans: np.ndarray, ids) -> Decision:
         """The same velocity with a beep, when that beep would score a pedestrian not yet seen to respond (one it

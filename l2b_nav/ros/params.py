@@ -17,6 +17,7 @@ from rclpy.exceptions import InvalidParameterTypeException, ParameterException
 
 from l2b_nav.learn.progress import DEPLOYED_TIEBREAK, DEPLOYED_WINDOW, FREE_RADIUS
 from l2b_nav.learn.progress import summary as guard_summary
+from l2b_nav.learn.site import SITE_TRUST, SITE_WINDOW
 from l2b_nav.sim.config import BEEP_DISTANCES, BEEP_ZONES, MAX_HUMANS, REACTIONS, EnvConfig
 
 PACKAGE = "l2b_nav"
@@ -174,6 +175,17 @@ POLICY_SPECS: dict[str, Spec] = {
                                  f"within {FREE_RADIUS:g} m, take the action nearest the goal among those scoring "
                                  f"within this margin of the best; 0 = off; the default {DEPLOYED_TIEBREAK:g} is the "
                                  "margin chosen in docs/results.md §W", 0.0, 1.0),
+    "site_memory": Spec(bool, "remember over the goals whether this site's crowd obeys beeps (l2b_nav.learn.site): "
+                              "a trusted site starts each goal with the beep-trusting model (trusting_model_path), "
+                              "a distrusted one with the loaded model alone, an unknown one probes with beeps and may "
+                              "hand over within the goal (l2b_nav.learn.handover); false = the loaded model alone; "
+                              "L2B-SARL only; set at start"),
+    "trusting_model_path": Spec(str, "site_memory: the beep-trusting model (a file, or the name of a bundled file); "
+                                     "empty = l2b_sarl_beta0.2_paperworld.pt; set at start"),
+    "site_trust": Spec(float, "site_memory: the responsive share the site must be shown to exceed (95 % Wilson "
+                              "lower bound over the remembered pedestrians) before beeps are trusted; set at start",
+                       0.5, 0.999),
+    "site_window": Spec(int, "site_memory: observed pedestrians remembered (the newest); set at start", 1, 100000),
 }
 
 #: Declared after the model is loaded: its default is the model's own compliance_prior.
@@ -202,7 +214,8 @@ BUILTIN_POLICY_DEFAULTS = {"policy": "l2b_sarl", "beta": 0.2, "model_path": "", 
                            "observation_timeout": 1.0, "latency_report_period": 30.0, "trigger": "auto",
                            "control_rate": 0.0, "prewarm": 0.005, "cmd_vel_frame": "body", "default_human_radius": 0.3,
                            "max_human_speed": 2.0, "stall_window": DEPLOYED_WINDOW,
-                           "goal_tiebreak": DEPLOYED_TIEBREAK}
+                           "goal_tiebreak": DEPLOYED_TIEBREAK, "site_memory": False, "trusting_model_path": "",
+                           "site_trust": SITE_TRUST, "site_window": SITE_WINDOW}
 
 
 def find_config(filename: str) -> Path | None:

@@ -15,7 +15,9 @@ wall time on a robot. /cmd_vel is the body-frame velocity (REP 103) by default. 
 stale, malformed or inconsistent (frames) inputs, or when the decision fails, the reply is a stop
 and no beep, with a throttled log saying why; silence stops the robot within ``observation_timeout``
 of wall time whatever the ROS clock does. ``policy``, ``beta`` and ``model_path`` switch the model
-live (a failed load keeps the old one and answers the set with the reason).
+live (a failed load keeps the old one and answers the set with the reason). With ``site_memory`` the node
+remembers over its goals whether the site's crowd obeys beeps (``l2b_nav.learn.site``; a model switch keeps
+that memory) and logs each change of the site's verdict.
 """
 from __future__ import annotations
 
@@ -48,7 +50,8 @@ from l2b_nav.ros.spin import run_node
 from l2b_nav.ros.tracking import VelocityEstimator
 
 NODE_NAME = "policy"
-READ_ONLY = ("num_threads", "trigger", "control_rate")
+READ_ONLY = ("num_threads", "trigger", "control_rate", "site_memory", "trusting_model_path", "site_trust",
+             "site_window")
 MODEL_PARAMS = ("policy", "beta", "model_path")
 GOAL_WAIT_S = 0.5  # wall seconds an observation may wait for the first goal before the robot is stopped
 WATCHDOG_PERIOD_S = 0.05  # steady clock: how often silence is checked
@@ -104,6 +107,8 @@ class PolicyNode(Node):
         self._auto_clock = False  # True while this node itself changes use_sim_time
         self._clock_gone = 0
         self._pending = None  # (model key, planner or None, error) loaded by the pre-set callback
+        self._site = None  # site_memory: the site's learn.site.SiteMemory, kept across goals and model switches
+        self._verdict = None  # the site's verdict last logged
         self._auto_knobs: set[str] = set()  # knobs the pending set carries because a model switch brought them
         if planner is None:
             planner = self._load(self.p)
@@ -159,8 +164,29 @@ class PolicyNode(Node):
     # -- model -------------------------------------------------------------------------------------
     def _load(self, p: dict):
         from l2b_nav.learn.planner import load_planner
-        return load_planner(policy=p["policy"], beta=p["beta"], model_path=p["model_path"] or None,
-                            num_threads=p["num_threads"])
+        planner = load_planner(policy=p["policy"], beta=p["beta"], model_path=p["model_path"] or None,
+                               num_threads=p["num_threads"])
+        return self._site_robot(planner, p) if p["site_memory"] else planner
+
+    def _site_robot(self, robust, p: dict):
+        """The loaded model behind a handover with the site's memory (``site_memory``)."""
+        from l2b_nav.learn.handover import TRUSTING_MODEL, Handover, model_file
+        from l2b_nav.learn.planner import load_planner
+        from l2b_nav.learn.site import SiteMemory
+
+        if not (robust.env_cfg.beep and robust.response_tracking):
+            raise ParameterError(f"parameter site_memory=True is invalid with policy={p['policy']!r} "
+                                 f"model_path={p['model_path']!r}: it needs an L2B-SARL model with response "
+                                 "tracking (e.g. the bundled policy:=l2b_sarl); set site_memory:=false")
+        trusting = load_planner(None, None, model_file(p["trusting_model_path"] or TRUSTING_MODEL),
+                                num_threads=p["num_threads"])
+        if self._site is None:
+            self._site = SiteMemory(p["site_trust"], p["site_window"])
+        try:
+            return Handover(robust, trusting, site=self._site)
+        except ValueError as exc:
+            raise ParameterError(f"parameter trusting_model_path={p['trusting_model_path']!r} is invalid: "
+                                 f"{exc}") from None
 
     def _install(self, planner) -> None:
         self.planner = planner
@@ -187,7 +213,10 @@ class PolicyNode(Node):
         meta = getattr(self.planner, "meta", {}) or {}
         return (f"policy={meta.get('policy', self.p['policy'])} beta={meta.get('beta', self.p['beta'])} "
                 f"v_pref={self.v_pref} r_b={self.r_b} actions={len(getattr(self.planner, 'actions', []))} "
-                f"model={self.p['model_path'] or 'bundled'}")
+                f"model={self.p['model_path'] or 'bundled'}" +
+                (f" site_memory: trusting_model={self.p['trusting_model_path'] or 'bundled paper-world'} "
+                 f"site_trust={self.p['site_trust']:g} site_window={self.p['site_window']}"
+                 if self.p["site_memory"] else ""))
 
     def _warm_up(self) -> None:
         """A few throw-away decisions (torch's first calls are slow) so the first real one is on time."""
@@ -199,6 +228,9 @@ class PolicyNode(Node):
                 self.planner.decide(robot, humans, 0.0)
         except Exception as exc:  # noqa: BLE001 - reported again (and handled) on the first real decision
             self.get_logger().warning(f"planner warm-up failed: {exc}")
+        discard = getattr(self.planner, "discard_episode", None)  # a site memory: the warm-up was no goal
+        if callable(discard):
+            discard()
         gc.collect()
         gc.freeze()  # long-lived objects out of the collector's way: fewer pauses while deciding
 
@@ -207,6 +239,13 @@ class PolicyNode(Node):
         reset = getattr(self.planner, "reset", None)
         if callable(reset):
             reset()
+        site = getattr(self.planner, "site", None)
+        if site is not None and site.verdict() != self._verdict:
+            self._verdict = site.verdict()
+            lo, hi = site.bounds()
+            self.get_logger().info(f"site: {self._verdict} ({site.responsive} of {site.observed} observed pedestrians "
+                                   f"responsive, 95 % interval [{lo:.3f}, {hi:.3f}], trust {site.trust:g}, "
+                                   f"{site.episodes} goals)")
 
     @staticmethod
     def _model_knobs(planner) -> dict:

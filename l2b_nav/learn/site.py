@@ -1,0 +1,81 @@
+"""What a robot learns about its site over many episodes: does this crowd obey beeps?
+
+Within one episode the robot learns too late whether beeps work (docs/results.md §AA): the beep reaches
+r_b = 1 m, so the first responses are seen in the crowd, 4.8-6.6 s into a 9-13 s crossing. A robot that works
+at one site meets the same kind of crowd goal after goal. :class:`SiteMemory` keeps, over the last ``window``
+pedestrians it observed (``learn.response``), whether each was *responsive*: a mean observed response of at
+least ``handover.REFUTE``. The site is
+
+- **trusted** once the 95 % Wilson lower bound of the responsive share is at least ``trust``: with 0.95 about
+  75 responsive pedestrians in a row, the robot then starts every episode with the beep-trusting planner;
+- **distrusted** once the upper bound is below ``trust``: the robust planner alone, no probing beeps;
+- **unknown** otherwise: the robust planner probes and may hand over within the episode (``Handover``).
+
+The robot keeps scoring the responses to its beeps in every state, so a site that changes changes its verdict
+(a window of 250 pedestrians forgets the oldest).
+"""
+from __future__ import annotations
+
+from collections import deque
+from collections.abc import Iterable
+
+from ..eval.metrics import wilson
+from .handover import REFUTE
+
+#: the responsive share a site must be shown to exceed (Wilson lower bound) before beeps are trusted
+SITE_TRUST = 0.95
+#: pedestrians remembered (the newest)
+SITE_WINDOW = 250
+VERDICTS = ("trusted", "distrusted", "unknown")
+
+
+def check_site(trust, window) -> tuple[float, int]:
+    """``trust`` in (0, 1), ``window`` an integer >= 1."""
+    if isinstance(trust, bool) or not isinstance(trust, (int, float)) or not 0.0 < float(trust) < 1.0:
+        raise ValueError(f"site_trust={trust!r} is invalid: expected a number in (0, 1), e.g. {SITE_TRUST}")
+    if isinstance(window, bool) or not isinstance(window, int) or window < 1:
+        raise ValueError(f"site_window={window!r} is invalid: expected an integer >= 1 (pedestrians remembered, "
+                         f"e.g. {SITE_WINDOW})")
+    return float(trust), window
+
+
+class SiteMemory:
+    """The responsive / unresponsive verdicts of the site's last ``window`` observed pedestrians."""
+
+    def __init__(self, trust: float = SITE_TRUST, window: int = SITE_WINDOW):
+        self.trust, self.window = check_site(trust, window)
+        self.frozen = False  # a frozen site keeps its verdict (an evaluation grid after the calibration)
+        self._seen: deque[bool] = deque(maxlen=self.window)
+        self.episodes = 0
+
+    def remember(self, responses: Iterable[float]) -> None:
+        """One episode's pedestrians: each one's mean observed response (``Handover.responses``)."""
+        if self.frozen:
+            return
+        self._seen.extend(float(r) >= REFUTE for r in responses)
+        self.episodes += 1
+
+    @property
+    def observed(self) -> int:
+        return len(self._seen)
+
+    @property
+    def responsive(self) -> int:
+        return sum(self._seen)
+
+    def bounds(self) -> tuple[float, float]:
+        """95 % Wilson interval of the responsive share ((0, 1) before any pedestrian is observed)."""
+        if not self._seen:
+            return 0.0, 1.0
+        lo, hi = wilson(self.responsive / self.observed, self.observed)
+        return lo, hi
+
+    def verdict(self) -> str:
+        """``trusted``, ``distrusted`` or ``unknown`` (module docstring)."""
+        lo, hi = self.bounds()
+        return "trusted" if lo >= self.trust else "distrusted" if hi < self.trust else "unknown"
+
+    def summary(self) -> dict:
+        lo, hi = self.bounds()
+        return {"verdict": self.verdict(), "episodes": self.episodes, "observed": self.observed,
+                "responsive": self.responsive, "share_ci95": [lo, hi], "trust": self.trust, "window": self.window}
