@@ -120,3 +120,33 @@ def test_a_decision_that_neither_observes_nor_records_changes_nothing():
     assert reached  # this scene has a pedestrian within the beep's reach
     robot.record(rs, hs, d.vx, d.vy, True)
     assert len(robot.tracker._pending) == pending + len(reached)
+
+
+def test_a_saved_site_memory_reads_back_with_its_verdict_and_keeps_the_newest_of_a_smaller_window(tmp_path):
+    site = SiteMemory(trust=0.95, window=250)
+    for _ in range(75):
+        site.remember([1.0, 0.9])
+    site.remember([0.0])  # the newest: one who ignored beeps
+    path = tmp_path / "site.json"
+    site.save(path)
+    back = SiteMemory.load(path, 0.95, 250)
+    assert (back.observed, back.responsive, back.episodes, back.verdict()) == (151, 150, 76, site.verdict())
+    assert back.verdict() == "trusted" and not list(tmp_path.glob(".*tmp"))  # no temporary file left behind
+    small = SiteMemory.load(path, 0.95, 10)  # the newest ten: nine responsive, the last one not
+    assert (small.observed, small.responsive) == (10, 9)
+
+
+@pytest.mark.parametrize("text, why", [("{", "not JSON"), ('{"format": "other"}', "not a site memory"),
+                                       ('{"format": "l2b_nav.site_memory/1", "verdicts": "10x", "episodes": 3}',
+                                        "corrupt"),
+                                       ('{"format": "l2b_nav.site_memory/1", "verdicts": "10", "episodes": -1}',
+                                        "corrupt"), ("[1, 2]", "not a site memory")])
+def test_a_corrupt_site_memory_file_gives_a_one_line_error_naming_it_and_the_fix(tmp_path, text, why):
+    path = tmp_path / "site.json"
+    path.write_text(text)
+    with pytest.raises(ValueError) as e:
+        SiteMemory.load(path)
+    msg = str(e.value)
+    assert "\n" not in msg and str(path) in msg and why in msg and "delete it" in msg
+    with pytest.raises(ValueError, match="cannot be read"):
+        SiteMemory.load(tmp_path / "missing.json")

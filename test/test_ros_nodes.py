@@ -924,6 +924,52 @@ def test_site_memory_starts_a_trusted_site_with_the_trusting_model_and_survives_
     assert "site_memory: trusting_model=bundled paper-world site_trust=0.6" in err
 
 
+def test_site_memory_file_keeps_the_site_across_restarts_and_refuses_a_corrupt_file(tmp_path, capfd):
+    """site_memory_file: written at start and after every goal (the goal in progress at shutdown too), read by the
+    next start, which then trusts the site from its first goal; a corrupt or unwritable file stops the start with
+    one line naming it."""
+    import json
+
+    path = tmp_path / "site.json"
+    overrides = [Parameter("site_memory", value=True), Parameter("site_memory_file", value=str(path)),
+                 Parameter("use_sim_time", value=False)]
+    with ros_context() as (ctx, _ex):
+        node = PolicyNode(context=ctx, parameter_overrides=overrides)
+        assert json.loads(path.read_text())["episodes"] == 0  # created at start
+        node.planner.site.remember([1.0] * 40)  # forty responsive pedestrians on past goals
+        node._reset_planner()  # the next goal: written
+        assert json.loads(path.read_text())["observed"] == 40
+        site, save = node.planner.site, node.planner.site.save
+
+        def full_disk(_path):
+            raise OSError(28, "No space left on device")
+
+        site.save = full_disk
+        for _ in range(2):
+            site.remember([1.0] * 30)
+            node._reset_planner()  # a failed write: logged once, the memory kept
+        assert site.observed == 100 and json.loads(path.read_text())["observed"] == 40
+        site.save = save
+        node.destroy_node()  # shutdown: written
+        saved = json.loads(path.read_text())
+        assert saved["observed"] == 100 and saved["verdict"] == "trusted"
+        again = PolicyNode(context=ctx, parameter_overrides=overrides)
+        assert again.planner.site.observed == 100 and again.planner.state == "trusting"  # trusted from goal one
+        again.destroy_node()
+        path.write_text('{"format": "l2b_nav.site_memory/1", "verdicts": "1x"}')
+        with pytest.raises(ParameterError) as e:
+            PolicyNode(context=ctx, parameter_overrides=overrides)
+        assert "\n" not in str(e.value) and f"site_memory_file={str(path)!r} is invalid" in str(e.value)
+        assert "delete it" in str(e.value)
+        bad = tmp_path / "no_such_folder" / "site.json"
+        with pytest.raises(ParameterError, match="cannot be written"):
+            PolicyNode(context=ctx, parameter_overrides=[Parameter("site_memory", value=True),
+                                                         Parameter("site_memory_file", value=str(bad))])
+    err = capfd.readouterr().err
+    assert f"site memory read from {path}: 3 goals, 100 observed" in err
+    assert err.count("site memory not written") == 1 and "No space left on device" in err
+
+
 def test_site_memory_needs_an_l2b_sarl_model_and_a_trusting_file(tmp_path):
     with ros_context() as (ctx, _ex):
         with pytest.raises(ParameterError, match="site_memory=True is invalid with policy='sarl'") as e:

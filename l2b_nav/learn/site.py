@@ -12,12 +12,17 @@ least ``handover.REFUTE``. The site is
 - **unknown** otherwise: the robust planner probes and may hand over within the episode (``Handover``).
 
 The robot keeps scoring the responses to its beeps in every state, so a site that changes changes its verdict
-(a window of 250 pedestrians forgets the oldest).
+(a window of 250 pedestrians forgets the oldest). :meth:`SiteMemory.save` and :meth:`SiteMemory.load` keep the
+memory in a small JSON file, so a robot that restarts at its site does not judge it again (the policy node's
+``site_memory_file``).
 """
 from __future__ import annotations
 
+import json
+import os
 from collections import deque
 from collections.abc import Iterable
+from pathlib import Path
 
 from ..eval.metrics import wilson
 from .handover import REFUTE
@@ -27,6 +32,8 @@ SITE_TRUST = 0.95
 #: pedestrians remembered (the newest)
 SITE_WINDOW = 250
 VERDICTS = ("trusted", "distrusted", "unknown")
+#: the ``format`` key of a saved site memory
+FILE_FORMAT = "l2b_nav.site_memory/1"
 
 
 def check_site(trust, window) -> tuple[float, int]:
@@ -79,3 +86,42 @@ class SiteMemory:
         lo, hi = self.bounds()
         return {"verdict": self.verdict(), "episodes": self.episodes, "observed": self.observed,
                 "responsive": self.responsive, "share_ci95": [lo, hi], "trust": self.trust, "window": self.window}
+
+    def to_dict(self) -> dict:
+        """What :meth:`save` writes: the verdicts oldest first ('1' responsive, '0' not) and the goals counted."""
+        return {"format": FILE_FORMAT, **self.summary(), "verdicts": "".join("1" if r else "0" for r in self._seen)}
+
+    def save(self, path: str | os.PathLike) -> None:
+        """Write the memory to ``path`` atomically (a crash leaves the old file or the new one, never half)."""
+        path = Path(path)
+        tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+        try:
+            tmp.write_text(json.dumps(self.to_dict(), indent=1) + "\n")
+            os.replace(tmp, path)
+        finally:
+            tmp.unlink(missing_ok=True)
+
+    @classmethod
+    def load(cls, path: str | os.PathLike, trust: float = SITE_TRUST, window: int = SITE_WINDOW) -> SiteMemory:
+        """A memory saved by :meth:`save`, judged with ``trust`` and keeping the newest ``window`` of its verdicts
+        (the file's own trust and window are what it was judged with then). A file that is not one gives a
+        one-line ``ValueError`` naming it and the fix."""
+        site = cls(trust, window)
+        fix = "delete it to judge the site afresh, or name another file"
+        try:
+            data = json.loads(Path(path).read_text())
+        except OSError as exc:
+            raise ValueError(f"site memory file {str(path)!r} cannot be read ({exc.strerror or exc}): {fix}") from None
+        except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+            raise ValueError(f"site memory file {str(path)!r} is not JSON ({exc}): {fix}") from None
+        flags, episodes = (data.get("verdicts"), data.get("episodes")) if isinstance(data, dict) else (None, None)
+        if not isinstance(data, dict) or data.get("format") != FILE_FORMAT:
+            raise ValueError(f"site memory file {str(path)!r} is not a site memory (expected format "
+                             f"{FILE_FORMAT!r}): {fix}")
+        if not isinstance(flags, str) or set(flags) - {"0", "1"} or isinstance(episodes, bool) \
+                or not isinstance(episodes, int) or episodes < 0:
+            raise ValueError(f"site memory file {str(path)!r} is corrupt (verdicts must be a string of 0 and 1, "
+                             f"episodes an integer >= 0): {fix}")
+        site._seen.extend(c == "1" for c in flags)
+        site.episodes = episodes
+        return site

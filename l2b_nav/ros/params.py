@@ -186,6 +186,9 @@ POLICY_SPECS: dict[str, Spec] = {
                               "lower bound over the remembered pedestrians) before beeps are trusted; set at start",
                        0.5, 0.999),
     "site_window": Spec(int, "site_memory: observed pedestrians remembered (the newest); set at start", 1, 100000),
+    "site_memory_file": Spec(str, "site_memory: a JSON file that keeps the site's memory across restarts (read at "
+                                  "start if it exists, written after every goal); empty = this process only; set "
+                                  "at start"),
 }
 
 #: Declared after the model is loaded: its default is the model's own compliance_prior.
@@ -215,7 +218,7 @@ BUILTIN_POLICY_DEFAULTS = {"policy": "l2b_sarl", "beta": 0.2, "model_path": "", 
                            "control_rate": 0.0, "prewarm": 0.005, "cmd_vel_frame": "body", "default_human_radius": 0.3,
                            "max_human_speed": 2.0, "stall_window": DEPLOYED_WINDOW,
                            "goal_tiebreak": DEPLOYED_TIEBREAK, "site_memory": False, "trusting_model_path": "",
-                           "site_trust": SITE_TRUST, "site_window": SITE_WINDOW}
+                           "site_trust": SITE_TRUST, "site_window": SITE_WINDOW, "site_memory_file": ""}
 
 
 def find_config(filename: str) -> Path | None:

@@ -27,6 +27,7 @@ import sys
 import time
 from collections import deque
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 from geometry_msgs.msg import Twist
@@ -51,7 +52,7 @@ from l2b_nav.ros.tracking import VelocityEstimator
 
 NODE_NAME = "policy"
 READ_ONLY = ("num_threads", "trigger", "control_rate", "site_memory", "trusting_model_path", "site_trust",
-             "site_window")
+             "site_window", "site_memory_file")
 MODEL_PARAMS = ("policy", "beta", "model_path")
 GOAL_WAIT_S = 0.5  # wall seconds an observation may wait for the first goal before the robot is stopped
 WATCHDOG_PERIOD_S = 0.05  # steady clock: how often silence is checked
@@ -109,6 +110,8 @@ class PolicyNode(Node):
         self._pending = None  # (model key, planner or None, error) loaded by the pre-set callback
         self._site = None  # site_memory: the site's learn.site.SiteMemory, kept across goals and model switches
         self._verdict = None  # the site's verdict last logged
+        self._site_saved = None  # site_memory_file: the site's goal count last written (None: not yet)
+        self._site_save_error = None  # the last failed write's message, logged once
         self._auto_knobs: set[str] = set()  # knobs the pending set carries because a model switch brought them
         if planner is None:
             planner = self._load(self.p)
@@ -181,12 +184,60 @@ class PolicyNode(Node):
         trusting = load_planner(None, None, model_file(p["trusting_model_path"] or TRUSTING_MODEL),
                                 num_threads=p["num_threads"])
         if self._site is None:
-            self._site = SiteMemory(p["site_trust"], p["site_window"])
+            self._site = self._open_site(p, SiteMemory)
         try:
             return Handover(robust, trusting, site=self._site)
         except ValueError as exc:
             raise ParameterError(f"parameter trusting_model_path={p['trusting_model_path']!r} is invalid: "
                                  f"{exc}") from None
+
+    def _open_site(self, p: dict, memory):
+        """The site's memory: read from ``site_memory_file`` when it exists, else new (and the file written now,
+        so a path that cannot be written fails at start, not after the first goal)."""
+        path = p["site_memory_file"]
+        if path and Path(path).exists():
+            try:
+                site = memory.load(path, p["site_trust"], p["site_window"])
+            except ValueError as exc:
+                raise ParameterError(f"parameter site_memory_file={path!r} is invalid: {exc}") from None
+            self.get_logger().info(f"site memory read from {path}: {site.episodes} goals, {site.observed} observed "
+                                   "pedestrians")
+            self._site_saved = site.episodes
+            return site
+        site = memory(p["site_trust"], p["site_window"])
+        if path:
+            try:
+                site.save(path)
+            except OSError as exc:
+                raise ParameterError(f"parameter site_memory_file={path!r} is invalid: it cannot be written "
+                                     f"({exc.strerror or exc}); name a file in a writable folder, or '' to keep "
+                                     "the site's memory in this process only") from None
+            self._site_saved = site.episodes
+        return site
+
+    def _save_site(self, site) -> None:
+        """After a goal the site remembered: write ``site_memory_file``; a failed write is logged once and the
+        memory kept (the next goal tries again)."""
+        path = self.p["site_memory_file"]
+        if not path or site.episodes == self._site_saved:
+            return
+        try:
+            site.save(path)
+        except OSError as exc:
+            message = f"site memory not written to {path} ({exc.strerror or exc}); kept in memory, retried next goal"
+            if message != self._site_save_error:
+                self.get_logger().error(message)
+            self._site_save_error = message
+            return
+        self._site_saved, self._site_save_error = site.episodes, None
+
+    def destroy_node(self) -> None:
+        """The goal in progress joins the site's memory file too (a robot shut down after its last goal)."""
+        site = getattr(getattr(self, "planner", None), "site", None)
+        if site is not None and self.p["site_memory_file"]:
+            self.planner.reset()
+            self._save_site(site)
+        super().destroy_node()
 
     def _install(self, planner) -> None:
         self.planner = planner
@@ -215,7 +266,8 @@ class PolicyNode(Node):
                 f"v_pref={self.v_pref} r_b={self.r_b} actions={len(getattr(self.planner, 'actions', []))} "
                 f"model={self.p['model_path'] or 'bundled'}" +
                 (f" site_memory: trusting_model={self.p['trusting_model_path'] or 'bundled paper-world'} "
-                 f"site_trust={self.p['site_trust']:g} site_window={self.p['site_window']}"
+                 f"site_trust={self.p['site_trust']:g} site_window={self.p['site_window']} "
+                 f"site_memory_file={self.p['site_memory_file'] or '(none)'}"
                  if self.p["site_memory"] else ""))
 
     def _warm_up(self) -> None:
@@ -240,6 +292,8 @@ class PolicyNode(Node):
         if callable(reset):
             reset()
         site = getattr(self.planner, "site", None)
+        if site is not None:
+            self._save_site(site)
         if site is not None and site.verdict() != self._verdict:
             self._verdict = site.verdict()
             lo, hi = site.bounds()
