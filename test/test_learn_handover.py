@@ -22,6 +22,17 @@ def _world(n: int, case: int, **env) -> World:
     return World(cfg, circle_crossing(cfg, case_rng("val", case)))
 
 
+def run_states(robot: Handover, world: World) -> list[str]:
+    """One episode from ``robot.reset()``: the robot's state at each decision."""
+    robot.reset()
+    states = []
+    while not world.done:
+        d = robot.decide(world.robot_state(), world.human_states(), world.time)
+        states.append(robot.state)
+        world.step(d.vx, d.vy, d.beep)
+    return states
+
+
 def _untrained(tracking: bool = True) -> Planner:
     planner = Planner.untrained("l2b_sarl", seed=3)
     planner.response_tracking = tracking
@@ -48,13 +59,7 @@ def test_warm_up_hands_over_only_in_a_crowd_that_obeys_and_on_enough_answers():
 def test_the_first_ignored_beep_hands_back_for_good():
     robust = load_planner("l2b_sarl", 0.2, stall_window=2.0, goal_tiebreak=0.01)
     handover = Handover(robust, _untrained(False), answers=1)
-    world = _world(15, 0, compliance=0.0)
-    handover.reset()
-    states = []
-    while not world.done:
-        d = handover.decide(world.robot_state(), world.human_states(), world.time)
-        states.append(handover.state)
-        world.step(d.vx, d.vy, d.beep)
+    states = run_states(handover, _world(15, 0, compliance=0.0))
     assert "trusting" not in states and states[-1] == "robust" and handover.handed_back is not None
     assert states.index("robust") == len(states) - states[::-1].index("judging")  # never judging again
 

@@ -9,6 +9,8 @@ from l2b_nav.sim.config import EnvConfig
 from l2b_nav.sim.scenario import case_rng, circle_crossing
 from l2b_nav.sim.world import World
 
+from .test_learn_handover import run_states
+
 
 def test_a_site_is_trusted_only_on_a_long_run_of_responsive_pedestrians():
     site = SiteMemory(trust=0.95, window=250)
@@ -51,14 +53,7 @@ def _robot(site: SiteMemory) -> Handover:
 
 def _episode(robot: Handover, case: int, **env) -> list[str]:
     cfg = EnvConfig(num_humans=10).replace(**env)
-    world = World(cfg, circle_crossing(cfg, case_rng("val", case)))
-    robot.reset()
-    states = []
-    while not world.done:
-        d = robot.decide(world.robot_state(), world.human_states(), world.time)
-        states.append(robot.state)
-        world.step(d.vx, d.vy, d.beep)
-    return states
+    return run_states(robot, World(cfg, circle_crossing(cfg, case_rng("val", case))))
 
 
 def test_episodes_teach_the_site_and_its_verdict_starts_the_next_episode():
