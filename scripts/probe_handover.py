@@ -18,6 +18,9 @@ The robust default (β = 0.2, trained over the four worlds) and a trusting model
   the trusting model as trained (handing back as ``probe`` does), a distrusted one with the robust model alone.
 - ``calibrate``: ``site``'s calibration alone, ``--calibrations`` times per world (each from its own validation
   cases, ``--calibration-cap`` apart): how many episodes a site takes to judge, and how often it judges wrongly.
+- ``drift``: a site whose crowd changes. ``site``'s calibration in ``--drift-from`` (by default the paper's world,
+  where the site is trusted), then ``--drift-episodes`` episodes one after another in each of ``--worlds``, the
+  memory still learning (not frozen): how many goals the old verdict survives, and what the robot hits meanwhile.
 
 After a handover the trusting model plans with the shared tracker's estimates and the step's collision check
 that never trusts a pedestrian not yet seen to respond; with ``--unguarded`` it plans as it was trained. Both
@@ -52,7 +55,7 @@ from l2b_nav.learn.site import SITE_TRUST, SITE_WINDOW, SiteMemory  # noqa: E402
 from l2b_nav.provenance import file_sha256  # noqa: E402
 
 PAPER_MODEL = MODELS_DIR / "l2b_sarl_beta0.2_paperworld.pt"
-MODES = ("oracle", "probe", "optimistic", "site", "calibrate")
+MODES = ("oracle", "probe", "optimistic", "site", "calibrate", "drift")
 
 
 class Probe:
@@ -150,6 +153,49 @@ def calibrations(world_set: dict, a: argparse.Namespace) -> dict:
                                                                                        "timeout")}}
 
 
+def _drift(job: tuple) -> dict:
+    """One world's episodes after the change, in order (the site's memory learns from each)."""
+    import copy
+
+    import torch
+
+    name, site, a = job
+    torch.set_num_threads(1)
+    site = copy.deepcopy(site)
+    robot = Probe(WORLDS[name][0], "site", a.answers, a.trusting, a.unguarded, site)
+    eps = []
+    for k in range(a.drift_episodes):
+        n = a.humans[k % len(a.humans)]
+        world = run_case(robot, episode_env(robot, n), a.first_case + k, a.stream)  # reset: the last one joins
+        eps.append({"num_humans": n, "case": a.first_case + k, "verdict": robot.handover.verdict,
+                    "outcome": world.metrics.outcome, **robot.episode_extra()})
+    verdicts = [e["verdict"] for e in eps]
+
+    def first(pred):
+        return next((i for i, v in enumerate(verdicts) if pred(v)), None)
+
+    trusted = [e for e in eps if e["verdict"] == "trusted"]
+    return {"env_set": WORLDS[name][0], "held_out": WORLDS[name][1], "episodes": eps,
+            "first_not_trusted": first(lambda v: v != "trusted"),
+            "first_distrusted": first(lambda v: v == "distrusted"),
+            "final_verdict": site.verdict(), "final_site": site.summary(),
+            "trusted_episodes": len(trusted),
+            "trusted_collisions": sum(e["outcome"] == "collision" for e in trusted),
+            **{o: sum(e["outcome"] == o for e in eps) for o in ("success", "collision", "timeout")}}
+
+
+def drift(a: argparse.Namespace) -> dict:
+    """``--mode drift``: the calibrated site's memory carried into each world of ``--worlds``."""
+    from concurrent.futures import ProcessPoolExecutor
+
+    site, calibration = calibrate(WORLDS[a.drift_from][0], a)
+    site.frozen = False
+    with ProcessPoolExecutor(a.workers) as ex:
+        runs = list(ex.map(_drift, [(name, site, a) for name in a.worlds]))
+    return {"drift_from": a.drift_from, "calibration": calibration, "stream": a.stream, "first_case": a.first_case,
+            "drift_episodes": a.drift_episodes, "worlds": dict(zip(a.worlds, runs))}
+
+
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--mode", choices=MODES, required=True)
@@ -170,6 +216,8 @@ def main() -> int:
                    help="site: first validation case of the calibration (not in the grid's cases)")
     p.add_argument("--calibration-cap", type=int, default=400, help="site: most calibration episodes")
     p.add_argument("--calibrations", type=int, default=10, help="calibrate: calibrations per world")
+    p.add_argument("--drift-from", type=world, default="evac_c1.0", help="drift: the world calibrated in")
+    p.add_argument("--drift-episodes", type=int, default=100, help="drift: episodes per world after the change")
     p.add_argument("--json", type=Path, required=True)
     a = p.parse_args()
     if a.answers < 1:
@@ -186,6 +234,13 @@ def main() -> int:
               "probe": "scripts/probe_handover.py", "mode": a.mode, "answers": a.answers, "trust": TRUST,
               "refute": REFUTE, "unguarded": a.unguarded, "stall_window": DEPLOYED_WINDOW,
               "goal_tiebreak": DEPLOYED_TIEBREAK}
+    if a.mode == "drift":
+        result.update(site_trust=a.site_trust, site_window=a.site_window, **drift(a))
+        for name, w in result["worlds"].items():
+            print(name, {k: w[k] for k in ("first_not_trusted", "first_distrusted", "final_verdict",
+                                           "trusted_episodes", "trusted_collisions", "success", "collision",
+                                           "timeout")}, flush=True)
+        return write(result, a.json, t0)
     if a.mode == "calibrate":
         result.update(site_trust=a.site_trust, site_window=a.site_window, calibration_cap=a.calibration_cap,
                       worlds={})
