@@ -36,6 +36,14 @@ def test_bench_planner_quick_times_both_settings(tmp_path):
         assert 0 < outcomes[mode]["p50_ms"] <= outcomes[mode]["p99_ms"] <= outcomes[mode]["max_ms"]
     assert abs(outcomes["p50_ratio"] - outcomes["on"]["p50_ms"] / outcomes["off"]["p50_ms"]) < 1e-9
     assert "beep_outcomes off / on" in proc.stdout
+    site = json.loads(out.read_text())["decide_site"]
+    assert site["decisions_per_run"] == 12 and site["trusting_model"] == "l2b_sarl_beta0.2_paperworld.pt"
+    for mode in ("alone", "unknown", "trusted", "distrusted"):
+        assert 0 < site[mode]["p50_ms"] <= site[mode]["p99_ms"] <= site[mode]["max_ms"]
+        assert len(site["runs"][mode]) == 1
+        if mode != "alone":
+            assert abs(site[mode]["p50_ratio"] - site[mode]["p50_ms"] / site["alone"]["p50_ms"]) < 1e-9
+    assert "site distrusted" in proc.stdout
     from l2b_nav.learn.planner import bundled_model_path
     from l2b_nav.provenance import file_sha256
 

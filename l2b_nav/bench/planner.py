@@ -23,6 +23,11 @@ And it times ``decide`` along the same episodes back to back with ``beep_outcome
 that scores a beep reaching unverified pedestrians by both outcomes, ``Planner._outcome_states``), the two
 alternating run by run on the same states, whatever the model was trained with: the ratio is what scoring both
 outcomes costs the ROS node per decision. ``--model FILE`` measures another L2B-SARL model than the bundled one.
+
+Last, the policy node's ``site_memory`` (``learn.site``): ``decide`` along the same states by the model alone and
+by a ``Handover`` of the model and the beep-trusting paper-world model whose (frozen) site memory is unknown
+(the model probes and may hand over), trusted (the trusting model from the first step) or distrusted (the model
+alone behind the handover). The four alternate run by run; the ratios are p50 against the model alone.
 """
 from __future__ import annotations
 
@@ -167,6 +172,36 @@ def run_outcomes(planner, repeats: int, states: list[tuple]) -> dict:
     return out
 
 
+SITE_MODES = ("alone", "unknown", "trusted", "distrusted")
+
+
+def run_site(path: Path, repeats: int, states: list[tuple]) -> dict:
+    """``decide`` back to back on ``states`` by the model alone and behind a site-memory ``Handover`` in each
+    verdict (module docstring): p50 / p99 ms, medians over runs, and each p50 against the model alone's."""
+    from l2b_nav.learn.handover import TRUSTING_MODEL, Handover, model_file
+    from l2b_nav.learn.planner import load_planner
+    from l2b_nav.learn.site import SiteMemory
+
+    robots = {"alone": load_planner("l2b_sarl", model_path=path)}
+    for verdict, seen in (("unknown", []), ("trusted", [1.0] * 100), ("distrusted", [0.0] * 10)):
+        site = SiteMemory()
+        site.remember(seen)
+        site.frozen = True  # each run's reset leaves the verdict as it is
+        robots[verdict] = Handover(load_planner("l2b_sarl", model_path=path),
+                                   load_planner(None, None, model_file(TRUSTING_MODEL)), site=site)
+        assert robots[verdict].verdict == verdict
+    runs = {mode: [] for mode in SITE_MODES}
+    for i in range(repeats):
+        for mode in SITE_MODES[i % len(SITE_MODES):] + SITE_MODES[:i % len(SITE_MODES)]:
+            runs[mode].append(_p50_p99(_decide_latencies_ms(robots[mode], states, 0.0)))
+    out = _medians(runs)
+    for mode in SITE_MODES[1:]:
+        out[mode]["p50_ratio"] = statistics.median(b["p50_ms"] / a["p50_ms"]
+                                                   for a, b in zip(runs["alone"], runs[mode]))
+    out.update(humans=IDLE_HUMANS, decisions_per_run=len(states), trusting_model=TRUSTING_MODEL, runs=runs)
+    return out
+
+
 def run(repeats: int = 5, quick: bool = False, model=None) -> dict:
     """Median microseconds per ``scores`` call, bound off and on; prints a table, returns the figures."""
     import torch
@@ -205,6 +240,7 @@ def run(repeats: int = 5, quick: bool = False, model=None) -> dict:
     states = _episode_states(planner, IDLE_HUMANS, 12 if quick else 80)
     idle = run_idle(planner, repeats, states)
     outcomes = run_outcomes(planner, repeats, states)
+    site = run_site(path, repeats, states)
     print(f"Planner.scores, 17 actions, {calls} calls per run, median of {repeats} runs (one thread)")
     print("(clip only: the bound and the clip alone, which is all that 'on' adds)")
     print(f"{'case':>8} {'bound off us':>13} {'bound on us':>12} {'on/off':>7} {'clip only us':>13}")
@@ -227,9 +263,16 @@ def run(repeats: int = 5, quick: bool = False, model=None) -> dict:
     for mode in ("off", "on"):
         r = outcomes[mode]
         print(f"{'beep_outcomes ' + mode:>24} {r['p50_ms']:>7.2f} {r['p99_ms']:>7.2f} {r['max_ms']:>7.2f}")
+    print(f"decide along the same episodes: the model alone, and behind a site_memory Handover by the site's verdict, "
+          f"median of {repeats} runs")
+    print(f"{'mode':>24} {'p50 ms':>7} {'p99 ms':>7} {'max ms':>7} {'p50 / alone':>12}")
+    for mode in SITE_MODES:
+        r = site[mode]
+        ratio = f"{r['p50_ratio']:>12.3f}" if "p50_ratio" in r else f"{'':>12}"
+        print(f"{'site ' + mode:>24} {r['p50_ms']:>7.2f} {r['p99_ms']:>7.2f} {r['max_ms']:>7.2f} {ratio}")
     return {"scores_us": {k: {kk: round(vv, 3) for kk, vv in r.items()} for k, r in rows.items()},
             "decide_us": {k: {kk: round(vv, 3) for kk, vv in r.items()} for k, r in decide.items()},
-            "decide_idle": idle, "decide_outcomes": outcomes,
+            "decide_idle": idle, "decide_outcomes": outcomes, "decide_site": site,
             "calls_per_run": calls, "repeats": repeats, "quick": quick, "threads": 1,
             "model": what, "model_sha256": file_sha256(path),
             "commit": git_commit(),
