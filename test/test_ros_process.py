@@ -116,6 +116,22 @@ def test_launcher_passes_the_freezing_robot_guard(tmp_path):
     assert (e["steps"], e["beeps"], e["cmd_timeouts"]) == (m.steps, m.beeps, 0)
 
 
+def test_launcher_site_memory_judges_the_crowd_and_keeps_its_file(tmp_path):
+    """demo --site-memory --compliance 0: the policy node remembers that nobody obeys beeps, the demo prints the
+    site's last verdict and the file keeps it."""
+    out_json, site_file = tmp_path / "demo.json", tmp_path / "site.json"
+    proc = subprocess.run([sys.executable, "-m", "l2b_nav", "demo", "--humans", "10", "--episodes", "3",
+                           "--compliance", "0.0", "--site-memory", "--site-memory-file", str(site_file),
+                           "--json", str(out_json), "--log-dir", str(tmp_path / "logs"), "--timeout", "180"],
+                          capture_output=True, text=True, env=env_with_repo(), cwd=REPO, timeout=240)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert "compliance=0.0 site_memory" in proc.stdout and "\nsite: distrusted (0 of " in proc.stdout
+    data = json.loads(out_json.read_text())
+    assert data["world"] == {"compliance": 0.0} and data["site"].startswith("site: distrusted")
+    saved = json.loads(site_file.read_text())
+    assert saved["verdict"] == "distrusted" and saved["responsive"] == 0 and saved["episodes"] >= 2
+
+
 def test_launcher_bad_argument_is_one_line(model):
     proc = subprocess.run([sys.executable, "-m", "l2b_nav", "demo", "--humans", "60", "--model", str(model)],
                           capture_output=True, text=True, env=env_with_repo(), cwd=REPO, timeout=120)
@@ -126,6 +142,12 @@ def test_launcher_bad_argument_is_one_line(model):
     proc = subprocess.run([sys.executable, "-m", "l2b_nav", "demo", "--goal-tiebreak", "2", "--model", str(model)],
                           capture_output=True, text=True, env=env_with_repo(), cwd=REPO, timeout=120)
     assert proc.returncode == 2 and "--goal-tiebreak=2.0 is invalid" in proc.stderr and "Traceback" not in proc.stderr
+    for argv, message in ((["--site-memory-file", "s.json"], "--site-memory-file=s.json is invalid without"),
+                          (["--site-memory", "--policy", "sarl"], "--site-memory is invalid with --policy=sarl"),
+                          (["--compliance", "1.5"], "--compliance=1.5 is invalid")):
+        proc = subprocess.run([sys.executable, "-m", "l2b_nav", "demo", *argv, "--model", str(model)],
+                              capture_output=True, text=True, env=env_with_repo(), cwd=REPO, timeout=120)
+        assert proc.returncode == 2 and message in proc.stderr and "Traceback" not in proc.stderr, proc.stderr
 
 
 def test_launcher_exits_non_zero_when_a_child_dies(tmp_path, model):

@@ -42,6 +42,15 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--goal-tiebreak", type=float, default=DEPLOYED_TIEBREAK, metavar="M",
                    help=f"the policy node's goal tie-break goal_tiebreak, a value margin, 0 = off (default "
                         f"{DEPLOYED_TIEBREAK:g}, the node's own; eval's default is 0)")
+    p.add_argument("--compliance", type=float, default=None, metavar="C",
+                   help="crowd_sim: each pedestrian obeys beeps with this probability (default: the model's world)")
+    p.add_argument("--reaction", choices=("evac", "steer", "gaussian"), default=None,
+                   help="crowd_sim: how a beeped pedestrian reacts (default: the model's world)")
+    p.add_argument("--site-memory", action="store_true",
+                   help="the policy node's site_memory: remember over the episodes whether this crowd obeys beeps "
+                        "(l2b_nav.learn.site); the site's last verdict is printed at the end")
+    p.add_argument("--site-memory-file", type=Path, default=None, metavar="FILE",
+                   help="with --site-memory: keep the site's memory in this JSON file across runs")
     p.add_argument("--plots", type=Path, default=None, help="write one trajectory figure per episode here")
     p.add_argument("--json", type=Path, default=None, help="write episode records and the summary here")
     p.add_argument("--log-dir", type=Path, default=None, help="children's logs (default: a temporary folder)")
@@ -66,6 +75,14 @@ def _check(args) -> None:
         raise ValueError(f"--threads={args.threads} is invalid: expected an integer >= 1")
     check_window(args.stall_window, "--stall-window")
     check_tiebreak(args.goal_tiebreak, "--goal-tiebreak")
+    if args.site_memory_file is not None and not args.site_memory:
+        raise ValueError(f"--site-memory-file={args.site_memory_file} is invalid without --site-memory: add "
+                         "--site-memory, or drop the file")
+    if args.site_memory and args.policy != "l2b_sarl":
+        raise ValueError(f"--site-memory is invalid with --policy={args.policy}: it needs an L2B-SARL model "
+                         "(--policy l2b_sarl)")
+    if args.compliance is not None and not 0.0 <= args.compliance <= 1.0:
+        raise ValueError(f"--compliance={args.compliance} is invalid: expected a probability in [0, 1]")
 
 
 def model_env(policy: str, beta: float, model: Path | None):
@@ -78,9 +95,10 @@ def model_env(policy: str, beta: float, model: Path | None):
 
 
 def crowd_sim_params(env_cfg, humans: int, mode: str, rtf: float, episodes: int, first_case: int,
-                     cmd_timeout: float, plots: Path | None) -> dict:
-    """The ``crowd_sim: ros__parameters:`` mapping: the model's environment at density ``humans``."""
-    values = env_cfg.replace(num_humans=humans).to_dict()
+                     cmd_timeout: float, plots: Path | None, world: dict | None = None) -> dict:
+    """The ``crowd_sim: ros__parameters:`` mapping: the model's environment at density ``humans``, with the
+    world-only changes of ``world`` (``compliance``, ``reaction``)."""
+    values = env_cfg.replace(num_humans=humans, **(world or {})).to_dict()
     values.update(mode=mode, real_time_factor=float(rtf), episodes=int(episodes), first_case=int(first_case),
                   cmd_timeout=float(cmd_timeout), plots_dir=str(plots.resolve()) if plots else "")
     return {"crowd_sim": {"ros__parameters": values}}
@@ -198,8 +216,14 @@ def run(args) -> int:
     log_dir = args.log_dir or Path(tempfile.mkdtemp(prefix="l2b_demo_"))
     log_dir.mkdir(parents=True, exist_ok=True)
     params = log_dir / "crowd_sim_params.yaml"
+    world = {k: v for k, v in (("compliance", args.compliance), ("reaction", args.reaction)) if v is not None}
     params.write_text(yaml.safe_dump(crowd_sim_params(env_cfg, args.humans, args.mode, args.rtf, args.episodes,
-                                                      args.first_case, args.cmd_timeout, args.plots)))
+                                                      args.first_case, args.cmd_timeout, args.plots, world)))
+    site_args = []
+    if args.site_memory:
+        site_args = ["-p", "site_memory:=true"]
+        if args.site_memory_file is not None:
+            site_args += ["-p", f"site_memory_file:={args.site_memory_file.resolve()}"]
     if args.timeout is not None:
         limit = args.timeout
     elif args.mode == "lockstep":
@@ -226,15 +250,16 @@ def run(args) -> int:
     t0 = time.monotonic()
     printed = 0
     print(f"demo: {args.policy} beta={args.beta:g} N={args.humans} {args.episodes} episode(s) {args.mode}"
-          + (f" rtf={args.rtf:g}" if args.mode == "realtime" else "") + f"; model {model_path}; logs {log_dir}",
-          flush=True)
+          + (f" rtf={args.rtf:g}" if args.mode == "realtime" else "")
+          + "".join(f" {k}={v}" for k, v in world.items()) + (" site_memory" if args.site_memory else "")
+          + f"; model {model_path}; logs {log_dir}", flush=True)
     try:
         children.append(Child("crowd_sim", node_argv("l2b_nav.ros.crowd_sim_node", ["--params-file", str(params)]),
                               log_dir, args.verbose))
         children.append(Child("policy", node_argv("l2b_nav.ros.policy_node", [
             "-p", f"policy:={args.policy}", "-p", f"beta:={float(args.beta)!r}", "-p", f"model_path:={model_path}",
             "-p", f"num_threads:={args.threads}", "-p", f"stall_window:={float(args.stall_window)!r}",
-            "-p", f"goal_tiebreak:={float(args.goal_tiebreak)!r}",
+            "-p", f"goal_tiebreak:={float(args.goal_tiebreak)!r}", *site_args,
             "-p", "use_sim_time:=true"]), log_dir, args.verbose))
         while len(records) < args.episodes:
             executor.spin_once(timeout_sec=0.1)
@@ -283,14 +308,31 @@ def run(args) -> int:
     if summary.get("episodes"):
         print(f"{summary['sim_time']:.1f} simulated s in {wall:.1f} wall s "
               f"({summary['sim_time'] / wall:.1f}x, start-up included)")
+    site = last_site_line(children) if args.site_memory and not args.verbose else None  # verbose: no log file
+    if site:
+        print(site)
     if args.json is not None:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps({"policy": args.policy, "beta": args.beta, "humans": args.humans,
                                          "mode": args.mode, "model": str(model_path), "episodes": records,
-                                         "summary": summary, "child_exit_codes": codes}, indent=2) + "\n")
+                                         "summary": summary, "child_exit_codes": codes, "world": world,
+                                         "site_memory": args.site_memory, "site": site}, indent=2) + "\n")
     if args.plots is not None and summary.get("episodes"):
         print(f"trajectory figures in {args.plots}")
     return rc
+
+
+def last_site_line(children: list[Child]) -> str | None:
+    """The policy node's last ``site: <verdict> (...)`` log line (``site_memory``), from its log file."""
+    policy = next((c for c in children if c.name == "policy"), None)
+    if policy is None:
+        return None
+    try:
+        lines = policy.log_path.read_text(errors="replace").splitlines()
+    except OSError:
+        return None
+    found = [line[line.index("site: "):] for line in lines if "]: site: " in line]
+    return found[-1] if found else None
 
 
 def main(args: argparse.Namespace) -> int:
