@@ -48,6 +48,7 @@ from l2b_nav.eval.cli import provenance  # noqa: E402
 from l2b_nav.eval.metrics import summarize  # noqa: E402
 from l2b_nav.eval.robustness import BAR_WORLDS, WORLDS  # noqa: E402
 from l2b_nav.eval.runner import episode_env, run_case, run_cases  # noqa: E402
+from l2b_nav.eval.site import calibrate as calibrate_site  # noqa: E402
 from l2b_nav.learn.handover import REFUTE, TRUST, Handover  # noqa: E402
 from l2b_nav.learn.planner import MODELS_DIR, bundled_model_path, load_planner  # noqa: E402
 from l2b_nav.learn.progress import DEPLOYED_TIEBREAK, DEPLOYED_WINDOW  # noqa: E402
@@ -111,25 +112,11 @@ def world(name: str) -> str:
 
 
 def calibrate(world_set: dict, a: argparse.Namespace, first_case: int | None = None) -> tuple[SiteMemory, dict]:
-    """The site's memory after the calibration episodes (frozen), and what they cost."""
-    import torch
-
+    """The site's memory after the calibration episodes (``eval.site.calibrate``, frozen), and what they cost."""
     first_case = a.calibration_first_case if first_case is None else first_case
-
-    torch.set_num_threads(1)  # one robot, one episode at a time (as eval.runner's workers)
     site = SiteMemory(a.site_trust, a.site_window)
     robot = Probe(world_set, "site", a.answers, a.trusting, a.unguarded, site)
-    outcomes = []
-    while site.verdict() == "unknown" and len(outcomes) < a.calibration_cap:
-        k = len(outcomes)
-        n = a.humans[k % len(a.humans)]
-        world = run_case(robot, episode_env(robot, n), first_case + k, "val")
-        robot.reset()  # the episode's pedestrians join the site's memory
-        outcomes.append(world.metrics.outcome)
-    site.frozen = True
-    cost = {"calibration_episodes": len(outcomes), "calibration_first_case": first_case,
-            **{f"calibration_{o}": outcomes.count(o) for o in ("success", "collision", "timeout")}}
-    return site, {**site.summary(), **cost}
+    return site, calibrate_site(robot, site, a.humans, first_case, a.calibration_cap)
 
 
 def _calibration(job: tuple) -> dict:

@@ -154,3 +154,43 @@ def test_beep_override_tells_the_tracker_the_beep_actually_sent():
     assert world.metrics.beeps == 0
     g, observed = planner._tracker.gains(np.arange(10))
     assert not observed.any() and (g == planner.compliance_prior).all()  # no beep was sent: nobody was scored
+
+
+def test_site_memory_grid_calibrates_on_validation_then_a_distrusted_site_is_the_robust_model(tmp_path):
+    """robustness --site-memory (eval.site): each world's calibration on validation cases gives the verdict the
+    grid keeps; where nobody reacts the site is distrusted and every row equals the model's own grid."""
+    from l2b_nav.learn.planner import MODELS_DIR
+
+    common = ["--policy", "l2b_sarl", "--worlds", "nobody_c0.0", "--humans", "10", "20", "--cases", "3",
+              "--stall-window", "2", "--goal-tiebreak", "0.01", "--workers", "1"]
+    site_json, plain_json = tmp_path / "site.json", tmp_path / "plain.json"
+    assert main(["robustness", *common, "--site-memory", "--calibration-cap", "30", "--json", str(site_json)]) == 0
+    assert main(["robustness", *common, "--json", str(plain_json)]) == 0
+    site, plain = json.loads(site_json.read_text()), json.loads(plain_json.read_text())
+    w = site["worlds"]["nobody_c0.0"]
+    assert w["site"]["verdict"] == "distrusted" and w["site"]["responsive"] == 0 and w["site"]["observed"] >= 1
+    assert 1 <= w["site"]["calibration_episodes"] <= 30 and w["site"]["calibration_first_case"] == 3000
+    settings = site["site_memory"]
+    assert settings["trusting_model_sha256"] == sha(MODELS_DIR / "l2b_sarl_beta0.2_paperworld.pt")
+    assert (settings["site_trust"], settings["site_window"]) == (0.95, 250)
+    for n in ("10", "20"):
+        mine, theirs = w[n], plain["worlds"]["nobody_c0.0"][n]
+        assert {k: mine[k] for k in theirs} == theirs  # distrusted: the robust model alone, decision for decision
+
+
+def test_site_memory_bad_combinations_are_one_line(capsys):
+    assert main(["robustness", "--policy", "l2b_sarl", "--site-trust", "0.9", "--cases", "1"]) == 2
+    assert "--site-trust is invalid without --site-memory" in capsys.readouterr().err
+    assert main(["robustness", "--policy", "sarl", "--site-memory", "--cases", "1"]) == 2
+    assert "--site-memory is invalid with this model" in capsys.readouterr().err
+    assert main(["robustness", "--policy", "l2b_sarl", "--site-memory", "--compliance-prior", "0.5", "--cases",
+                 "1"]) == 2
+    assert "--compliance-prior=0.5 and --site-memory cannot be combined" in capsys.readouterr().err
+    assert main(["robustness", "--policy", "l2b_sarl", "--site-memory", "--site-trust", "1.0", "--cases", "1"]) == 2
+    assert "site_trust=1.0 is invalid" in capsys.readouterr().err
+    assert main(["robustness", "--policy", "l2b_sarl", "--site-memory", "--stream", "val", "--first-case", "3100",
+                 "--cases", "5"]) == 2
+    assert "--calibration-first-case=3000 is invalid" in capsys.readouterr().err
+    assert main(["robustness", "--policy", "l2b_sarl", "--site-memory", "--trusting-model", "nope.pt",
+                 "--cases", "1"]) == 2
+    assert "--trusting-model=nope.pt is invalid" in capsys.readouterr().err

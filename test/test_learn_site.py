@@ -4,7 +4,7 @@ import pytest
 
 from l2b_nav.learn.handover import REFUTE, Handover
 from l2b_nav.learn.planner import MODELS_DIR, load_planner
-from l2b_nav.learn.site import SITE_TRUST, SiteMemory, check_site
+from l2b_nav.learn.site import SITE_TRUST, SiteMemory, check_site, site_handover
 from l2b_nav.sim.config import EnvConfig
 from l2b_nav.sim.scenario import case_rng, circle_crossing
 from l2b_nav.sim.world import World
@@ -48,7 +48,7 @@ def test_bad_site_settings_give_one_line_errors(trust, window):
 def _robot(site: SiteMemory) -> Handover:
     robust = load_planner("l2b_sarl", 0.2, stall_window=2.0, goal_tiebreak=0.01)
     trusting = load_planner(None, None, MODELS_DIR / "l2b_sarl_beta0.2_paperworld.pt")
-    return Handover(robust, trusting, answers=2, site=site)
+    return site_handover(robust, trusting, site)
 
 
 def _episode(robot: Handover, case: int, **env) -> list[str]:

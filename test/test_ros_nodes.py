@@ -902,6 +902,7 @@ def test_site_memory_starts_a_trusted_site_with_the_trusting_model_and_survives_
         ex.add_node(node)
         h = node.planner
         assert isinstance(h, Handover) and h.verdict == "unknown" and h.state == "judging"
+        assert not h.probe and h.answers == 2  # learn.site.site_handover: the robot docs/results.md §AB measured
         assert h.site.episodes == 0  # the warm-up decisions are no goal of the site
         assert h.robust.meta["beta"] == 0.2 and h.meta["handover_to"]["beta"] == 0.2 and h.trusting is not h.robust
         assert h.robust.stall_window == 3.0 and h.robust.guard is h.trusting.guard

@@ -25,9 +25,10 @@ alternating run by run on the same states, whatever the model was trained with: 
 outcomes costs the ROS node per decision. ``--model FILE`` measures another L2B-SARL model than the bundled one.
 
 Last, the policy node's ``site_memory`` (``learn.site``): ``decide`` along the same states by the model alone and
-by a ``Handover`` of the model and the beep-trusting paper-world model whose (frozen) site memory is unknown
-(the model probes and may hand over), trusted (the trusting model from the first step) or distrusted (the model
-alone behind the handover). The four alternate run by run; the ratios are p50 against the model alone.
+by the ``learn.site.site_handover`` of the model and the beep-trusting paper-world model whose (frozen) site
+memory is unknown (the model decides and may hand over), trusted (the trusting model from the first step) or
+distrusted (the model alone behind the handover). The four alternate run by run; the ratios are p50 against the
+model alone.
 """
 from __future__ import annotations
 
@@ -178,17 +179,17 @@ SITE_MODES = ("alone", "unknown", "trusted", "distrusted")
 def run_site(path: Path, repeats: int, states: list[tuple]) -> dict:
     """``decide`` back to back on ``states`` by the model alone and behind a site-memory ``Handover`` in each
     verdict (module docstring): p50 / p99 ms, medians over runs, and each p50 against the model alone's."""
-    from l2b_nav.learn.handover import TRUSTING_MODEL, Handover, model_file
+    from l2b_nav.learn.handover import TRUSTING_MODEL, model_file
     from l2b_nav.learn.planner import load_planner
-    from l2b_nav.learn.site import SiteMemory
+    from l2b_nav.learn.site import SiteMemory, site_handover
 
     robots = {"alone": load_planner("l2b_sarl", model_path=path)}
     for verdict, seen in (("unknown", []), ("trusted", [1.0] * 100), ("distrusted", [0.0] * 10)):
         site = SiteMemory()
         site.remember(seen)
         site.frozen = True  # each run's reset leaves the verdict as it is
-        robots[verdict] = Handover(load_planner("l2b_sarl", model_path=path),
-                                   load_planner(None, None, model_file(TRUSTING_MODEL)), site=site)
+        robots[verdict] = site_handover(load_planner("l2b_sarl", model_path=path),
+                                        load_planner(None, None, model_file(TRUSTING_MODEL)), site)
         assert robots[verdict].verdict == verdict
     runs = {mode: [] for mode in SITE_MODES}
     for i in range(repeats):

@@ -62,6 +62,20 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     add_decision_guards(p)
     p.add_argument("--beep-override", choices=("never", "front"), default=None,
                    help="ablation: suppress every beep, or beep whenever someone is in the front half-disc")
+    p.add_argument("--site-memory", action="store_true",
+                   help="a robot that has worked at the site (eval.site, docs/results.md §AB): the model and "
+                        "--trusting-model behind one handover with a site memory, calibrated on validation episodes "
+                        "of each world until the site is trusted or distrusted, then the grid with that verdict")
+    p.add_argument("--trusting-model", default=None, metavar="FILE",
+                   help="--site-memory: the beep-trusting model, a file or the name of a bundled one "
+                        "(default: l2b_sarl_beta0.2_paperworld.pt)")
+    p.add_argument("--site-trust", type=float, default=None, help="--site-memory: learn.site trust (default 0.95)")
+    p.add_argument("--site-window", type=int, default=None,
+                   help="--site-memory: observed pedestrians remembered (default 250)")
+    p.add_argument("--calibration-first-case", type=int, default=None,
+                   help="--site-memory: first validation case of each calibration (default 3000)")
+    p.add_argument("--calibration-cap", type=int, default=None,
+                   help="--site-memory: most calibration episodes per world (default 400)")
     p.add_argument("--workers", type=int, default=None, help="processes (default: all cores)")
     p.add_argument("--json", type=Path, default=None, help="write the grid here")
 
@@ -98,19 +112,23 @@ def main(args: argparse.Namespace) -> int:
     base = _load_trained(args.policy, args.beta, args.model, args.beep_override, None, False, None,
                          args.response_tracking, args.compliance_prior, args.response_pooling, args.stall_window,
                          args.goal_tiebreak)
+    site_settings = check_site_args(args, base)
     beeps = base.env_cfg.beep and args.beep_override != "never"
     out = {"policy": args.policy, "beta": base.env_cfg.beta if args.policy == "l2b_sarl" else None,
            "model": str(model), **provenance(str(model)), "stream": args.stream, "first_case": args.first_case,
            "cases": args.cases, "beep_override": args.beep_override,
            "response_tracking": bool(getattr(base, "response_tracking", False)),
            "compliance_prior": getattr(base, "compliance_prior", None),
-           "response_pooling": getattr(base, "response_pooling", None), **decision_guards_of(base), "worlds": {}}
+           "response_pooling": getattr(base, "response_pooling", None), **decision_guards_of(base),
+           **({"site_memory": site_settings} if site_settings else {}), "worlds": {}}
     done: dict[tuple, dict] = {}
     for name in names:
         env_set = {**WORLDS[name][0], **extra}
         key = world_key(env_set, beeps)
         t1 = time.time()
-        if key in done:  # same world for this policy (it never beeps): same episodes
+        if site_settings:
+            table, note = site_grid(args, model, env_set, site_settings), None
+        elif key in done:  # same world for this policy (it never beeps): same episodes
             table = density_rows(done[key])
             note = f"same episodes as {done[key]['name']} (the policy never beeps)"
         else:
@@ -130,6 +148,60 @@ def main(args: argparse.Namespace) -> int:
         args.json.write_text(json.dumps(out, indent=2) + "\n")
         print(f"wrote {args.json}")
     return 0
+
+
+SITE_ONLY = ("trusting_model", "site_trust", "site_window", "calibration_first_case", "calibration_cap")
+
+
+def check_site_args(args: argparse.Namespace, base) -> dict | None:
+    """``--site-memory``'s settings (None without it); one-line errors for what it cannot be combined with."""
+    from ..learn.handover import TRUSTING_MODEL, model_file
+    from ..learn.site import SITE_TRUST, SITE_WINDOW, check_site
+    from ..provenance import file_sha256
+    from .site import CALIBRATION_CAP, CALIBRATION_FIRST_CASE, check_calibration
+
+    if not args.site_memory:
+        given = [f"--{k.replace('_', '-')}" for k in SITE_ONLY if getattr(args, k) is not None]
+        if given:
+            raise ValueError(f"{given[0]} is invalid without --site-memory: add --site-memory, or drop it")
+        return None
+    if args.policy != "l2b_sarl" or not getattr(base, "response_tracking", False):
+        raise ValueError("--site-memory is invalid with this model: it needs an L2B-SARL model with response "
+                         "tracking (e.g. --policy l2b_sarl --beta 0.2)")
+    for flag, value in (("--beep-override", args.beep_override), ("--response-tracking", args.response_tracking),
+                        ("--compliance-prior", args.compliance_prior), ("--response-pooling", args.response_pooling)):
+        if value is not None:
+            raise ValueError(f"{flag}={value} and --site-memory cannot be combined: the site's robot runs both "
+                             "models as they were trained")
+    trust, window = check_site(SITE_TRUST if args.site_trust is None else args.site_trust,
+                               SITE_WINDOW if args.site_window is None else args.site_window)
+    first = CALIBRATION_FIRST_CASE if args.calibration_first_case is None else args.calibration_first_case
+    cap = CALIBRATION_CAP if args.calibration_cap is None else args.calibration_cap
+    if cap < 1:
+        raise ValueError(f"--calibration-cap={cap} is invalid: expected an integer >= 1")
+    check_calibration(args.stream, args.first_case, args.cases, first, cap)
+    trusting = model_file(args.trusting_model or TRUSTING_MODEL)
+    if not trusting.is_file():
+        raise ValueError(f"--trusting-model={args.trusting_model or TRUSTING_MODEL} is invalid: no such file "
+                         f"({trusting}); give a model file or the name of one in l2b_nav/models")
+    return {"trusting_model": str(trusting), "trusting_model_sha256": file_sha256(trusting), "site_trust": trust,
+            "site_window": window, "calibration_first_case": first, "calibration_cap": cap}
+
+
+def site_grid(args: argparse.Namespace, model: Path, env_set: dict, settings: dict) -> dict:
+    """One world of ``--site-memory``: the calibration (printed), then the grid with the frozen verdict."""
+    from ..learn.site import SiteMemory
+    from .site import calibrate, site_robot
+
+    site = SiteMemory(settings["site_trust"], settings["site_window"])
+    loader_args = (args.policy, args.beta, model, settings["trusting_model"], site, env_set, args.stall_window,
+                   args.goal_tiebreak)
+    info = calibrate(site_robot(*loader_args), site, args.humans, settings["calibration_first_case"],
+                     settings["calibration_cap"])
+    print(f"site {info['verdict']} after {info['calibration_episodes']} calibration episodes ({info['responsive']} "
+          f"of {info['observed']} observed pedestrians responsive)", flush=True)
+    table = evaluate(site_robot, loader_args, args.humans, args.cases, args.first_case, args.workers, args.stream)
+    return {**table, "site": info}
 
 
 def format_grid(grid: dict, header: bool = True) -> str:

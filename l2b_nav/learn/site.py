@@ -9,7 +9,9 @@ least ``handover.REFUTE``. The site is
 - **trusted** once the 95 % Wilson lower bound of the responsive share is at least ``trust``: with 0.95 about
   75 responsive pedestrians in a row, the robot then starts every episode with the beep-trusting planner;
 - **distrusted** once the upper bound is below ``trust``: the robust planner alone, no probing beeps;
-- **unknown** otherwise: the robust planner probes and may hand over within the episode (``Handover``).
+- **unknown** otherwise: the robust planner decides and hands over to the (guarded) trusting one within the
+  episode once two pedestrians were seen to respond (``Handover``), without probing beeps: the robot beeps only
+  where the robust planner would (:func:`site_handover`, the robot docs/results.md §AB measured).
 
 The robot keeps scoring the responses to its beeps in every state, so a site that changes changes its verdict
 (a window of 250 pedestrians forgets the oldest). :meth:`SiteMemory.save` and :meth:`SiteMemory.load` keep the
@@ -25,7 +27,7 @@ from collections.abc import Iterable
 from pathlib import Path
 
 from ..eval.metrics import wilson
-from .handover import REFUTE
+from .handover import REFUTE, Handover
 
 #: the responsive share a site must be shown to exceed (Wilson lower bound) before beeps are trusted
 SITE_TRUST = 0.95
@@ -44,6 +46,12 @@ def check_site(trust, window) -> tuple[float, int]:
         raise ValueError(f"site_window={window!r} is invalid: expected an integer >= 1 (pedestrians remembered, "
                          f"e.g. {SITE_WINDOW})")
     return float(trust), window
+
+
+def site_handover(robust, trusting, site: SiteMemory) -> Handover:
+    """The robot of a site memory (the policy node's ``site_memory``, ``robustness --site-memory``): the robust and
+    the trusting planner behind one ``Handover`` with the site's memory, 2 answers, no probing beeps."""
+    return Handover(robust, trusting, probe=False, site=site)
 
 
 class SiteMemory:

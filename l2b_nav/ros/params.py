@@ -177,8 +177,9 @@ POLICY_SPECS: dict[str, Spec] = {
                                  "margin chosen in docs/results.md §W", 0.0, 1.0),
     "site_memory": Spec(bool, "remember over the goals whether this site's crowd obeys beeps (l2b_nav.learn.site): "
                               "a trusted site starts each goal with the beep-trusting model (trusting_model_path), "
-                              "a distrusted one with the loaded model alone, an unknown one probes with beeps and may "
-                              "hand over within the goal (l2b_nav.learn.handover); false = the loaded model alone; "
+                              "a distrusted one with the loaded model alone, an unknown one hands over within the goal "
+                              "once two pedestrians were seen to respond (l2b_nav.learn.handover, no probing beeps); "
+                              "false = the loaded model alone; "
                               "L2B-SARL only; set at start"),
     "trusting_model_path": Spec(str, "site_memory: the beep-trusting model (a file, or the name of a bundled file); "
                                      "empty = l2b_sarl_beta0.2_paperworld.pt; set at start"),

@@ -173,9 +173,9 @@ class PolicyNode(Node):
 
     def _site_robot(self, robust, p: dict):
         """The loaded model behind a handover with the site's memory (``site_memory``)."""
-        from l2b_nav.learn.handover import TRUSTING_MODEL, Handover, model_file
+        from l2b_nav.learn.handover import TRUSTING_MODEL, model_file
         from l2b_nav.learn.planner import load_planner
-        from l2b_nav.learn.site import SiteMemory
+        from l2b_nav.learn.site import SiteMemory, site_handover
 
         if not (robust.env_cfg.beep and robust.response_tracking):
             raise ParameterError(f"parameter site_memory=True is invalid with policy={p['policy']!r} "
@@ -186,7 +186,7 @@ class PolicyNode(Node):
         if self._site is None:
             self._site = self._open_site(p, SiteMemory)
         try:
-            return Handover(robust, trusting, site=self._site)
+            return site_handover(robust, trusting, self._site)
         except ValueError as exc:
             raise ParameterError(f"parameter trusting_model_path={p['trusting_model_path']!r} is invalid: "
                                  f"{exc}") from None
