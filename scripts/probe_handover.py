@@ -12,12 +12,14 @@ The robust default (β = 0.2, trained over the four worlds) and a trusting model
   a pedestrian's mean observed response is below ``handover.REFUTE``.
 - ``optimistic``: the trusting model from the first step, handing back as ``probe`` does.
 - ``site``: a robot that has worked at the site (``learn.site.SiteMemory``). First a *calibration*: episodes of
-  the validation stream from ``--calibration-first-case`` (the densities in turn) with ``probe``'s handover, each
+  the validation stream from ``--calibration-first-case`` (the densities in turn) with ``probe``'s handover but no
+  probing beeps (``learn.site.site_handover``, what the policy node runs; ``eval.site.calibrate``), each
   episode's observed pedestrians joining the site's memory, until the site is trusted or distrusted (at most
   ``--calibration-cap`` episodes). Then the grid with that verdict kept: a trusted site starts every episode with
   the trusting model as trained (handing back as ``probe`` does), a distrusted one with the robust model alone.
 - ``calibrate``: ``site``'s calibration alone, ``--calibrations`` times per world (each from its own validation
   cases, ``--calibration-cap`` apart): how many episodes a site takes to judge, and how often it judges wrongly.
+  (``python -m l2b_nav robustness --site-memory`` runs ``site``'s grid as a project command.)
 - ``drift``: a site whose crowd changes. ``site``'s calibration in ``--drift-from`` (by default the paper's world,
   where the site is trusted), then ``--drift-episodes`` episodes one after another in each of ``--worlds``, the
   memory still learning (not frozen): how many goals the old verdict survives, and what the robot hits meanwhile.
