@@ -156,19 +156,26 @@ def _drift(job: tuple) -> dict:
     for k in range(a.drift_episodes):
         n = a.humans[k % len(a.humans)]
         world = run_case(robot, episode_env(robot, n), a.first_case + k, a.stream)  # reset: the last one joins
+        m = world.metrics
         eps.append({"num_humans": n, "case": a.first_case + k, "verdict": robot.handover.verdict,
-                    "outcome": world.metrics.outcome, **robot.episode_extra()})
+                    "outcome": m.outcome, "steps": m.steps, "beeps": m.beeps, "human_overlaps": m.human_overlaps,
+                    **robot.episode_extra()})
     verdicts = [e["verdict"] for e in eps]
 
     def first(pred):
         return next((i for i, v in enumerate(verdicts) if pred(v)), None)
 
     trusted = [e for e in eps if e["verdict"] == "trusted"]
+    by_verdict = {v: [e for e in eps if e["verdict"] == v] for v in ("trusted", "unknown", "distrusted")}
+    cost = {v: {"episodes": len(es),
+                "beep_frequency": sum(e["beeps"] for e in es) / max(1, sum(e["steps"] for e in es)),
+                "human_overlaps": float(np.mean([e["human_overlaps"] for e in es])) if es else None}
+            for v, es in by_verdict.items()}  # over the densities the verdict's episodes had
     return {"env_set": WORLDS[name][0], "held_out": WORLDS[name][1], "episodes": eps,
             "first_not_trusted": first(lambda v: v != "trusted"),
             "first_distrusted": first(lambda v: v == "distrusted"),
             "final_verdict": site.verdict(), "final_site": site.summary(),
-            "trusted_episodes": len(trusted),
+            "trusted_episodes": len(trusted), "by_verdict": cost,
             "trusted_collisions": sum(e["outcome"] == "collision" for e in trusted),
             **{o: sum(e["outcome"] == o for e in eps) for o in ("success", "collision", "timeout")}}
 
