@@ -66,14 +66,15 @@ class Probe:
     planners as trained (oracle)."""
 
     def __init__(self, world_set: dict, mode: str, answers: int, trusting: Path, unguarded: bool,
-                 site: SiteMemory | None = None):
+                 site: SiteMemory | None = None, probe: bool | None = None):
         robust = load_planner("l2b_sarl", 0.2, stall_window=DEPLOYED_WINDOW, goal_tiebreak=DEPLOYED_TIEBREAK)
         trust = load_planner("l2b_sarl", None, trusting, stall_window=DEPLOYED_WINDOW,
                              goal_tiebreak=DEPLOYED_TIEBREAK)
         self.env_cfg, self.world_set, self.mode = robust.env_cfg, world_set, mode
         self.paper_world = world_set.get("reaction", "evac") == "evac" and world_set.get("compliance", 1.0) == 1.0
         self.alone = (trust if self.paper_world else robust) if mode == "oracle" else None
-        self.handover = None if mode == "oracle" else Handover(robust, trust, answers, probe=mode == "probe",
+        probe = mode == "probe" if probe is None else probe
+        self.handover = None if mode == "oracle" else Handover(robust, trust, answers, probe=probe,
                                                                guarded=not unguarded, site=site)
 
     def reset(self) -> None:
@@ -117,7 +118,7 @@ def calibrate(world_set: dict, a: argparse.Namespace, first_case: int | None = N
     """The site's memory after the calibration episodes (``eval.site.calibrate``, frozen), and what they cost."""
     first_case = a.calibration_first_case if first_case is None else first_case
     site = SiteMemory(a.site_trust, a.site_window)
-    robot = Probe(world_set, "site", a.answers, a.trusting, a.unguarded, site)
+    robot = Probe(world_set, "site", a.answers, a.trusting, a.unguarded, site, a.site_probe)
     return site, calibrate_site(robot, site, a.humans, first_case, a.calibration_cap)
 
 
@@ -139,7 +140,9 @@ def calibrations(world_set: dict, a: argparse.Namespace) -> dict:
             "episodes_max": max(r["calibration_episodes"] for r in runs),
             "calibration_episodes": sum(r["calibration_episodes"] for r in runs),
             **{f"calibration_{o}": sum(r[f"calibration_{o}"] for r in runs) for o in ("success", "collision",
-                                                                                       "timeout")}}
+                                                                                       "timeout")},
+            "calibration_beep_frequency": sum(r["calibration_beeps"] for r in runs) / max(
+                1, sum(r["calibration_steps"] for r in runs))}
 
 
 def _drift(job: tuple) -> dict:
@@ -151,7 +154,7 @@ def _drift(job: tuple) -> dict:
     name, site, a = job
     torch.set_num_threads(1)
     site = copy.deepcopy(site)
-    robot = Probe(WORLDS[name][0], "site", a.answers, a.trusting, a.unguarded, site)
+    robot = Probe(WORLDS[name][0], "site", a.answers, a.trusting, a.unguarded, site, a.site_probe)
     eps = []
     for k in range(a.drift_episodes):
         n = a.humans[k % len(a.humans)]
@@ -212,6 +215,9 @@ def main() -> int:
                    help="site: first validation case of the calibration (not in the grid's cases)")
     p.add_argument("--calibration-cap", type=int, default=400, help="site: most calibration episodes")
     p.add_argument("--calibrations", type=int, default=10, help="calibrate: calibrations per world")
+    p.add_argument("--site-probe", action="store_true",
+                   help="site, calibrate, drift (ablation): an unknown site's handover also probes with beeps, as "
+                        "--mode probe does (the policy node's site memory does not)")
     p.add_argument("--drift-from", type=world, default="evac_c1.0", help="drift: the world calibrated in")
     p.add_argument("--drift-episodes", type=int, default=100, help="drift: episodes per world after the change")
     p.add_argument("--json", type=Path, required=True)
@@ -229,7 +235,7 @@ def main() -> int:
               "handover_model": str(a.trusting), "handover_model_sha256": file_sha256(a.trusting),
               "probe": "scripts/probe_handover.py", "mode": a.mode, "answers": a.answers, "trust": TRUST,
               "refute": REFUTE, "unguarded": a.unguarded, "stall_window": DEPLOYED_WINDOW,
-              "goal_tiebreak": DEPLOYED_TIEBREAK}
+              "goal_tiebreak": DEPLOYED_TIEBREAK, "site_probe": a.site_probe}
     if a.mode == "drift":
         result.update(site_trust=a.site_trust, site_window=a.site_window, **drift(a))
         for name, w in result["worlds"].items():

@@ -45,15 +45,17 @@ def calibrate(robot, site, densities: list[int], first_case: int = CALIBRATION_F
     if cap < 1:
         raise ValueError(f"--calibration-cap={cap} is invalid: expected an integer >= 1")
     torch.set_num_threads(1)  # one robot, one episode at a time (as eval.runner's workers)
-    outcomes = []
+    outcomes, beeps, steps = [], 0, 0
     while site.verdict() == "unknown" and len(outcomes) < cap:
         k = len(outcomes)
         world = run_case(robot, episode_env(robot, densities[k % len(densities)]), first_case + k, "val")
         robot.reset()  # the episode's pedestrians join the site's memory
         outcomes.append(world.metrics.outcome)
+        beeps, steps = beeps + world.metrics.beeps, steps + world.metrics.steps
     site.frozen = True
     return {**site.summary(), "calibration_episodes": len(outcomes), "calibration_first_case": first_case,
-            **{f"calibration_{o}": outcomes.count(o) for o in ("success", "collision", "timeout")}}
+            **{f"calibration_{o}": outcomes.count(o) for o in ("success", "collision", "timeout")},
+            "calibration_beeps": beeps, "calibration_steps": steps}
 
 
 def check_calibration(stream: str, first_case: int, cases: int, calibration_first_case: int, cap: int) -> None:
