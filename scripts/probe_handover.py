@@ -50,6 +50,7 @@ from l2b_nav.eval.cli import provenance  # noqa: E402
 from l2b_nav.eval.metrics import summarize  # noqa: E402
 from l2b_nav.eval.robustness import BAR_WORLDS, WORLDS  # noqa: E402
 from l2b_nav.eval.runner import episode_env, run_case, run_cases  # noqa: E402
+from l2b_nav.eval.site import CALIBRATION_CAP, CALIBRATION_FIRST_CASE  # noqa: E402
 from l2b_nav.eval.site import calibrate as calibrate_site  # noqa: E402
 from l2b_nav.learn.handover import REFUTE, TRUST, Handover  # noqa: E402
 from l2b_nav.learn.planner import MODELS_DIR, bundled_model_path, load_planner  # noqa: E402
@@ -211,9 +212,9 @@ def main() -> int:
     p.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     p.add_argument("--site-trust", type=float, default=SITE_TRUST, help="site: learn.site trust (%(default)s)")
     p.add_argument("--site-window", type=int, default=SITE_WINDOW, help="site: pedestrians remembered")
-    p.add_argument("--calibration-first-case", type=int, default=3000,
+    p.add_argument("--calibration-first-case", type=int, default=CALIBRATION_FIRST_CASE,
                    help="site: first validation case of the calibration (not in the grid's cases)")
-    p.add_argument("--calibration-cap", type=int, default=400, help="site: most calibration episodes")
+    p.add_argument("--calibration-cap", type=int, default=CALIBRATION_CAP, help="site: most calibration episodes")
     p.add_argument("--calibrations", type=int, default=10, help="calibrate: calibrations per world")
     p.add_argument("--site-probe", action="store_true",
                    help="site, calibrate, drift (ablation): an unknown site's handover also probes with beeps, as "
