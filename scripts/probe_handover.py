@@ -50,12 +50,12 @@ from l2b_nav.eval.cli import provenance  # noqa: E402
 from l2b_nav.eval.metrics import summarize  # noqa: E402
 from l2b_nav.eval.robustness import BAR_WORLDS, WORLDS  # noqa: E402
 from l2b_nav.eval.runner import episode_env, run_case, run_cases  # noqa: E402
-from l2b_nav.eval.site import CALIBRATION_CAP, CALIBRATION_FIRST_CASE  # noqa: E402
+from l2b_nav.eval.site import CALIBRATION_CAP, CALIBRATION_FIRST_CASE, check_calibration  # noqa: E402
 from l2b_nav.eval.site import calibrate as calibrate_site  # noqa: E402
 from l2b_nav.learn.handover import REFUTE, TRUST, Handover  # noqa: E402
 from l2b_nav.learn.planner import MODELS_DIR, bundled_model_path, load_planner  # noqa: E402
 from l2b_nav.learn.progress import DEPLOYED_TIEBREAK, DEPLOYED_WINDOW  # noqa: E402
-from l2b_nav.learn.site import SITE_TRUST, SITE_WINDOW, SiteMemory  # noqa: E402
+from l2b_nav.learn.site import SITE_TRUST, SITE_WINDOW, SiteMemory, check_site  # noqa: E402
 from l2b_nav.provenance import file_sha256  # noqa: E402
 
 PAPER_MODEL = MODELS_DIR / "l2b_sarl_beta0.2_paperworld.pt"
@@ -225,11 +225,12 @@ def main() -> int:
     a = p.parse_args()
     if a.answers < 1:
         p.error(f"--answers {a.answers} is invalid: expected an integer >= 1")
-    if not 0.0 < a.site_trust < 1.0 or a.site_window < 1 or a.calibration_cap < 1:
-        p.error("--site-trust must be in (0, 1), --site-window and --calibration-cap >= 1")
-    if a.mode == "site" and a.stream == "val" and a.first_case < a.calibration_first_case + a.calibration_cap \
-            and a.calibration_first_case < a.first_case + a.cases:
-        p.error("the calibration cases overlap the grid's: move --calibration-first-case")
+    try:
+        check_site(a.site_trust, a.site_window)
+        check_calibration(a.stream if a.mode == "site" else "test", a.first_case, a.cases, a.calibration_first_case,
+                          a.calibration_cap)
+    except ValueError as exc:
+        p.error(str(exc))
     t0 = time.time()
     robust = bundled_model_path("l2b_sarl", 0.2)
     result = {"policy": "l2b_sarl", "beta": 0.2, "model": str(robust), **provenance(str(robust)),

@@ -177,8 +177,6 @@ def check_site_args(args: argparse.Namespace, base) -> dict | None:
                                SITE_WINDOW if args.site_window is None else args.site_window)
     first = CALIBRATION_FIRST_CASE if args.calibration_first_case is None else args.calibration_first_case
     cap = CALIBRATION_CAP if args.calibration_cap is None else args.calibration_cap
-    if cap < 1:
-        raise ValueError(f"--calibration-cap={cap} is invalid: expected an integer >= 1")
     check_calibration(args.stream, args.first_case, args.cases, first, cap)
     trusting = model_file(args.trusting_model or TRUSTING_MODEL)
     if not trusting.is_file():

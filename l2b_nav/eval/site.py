@@ -42,8 +42,6 @@ def calibrate(robot, site, densities: list[int], first_case: int = CALIBRATION_F
     episodes ran; the memory is then frozen. Returns the site's summary and what the calibration cost."""
     import torch
 
-    if cap < 1:
-        raise ValueError(f"--calibration-cap={cap} is invalid: expected an integer >= 1")
     torch.set_num_threads(1)  # one robot, one episode at a time (as eval.runner's workers)
     outcomes, beeps, steps = [], 0, 0
     while site.verdict() == "unknown" and len(outcomes) < cap:
@@ -59,7 +57,9 @@ def calibrate(robot, site, densities: list[int], first_case: int = CALIBRATION_F
 
 
 def check_calibration(stream: str, first_case: int, cases: int, calibration_first_case: int, cap: int) -> None:
-    """The calibration's validation cases must not be the grid's."""
+    """A cap of at least one episode, and calibration cases that are not the grid's (one-line errors)."""
+    if cap < 1:
+        raise ValueError(f"--calibration-cap={cap} is invalid: expected an integer >= 1")
     if calibration_first_case < 0:
         raise ValueError(f"--calibration-first-case={calibration_first_case} is invalid: expected an integer >= 0")
     if stream == "val" and first_case < calibration_first_case + cap and calibration_first_case < first_case + cases:

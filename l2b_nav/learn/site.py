@@ -122,10 +122,10 @@ class SiteMemory:
             raise ValueError(f"site memory file {str(path)!r} cannot be read ({exc.strerror or exc}): {fix}") from None
         except (UnicodeDecodeError, json.JSONDecodeError) as exc:
             raise ValueError(f"site memory file {str(path)!r} is not JSON ({exc}): {fix}") from None
-        flags, episodes = (data.get("verdicts"), data.get("episodes")) if isinstance(data, dict) else (None, None)
         if not isinstance(data, dict) or data.get("format") != FILE_FORMAT:
             raise ValueError(f"site memory file {str(path)!r} is not a site memory (expected format "
                              f"{FILE_FORMAT!r}): {fix}")
+        flags, episodes = data.get("verdicts"), data.get("episodes")
         if not isinstance(flags, str) or set(flags) - {"0", "1"} or isinstance(episodes, bool) \
                 or not isinstance(episodes, int) or episodes < 0:
             raise ValueError(f"site memory file {str(path)!r} is corrupt (verdicts must be a string of 0 and 1, "

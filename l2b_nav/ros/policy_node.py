@@ -175,7 +175,7 @@ class PolicyNode(Node):
         """The loaded model behind a handover with the site's memory (``site_memory``)."""
         from l2b_nav.learn.handover import TRUSTING_MODEL, model_file
         from l2b_nav.learn.planner import load_planner
-        from l2b_nav.learn.site import SiteMemory, site_handover
+        from l2b_nav.learn.site import site_handover
 
         if not (robust.env_cfg.beep and robust.response_tracking):
             raise ParameterError(f"parameter site_memory=True is invalid with policy={p['policy']!r} "
@@ -184,27 +184,29 @@ class PolicyNode(Node):
         trusting = load_planner(None, None, model_file(p["trusting_model_path"] or TRUSTING_MODEL),
                                 num_threads=p["num_threads"])
         if self._site is None:
-            self._site = self._open_site(p, SiteMemory)
+            self._site = self._open_site(p)
         try:
             return site_handover(robust, trusting, self._site)
         except ValueError as exc:
             raise ParameterError(f"parameter trusting_model_path={p['trusting_model_path']!r} is invalid: "
                                  f"{exc}") from None
 
-    def _open_site(self, p: dict, memory):
+    def _open_site(self, p: dict):
         """The site's memory: read from ``site_memory_file`` when it exists, else new (and the file written now,
         so a path that cannot be written fails at start, not after the first goal)."""
+        from l2b_nav.learn.site import SiteMemory
+
         path = p["site_memory_file"]
         if path and Path(path).exists():
             try:
-                site = memory.load(path, p["site_trust"], p["site_window"])
+                site = SiteMemory.load(path, p["site_trust"], p["site_window"])
             except ValueError as exc:
                 raise ParameterError(f"parameter site_memory_file={path!r} is invalid: {exc}") from None
             self.get_logger().info(f"site memory read from {path}: {site.episodes} goals, {site.observed} observed "
                                    "pedestrians")
             self._site_saved = site.episodes
             return site
-        site = memory(p["site_trust"], p["site_window"])
+        site = SiteMemory(p["site_trust"], p["site_window"])
         if path:
             try:
                 site.save(path)
