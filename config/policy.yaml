@@ -21,6 +21,7 @@ policy:
     trusting_model_path: ""      # site_memory: the beep-trusting model; "" = l2b_sarl_beta0.2_paperworld.pt; set at start
     site_trust: 0.95             # site_memory: responsive share to exceed (95 % Wilson lower bound) before beeps are trusted; set at start
     site_window: 250             # site_memory: observed pedestrians remembered; set at start
+    site_probe: false            # site_memory: an unknown site also beeps at pedestrians not yet observed (judged ~3x sooner, 2-3x the beeps meanwhile); set at start
     site_memory_file: ""         # site_memory: JSON file keeping the site's memory across restarts; "" = this process only; set at start
     # assumed_compliance: default = the model's compliance_prior (0.0 .. 1.0); set it to override
     # response_pooling: default = the model's response_pooling (0.1 for the bundled L2B-SARL; 0 = off); > 0 learns the crowd's compliance

@@ -23,6 +23,14 @@ The robust default (β = 0.2, trained over the four worlds) and a trusting model
 - ``drift``: a site whose crowd changes. ``site``'s calibration in ``--drift-from`` (by default the paper's world,
   where the site is trusted), then ``--drift-episodes`` episodes one after another in each of ``--worlds``, the
   memory still learning (not frozen): how many goals the old verdict survives, and what the robot hits meanwhile.
+- ``known_at``: the oracle told the world ``--at`` seconds into each episode instead of before it: the robust
+  model until then, from then on the trusting model as trained in the paper's world (no hand-back), the robust
+  model throughout elsewhere. How late may a robot learn its world and still win the bulldozer's time?
+- ``trust_until``: the other side of it: the trusting model as trained from the first step until ``--at``
+  seconds, then the robust model alone, in every world. How long may a robot that knows nothing drive like the
+  bulldozer before the crowd it cannot judge yet makes that unsafe?
+  Both record per episode when a pedestrian first came within the beep's range r_b of the robot (centre to
+  centre, any direction): the earliest moment any beep could have told the robot something.
 
 After a handover the trusting model plans with the shared tracker's estimates and the step's collision check
 that never trusts a pedestrian not yet seen to respond; with ``--unguarded`` it plans as it was trained. Both
@@ -59,7 +67,8 @@ from l2b_nav.learn.site import SITE_TRUST, SITE_WINDOW, SiteMemory, check_site  
 from l2b_nav.provenance import file_sha256  # noqa: E402
 
 PAPER_MODEL = MODELS_DIR / "l2b_sarl_beta0.2_paperworld.pt"
-MODES = ("oracle", "probe", "optimistic", "site", "calibrate", "drift")
+MODES = ("oracle", "probe", "optimistic", "site", "calibrate", "drift", "known_at", "trust_until")
+CLOCK_MODES = ("known_at", "trust_until")
 
 
 class Probe:
@@ -67,7 +76,7 @@ class Probe:
     planners as trained (oracle)."""
 
     def __init__(self, world_set: dict, mode: str, answers: int, trusting: Path, unguarded: bool,
-                 site: SiteMemory | None = None, probe: bool | None = None):
+                 site: SiteMemory | None = None, probe: bool | None = None, at: float | None = None):
         robust = load_planner("l2b_sarl", 0.2, stall_window=DEPLOYED_WINDOW, goal_tiebreak=DEPLOYED_TIEBREAK)
         trust = load_planner("l2b_sarl", None, trusting, stall_window=DEPLOYED_WINDOW,
                              goal_tiebreak=DEPLOYED_TIEBREAK)
@@ -75,10 +84,13 @@ class Probe:
         self.paper_world = world_set.get("reaction", "evac") == "evac" and world_set.get("compliance", 1.0) == 1.0
         self.alone = (trust if self.paper_world else robust) if mode == "oracle" else None
         probe = mode == "probe" if probe is None else probe
-        self.handover = None if mode == "oracle" else Handover(robust, trust, answers, probe=probe,
-                                                               guarded=not unguarded, site=site)
+        clock = mode in CLOCK_MODES  # the state follows the clock: both planners as trained, no probes
+        self.at, self.beep_range, self.first_reach = at, robust.env_cfg.beep_range, None
+        self.handover = None if mode == "oracle" else Handover(robust, trust, answers, probe=probe and not clock,
+                                                               guarded=not (unguarded or clock), site=site)
 
     def reset(self) -> None:
+        self.first_reach = None
         if self.alone is not None:
             self.alone.reset()
             return
@@ -87,21 +99,50 @@ class Probe:
             self.handover.state, self.handover.handed_over = "trusting", 0.0
 
     def decide(self, robot, humans, t: float):
-        return (self.alone or self.handover).decide(robot, humans, t)
+        if self.first_reach is None and len(humans) and np.min(np.hypot(
+                np.asarray(humans)[:, 0] - robot[0], np.asarray(humans)[:, 1] - robot[1])) <= self.beep_range:
+            self.first_reach = t
+        if self.at is None or self.mode not in CLOCK_MODES:
+            return (self.alone or self.handover).decide(robot, humans, t)
+        return self._decide_by_clock(np.asarray(robot, dtype=float).reshape(10),
+                                     np.asarray(humans, dtype=float).reshape(-1, 5), t)
+
+    def _decide_by_clock(self, robot: np.ndarray, humans: np.ndarray, t: float):
+        """``known_at`` / ``trust_until``: the shared tracker and guard see every observation (``observe``), but
+        the clock, not the responses, says which planner acts."""
+        h, ids = self.handover, np.arange(len(humans))
+        h._decided, back = True, h.handed_back
+        h.observe(robot, humans, t, ids)
+        h.handed_back = back  # a refuting response does not hand back here: the clock decides
+        if self.mode == "known_at":
+            trusting = self.paper_world and t >= self.at
+        else:
+            trusting = t < self.at
+        if trusting and h.handed_over is None:
+            h.handed_over = t
+        if not trusting and h.handed_over is not None and h.handed_back is None:
+            h.handed_back = t
+        h.state = "trusting" if trusting else "robust"
+        return h.act(robot, humans, t, ids)
 
     def episode_extra(self) -> dict:
         """When the episode just run handed over and back (s; None where it did not): ``eval.runner.run_cases``
         adds it to the episode's record."""
         if self.alone is not None:
-            return {"handed_over": 0.0 if self.paper_world else None, "handed_back": None}
-        return {"handed_over": self.handover.handed_over, "handed_back": self.handover.handed_back}
+            return {"handed_over": 0.0 if self.paper_world else None, "handed_back": None,
+                    "first_reach": self.first_reach}
+        return {"handed_over": self.handover.handed_over, "handed_back": self.handover.handed_back,
+                "first_reach": self.first_reach}
 
 
 def handover_stats(episodes: list[dict]) -> dict:
     over = [e["handed_over"] for e in episodes if e["handed_over"] is not None]
     back = [e for e in episodes if e["handed_back"] is not None]
+    reach = [e["first_reach"] for e in episodes if e.get("first_reach") is not None]
     return {"handed_over": len(over) / len(episodes), "handover_time": float(np.mean(over)) if over else None,
-            "handed_back": len(back) / len(episodes)}
+            "handed_back": len(back) / len(episodes), "reached": len(reach) / len(episodes),
+            "first_reach_median": float(np.median(reach)) if reach else None,
+            "first_reach_quartiles": [float(q) for q in np.percentile(reach, [25, 75])] if reach else None}
 
 
 def world(name: str) -> str:
@@ -221,10 +262,15 @@ def main() -> int:
                         "--mode probe does (the policy node's site memory does not)")
     p.add_argument("--drift-from", type=world, default="evac_c1.0", help="drift: the world calibrated in")
     p.add_argument("--drift-episodes", type=int, default=100, help="drift: episodes per world after the change")
+    p.add_argument("--at", type=float, default=None,
+                   help="known_at / trust_until: seconds into each episode at which the planner changes")
     p.add_argument("--json", type=Path, required=True)
     a = p.parse_args()
     if a.answers < 1:
         p.error(f"--answers {a.answers} is invalid: expected an integer >= 1")
+    if (a.mode in CLOCK_MODES) != (a.at is not None) or (a.at is not None and not a.at >= 0):
+        p.error(f"--at {a.at} is invalid with --mode {a.mode}: expected seconds >= 0 with known_at or "
+                "trust_until, and no --at otherwise")
     try:
         check_site(a.site_trust, a.site_window)
         check_calibration(a.stream if a.mode == "site" else "test", a.first_case, a.cases, a.calibration_first_case,
@@ -237,7 +283,7 @@ def main() -> int:
               "handover_model": str(a.trusting), "handover_model_sha256": file_sha256(a.trusting),
               "probe": "scripts/probe_handover.py", "mode": a.mode, "answers": a.answers, "trust": TRUST,
               "refute": REFUTE, "unguarded": a.unguarded, "stall_window": DEPLOYED_WINDOW,
-              "goal_tiebreak": DEPLOYED_TIEBREAK, "site_probe": a.site_probe}
+              "goal_tiebreak": DEPLOYED_TIEBREAK, "site_probe": a.site_probe, "at": a.at}
     if a.mode == "drift":
         result.update(site_trust=a.site_trust, site_window=a.site_window, **drift(a))
         for name, w in result["worlds"].items():
@@ -262,8 +308,8 @@ def main() -> int:
         if a.mode == "site":
             site, sites[name] = calibrate(WORLDS[name][0], a)
             print(name, "site", sites[name], flush=True)
-        eps[name] = run_cases(Probe, (WORLDS[name][0], a.mode, a.answers, a.trusting, a.unguarded, site), a.humans,
-                              cases, a.stream, a.workers)
+        eps[name] = run_cases(Probe, (WORLDS[name][0], a.mode, a.answers, a.trusting, a.unguarded, site, None, a.at),
+                              a.humans, cases, a.stream, a.workers)
     result.update(stream=a.stream, first_case=a.first_case, cases=a.cases, worlds={})
     for name in a.worlds:
         table = {}

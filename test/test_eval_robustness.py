@@ -172,7 +172,7 @@ def test_site_memory_grid_calibrates_on_validation_then_a_distrusted_site_is_the
     assert 1 <= w["site"]["calibration_episodes"] <= 30 and w["site"]["calibration_first_case"] == 3000
     settings = site["site_memory"]
     assert settings["trusting_model_sha256"] == sha(MODELS_DIR / "l2b_sarl_beta0.2_paperworld.pt")
-    assert (settings["site_trust"], settings["site_window"]) == (0.95, 250)
+    assert (settings["site_trust"], settings["site_window"], settings["site_probe"]) == (0.95, 250, False)
     for n in ("10", "20"):
         mine, theirs = w[n], plain["worlds"]["nobody_c0.0"][n]
         assert {k: mine[k] for k in theirs} == theirs  # distrusted: the robust model alone, decision for decision
@@ -181,6 +181,8 @@ def test_site_memory_grid_calibrates_on_validation_then_a_distrusted_site_is_the
 def test_site_memory_bad_combinations_are_one_line(capsys):
     assert main(["robustness", "--policy", "l2b_sarl", "--site-trust", "0.9", "--cases", "1"]) == 2
     assert "--site-trust is invalid without --site-memory" in capsys.readouterr().err
+    assert main(["robustness", "--policy", "l2b_sarl", "--site-probe", "--cases", "1"]) == 2
+    assert "--site-probe is invalid without --site-memory" in capsys.readouterr().err
     assert main(["robustness", "--policy", "sarl", "--site-memory", "--cases", "1"]) == 2
     assert "--site-memory is invalid with this model" in capsys.readouterr().err
     assert main(["robustness", "--policy", "l2b_sarl", "--site-memory", "--compliance-prior", "0.5", "--cases",

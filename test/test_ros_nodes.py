@@ -920,9 +920,17 @@ def test_site_memory_starts_a_trusted_site_with_the_trusting_model_and_survives_
         assert node.planner.robust.meta["beta"] == 0.4
         res = node.set_parameters([Parameter("site_trust", value=0.9)])[0]
         assert not res.successful and "read-only" in res.reason and node.planner.site.trust == 0.6
+        res = node.set_parameters([Parameter("site_probe", value=True)])[0]
+        assert not res.successful and "read-only" in res.reason and not node.planner.probe
+        probing = PolicyNode(context=ctx, parameter_overrides=[
+            Parameter("site_memory", value=True), Parameter("site_probe", value=True),
+            Parameter("use_sim_time", value=False)])
+        ex.add_node(probing)  # destroyed with the context
+        assert probing.planner.probe and probing.planner.verdict == "unknown"  # site_probe: an unknown site probes
     err = capfd.readouterr().err
     assert "site: unknown (0 of 0 observed" in err and "site: trusted (30 of 30 observed" in err
-    assert "site_memory: trusting_model=bundled paper-world site_trust=0.6" in err
+    assert "site_memory: trusting_model=bundled paper-world site_trust=0.6 site_window=250 site_probe=false" in err
+    assert "site_probe=true" in err
 
 
 def test_site_memory_file_keeps_the_site_across_restarts_and_refuses_a_corrupt_file(tmp_path, capfd):

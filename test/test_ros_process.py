@@ -144,6 +144,7 @@ def test_launcher_bad_argument_is_one_line(model):
     assert proc.returncode == 2 and "--goal-tiebreak=2.0 is invalid" in proc.stderr and "Traceback" not in proc.stderr
     for argv, message in ((["--site-memory-file", "s.json"], "--site-memory-file=s.json is invalid without"),
                           (["--site-memory", "--policy", "sarl"], "--site-memory is invalid with --policy=sarl"),
+                          (["--site-probe"], "--site-probe is invalid without --site-memory"),
                           (["--compliance", "1.5"], "--compliance=1.5 is invalid")):
         proc = subprocess.run([sys.executable, "-m", "l2b_nav", "demo", *argv, "--model", str(model)],
                               capture_output=True, text=True, env=env_with_repo(), cwd=REPO, timeout=120)

@@ -76,6 +76,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="--site-memory: first validation case of each calibration (default 3000)")
     p.add_argument("--calibration-cap", type=int, default=None,
                    help="--site-memory: most calibration episodes per world (default 400)")
+    p.add_argument("--site-probe", action="store_const", const=True, default=None,
+                   help="--site-memory: an unknown site also beeps at pedestrians not yet observed (learn.handover's "
+                        "probing beeps), judged sooner for more beeps (default: no probing beeps)")
     p.add_argument("--workers", type=int, default=None, help="processes (default: all cores)")
     p.add_argument("--json", type=Path, default=None, help="write the grid here")
 
@@ -150,7 +153,8 @@ def main(args: argparse.Namespace) -> int:
     return 0
 
 
-SITE_ONLY = ("trusting_model", "site_trust", "site_window", "calibration_first_case", "calibration_cap")
+SITE_ONLY = ("trusting_model", "site_trust", "site_window", "calibration_first_case", "calibration_cap",
+             "site_probe")
 
 
 def check_site_args(args: argparse.Namespace, base) -> dict | None:
@@ -183,7 +187,8 @@ def check_site_args(args: argparse.Namespace, base) -> dict | None:
         raise ValueError(f"--trusting-model={args.trusting_model or TRUSTING_MODEL} is invalid: no such file "
                          f"({trusting}); give a model file or the name of one in l2b_nav/models")
     return {"trusting_model": str(trusting), "trusting_model_sha256": file_sha256(trusting), "site_trust": trust,
-            "site_window": window, "calibration_first_case": first, "calibration_cap": cap}
+            "site_window": window, "calibration_first_case": first, "calibration_cap": cap,
+            "site_probe": bool(args.site_probe)}
 
 
 def site_grid(args: argparse.Namespace, model: Path, env_set: dict, settings: dict) -> dict:
@@ -193,7 +198,7 @@ def site_grid(args: argparse.Namespace, model: Path, env_set: dict, settings: di
 
     site = SiteMemory(settings["site_trust"], settings["site_window"])
     loader_args = (args.policy, args.beta, model, settings["trusting_model"], site, env_set, args.stall_window,
-                   args.goal_tiebreak)
+                   args.goal_tiebreak, settings["site_probe"])
     info = calibrate(site_robot(*loader_args), site, args.humans, settings["calibration_first_case"],
                      settings["calibration_cap"])
     print(f"site {info['verdict']} after {info['calibration_episodes']} calibration episodes ({info['responsive']} "

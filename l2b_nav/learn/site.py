@@ -11,7 +11,9 @@ least ``handover.REFUTE``. The site is
 - **distrusted** once the upper bound is below ``trust``: the robust planner alone, no probing beeps;
 - **unknown** otherwise: the robust planner decides and hands over to the (guarded) trusting one within the
   episode once two pedestrians were seen to respond (``Handover``), without probing beeps: the robot beeps only
-  where the robust planner would (:func:`site_handover`, the robot docs/results.md §AB measured).
+  where the robust planner would (:func:`site_handover`, the robot docs/results.md §AB measured). With
+  ``probe=True`` (the policy node's ``site_probe``) an unknown site also beeps at pedestrians not yet observed,
+  as §AA's probe does: it is judged about three times sooner, for two to three times the beeps while it is.
 
 The robot keeps scoring the responses to its beeps in every state, so a site that changes changes its verdict
 (a window of 250 pedestrians forgets the oldest). :meth:`SiteMemory.save` and :meth:`SiteMemory.load` keep the
@@ -48,10 +50,11 @@ def check_site(trust, window) -> tuple[float, int]:
     return float(trust), window
 
 
-def site_handover(robust, trusting, site: SiteMemory) -> Handover:
+def site_handover(robust, trusting, site: SiteMemory, probe: bool = False) -> Handover:
     """The robot of a site memory (the policy node's ``site_memory``, ``robustness --site-memory``): the robust and
-    the trusting planner behind one ``Handover`` with the site's memory, 2 answers, no probing beeps."""
-    return Handover(robust, trusting, probe=False, site=site)
+    the trusting planner behind one ``Handover`` with the site's memory, 2 answers; ``probe``: an unknown site's
+    probing beeps (``site_probe``, off by default: docs/results.md §AB)."""
+    return Handover(robust, trusting, probe=probe, site=site)
 
 
 class SiteMemory:

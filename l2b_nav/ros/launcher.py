@@ -51,6 +51,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "(l2b_nav.learn.site); the site's last verdict is printed at the end")
     p.add_argument("--site-memory-file", type=Path, default=None, metavar="FILE",
                    help="with --site-memory: keep the site's memory in this JSON file across runs")
+    p.add_argument("--site-probe", action="store_true",
+                   help="with --site-memory: an unknown site also beeps at pedestrians not yet observed (the "
+                        "policy node's site_probe)")
     p.add_argument("--plots", type=Path, default=None, help="write one trajectory figure per episode here")
     p.add_argument("--json", type=Path, default=None, help="write episode records and the summary here")
     p.add_argument("--log-dir", type=Path, default=None, help="children's logs (default: a temporary folder)")
@@ -78,6 +81,8 @@ def _check(args) -> None:
     if args.site_memory_file is not None and not args.site_memory:
         raise ValueError(f"--site-memory-file={args.site_memory_file} is invalid without --site-memory: add "
                          "--site-memory, or drop the file")
+    if args.site_probe and not args.site_memory:
+        raise ValueError("--site-probe is invalid without --site-memory: add --site-memory, or drop --site-probe")
     if args.site_memory and args.policy != "l2b_sarl":
         raise ValueError(f"--site-memory is invalid with --policy={args.policy}: it needs an L2B-SARL model "
                          "(--policy l2b_sarl)")
@@ -224,6 +229,8 @@ def run(args) -> int:
         site_args = ["-p", "site_memory:=true"]
         if args.site_memory_file is not None:
             site_args += ["-p", f"site_memory_file:={args.site_memory_file.resolve()}"]
+        if args.site_probe:
+            site_args += ["-p", "site_probe:=true"]
     if args.timeout is not None:
         limit = args.timeout
     elif args.mode == "lockstep":

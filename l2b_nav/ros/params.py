@@ -187,6 +187,9 @@ POLICY_SPECS: dict[str, Spec] = {
                               "lower bound over the remembered pedestrians) before beeps are trusted; set at start",
                        0.5, 0.999),
     "site_window": Spec(int, "site_memory: observed pedestrians remembered (the newest); set at start", 1, 100000),
+    "site_probe": Spec(bool, "site_memory: while the site is unknown, also beep at pedestrians not yet observed "
+                             "(l2b_nav.learn.handover's probing beeps): a site is judged about three times sooner, "
+                             "for two to three times the beeps while it is (docs/results.md §AB); set at start"),
     "site_memory_file": Spec(str, "site_memory: a JSON file that keeps the site's memory across restarts (read at "
                                   "start if it exists, written after every goal); empty = this process only; set "
                                   "at start"),
@@ -219,7 +222,8 @@ BUILTIN_POLICY_DEFAULTS = {"policy": "l2b_sarl", "beta": 0.2, "model_path": "", 
                            "control_rate": 0.0, "prewarm": 0.005, "cmd_vel_frame": "body", "default_human_radius": 0.3,
                            "max_human_speed": 2.0, "stall_window": DEPLOYED_WINDOW,
                            "goal_tiebreak": DEPLOYED_TIEBREAK, "site_memory": False, "trusting_model_path": "",
-                           "site_trust": SITE_TRUST, "site_window": SITE_WINDOW, "site_memory_file": ""}
+                           "site_trust": SITE_TRUST, "site_window": SITE_WINDOW, "site_probe": False,
+                           "site_memory_file": ""}
 
 
 def find_config(filename: str) -> Path | None:

@@ -52,7 +52,7 @@ from l2b_nav.ros.tracking import VelocityEstimator
 
 NODE_NAME = "policy"
 READ_ONLY = ("num_threads", "trigger", "control_rate", "site_memory", "trusting_model_path", "site_trust",
-             "site_window", "site_memory_file")
+             "site_window", "site_probe", "site_memory_file")
 MODEL_PARAMS = ("policy", "beta", "model_path")
 GOAL_WAIT_S = 0.5  # wall seconds an observation may wait for the first goal before the robot is stopped
 WATCHDOG_PERIOD_S = 0.05  # steady clock: how often silence is checked
@@ -186,7 +186,7 @@ class PolicyNode(Node):
         if self._site is None:
             self._site = self._open_site(p)
         try:
-            return site_handover(robust, trusting, self._site)
+            return site_handover(robust, trusting, self._site, probe=p["site_probe"])
         except ValueError as exc:
             raise ParameterError(f"parameter trusting_model_path={p['trusting_model_path']!r} is invalid: "
                                  f"{exc}") from None
@@ -269,6 +269,7 @@ class PolicyNode(Node):
                 f"model={self.p['model_path'] or 'bundled'}" +
                 (f" site_memory: trusting_model={self.p['trusting_model_path'] or 'bundled paper-world'} "
                  f"site_trust={self.p['site_trust']:g} site_window={self.p['site_window']} "
+                 f"site_probe={str(self.p['site_probe']).lower()} "
                  f"site_memory_file={self.p['site_memory_file'] or '(none)'}"
                  if self.p["site_memory"] else ""))
 
