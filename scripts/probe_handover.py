@@ -31,6 +31,10 @@ The robust default (β = 0.2, trained over the four worlds) and a trusting model
   bulldozer before the crowd it cannot judge yet makes that unsafe?
   Both record per episode when a pedestrian first came within the beep's range r_b of the robot (centre to
   centre, any direction): the earliest moment any beep could have told the robot something.
+- ``evidence``: when the evidence comes. The robust model judges with ``probe``'s probing beeps for the whole
+  episode and never hands over; per episode the times at which the 1st to ``EVIDENCE_ANSWERS``-th pedestrian was
+  observed (``learn.response``) and their mean responses, so the share of episodes whose first k answers all
+  reach ``handover.TRUST`` (a handover after k answers) and when the k-th answer came.
 
 After a handover the trusting model plans with the shared tracker's estimates and the step's collision check
 that never trusts a pedestrian not yet seen to respond; with ``--unguarded`` it plans as it was trained. Both
@@ -67,7 +71,8 @@ from l2b_nav.learn.site import SITE_TRUST, SITE_WINDOW, SiteMemory, check_site  
 from l2b_nav.provenance import file_sha256  # noqa: E402
 
 PAPER_MODEL = MODELS_DIR / "l2b_sarl_beta0.2_paperworld.pt"
-MODES = ("oracle", "probe", "optimistic", "site", "calibrate", "drift", "known_at", "trust_until")
+MODES = ("oracle", "probe", "optimistic", "site", "calibrate", "drift", "known_at", "trust_until", "evidence")
+EVIDENCE_ANSWERS = 4  # evidence: answers recorded per episode
 CLOCK_MODES = ("known_at", "trust_until")
 
 
@@ -85,12 +90,14 @@ class Probe:
         self.alone = (trust if self.paper_world else robust) if mode == "oracle" else None
         probe = mode == "probe" if probe is None else probe
         clock = mode in CLOCK_MODES  # the state follows the clock: both planners as trained, no probes
-        self.at, self.beep_range, self.first_reach = at, robust.env_cfg.beep_range, None
+        self.at, self.beep_range, self.first_reach, self.answers = at, robust.env_cfg.beep_range, None, []
+        if mode == "evidence":  # judging with probes all episode long: no number of answers hands over
+            answers, probe = 10 ** 9, True
         self.handover = None if mode == "oracle" else Handover(robust, trust, answers, probe=probe and not clock,
                                                                guarded=not (unguarded or clock), site=site)
 
     def reset(self) -> None:
-        self.first_reach = None
+        self.first_reach, self.answers = None, []
         if self.alone is not None:
             self.alone.reset()
             return
@@ -102,6 +109,12 @@ class Probe:
         if self.first_reach is None and len(humans) and np.min(np.hypot(
                 np.asarray(humans)[:, 0] - robot[0], np.asarray(humans)[:, 1] - robot[1])) <= self.beep_range:
             self.first_reach = t
+        if self.mode == "evidence":
+            d = self.handover.decide(robot, humans, t)
+            tracker = self.handover.tracker
+            for pid in list(tracker._n)[len(self.answers):EVIDENCE_ANSWERS]:  # observed for the first time now
+                self.answers.append((t, tracker._sum[pid] / tracker._n[pid]))
+            return d
         if self.at is None or self.mode not in CLOCK_MODES:
             return (self.alone or self.handover).decide(robot, humans, t)
         return self._decide_by_clock(np.asarray(robot, dtype=float).reshape(10),
@@ -128,11 +141,27 @@ class Probe:
     def episode_extra(self) -> dict:
         """When the episode just run handed over and back (s; None where it did not): ``eval.runner.run_cases``
         adds it to the episode's record."""
+        if self.mode == "evidence":
+            return {"handed_over": None, "handed_back": None, "first_reach": self.first_reach,
+                    "answers": [[t, round(r, 4)] for t, r in self.answers]}
         if self.alone is not None:
             return {"handed_over": 0.0 if self.paper_world else None, "handed_back": None,
                     "first_reach": self.first_reach}
         return {"handed_over": self.handover.handed_over, "handed_back": self.handover.handed_back,
                 "first_reach": self.first_reach}
+
+
+def evidence_stats(episodes: list[dict]) -> dict:
+    """``evidence``: per k, the share of episodes with k answers, with k answers all >= TRUST (a handover after k
+    answers), and the median and quartiles of the k-th answer's time."""
+    out = {}
+    for k in range(1, EVIDENCE_ANSWERS + 1):
+        times = [e["answers"][k - 1][0] for e in episodes if len(e["answers"]) >= k]
+        trusting = [e for e in episodes if len(e["answers"]) >= k and all(r >= TRUST for _, r in e["answers"][:k])]
+        out[str(k)] = {"answered": len(times) / len(episodes), "all_trusted": len(trusting) / len(episodes),
+                       "time_median": float(np.median(times)) if times else None,
+                       "time_quartiles": [float(q) for q in np.percentile(times, [25, 75])] if times else None}
+    return {"answers": out}
 
 
 def handover_stats(episodes: list[dict]) -> dict:
@@ -315,7 +344,8 @@ def main() -> int:
         table = {}
         for n in a.humans:
             rows = eps[name][n]
-            table[str(n)] = {**summarize(rows), **handover_stats(rows)}
+            table[str(n)] = {**summarize(rows), **handover_stats(rows),
+                             **(evidence_stats(rows) if a.mode == "evidence" else {})}
         result["worlds"][name] = {"env_set": WORLDS[name][0], "held_out": WORLDS[name][1], **table,
                                   **({"site": sites[name]} if name in sites else {})}
         print(name, {n: (round(r["success"], 3), None if r["time"] is None else round(r["time"], 2),
