@@ -31,6 +31,7 @@ The robust default (β = 0.2, trained over the four worlds) and a trusting model
   bulldozer before the crowd it cannot judge yet makes that unsafe?
   Both record per episode when a pedestrian first came within the beep's range r_b of the robot (centre to
   centre, any direction): the earliest moment any beep could have told the robot something.
+  (Every mode records it, and how far the robot got towards its goal in the first second, ``progress_1s``.)
 - ``evidence``: when the evidence comes. The robust model judges with ``probe``'s probing beeps for the whole
   episode and never hands over; per episode the times at which the 1st to ``EVIDENCE_ANSWERS``-th pedestrian was
   observed (``learn.response``) and their mean responses, so the share of episodes whose first k answers all
@@ -91,13 +92,14 @@ class Probe:
         probe = mode == "probe" if probe is None else probe
         clock = mode in CLOCK_MODES  # the state follows the clock: both planners as trained, no probes
         self.at, self.beep_range, self.first_reach, self.answers = at, robust.env_cfg.beep_range, None, []
+        self.start = self.progress_1s = None
         if mode == "evidence":  # judging with probes all episode long: no number of answers hands over
             answers, probe = 10 ** 9, True
         self.handover = None if mode == "oracle" else Handover(robust, trust, answers, probe=probe and not clock,
                                                                guarded=not (unguarded or clock), site=site)
 
     def reset(self) -> None:
-        self.first_reach, self.answers = None, []
+        self.first_reach, self.answers, self.start, self.progress_1s = None, [], None, None
         if self.alone is not None:
             self.alone.reset()
             return
@@ -106,6 +108,11 @@ class Probe:
             self.handover.state, self.handover.handed_over = "trusting", 0.0
 
     def decide(self, robot, humans, t: float):
+        if self.start is None:  # the start and the unit vector to the goal
+            self.start = (np.array(robot[0:2], dtype=float), np.array(robot[5:7], dtype=float) - robot[0:2])
+            self.start = (self.start[0], self.start[1] / max(1e-9, float(np.linalg.norm(self.start[1]))))
+        elif self.progress_1s is None and t >= 1.0 - 1e-9:
+            self.progress_1s = float(np.dot(np.array(robot[0:2], dtype=float) - self.start[0], self.start[1]))
         if self.first_reach is None and len(humans) and np.min(np.hypot(
                 np.asarray(humans)[:, 0] - robot[0], np.asarray(humans)[:, 1] - robot[1])) <= self.beep_range:
             self.first_reach = t
@@ -143,12 +150,12 @@ class Probe:
         adds it to the episode's record."""
         if self.mode == "evidence":
             return {"handed_over": None, "handed_back": None, "first_reach": self.first_reach,
-                    "answers": [[t, round(r, 4)] for t, r in self.answers]}
+                    "progress_1s": self.progress_1s, "answers": [[t, round(r, 4)] for t, r in self.answers]}
         if self.alone is not None:
             return {"handed_over": 0.0 if self.paper_world else None, "handed_back": None,
-                    "first_reach": self.first_reach}
+                    "first_reach": self.first_reach, "progress_1s": self.progress_1s}
         return {"handed_over": self.handover.handed_over, "handed_back": self.handover.handed_back,
-                "first_reach": self.first_reach}
+                "first_reach": self.first_reach, "progress_1s": self.progress_1s}
 
 
 def evidence_stats(episodes: list[dict]) -> dict:
@@ -168,10 +175,12 @@ def handover_stats(episodes: list[dict]) -> dict:
     over = [e["handed_over"] for e in episodes if e["handed_over"] is not None]
     back = [e for e in episodes if e["handed_back"] is not None]
     reach = [e["first_reach"] for e in episodes if e.get("first_reach") is not None]
+    ahead = [e["progress_1s"] for e in episodes if e.get("progress_1s") is not None]
     return {"handed_over": len(over) / len(episodes), "handover_time": float(np.mean(over)) if over else None,
             "handed_back": len(back) / len(episodes), "reached": len(reach) / len(episodes),
             "first_reach_median": float(np.median(reach)) if reach else None,
-            "first_reach_quartiles": [float(q) for q in np.percentile(reach, [25, 75])] if reach else None}
+            "first_reach_quartiles": [float(q) for q in np.percentile(reach, [25, 75])] if reach else None,
+            "progress_1s_mean": float(np.mean(ahead)) if ahead else None}
 
 
 def world(name: str) -> str:

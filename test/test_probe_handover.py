@@ -42,6 +42,9 @@ def test_told_the_world_at_0_s_is_the_oracle_and_trusting_until_0_s_is_the_robus
     assert never["evac_c1.0"]["10"]["handed_over"] == 0.0
     # the paper-world model from the first step beeps more than the robust model
     assert oracle["evac_c1.0"]["10"]["beep_frequency"] > never["evac_c1.0"]["10"]["beep_frequency"]
+    # and drives further in the first second, at most v_pref (1 m/s) times 1 s
+    ahead = [oracle[w]["10"]["progress_1s_mean"] for w in ("evac_c1.0", "evac_c0.5")]
+    assert 1.0 + 1e-9 >= ahead[0] > ahead[1] > -1.0
 
 
 def test_evidence_records_answers_in_order_and_never_hands_over(probe, tmp_path, monkeypatch):
