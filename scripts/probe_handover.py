@@ -35,7 +35,9 @@ The robust default (β = 0.2, trained over the four worlds) and a trusting model
 - ``evidence``: when the evidence comes. The robust model judges with ``probe``'s probing beeps for the whole
   episode and never hands over; per episode the times at which the 1st to ``EVIDENCE_ANSWERS``-th pedestrian was
   observed (``learn.response``) and their mean responses, so the share of episodes whose first k answers all
-  reach ``handover.TRUST`` (a handover after k answers) and when the k-th answer came.
+  reach ``handover.TRUST`` (a handover after k answers) and when the k-th answer came. As in ``probe``, a response
+  below ``handover.REFUTE`` ends the probing for the episode, so the later answers of a refuted episode come from
+  the robust model's own beeps; an episode whose first k answers all trust was probed up to its k-th.
 
 After a handover the trusting model plans with the shared tracker's estimates and the step's collision check
 that never trusts a pedestrian not yet seen to respond; with ``--unguarded`` it plans as it was trained. Both
