@@ -224,7 +224,9 @@ def calibrations(world_set: dict, a: argparse.Namespace) -> dict:
             **{f"calibration_{o}": sum(r[f"calibration_{o}"] for r in runs) for o in ("success", "collision",
                                                                                        "timeout")},
             "calibration_beep_frequency": sum(r["calibration_beeps"] for r in runs) / max(
-                1, sum(r["calibration_steps"] for r in runs))}
+                1, sum(r["calibration_steps"] for r in runs)),
+            "calibration_human_overlaps": sum(r["calibration_human_overlaps"] for r in runs) / max(
+                1, sum(r["calibration_episodes"] for r in runs))}  # per episode
 
 
 def _drift(job: tuple) -> dict:

@@ -196,3 +196,23 @@ def test_site_memory_bad_combinations_are_one_line(capsys):
     assert main(["robustness", "--policy", "l2b_sarl", "--site-memory", "--trusting-model", "nope.pt",
                  "--cases", "1"]) == 2
     assert "--trusting-model=nope.pt is invalid" in capsys.readouterr().err
+
+
+def test_a_calibration_counts_what_its_episodes_cost_the_crowd():
+    """eval.site.calibrate: its beeps, steps and overlapping pedestrian pairs are those of its episodes (an unknown
+    site's robot, case after case from the first calibration case)."""
+    from l2b_nav.eval.runner import episode_env, run_case
+    from l2b_nav.eval.site import calibrate, site_robot
+    from l2b_nav.learn.site import SiteMemory
+
+    world = {"reaction": "evac", "compliance": 1.0}
+    site = SiteMemory(trust=0.999)  # stays unknown over two episodes
+    info = calibrate(site_robot("l2b_sarl", 0.2, None, "l2b_sarl_beta0.2_paperworld.pt", site, world, 2.0, 0.01),
+                     site, [20], first_case=3000, cap=2)
+    assert info["verdict"] == "unknown" and info["calibration_episodes"] == 2
+    robot = site_robot("l2b_sarl", 0.2, None, "l2b_sarl_beta0.2_paperworld.pt", SiteMemory(trust=0.999), world,
+                       2.0, 0.01)
+    runs = [run_case(robot, episode_env(robot, 20), k, "val").metrics for k in (3000, 3001)]
+    assert info["calibration_human_overlaps"] == sum(m.human_overlaps for m in runs) > 0
+    assert info["calibration_beeps"] == sum(m.beeps for m in runs) and info["calibration_steps"] == sum(
+        m.steps for m in runs)

@@ -39,21 +39,23 @@ def site_robot(policy: str, beta, model, trusting: str | Path, site, world_set: 
 def calibrate(robot, site, densities: list[int], first_case: int = CALIBRATION_FIRST_CASE,
               cap: int = CALIBRATION_CAP) -> dict:
     """Validation episodes of ``robot`` (whose memory is ``site``) until the site has a verdict or ``cap``
-    episodes ran; the memory is then frozen. Returns the site's summary and what the calibration cost."""
+    episodes ran; the memory is then frozen. Returns the site's summary and what the calibration cost: its
+    outcomes, beeps and steps, and the pedestrian pairs overlapping, summed over its steps (the crowd's cost)."""
     import torch
 
     torch.set_num_threads(1)  # one robot, one episode at a time (as eval.runner's workers)
-    outcomes, beeps, steps = [], 0, 0
+    outcomes, beeps, steps, overlaps = [], 0, 0, 0
     while site.verdict() == "unknown" and len(outcomes) < cap:
         k = len(outcomes)
         world = run_case(robot, episode_env(robot, densities[k % len(densities)]), first_case + k, "val")
         robot.reset()  # the episode's pedestrians join the site's memory
         outcomes.append(world.metrics.outcome)
         beeps, steps = beeps + world.metrics.beeps, steps + world.metrics.steps
+        overlaps += world.metrics.human_overlaps
     site.frozen = True
     return {**site.summary(), "calibration_episodes": len(outcomes), "calibration_first_case": first_case,
             **{f"calibration_{o}": outcomes.count(o) for o in ("success", "collision", "timeout")},
-            "calibration_beeps": beeps, "calibration_steps": steps}
+            "calibration_beeps": beeps, "calibration_steps": steps, "calibration_human_overlaps": overlaps}
 
 
 def check_calibration(stream: str, first_case: int, cases: int, calibration_first_case: int, cap: int) -> None:
