@@ -110,19 +110,19 @@ class Probe:
             self.handover.state, self.handover.handed_over = "trusting", 0.0
 
     def decide(self, robot, humans, t: float):
+        pos, humans_xy = np.asarray(robot[0:2], dtype=float), np.asarray(humans, dtype=float).reshape(-1, 5)[:, 0:2]
         if self.start is None:  # the start and the unit vector to the goal
-            self.start = (np.array(robot[0:2], dtype=float), np.array(robot[5:7], dtype=float) - robot[0:2])
-            self.start = (self.start[0], self.start[1] / max(1e-9, float(np.linalg.norm(self.start[1]))))
+            to_goal = np.asarray(robot[5:7], dtype=float) - pos
+            self.start = (pos, to_goal / max(1e-9, float(np.linalg.norm(to_goal))))
         elif self.progress_1s is None and t >= 1.0 - 1e-9:
-            self.progress_1s = float(np.dot(np.array(robot[0:2], dtype=float) - self.start[0], self.start[1]))
-        if self.first_reach is None and len(humans) and np.min(np.hypot(
-                np.asarray(humans)[:, 0] - robot[0], np.asarray(humans)[:, 1] - robot[1])) <= self.beep_range:
+            self.progress_1s = float(np.dot(pos - self.start[0], self.start[1]))
+        if self.first_reach is None and len(humans_xy) and \
+                np.min(np.linalg.norm(humans_xy - pos, axis=1)) <= self.beep_range:
             self.first_reach = t
         if self.mode == "evidence":
             d = self.handover.decide(robot, humans, t)
-            tracker = self.handover.tracker
-            for pid in list(tracker._n)[len(self.answers):EVIDENCE_ANSWERS]:  # observed for the first time now
-                self.answers.append((t, tracker._sum[pid] / tracker._n[pid]))
+            # responses() lists the observed pedestrians in the order they were first observed
+            self.answers += [(t, r) for r in self.handover.responses()[len(self.answers):EVIDENCE_ANSWERS]]
             return d
         if self.at is None or self.mode not in CLOCK_MODES:
             return (self.alone or self.handover).decide(robot, humans, t)
@@ -150,14 +150,13 @@ class Probe:
     def episode_extra(self) -> dict:
         """When the episode just run handed over and back (s; None where it did not): ``eval.runner.run_cases``
         adds it to the episode's record."""
+        seen = {"first_reach": self.first_reach, "progress_1s": self.progress_1s}
         if self.mode == "evidence":
-            return {"handed_over": None, "handed_back": None, "first_reach": self.first_reach,
-                    "progress_1s": self.progress_1s, "answers": [[t, round(r, 4)] for t, r in self.answers]}
+            return {"handed_over": None, "handed_back": None, **seen,
+                    "answers": [[t, round(r, 4)] for t, r in self.answers]}
         if self.alone is not None:
-            return {"handed_over": 0.0 if self.paper_world else None, "handed_back": None,
-                    "first_reach": self.first_reach, "progress_1s": self.progress_1s}
-        return {"handed_over": self.handover.handed_over, "handed_back": self.handover.handed_back,
-                "first_reach": self.first_reach, "progress_1s": self.progress_1s}
+            return {"handed_over": 0.0 if self.paper_world else None, "handed_back": None, **seen}
+        return {"handed_over": self.handover.handed_over, "handed_back": self.handover.handed_back, **seen}
 
 
 def evidence_stats(episodes: list[dict]) -> dict:
@@ -350,8 +349,9 @@ def main() -> int:
         if a.mode == "site":
             site, sites[name] = calibrate(WORLDS[name][0], a)
             print(name, "site", sites[name], flush=True)
-        eps[name] = run_cases(Probe, (WORLDS[name][0], a.mode, a.answers, a.trusting, a.unguarded, site, None, a.at),
-                              a.humans, cases, a.stream, a.workers)
+        # the site's grid probes as its calibration did (an unknown verdict); other modes: probe's own default
+        eps[name] = run_cases(Probe, (WORLDS[name][0], a.mode, a.answers, a.trusting, a.unguarded, site,
+                                      a.site_probe or None, a.at), a.humans, cases, a.stream, a.workers)
     result.update(stream=a.stream, first_case=a.first_case, cases=a.cases, worlds={})
     for name in a.worlds:
         table = {}

@@ -179,17 +179,17 @@ SITE_MODES = ("alone", "unknown", "trusted", "distrusted")
 def run_site(path: Path, repeats: int, states: list[tuple]) -> dict:
     """``decide`` back to back on ``states`` by the model alone and behind a site-memory ``Handover`` in each
     verdict (module docstring): p50 / p99 ms, medians over runs, and each p50 against the model alone's."""
-    from l2b_nav.learn.handover import TRUSTING_MODEL, model_file
+    from l2b_nav.eval.site import site_robot
+    from l2b_nav.learn.handover import TRUSTING_MODEL
     from l2b_nav.learn.planner import load_planner
-    from l2b_nav.learn.site import SiteMemory, site_handover
+    from l2b_nav.learn.site import SiteMemory
 
     robots = {"alone": load_planner("l2b_sarl", model_path=path)}
     for verdict, seen in (("unknown", []), ("trusted", [1.0] * 100), ("distrusted", [0.0] * 10)):
         site = SiteMemory()
         site.remember(seen)
         site.frozen = True  # each run's reset leaves the verdict as it is
-        robots[verdict] = site_handover(load_planner("l2b_sarl", model_path=path),
-                                        load_planner(None, None, model_file(TRUSTING_MODEL)), site)
+        robots[verdict] = site_robot("l2b_sarl", None, path, TRUSTING_MODEL, site)
         assert robots[verdict].verdict == verdict
     runs = {mode: [] for mode in SITE_MODES}
     for i in range(repeats):
