@@ -7,7 +7,7 @@ import sys
 
 #: verb -> (module with add_arguments(parser) and main(args), help)
 VERBS = {
-    "train": ("l2b_nav.learn.train", "train SARL / L2B-SARL (imitation, then V-learning)"),
+    "train": ("l2b_nav.eval.train_verb", "train SARL / L2B-SARL (imitation, then V-learning)"),
     "eval": ("l2b_nav.eval.cli", "evaluate a policy on the test cases (paper Table I)"),
     "robustness": ("l2b_nav.eval.robustness", "one model over worlds in which a beep may fail (compliance, steer)"),
     "report": ("l2b_nav.eval.report", "tables and figures from evaluation JSON files"),

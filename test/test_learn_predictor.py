@@ -347,10 +347,10 @@ def test_beep_outcomes_value_is_the_expectation_over_react_and_ignore(pooling):
     np.testing.assert_allclose(both[:, 14], plain[:, 14], rtol=1e-6, atol=1e-9)  # beeping towards -y: nobody ahead
     # the beep moving +y (action 10) reaches pedestrian 0, 0.9 m ahead: the expectation, computed here by hand
     a, k0 = 10, 0.25
-    look = predict(planner.env_cfg, planner.actions[[a]], robot, h, m, t, True, gain, unverified)
+    look = predict(planner.env_cfg, planner.actions[[a]], robot, h, m, t, gain, unverified)
     values = []
     for r in (1.0, 0.0):
-        branch = predict(planner.env_cfg, planner.actions[[a]], robot, h, m, t, True, np.full((1, 3), r))
+        branch = predict(planner.env_cfg, planner.actions[[a]], robot, h, m, t, np.full((1, 3), r))
         crowd = (p0 * pooling + r) / (pooling + 1.0) if pooling else p0  # one new observation, none before
         est = np.array([[(k0 * crowd + r) / (k0 + 1.0), crowd, crowd]])
         seen = np.array([[True, False, False]])
@@ -384,12 +384,11 @@ def test_beep_geometry_reused_for_other_gains_equals_it_computed_afresh(reaction
         fresh = crowd_velocities(cfg, actions[beeping], robot, humans, gain)
         reused = crowd_velocities(cfg, actions[beeping], robot, humans, gain, (reach_mask[:, beeping], d, unit))
         np.testing.assert_array_equal(reused, fresh)
-    assert predict(cfg, actions, robot, humans, np.ones((4, 7), bool), np.zeros(4), beep_reaction=False).reach is None
 
 
 def test_beep_outcomes_decision_and_batch_agree():
-    """With ``beep_outcomes`` a decision (B = 1) computes V of s'_a and of both outcomes in one forward pass, a
-    batch in one pass per outcome: each row of a batch scores as that world alone, also with padding."""
+    """With ``beep_outcomes`` a decision (B = 1) and a batch share one numeric path: each row of a batch scores as
+    that world alone, also with padding."""
     import torch
 
     from l2b_nav.learn.features import HUMAN_DIM

@@ -1,7 +1,7 @@
 """``bench train``: environment steps/s and gradient steps/s of the training loop itself, with the TD
-updates on the padded batch, packed (``pack_humans``: real humans only) and packed in larger batches
-(half as many updates of twice the batch, the same samples per environment step; the training default) in
-bf16 (``LOOPS["large_batch"]``) and in fp32 (``large_batch_fp32``: what ``bf16_*: auto`` runs on a CPU
+updates (on real humans only, ``forward_packed``) in batches of 100 and in larger batches (half as many
+updates of twice the batch, the same samples per environment step; the training default)
+in bf16 (``LOOPS["large_batch"]``) and in fp32 (``large_batch_fp32``: what ``bf16_*: auto`` runs on a CPU
 without bf16 in hardware), alternating run by run so that every variant sees the same machine load. The
 figures carry the CPU's kernel level and whether it has bf16 (``cpu``): they depend on it. Every variant but
 the fp32 one acts in bf16, so on a CPU without bf16 the headline acting rate is of emulated bf16 and the fp32
@@ -18,12 +18,10 @@ from ..learn.train import DEFAULT_CONFIG, TrainConfig, adam, cpu_info, train
 
 TD_STEPS = 40  # TD updates per timing of td_step
 # the TD-update settings of each timed variant (the rest is config/train.yaml)
-PADDED = {"pack_humans": False, "bf16_learning": False, "batch_size": 100, "grad_steps_per_step": 4,
-          "target_update_steps": 500}
-LARGE = {"pack_humans": True, "bf16_learning": True, "batch_size": 200, "grad_steps_per_step": 2,
-         "target_update_steps": 250}
+PADDED = {"bf16_learning": False, "batch_size": 100, "grad_steps_per_step": 4, "target_update_steps": 500}
+LARGE = {"bf16_learning": True, "batch_size": 200, "grad_steps_per_step": 2, "target_update_steps": 250}
 # acting in bf16 in every variant but the fp32 one (the acting pass is not what they compare)
-LOOPS = {"padded": {**PADDED, "bf16_acting": True}, "packed": {**PADDED, "pack_humans": True, "bf16_acting": True},
+LOOPS = {"batch100": {**PADDED, "bf16_acting": True},
          "large_batch": {**LARGE, "bf16_acting": True},
          "large_batch_fp32": {**LARGE, "bf16_learning": False, "bf16_acting": False}}
 
@@ -109,7 +107,7 @@ KEYS = ("env_steps_per_s", "grad_steps_per_s", "acting_s", "learning_s", "ms_per
 
 def run(repeats: int = 3, quick: bool = False) -> dict:
     """Short runs of the real training loop, each variant of :data:`LOOPS` in turn (the order rotates from
-    repeat to repeat); medians reported, speed-ups taken run by run against the padded run of the same repeat."""
+    repeat to repeat); medians reported, speed-ups taken run by run against the batch-100 run of the same repeat."""
     episodes = 64 if quick else 400
     names = list(LOOPS)
     rows: dict[str, list[dict]] = {k: [] for k in names}
@@ -117,25 +115,24 @@ def run(repeats: int = 3, quick: bool = False) -> dict:
         for mode in names[r % len(names):] + names[:r % len(names)]:  # no order bias on a drifting host
             rows[mode].append(_loop(r, episodes, LOOPS[mode]))
             print(f"run {r} {mode}: {rows[mode][-1]}", flush=True)
-    result = {key: statistics.median(row[key] for row in rows["padded"]) for key in KEYS}
+    result = {key: statistics.median(row[key] for row in rows["batch100"]) for key in KEYS}
     for mode in names[1:]:
         result[mode] = {key: statistics.median(row[key] for row in rows[mode]) for key in KEYS}
         result[mode]["settings"] = LOOPS[mode]
         # the variants act alike but not bit for bit, so compare per update (same batch) / per env step, run by run
         if LOOPS[mode]["batch_size"] == PADDED["batch_size"]:
             result[mode]["td_speedup"] = statistics.median(
-                a["ms_per_grad_step"] / b["ms_per_grad_step"] for a, b in zip(rows["padded"], rows[mode]))
+                a["ms_per_grad_step"] / b["ms_per_grad_step"] for a, b in zip(rows["batch100"], rows[mode]))
         result[mode]["learning_speedup"] = statistics.median(
-            a["learning_ms_per_env_step"] / b["learning_ms_per_env_step"] for a, b in zip(rows["padded"], rows[mode]))
+            a["learning_ms_per_env_step"] / b["learning_ms_per_env_step"] for a, b in zip(rows["batch100"], rows[mode]))
     result["td_step"] = td_step(max(repeats, 3), 10 if quick else TD_STEPS)
     cfg = TrainConfig.load(DEFAULT_CONFIG)
     result.update({"cpu": cpu_info(), "repeats": repeats, "rl_episodes": episodes, "num_envs": cfg.num_envs,
-                   "settings": LOOPS["padded"],
-                   "runs": rows["padded"], **{f"{m}_runs": rows[m] for m in names[1:]}})
+                   "settings": LOOPS["batch100"],
+                   "runs": rows["batch100"], **{f"{m}_runs": rows[m] for m in names[1:]}})
     print(f"training loop (median of {repeats}): {result['env_steps_per_s']:.0f} env steps/s while acting, "
           f"{result['grad_steps_per_s']:.0f} gradient steps/s (batch {PADDED['batch_size']}) while learning; "
-          f"pack_humans: {result['packed']['grad_steps_per_s']:.0f} gradient steps/s, "
-          f"{result['packed']['td_speedup']:.2f}x per TD update; large batches: "
+          f"large batches: "
           f"{result['large_batch']['learning_speedup']:.2f}x the learning per environment step in bf16, "
           f"{result['large_batch_fp32']['learning_speedup']:.2f}x in fp32 (this CPU: {result['cpu']})")
     td = result["td_step"]

@@ -12,7 +12,7 @@ from ..learn.progress import DEPLOYED_TIEBREAK, DEPLOYED_WINDOW, FREE_RADIUS, ch
 from ..learn.progress import summary as guard_summary
 from ..provenance import file_sha256
 from ..sim.config import EnvConfig
-from .metrics import density_rows, format_table, summarize
+from ..sim.metrics import density_rows, format_table, summarize
 from .runner import episode_env, run_case, run_cases
 
 POLICY_CHOICES = ("l2b_sarl", "sarl", "orca")
@@ -34,22 +34,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--workers", type=int, default=None, help="processes (default: all cores)")
     p.add_argument("--plots", type=Path, default=None, help="write trajectory PNGs of chosen cases here")
     p.add_argument("--plot-cases", type=int, nargs="*", default=[0, 1, 2], help="case offsets to plot")
-    p.add_argument("--beep-override", choices=("never", "front"), default=None,
-                   help="ablation: suppress every beep, or beep whenever someone is in the front half-disc")
-    p.add_argument("--query-env", action="store_true",
-                   help="ablation: lookahead from a copy of the true simulator (CrowdNav query_env)")
     p.add_argument("--env-set", nargs="*", default=[], metavar="KEY=VALUE",
                    help="evaluate in a world with these env parameters changed (e.g. compliance=0.5 reaction=steer; "
                         f"{', '.join(WORLD_ONLY)} change the world only, not what a trained planner assumes)")
-    p.add_argument("--value-bound", choices=("on", "off"), default=None,
-                   help="ablation: clip V(s') to the return Eq. 6 still allows (default: as the model was trained)")
-    p.add_argument("--response-tracking", choices=("on", "off"), default=None,
-                   help="ablation: per-pedestrian beep-response estimate in the lookahead (default: as trained)")
-    p.add_argument("--compliance-prior", type=float, default=None,
-                   help="assumed response [0, 1] of a pedestrian not yet beeped (default: the model's)")
-    p.add_argument("--response-pooling", type=float, default=None,
-                   help="> 0: a pedestrian not yet beeped gets the crowd's mean observed response, the prior worth "
-                        "this many observations; 0 = off (default: the model's)")
     add_decision_guards(p)
     p.add_argument("--env", type=Path, default=None, help="env YAML for the orca baseline (default config/env.yaml)")
     p.add_argument("--stored", action="store_true",
@@ -58,39 +45,30 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def add_decision_guards(p: argparse.ArgumentParser) -> None:
-    """``--stall-window`` and ``--goal-tiebreak``, the layers of learn.progress over the planner's decisions (eval
-    and robustness)."""
-    p.add_argument("--stall-window", type=float, default=None, metavar="S",
-                   help=f"freezing-robot guard (learn.progress): {guard_summary('S seconds')}; 0 = off (the default "
-                        f"here, as in training; the policy node and demo default to {DEPLOYED_WINDOW:g})")
-    p.add_argument("--goal-tiebreak", type=float, default=None, metavar="M",
+    """``--stall-window`` and ``--goal-tiebreak``: the policy node's layers over the planner's decisions
+    (``learn.progress``), on by default with the node's values; 0 turns each off (the learnt decision alone)."""
+    p.add_argument("--stall-window", type=float, default=DEPLOYED_WINDOW, metavar="S",
+                   help=f"freezing-robot guard (learn.progress): {guard_summary('S seconds')}; 0 = off "
+                        f"(default {DEPLOYED_WINDOW:g}, as the policy node)")
+    p.add_argument("--goal-tiebreak", type=float, default=DEPLOYED_TIEBREAK, metavar="M",
                    help=f"goal tie-break (learn.progress): where no pedestrian is within {FREE_RADIUS:g} m, take the "
-                        "action nearest the goal among those scoring within M of the best; 0 = off (the default "
-                        f"here; the policy node and demo default to {DEPLOYED_TIEBREAK:g})")
+                        f"action nearest the goal among those scoring within M of the best; 0 = off (default "
+                        f"{DEPLOYED_TIEBREAK:g}, as the policy node)")
 
 
 def decision_guards_of(planner) -> dict:
-    """The eval JSON's ``stall_window`` and ``goal_tiebreak`` of a planner or of the planner an ablation wraps
-    (None: a policy without them)."""
-    inner = getattr(planner, "planner", planner)
-    return {name: getattr(inner, name, None) for name in ("stall_window", "goal_tiebreak")}
+    """The eval JSON's ``stall_window`` and ``goal_tiebreak`` of a planner (None: a policy without them)."""
+    return {name: getattr(planner, name, None) for name in ("stall_window", "goal_tiebreak")}
 
 
-def _load_trained(policy, beta, model, override=None, env_set=None, query_env=False, value_bound=None,
-                  response_tracking=None, compliance_prior=None, response_pooling=None, stall_window=None,
-                  goal_tiebreak=None):
+def _load_trained(policy, beta, model, env_set=None, stall_window=DEPLOYED_WINDOW, goal_tiebreak=DEPLOYED_TIEBREAK):
+    """The planner the policy node deploys (its guards by default), in the world of ``env_set``."""
     from ..learn.planner import load_planner
 
-    if query_env and override:
-        raise ValueError("--query-env and --beep-override cannot be combined")
-    for flag, value in (("--stall-window", stall_window), ("--goal-tiebreak", goal_tiebreak)):
-        if query_env and value:
-            raise ValueError(f"{flag}={value} and --query-env cannot be combined: it works on the predictor's "
-                             "lookahead, --query-env scores actions in a copy of the simulator")
     if env_set and "beep" in env_set:
-        raise ValueError(f"--env-set beep={env_set['beep']} is invalid: a trained model's action set is fixed; "
-                         "use --beep-override never to suppress its beeps")
-    planner = load_planner(policy, beta, model, num_threads=1)
+        raise ValueError(f"--env-set beep={env_set['beep']} is invalid: a trained model's action set is fixed")
+    planner = load_planner(policy, beta, model, num_threads=1, stall_window=stall_window,
+                           goal_tiebreak=goal_tiebreak)
     env_set = dict(env_set or {})
     # how pedestrians answer a beep is the world's business: the planner keeps what it was trained to assume
     world_set = {k: env_set.pop(k) for k in WORLD_ONLY if k in env_set}
@@ -98,38 +76,19 @@ def _load_trained(policy, beta, model, override=None, env_set=None, query_env=Fa
         planner.env_cfg = planner.env_cfg.replace(**env_set)
     if env_set or world_set:
         planner.meta = {**planner.meta, "env_set": {**env_set, **world_set}}
-    if value_bound is not None:
-        planner.value_bound = value_bound == "on"
-        planner.meta = {**planner.meta, "value_bound": planner.value_bound}
-    if response_tracking is not None:
-        planner.response_tracking = response_tracking == "on"
-    if compliance_prior is not None:
-        planner.compliance_prior = compliance_prior
-    if response_pooling is not None:
-        planner.response_pooling = response_pooling
-    if stall_window is not None:
-        planner.stall_window = stall_window
-    if goal_tiebreak is not None:
-        planner.goal_tiebreak = goal_tiebreak
-    if query_env:
-        from ..learn.query_env import QueryEnvPlanner
-
-        planner = QueryEnvPlanner(planner)
-    if override:
-        from .ablation import BeepOverride
-
-        planner = BeepOverride(planner, override)
     planner.world_set = world_set  # runner.episode_env builds the evaluation world with these
     return planner
 
 
-def _rebuild(state_dict, meta):
+def _rebuild(state_dict, meta, stall_window, goal_tiebreak):
     from ..learn.network import ValueNetwork
     from ..learn.planner import Planner
 
     net = ValueNetwork(**meta["network"])
     net.load_state_dict(state_dict)
-    return Planner.from_meta(net, meta)
+    planner = Planner.from_meta(net, meta)
+    planner.stall_window, planner.goal_tiebreak = stall_window, goal_tiebreak
+    return planner
 
 
 def _orca(env_dict):
@@ -148,14 +107,14 @@ def evaluate(loader, loader_args, densities, cases, first_case=0, workers=None, 
             raise ValueError(f"--humans {n} is invalid: expected integers in [0, 50]")
     eps = run_cases(loader, loader_args, list(densities), list(range(first_case, first_case + cases)), stream,
                     workers)
-    return {str(n): summarize(e) for n, e in eps.items()}
+    return {str(n): {**summarize(e), "outcomes": [x["outcome"] for x in e]} for n, e in eps.items()}
 
 
 def evaluate_planner(planner, densities, cases, first_case=0, workers=None) -> dict:
-    """Exact evaluation of an in-memory planner (used at the end of training)."""
+    """Exact evaluation of an in-memory planner with its guards (``train``'s final table)."""
     meta = {**planner.meta, **planner.file_signature()}
-    return evaluate(_rebuild, ({k: v.clone() for k, v in planner.net.state_dict().items()}, meta), densities,
-                    cases, first_case, workers)
+    return evaluate(_rebuild, ({k: v.clone() for k, v in planner.net.state_dict().items()}, meta,
+                               planner.stall_window, planner.goal_tiebreak), densities, cases, first_case, workers)
 
 
 def provenance(model: str | None) -> dict:
@@ -174,15 +133,9 @@ def _model_file(args: argparse.Namespace) -> Path:
 
 
 def _main_stored(args: argparse.Namespace) -> int:
-    changed = [flag for flag, on in (("--env-set", args.env_set), ("--beep-override", args.beep_override),
-                                     ("--query-env", args.query_env), ("--value-bound", args.value_bound),
-                                     ("--response-tracking", args.response_tracking),
-                                     ("--compliance-prior", args.compliance_prior is not None),
-                                     ("--response-pooling", args.response_pooling is not None),
-                                     ("--stall-window", bool(args.stall_window)),
-                                     ("--goal-tiebreak", bool(args.goal_tiebreak)),
-                                     ("--stream val", args.stream != "test"), ("--first-case", args.first_case != 0),
-                                     ("--policy orca", args.policy == "orca"), ("--plots", args.plots)) if on]
+    changed = [flag for flag, on in (("--env-set", args.env_set), ("--stream val", args.stream != "test"),
+                                     ("--first-case", args.first_case != 0), ("--policy orca", args.policy == "orca"),
+                                     ("--plots", args.plots)) if on]
     if changed:
         raise ValueError(f"--stored gives the model's own test table as trained; {', '.join(changed)} asks for "
                          "another evaluation: run it without --stored")
@@ -190,6 +143,11 @@ def _main_stored(args: argparse.Namespace) -> int:
     result = stored_table(model, args.humans, args.cases)
     if result["policy"] != args.policy:
         raise ValueError(f"--stored: {model} is a {result['policy']} model, not --policy {args.policy}")
+    guards = (args.stall_window, args.goal_tiebreak)
+    if (result["stall_window"], result["goal_tiebreak"]) != guards:
+        raise ValueError(f"--stored: {model}'s table was measured with --stall-window {result['stall_window']:g} "
+                         f"--goal-tiebreak {result['goal_tiebreak']:g}, not {guards[0]:g} / {guards[1]:g}: pass "
+                         "those, or run the evaluation without --stored")
     print(format_table(result, f"{args.policy} (beta={result['beta']}) stored test table of {model}"))
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
@@ -214,21 +172,16 @@ def stored_table(model: Path, humans: list[int], cases: int) -> dict:
     return {**rows, "policy": meta.get("policy"), "beta": meta.get("beta"), "model": str(model),
             "model_sha256": file_sha256(model), "commit": meta.get("commit"), "stream": "test", "first_case": 0,
             "source": "the model's metadata (evaluation: train's final table on these cases)",
-            "stall_window": 0.0, "goal_tiebreak": 0.0,  # train evaluates the learnt decision alone
+            # the guards of train's final table (models from before it recorded them: the learnt decision alone)
+            "stall_window": meta.get("final_eval_guards", {}).get("stall_window", 0.0),
+            "goal_tiebreak": meta.get("final_eval_guards", {}).get("goal_tiebreak", 0.0),
             "wall_time_s": meta.get("final_eval_s")}
 
 
-def check_decision_knobs(value, pooling=None, stall_window=None, goal_tiebreak=None) -> None:
-    """--compliance-prior, --response-pooling, --stall-window and --goal-tiebreak, the planner's decision-time
-    settings: one-line errors."""
-    if goal_tiebreak is not None:
-        check_tiebreak(goal_tiebreak, "--goal-tiebreak")
-    if stall_window is not None:
-        check_window(stall_window, "--stall-window")
-    if value is not None and not 0.0 <= value <= 1.0:
-        raise ValueError(f"--compliance-prior={value} is invalid: expected a number in [0, 1]")
-    if pooling is not None and not 0.0 <= pooling < float("inf"):
-        raise ValueError(f"--response-pooling={pooling} is invalid: expected a number >= 0 (0 = off, e.g. 1.0)")
+def check_decision_guards(stall_window, goal_tiebreak) -> None:
+    """--stall-window and --goal-tiebreak: one-line errors."""
+    check_tiebreak(goal_tiebreak, "--goal-tiebreak")
+    check_window(stall_window, "--stall-window")
 
 
 def _parse_env_set(items: list[str]) -> dict:
@@ -248,38 +201,25 @@ def main(args: argparse.Namespace) -> int:
         if args.beta is not None:
             env_cfg = env_cfg.replace(beta=args.beta)
         env_cfg = env_cfg.replace(**env_set)
-        given = [flag for flag, value in (("--value-bound", args.value_bound),
-                                          ("--response-tracking", args.response_tracking),
-                                          ("--compliance-prior", args.compliance_prior),
-                                          ("--response-pooling", args.response_pooling),
-                                          ("--stall-window", args.stall_window),
-                                          ("--goal-tiebreak", args.goal_tiebreak)) if value is not None]
-        if given:
-            raise ValueError(f"{', '.join(given)}: a setting of a learned value (sarl, l2b_sarl); the orca baseline "
-                             "has none")
         loader, largs = _orca, (env_cfg.to_dict(),)
         planner = _orca(env_cfg.to_dict())
         model = None
     else:
         if args.policy == "sarl" and args.beta is not None and args.model is None:
             raise ValueError("--beta selects an L2B-SARL model; SARL has no beep and one bundled model")
-        check_decision_knobs(args.compliance_prior, args.response_pooling, args.stall_window, args.goal_tiebreak)
-        largs = (args.policy, args.beta, args.model, args.beep_override, env_set, args.query_env, args.value_bound,
-                 args.response_tracking, args.compliance_prior, args.response_pooling, args.stall_window,
-                 args.goal_tiebreak)
+        check_decision_guards(args.stall_window, args.goal_tiebreak)
+        largs = (args.policy, args.beta, args.model, env_set, args.stall_window, args.goal_tiebreak)
         planner = _load_trained(*largs)
         loader = _load_trained
         model = str(_model_file(args))
     result = evaluate(loader, largs, args.humans, args.cases, args.first_case, args.workers, args.stream)
     beta = planner.env_cfg.beta if args.policy == "l2b_sarl" else None
     result.update({"policy": args.policy, "beta": beta, "model": model, **provenance(model),
-                   "beep_override": args.beep_override,
                    "value_bound": None if args.policy == "orca" else bool(planner.meta.get("value_bound", False)),
                    "response_tracking": bool(getattr(planner, "response_tracking", False)),
                    "compliance_prior": getattr(planner, "compliance_prior", None),
                    "response_pooling": getattr(planner, "response_pooling", None),
                    **decision_guards_of(planner),
-                   "lookahead": "query_env" if args.query_env else "predictor",
                    "env_set": args.env_set, "stream": args.stream, "first_case": args.first_case,
                    "wall_time_s": round(time.time() - t0, 1)})
     print(format_table(result, f"{args.policy} (beta={beta}) on {args.stream} cases {args.first_case}.."

@@ -13,16 +13,16 @@ import json
 import time
 from pathlib import Path
 
+from ..sim.metrics import density_rows, wilson
 from .cli import (
     _load_trained,
     _parse_env_set,
     add_decision_guards,
-    check_decision_knobs,
+    check_decision_guards,
     decision_guards_of,
     evaluate,
     provenance,
 )
-from .metrics import density_rows, wilson
 
 #: name -> (env overrides, held out of the training mix)
 WORLDS: dict[str, tuple[dict, bool]] = {
@@ -52,33 +52,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="case stream: test (reporting) or val (model selection and tuning)")
     p.add_argument("--env-set", nargs="*", default=[], metavar="KEY=VALUE",
                    help="more env changes applied to every world (e.g. escape_speed=1.0)")
-    p.add_argument("--response-tracking", choices=("on", "off"), default=None,
-                   help="ablation: per-pedestrian beep-response estimate (default: as trained)")
-    p.add_argument("--compliance-prior", type=float, default=None,
-                   help="assumed response [0, 1] of a pedestrian not yet beeped (default: the model's)")
-    p.add_argument("--response-pooling", type=float, default=None,
-                   help="> 0: a pedestrian not yet beeped gets the crowd's mean observed response "
-                        "(default: the model's)")
     add_decision_guards(p)
-    p.add_argument("--beep-override", choices=("never", "front"), default=None,
-                   help="ablation: suppress every beep, or beep whenever someone is in the front half-disc")
     p.add_argument("--site-memory", action="store_true",
-                   help="a robot that has worked at the site (eval.site, docs/results.md §AB): the model and "
-                        "--trusting-model behind one handover with a site memory, calibrated on validation episodes "
-                        "of each world until the site is trusted or distrusted, then the grid with that verdict")
-    p.add_argument("--trusting-model", default=None, metavar="FILE",
-                   help="--site-memory: the beep-trusting model, a file or the name of a bundled one "
-                        "(default: l2b_sarl_beta0.2_paperworld.pt)")
-    p.add_argument("--site-trust", type=float, default=None, help="--site-memory: learn.site trust (default 0.95)")
-    p.add_argument("--site-window", type=int, default=None,
-                   help="--site-memory: observed pedestrians remembered (default 250)")
-    p.add_argument("--calibration-first-case", type=int, default=None,
-                   help="--site-memory: first validation case of each calibration (default 3000)")
-    p.add_argument("--calibration-cap", type=int, default=None,
-                   help="--site-memory: most calibration episodes per world (default 400)")
-    p.add_argument("--site-probe", action="store_const", const=True, default=None,
-                   help="--site-memory: an unknown site also beeps at pedestrians not yet observed (learn.handover's "
-                        "probing beeps), judged sooner for more beeps (default: no probing beeps)")
+                   help="a robot that has worked at the site (eval.site): the model and the bundled beep-trusting "
+                        "model behind one handover with a site memory, calibrated on validation episodes of each "
+                        "world until the site is trusted or distrusted, then the grid with that verdict")
     p.add_argument("--workers", type=int, default=None, help="processes (default: all cores)")
     p.add_argument("--json", type=Path, default=None, help="write the grid here")
 
@@ -104,22 +82,20 @@ def main(args: argparse.Namespace) -> int:
     names = resolve_worlds(args.worlds)
     extra = _parse_env_set(args.env_set)
     if "beep" in extra:
-        raise ValueError(f"--env-set beep={extra['beep']} is invalid: use --beep-override never to suppress beeps")
-    check_decision_knobs(args.compliance_prior, args.response_pooling, args.stall_window, args.goal_tiebreak)
+        raise ValueError(f"--env-set beep={extra['beep']} is invalid: a trained model's action set is fixed")
+    check_decision_guards(args.stall_window, args.goal_tiebreak)
     if args.policy == "sarl" and args.beta is not None and args.model is None:
         raise ValueError("--beta selects an L2B-SARL model; SARL has no beep and one bundled model")
     from ..learn.planner import bundled_model_path
 
     model = args.model if args.model else bundled_model_path(args.policy, args.beta)
     model = model / "model.pt" if Path(model).is_dir() else model
-    base = _load_trained(args.policy, args.beta, args.model, args.beep_override, None, False, None,
-                         args.response_tracking, args.compliance_prior, args.response_pooling, args.stall_window,
-                         args.goal_tiebreak)
+    base = _load_trained(args.policy, args.beta, args.model, None, args.stall_window, args.goal_tiebreak)
     site_settings = check_site_args(args, base)
-    beeps = base.env_cfg.beep and args.beep_override != "never"
+    beeps = base.env_cfg.beep
     out = {"policy": args.policy, "beta": base.env_cfg.beta if args.policy == "l2b_sarl" else None,
            "model": str(model), **provenance(str(model)), "stream": args.stream, "first_case": args.first_case,
-           "cases": args.cases, "beep_override": args.beep_override,
+           "cases": args.cases,
            "response_tracking": bool(getattr(base, "response_tracking", False)),
            "compliance_prior": getattr(base, "compliance_prior", None),
            "response_pooling": getattr(base, "response_pooling", None), **decision_guards_of(base),
@@ -135,9 +111,7 @@ def main(args: argparse.Namespace) -> int:
             table = density_rows(done[key])
             note = f"same episodes as {done[key]['name']} (the policy never beeps)"
         else:
-            largs = (args.policy, args.beta, args.model, args.beep_override, env_set, False, None,
-                     args.response_tracking, args.compliance_prior, args.response_pooling, args.stall_window,
-                     args.goal_tiebreak)
+            largs = (args.policy, args.beta, args.model, env_set, args.stall_window, args.goal_tiebreak)
             table = evaluate(_load_trained, largs, args.humans, args.cases, args.first_case, args.workers,
                              args.stream)
             note = None
@@ -153,42 +127,24 @@ def main(args: argparse.Namespace) -> int:
     return 0
 
 
-SITE_ONLY = ("trusting_model", "site_trust", "site_window", "calibration_first_case", "calibration_cap",
-             "site_probe")
-
-
 def check_site_args(args: argparse.Namespace, base) -> dict | None:
-    """``--site-memory``'s settings (None without it); one-line errors for what it cannot be combined with."""
+    """``--site-memory``'s settings (None without it): the bundled trusting model, the site memory's and the
+    calibration's fixed values; a one-line error for a model that cannot hand over."""
     from ..learn.handover import TRUSTING_MODEL, model_file
-    from ..learn.site import SITE_TRUST, SITE_WINDOW, check_site
+    from ..learn.site import SITE_TRUST, SITE_WINDOW
     from ..provenance import file_sha256
     from .site import CALIBRATION_CAP, CALIBRATION_FIRST_CASE, check_calibration
 
     if not args.site_memory:
-        given = [f"--{k.replace('_', '-')}" for k in SITE_ONLY if getattr(args, k) is not None]
-        if given:
-            raise ValueError(f"{given[0]} is invalid without --site-memory: add --site-memory, or drop it")
         return None
     if args.policy != "l2b_sarl" or not getattr(base, "response_tracking", False):
         raise ValueError("--site-memory is invalid with this model: it needs an L2B-SARL model with response "
                          "tracking (e.g. --policy l2b_sarl --beta 0.2)")
-    for flag, value in (("--beep-override", args.beep_override), ("--response-tracking", args.response_tracking),
-                        ("--compliance-prior", args.compliance_prior), ("--response-pooling", args.response_pooling)):
-        if value is not None:
-            raise ValueError(f"{flag}={value} and --site-memory cannot be combined: the site's robot runs both "
-                             "models as they were trained")
-    trust, window = check_site(SITE_TRUST if args.site_trust is None else args.site_trust,
-                               SITE_WINDOW if args.site_window is None else args.site_window)
-    first = CALIBRATION_FIRST_CASE if args.calibration_first_case is None else args.calibration_first_case
-    cap = CALIBRATION_CAP if args.calibration_cap is None else args.calibration_cap
-    check_calibration(args.stream, args.first_case, args.cases, first, cap)
-    trusting = model_file(args.trusting_model or TRUSTING_MODEL)
-    if not trusting.is_file():
-        raise ValueError(f"--trusting-model={args.trusting_model or TRUSTING_MODEL} is invalid: no such file "
-                         f"({trusting}); give a model file or the name of one in l2b_nav/models")
-    return {"trusting_model": str(trusting), "trusting_model_sha256": file_sha256(trusting), "site_trust": trust,
-            "site_window": window, "calibration_first_case": first, "calibration_cap": cap,
-            "site_probe": bool(args.site_probe)}
+    check_calibration(args.stream, args.first_case, args.cases, CALIBRATION_FIRST_CASE, CALIBRATION_CAP)
+    trusting = model_file(TRUSTING_MODEL)
+    return {"trusting_model": str(trusting), "trusting_model_sha256": file_sha256(trusting), "site_trust": SITE_TRUST,
+            "site_window": SITE_WINDOW, "calibration_first_case": CALIBRATION_FIRST_CASE,
+            "calibration_cap": CALIBRATION_CAP}
 
 
 def site_grid(args: argparse.Namespace, model: Path, env_set: dict, settings: dict) -> dict:
@@ -198,7 +154,7 @@ def site_grid(args: argparse.Namespace, model: Path, env_set: dict, settings: di
 
     site = SiteMemory(settings["site_trust"], settings["site_window"])
     loader_args = (args.policy, args.beta, model, settings["trusting_model"], site, env_set, args.stall_window,
-                   args.goal_tiebreak, settings["site_probe"])
+                   args.goal_tiebreak)
     info = calibrate(site_robot(*loader_args), site, args.humans, settings["calibration_first_case"],
                      settings["calibration_cap"])
     print(f"site {info['verdict']} after {info['calibration_episodes']} calibration episodes ({info['responsive']} "

@@ -6,9 +6,9 @@ from concurrent.futures import ProcessPoolExecutor
 
 from ..sim.config import EnvConfig
 from ..sim.crowd_cost import crowd_delay
+from ..sim.metrics import episode_dict
 from ..sim.scenario import case_rng, circle_crossing
 from ..sim.world import World
-from .metrics import episode_dict
 
 
 def run_case(planner, env_cfg: EnvConfig, case_index: int, stream: str = "test", record: bool = False,
@@ -19,12 +19,8 @@ def run_case(planner, env_cfg: EnvConfig, case_index: int, stream: str = "test",
     world = World(env_cfg, circle_crossing(env_cfg, case_rng(stream, case_index)), record=record)
     if hasattr(planner, "reset"):
         planner.reset()  # a new episode: no pedestrian has been seen to respond to a beep
-    privileged = getattr(planner, "query_env", False)
     while not world.done:
-        if privileged:
-            d = planner.decide_world(world)
-        else:
-            d = planner.decide(world.robot_state(), world.human_states(), world.time)
+        d = planner.decide(world.robot_state(), world.human_states(), world.time)
         world.step(d.vx, d.vy, d.beep)
     if crowd_cost:
         world.metrics.crowd_delay = crowd_delay(world)
@@ -81,31 +77,3 @@ def run_cases(loader, loader_args: tuple, densities: list[int], cases: list[int]
     for n in out:
         out[n].sort(key=lambda e: e["case"])
     return out
-
-
-# -- batched evaluation (training-time validation) --------------------------------------------
-def run_batched(planner, base_cfg: EnvConfig, densities: list[int], cases: list[int], stream: str = "val",
-                num_envs: int = 64, variant=None, warm_up=None) -> dict[int, list[dict]]:
-    """Greedy episodes of all (N, case) pairs, many worlds per forward pass (fast, not bit-exact).
-    ``variant(case)``: environment overrides of a case's world, ``warm_up(world, tracker)``: its first phase
-    (``VecWorlds``; a case it skips has no episode)."""
-    from ..learn.vec import VecWorlds
-
-    out: dict[int, list[dict]] = {}
-    tracking = getattr(planner, "response_tracking", False) and base_cfg.beep
-    for n in densities:
-        vec = VecWorlds(base_cfg, min(num_envs, len(cases)), stream, list(cases), lambda n=n: n, max(n, 1),
-                        variant, planner.new_tracker if tracking else None, warm_up)
-        eps = []
-        while vec.active:
-            idx = vec.active
-            robot, humans, mask, t = vec.observe(idx)
-            gain, verified = vec.gains(idx)
-            a = planner.act_batch(robot, humans, mask, t, gain=gain, verified=verified)
-            _, finished = vec.step(idx, planner.actions[a])
-            eps.extend(episode_dict(k, m) for k, _, m in finished)
-            vec.restart_finished(idx)
-        out[n] = sorted(eps, key=lambda e: e["case"])
-    return out
-
-

@@ -1,4 +1,4 @@
-"""A robot that has worked at the site before the grid (``robustness --site-memory``, docs/results.md §AB).
+"""A robot that has worked at the site before the grid (``robustness --site-memory``).
 
 The robot is the ``learn.site.site_handover`` of the evaluated L2B-SARL model (the robust one) and a beep-trusting
 model, with a ``learn.site.SiteMemory``. :func:`calibrate` runs it on *validation* episodes of the world (from
@@ -20,10 +20,10 @@ CALIBRATION_CAP = 400
 
 
 def site_robot(policy: str, beta, model, trusting: str | Path, site, world_set: dict | None = None,
-               stall_window=None, goal_tiebreak=None, probe: bool = False):
+               stall_window=None, goal_tiebreak=None):
     """The Handover of the evaluated model and ``trusting`` (a file, or the name of a bundled one) with the site's
-    memory, in the world ``world_set`` (``eval.runner.episode_env`` reads it), with an unknown site's probing beeps
-    when ``probe``; a ValueError for a model that cannot hand over (SARL, no response tracking)."""
+    memory, in the world ``world_set`` (``eval.runner.episode_env`` reads it); a ValueError
+    for a model that cannot hand over (SARL, no response tracking)."""
     from ..learn.handover import model_file
     from ..learn.planner import load_planner
     from ..learn.site import site_handover
@@ -31,7 +31,7 @@ def site_robot(policy: str, beta, model, trusting: str | Path, site, world_set: 
     guards = {"stall_window": stall_window or 0.0, "goal_tiebreak": goal_tiebreak or 0.0}
     robust = load_planner(policy, beta, model, **guards)
     trust = load_planner(None, None, model_file(trusting), **guards)
-    robot = site_handover(robust, trust, site, probe)
+    robot = site_handover(robust, trust, site)
     robot.world_set = dict(world_set or {})
     return robot
 

@@ -2,8 +2,8 @@
 
 value(a) = R(s, a) + gamma^(dt * v_pref) * V(s'_a)   (paper Eq. 2), s'_a from the crowd
 predictor (``predictor.predict``); all actions of all environments in one forward pass. With
-``beep_outcomes`` a decision (one environment) adds the states after both outcomes of its beeps to that
-pass; a batch (training) values them in one pass per outcome, as before the two were merged.
+``beep_outcomes`` the states after both outcomes of the beeps join that pass: a decision and a batch
+share one numeric path.
 """
 from __future__ import annotations
 
@@ -22,7 +22,15 @@ from ..sim.reward import return_bound
 from .features import FEATURE_LAYOUT, FEATURE_LAYOUT_RESPONSE, HUMAN_DIM, LAYOUTS, closest_only, rotate, to_tensors
 from .network import ValueNetwork
 from .predictor import crowd_velocities, predict, step_humans
-from .progress import ProgressGuard, check_tiebreak, check_window, free, goal_tiebreak
+from .progress import (
+    DEPLOYED_TIEBREAK,
+    DEPLOYED_WINDOW,
+    ProgressGuard,
+    check_tiebreak,
+    check_window,
+    free,
+    goal_tiebreak,
+)
 from .response import MIN_PUSH, ResponseTracker, check_pooling, default_ids
 
 FORMAT_VERSION = 1
@@ -79,7 +87,7 @@ def epsilon_greedy(scores: np.ndarray, epsilon: float = 0.0, rng: np.random.Gene
 
 def value_ceiling(d_goal, radius, t_next, cfg: EnvConfig, discount: float) -> np.ndarray:
     """Upper bound of V(s'): the return Eq. 5-7 still allow from s' at time t' (``sim.reward.return_bound``);
-    t' past the time limit counts as t_lim. Used by the lookahead and by ``TrainConfig.td_value_bound``."""
+    t' past the time limit counts as t_lim. Used by the lookahead."""
     return return_bound(d_goal, np.minimum(t_next, cfg.time_limit), cfg, discount, radius=radius)
 
 
@@ -125,7 +133,7 @@ class Planner:
     """SARL / L2B-SARL decision maker around a :class:`ValueNetwork`."""
 
     def __init__(self, net: ValueNetwork, env_cfg: EnvConfig, gamma: float = 0.9, closest_only: bool = False,
-                 bf16: bool = False, meta: dict | None = None, predict_beep: bool = True,
+                 bf16: bool = False, meta: dict | None = None,
                  value_bound: bool = False, response_tracking: bool = False, compliance_prior: float = 1.0,
                  response_pooling: float = 0.0, stall_window: float = 0.0, goal_tiebreak: float = 0.0,
                  beep_outcomes: bool = False):
@@ -137,7 +145,6 @@ class Planner:
         self._tracker = ResponseTracker(env_cfg, compliance_prior, pooling=response_pooling)
         self.env_cfg = env_cfg  # sets the action table and the discount too
         self.closest_only = closest_only
-        self.predict_beep = predict_beep  # ablation: False = the lookahead ignores the beep's effect
         self.value_bound = value_bound  # clip V(s') to the return Eq. 6 still allows at t' (sim.reward.return_bound)
         # V(s'_a) of a beep that reaches unverified pedestrians: the expectation over "they react" and "they do
         # not", each s' with the response features that outcome would show (:meth:`_outcome_states`)
@@ -239,7 +246,7 @@ class Planner:
         """The planner a model's metadata describes (older files lack the newer keys: their defaults)."""
         return cls(net, EnvConfig.from_dict(meta.get("env", {})), gamma=meta.get("gamma", 0.9),
                    closest_only=meta.get("closest_only", False), bf16=bf16, meta=meta,
-                   predict_beep=meta.get("predict_beep", True), value_bound=meta.get("value_bound", False),
+                   value_bound=meta.get("value_bound", False),
                    response_tracking=meta.get("response_tracking", False),
                    compliance_prior=meta.get("compliance_prior", 1.0),
                    response_pooling=meta.get("response_pooling", 0.0),
@@ -294,7 +301,7 @@ class Planner:
     def _lookahead(self, robot, humans, mask, t, gain=None, verified=None):
         """(:meth:`scores`, the predictor's :class:`~.predictor.Lookahead`)."""
         t = np.minimum(np.asarray(t, dtype=float), self.env_cfg.time_limit - self.env_cfg.time_step)
-        look = predict(self.env_cfg, self.actions, robot, humans, mask, t, self.predict_beep, gain, verified)
+        look = predict(self.env_cfg, self.actions, robot, humans, mask, t, gain, verified)
         b, a = look.reward.shape
         n = humans.shape[1]
         response = None
@@ -304,15 +311,13 @@ class Planner:
         rows = (look.robot.reshape(b * a, 10), look.humans.reshape(b * a, n, 5),
                 np.broadcast_to(mask[:, None, :], (b, a, n)).reshape(b * a, n), response)
         outcomes = None
-        if self.beep_outcomes and gain is not None and verified is not None and self.predict_beep:
+        if self.beep_outcomes and gain is not None and verified is not None:
             outcomes = self._outcome_states(look, robot, humans, mask, gain, verified)
-        if outcomes is None or b > 1:
-            v = self.value(*rows).numpy().reshape(b, a)
-            # batched calls (training) keep a pass per outcome, so that training stays what it was bit for bit
-            v_out = None if outcomes is None else np.concatenate([self.value(*o).numpy() for o in outcomes.rows])
-        else:  # a decision (B = 1): V of s'_a and of both outcomes in one forward pass
+        if outcomes is None:
+            v, v_out = self.value(*rows).numpy().reshape(b, a), None
+        else:  # V of every s'_a and of both outcomes of its beeps in one forward pass
             v = self.value(*_stack_rows(rows, *outcomes.rows)).numpy()
-            v, v_out = v[:a].reshape(1, a), v[a:]
+            v, v_out = v[:b * a].reshape(b, a), v[b * a:]
         if self.value_bound:
             v = bounded_value(v, look.robot, t[:, None] + self.env_cfg.time_step, self.env_cfg, self.discount)
         if outcomes is not None:
@@ -433,7 +438,7 @@ class Planner:
         return {"format_version": FORMAT_VERSION, "policy": self.policy, "num_actions": len(self.actions),
                 "feature_layout": FEATURE_LAYOUT_RESPONSE if self.response_feature else FEATURE_LAYOUT,
                 "network": self.net.sizes, "env": self.env_cfg.to_dict(),
-                "gamma": self.gamma, "closest_only": self.closest_only, "predict_beep": self.predict_beep,
+                "gamma": self.gamma, "closest_only": self.closest_only,
                 "value_bound": self.value_bound, "response_tracking": self.response_tracking,
                 "compliance_prior": self.compliance_prior, "response_pooling": self.response_pooling,
                 "beep_outcomes": self.beep_outcomes}
@@ -471,11 +476,11 @@ def train_command(policy: str, beta: float | None, path: Path | None = None) -> 
 
 
 def load_planner(policy: str | None = "l2b_sarl", beta: float | None = 0.2, model_path: str | Path | None = None,
-                 num_threads: int | None = None, bf16: bool = False, stall_window: float = 0.0,
-                 goal_tiebreak: float = 0.0) -> Planner:
-    """Load a bundled model by (policy, beta) or a file; checks it matches this code. ``stall_window``: the
-    freezing-robot guard of :meth:`Planner.decide`, ``goal_tiebreak`` its goal tie-break (``learn.progress``;
-    0 = off)."""
+                 num_threads: int | None = None, bf16: bool = False, stall_window: float = DEPLOYED_WINDOW,
+                 goal_tiebreak: float = DEPLOYED_TIEBREAK) -> Planner:
+    """Load a bundled model by (policy, beta) or a file; checks it matches this code. The planner is the robot
+    the policy node deploys: ``stall_window``, the freezing-robot guard of :meth:`Planner.decide`, and
+    ``goal_tiebreak``, its goal tie-break (``learn.progress``), default to the node's values; 0 turns each off."""
     check_window(stall_window)
     check_tiebreak(goal_tiebreak)
     if num_threads is not None:
@@ -506,6 +511,8 @@ def load_planner(policy: str | None = "l2b_sarl", beta: float | None = 0.2, mode
         problems.append("feature layout and network input size disagree")
     if policy is not None and meta.get("policy") != policy:
         problems.append(f"policy {meta.get('policy')!r} != requested {policy!r}")
+    if meta.get("predict_beep", True) is not True:
+        problems.append("trained with predict_beep=false, an ablation this code no longer has")
     env_cfg = EnvConfig.from_dict(meta.get("env", {}))
     if meta.get("num_actions") != len(action_table(env_cfg.beep)):
         problems.append(f"action set size {meta.get('num_actions')} does not match beep={env_cfg.beep}")

@@ -27,7 +27,7 @@ class Lookahead:
 
 
 def predict(cfg: EnvConfig, actions: np.ndarray, robot: np.ndarray, humans: np.ndarray, mask: np.ndarray,
-            t: np.ndarray, beep_reaction: bool = True, gain: np.ndarray | None = None,
+            t: np.ndarray, gain: np.ndarray | None = None,
             verified: np.ndarray | None = None) -> Lookahead:
     """robot (B, 10), humans (B, N, 5), mask (B, N), t (B,) seconds; actions (A, 3) = (vx, vy, beep).
 
@@ -35,8 +35,7 @@ def predict(cfg: EnvConfig, actions: np.ndarray, robot: np.ndarray, humans: np.n
     reaches (``sim.beep.react``). Where the simulator's reaction acts on ORCA's output or its
     preferred velocity, this is an approximation: evac adds the push to ORCA's new velocity in
     the world but to the current velocity here, and steer's ORCA step (which keeps pedestrians
-    apart) is not modelled. ``beep_reaction=False`` (ablation) predicts every human at constant
-    velocity even for beeps. ``gain`` (B, N) scales each pedestrian's reaction (the response
+    apart) is not modelled. ``gain`` (B, N) scales each pedestrian's reaction (the response
     estimate of ``learn.response``); with ``verified`` (B, N) the collision and discomfort
     distance d_t is the worse of the predicted step and the step in which pedestrians not yet
     verified do not react (a beep is never trusted to clear the way before it has been seen to)."""
@@ -47,11 +46,11 @@ def predict(cfg: EnvConfig, actions: np.ndarray, robot: np.ndarray, humans: np.n
     beeps = np.broadcast_to(actions[None, :, 2] > 0.5, (b, a))
     h_pos = np.broadcast_to(humans[:, None, :, 0:2], (b, a) + humans.shape[1:2] + (2,))
     h_vel_still = np.broadcast_to(humans[:, None, :, 2:4], h_pos.shape)
-    reach = beep_reach(cfg, actions, robot, humans) if beep_reaction else None
+    reach = beep_reach(cfg, actions, robot, humans)
     h_vel = crowd_velocities(cfg, actions, robot, humans, gain, reach) if reach is not None else h_vel_still
     radii = humans[:, None, :, 4]
     surface = _surface(pos, v_a, h_pos, h_vel, radii, robot[:, None, None, 4], mask, dt)  # (B, A, N)
-    if verified is not None and beep_reaction and beeps.any() and not verified[mask].all():
+    if verified is not None and beeps.any() and not verified[mask].all():
         # silent actions push nobody: only the beeping columns change, and only for unverified pedestrians
         beeping = np.flatnonzero(actions[:, 2] > 0.5)
         loud = surface[:, beeping]

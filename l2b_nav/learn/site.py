@@ -28,7 +28,7 @@ from collections import deque
 from collections.abc import Iterable
 from pathlib import Path
 
-from ..eval.metrics import wilson
+from ..sim.metrics import wilson
 from .handover import REFUTE, Handover
 
 #: the responsive share a site must be shown to exceed (Wilson lower bound) before beeps are trusted

@@ -2,11 +2,11 @@
 
 Read top to bottom: config -> imitation data -> imitation fit -> RL loop (act in a batch of
 worlds with the lookahead planner, store transitions, TD updates against a target network,
-validate, checkpoint) -> select the best validated weights -> final evaluation -> model files.
+validate, checkpoint) -> select the best validated weights -> model files. The ``train`` verb
+(``eval.train_verb``) then adds the final test table; nothing here imports ``eval`` or a CLI.
 """
 from __future__ import annotations
 
-import argparse
 import copy
 import csv
 import dataclasses
@@ -22,21 +22,18 @@ import torch
 import yaml
 
 from .. import PACKAGE_DIR
-from ..cli_args import parse_key_values
-from ..eval.metrics import format_table, selection_score, summarize
-from ..eval.runner import run_batched
-from ..provenance import file_sha256, git_commit
+from ..provenance import git_commit
 from ..sim.config import EnvConfig
+from ..sim.metrics import format_table, selection_score, summarize
 from ..sim.scenario import case_rng, circle_crossing
 from ..sim.world import World
 from .features import HUMAN_DIM, RESPONSE_FIELDS, rotate, to_tensors
-from .handover import check_answers, judge, model_file, warm_up
 from .network import ValueNetwork
 from .orca_policy import OrcaPolicy
-from .planner import POLICIES, Planner, pad_humans, value_ceiling
-from .replay import EpisodeStaging, ReplayMemory
+from .planner import POLICIES, Planner, pad_humans
+from .replay import ReplayMemory
 from .response import check_pooling
-from .vec import VecWorlds
+from .vec import VecWorlds, run_batched
 
 DEFAULT_CONFIG = PACKAGE_DIR.parent / "config" / "train.yaml"
 
@@ -54,10 +51,6 @@ def native_bf16() -> bool:
 def cpu_info() -> dict:
     """What a model's timings depend on: torch's CPU kernel level and whether bf16 runs in hardware."""
     return {"capability": torch.backends.cpu.get_cpu_capability(), "native_bf16": native_bf16()}
-
-
-# what a transition that ends an episode at the time limit teaches (TrainConfig.timeouts)
-TIMEOUT_RULES = ("bootstrap", "terminal", "drop")
 
 
 @dataclass
@@ -91,29 +84,18 @@ class TrainConfig:
     curriculum: list = field(default_factory=lambda: [[0.0, [10]], [0.5, [5, 10, 15, 20]]])
     bf16_acting: bool | str = "auto"  # bf16 autocast of the acting pass; "auto": where the CPU has bf16 (native_bf16)
     bf16_learning: bool | str = "auto"  # the same for the TD updates; both become true / false on construction
-    pack_humans: bool = True  # TD / imitation updates skip padding rows (ValueNetwork.forward_packed)
     lr_final_fraction: float = 0.1
-    closest_only: bool = False
-    ema_decay: float = 0.0
-    predict_beep: bool = True
-    timeouts: str = "bootstrap"
+    closest_only: bool = False  # the value net sees only the closest pedestrian (Eq. 11 crowd-agent state)
     value_bound: bool = True
-    td_value_bound: bool = False
     # worlds in which a beep may fail: each episode's world is env_mix[case % len] (overrides of env)
     env_mix: list = field(default_factory=lambda: [{}, {"compliance": 0.5}, {"compliance": 0.0},
                                                    {"reaction": "steer"}])
-    response_tracking: bool = True  # per-pedestrian response estimate in the lookahead (learn.response)
-    response_feature: bool = True  # the value network sees each estimate too (learn.features; with tracking)
-    compliance_prior: float = 1.0  # assumed response of a pedestrian not yet beeped (response_tracking)
-    response_pooling: float = 0.1  # > 0: unobserved pedestrians get the crowd's observed response (learn.response;
-    # 0.1 chosen on validation, docs/results.md §R⁗ and §P)
-    beep_outcomes: bool = False  # lookahead: V(s') of a beep reaching unverified pedestrians = its expectation over
+    # per-pedestrian response estimate in the lookahead, also a value-network input (learn.response, learn.features)
+    response_tracking: bool = True
+    compliance_prior: float = 0.5  # assumed response of a pedestrian not yet beeped (response_tracking)
+    response_pooling: float = 0.1  # > 0: unobserved pedestrians get the crowd's observed response (learn.response)
+    beep_outcomes: bool = True  # lookahead: V(s') of a beep reaching unverified pedestrians = its expectation over
     # "they react" and "they do not", each with the response features it would show (learn.planner)
-    # a trusting planner for the handover (learn.handover): each episode first runs the judging phase of this
-    # robust model (a path or a file of l2b_nav/models), and the learner acts from the handover on ("" = off;
-    # episodes that end before it are skipped); validation episodes do the same
-    handover_from: str = ""
-    handover_answers: int = 2  # pedestrians observed, each with a mean response >= learn.handover.TRUST, before it
     # validation / checkpoints
     val_every: int = 500
     val_from: float = 0.75  # validate (and select) from this fraction of rl_episodes on; earlier rows log no score
@@ -124,8 +106,6 @@ class TrainConfig:
     final_eval_densities: list = field(default_factory=lambda: [5, 10, 15, 20])
 
     def __post_init__(self):
-        if self.timeouts not in TIMEOUT_RULES:
-            raise ValueError(f"timeouts={self.timeouts!r} is invalid: expected one of {list(TIMEOUT_RULES)}")
         if self.policy not in POLICIES:
             raise ValueError(f"policy={self.policy!r} is invalid: expected one of {list(POLICIES)}")
         for name in ("il_episodes", "rl_episodes", "il_epochs", "final_eval_cases"):
@@ -138,8 +118,8 @@ class TrainConfig:
         for name in ("bf16_acting", "bf16_learning"):  # resolved now, so config.json records what ran
             if getattr(self, name) == "auto":
                 setattr(self, name, native_bf16())
-        for name in ("il_in_replay", "bf16_acting", "bf16_learning", "pack_humans", "closest_only", "predict_beep",
-                     "value_bound", "td_value_bound", "response_tracking", "response_feature", "beep_outcomes"):
+        for name in ("il_in_replay", "bf16_acting", "bf16_learning", "closest_only", "value_bound",
+                     "response_tracking", "beep_outcomes"):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"{name}={getattr(self, name)!r} is invalid: expected true"
                                  + (", false or auto" if name.startswith("bf16") else " or false"))
@@ -154,16 +134,6 @@ class TrainConfig:
         if not (isinstance(self.compliance_prior, (int, float)) and 0.0 <= self.compliance_prior <= 1.0):
             raise ValueError(f"compliance_prior={self.compliance_prior!r} is invalid: expected a number in [0, 1]")
         check_pooling(self.response_pooling)
-        if not isinstance(self.handover_from, str):
-            raise ValueError(f"handover_from={self.handover_from!r} is invalid: expected a model file "
-                             "(e.g. l2b_sarl_beta0.2.pt) or \"\" (off)")
-        check_answers(self.handover_answers)
-        if self.handover_from and self.policy != "l2b_sarl":
-            raise ValueError(f"handover_from={self.handover_from!r} needs policy l2b_sarl (a handover is "
-                             "decided on beeps)")
-        if self.handover_from and not model_file(self.handover_from).is_file():
-            raise ValueError(f"handover_from={self.handover_from!r} is invalid: {model_file(self.handover_from)} "
-                             "does not exist; give a robust model file, e.g. l2b_sarl_beta0.2.pt")
         if not isinstance(self.env_mix, list) or not all(isinstance(w, dict) for w in self.env_mix):
             raise ValueError(f"env_mix={self.env_mix!r} is invalid: expected a list of env overrides, "
                              "e.g. [{compliance: 0.5}, {reaction: steer}]")
@@ -191,33 +161,6 @@ class TrainConfig:
         return base.replace(**{**self.env, "beta": float(self.beta), "beep": self.policy == "l2b_sarl"})
 
 
-#: training keys added after runs were started, with what those runs did: a resumed run whose config.json
-#: predates a key goes on as it began (no value bound, no clipped TD targets, the paper's world alone, no
-#: response tracking, padded updates, no pooling, validation from the start), and the report reads such a
-#: config as that recipe (``eval.paper.recipe_of``)
-BEFORE_KEYS = {"value_bound": False, "td_value_bound": False, "env_mix": [], "response_tracking": False,
-               "response_feature": False, "pack_humans": False, "response_pooling": 0.0, "val_from": 0.0,
-               "beep_outcomes": False, "handover_from": "", "handover_answers": 2}
-
-
-# ---------------------------------------------------------------------------------------------
-def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--policy", choices=POLICIES, default=None, help="sarl (9 actions) or l2b_sarl (17, beeps)")
-    p.add_argument("--beta", type=float, default=None, help="path-clearing penalty factor of Eq. (7)")
-    p.add_argument("--out", type=Path, required=True, help="run directory (model.pt, model.json, log.csv)")
-    p.add_argument("--config", type=Path, default=DEFAULT_CONFIG, help="training YAML (default config/train.yaml)")
-    p.add_argument("--seed", type=int, default=None)
-    p.add_argument("--rl-episodes", type=int, default=None, help="override rl_episodes")
-    p.add_argument("--il-episodes", type=int, default=None, help="override il_episodes")
-    p.add_argument("--final-eval-cases", type=int, default=None, help="test cases per N for the final table")
-    p.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE",
-                   help="override any training key (YAML value), e.g. --set num_envs=16 env.reaction=gaussian")
-    p.add_argument("--resume", action="store_true", help="continue the run in --out from its last checkpoint")
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
-    p.add_argument("--workers", type=int, default=None,
-                   help="processes of the final table (default: all cores; its figures do not depend on it)")
-
-
 def apply_sets(cfg: TrainConfig, sets: dict) -> TrainConfig:
     """``--set KEY=VALUE`` overrides (``env.KEY`` for the environment) applied to a config."""
     for key, value in sets.items():
@@ -236,21 +179,6 @@ def new_run_config(config: Path | None, sets: dict, **overrides) -> TrainConfig:
     if not config.is_file():
         raise ValueError(f"--config {config} does not exist")
     return apply_sets(TrainConfig.load(config, **overrides), sets)
-
-
-def main(args: argparse.Namespace) -> int:
-    overrides = {"policy": args.policy, "beta": args.beta, "seed": args.seed, "rl_episodes": args.rl_episodes,
-                 "il_episodes": args.il_episodes, "final_eval_cases": args.final_eval_cases}
-    sets = parse_key_values(args.set, "--set")
-    if args.resume and (args.out / "config.json").is_file():
-        saved = json.loads((args.out / "config.json").read_text())
-        cfg = apply_sets(TrainConfig(**{**copy.deepcopy(BEFORE_KEYS), **saved}), sets)
-    else:
-        cfg = new_run_config(args.config, sets, **overrides)
-    if args.workers is not None and args.workers < 1:
-        raise ValueError(f"--workers {args.workers} is invalid: expected an integer >= 1")
-    train(cfg, args.out, resume=args.resume, progress=not args.quiet, workers=args.workers)
-    return 0
 
 
 # ---------------------------------------------------------------------------------------------
@@ -306,19 +234,13 @@ def adam(net: ValueNetwork, lr: float, state: dict | None = None) -> torch.optim
     return opt
 
 
-def value_fn(net: ValueNetwork, packed: bool):
-    """V of a batch of (self, human, mask) tensors: ``net`` itself, or its packed form (``pack_humans``)."""
-    return net.forward_packed if packed else net
-
-
 def fit_values(net: ValueNetwork, states, values, epochs: int, lr: float, batch: int,
-               gen: torch.Generator, packed: bool = False) -> list[float]:
+               gen: torch.Generator) -> list[float]:
     """Imitation: regress V on demonstration returns (MSE, Adam); ``states`` from
     :func:`demonstration_states`. Returns the loss per epoch."""
     s, h, m = to_tensors(*states)
     y = torch.tensor(values, dtype=torch.float32)
     opt = adam(net, lr)
-    v_fn = value_fn(net, packed)
     losses = []
     net.train()
     for _ in range(epochs):
@@ -326,7 +248,7 @@ def fit_values(net: ValueNetwork, states, values, epochs: int, lr: float, batch:
         total = 0.0
         for i in range(0, len(y), batch):
             j = perm[i:i + batch]
-            loss = torch.nn.functional.mse_loss(v_fn(s[j], h[j], m[j]), y[j])
+            loss = torch.nn.functional.mse_loss(net.forward_packed(s[j], h[j], m[j]), y[j])
             opt.zero_grad()
             loss.backward()
             opt.step()
@@ -353,15 +275,11 @@ def densities_at(cfg: TrainConfig, episode: int) -> list[int]:
     return list(choice)
 
 
-def validate(planner: Planner, cfg: TrainConfig, env_cfg: EnvConfig, warm=None) -> dict:
-    """Greedy validation on the val stream, each case in its ``env_mix`` world (``warm``: its first phase,
-    ``learn.handover.warm_up``)."""
+def validate(planner: Planner, cfg: TrainConfig, env_cfg: EnvConfig) -> dict:
+    """Greedy validation on the val stream, each case in its ``env_mix`` world."""
     eps = run_batched(planner, env_cfg, cfg.val_densities, list(range(cfg.val_cases)), stream="val",
-                      variant=cfg.world_variant if cfg.env_mix else None, warm_up=warm)
-    table = {str(n): summarize(e) for n, e in eps.items() if e}  # a warm-up may skip every case of an N
-    if not table:
-        raise RuntimeError(f"no validation episode: the warm-up of handover_from={cfg.handover_from!r} handed over "
-                           f"in none of the {cfg.val_cases} cases per N")
+                      variant=cfg.world_variant if cfg.env_mix else None)
+    table = {str(n): summarize(e) for n, e in eps.items()}
     table["score"] = selection_score(table)
     return table
 
@@ -386,10 +304,9 @@ class Progress:
 
 
 # ---------------------------------------------------------------------------------------------
-def train(cfg: TrainConfig, out: Path, resume: bool = False, progress: bool = True,
-          workers: int | None = None) -> Path:
-    """Run imitation + V-learning into ``out``; returns the path of model.pt. ``workers``: processes of the
-    final table (default: all cores)."""
+def train(cfg: TrainConfig, out: Path, resume: bool = False, progress: bool = True) -> Path:
+    """Run imitation + V-learning into ``out``; returns the path of model.pt (its metadata without a test
+    table: the ``train`` verb adds it)."""
     t_start = time.time()
     commit = git_commit()  # the code this run starts from
     if (cfg.bf16_acting or cfg.bf16_learning) and not native_bf16():  # e.g. a run resumed on another host
@@ -402,21 +319,15 @@ def train(cfg: TrainConfig, out: Path, resume: bool = False, progress: bool = Tr
     gen = torch.Generator().manual_seed(cfg.seed)
     rng = np.random.default_rng(cfg.seed + 1)
     env_cfg = cfg.env_config()
-    # handover_from: the robust model drives each episode until it would hand over (learn.handover); loaded and
-    # hashed first, so that a file that cannot drive fails before any work
-    warm, driver_sha = None, None
-    if cfg.handover_from:
-        warm = functools.partial(warm_up, driver=judge(cfg.handover_from, cfg.handover_answers))
-        driver_sha = file_sha256(model_file(cfg.handover_from))
     n_max = max([max(d) for _, d in cfg.curriculum] + list(cfg.il_densities) + [1])
     (out / "config.json").write_text(json.dumps(dataclasses.asdict(cfg), indent=2) + "\n")
     # the value network sees the robot's response estimates only where it tracks them (L2B-SARL)
-    response_feature = cfg.response_feature and cfg.response_tracking and env_cfg.beep
+    response_feature = cfg.response_tracking and env_cfg.beep
     net = ValueNetwork(human_dim=HUMAN_DIM + len(RESPONSE_FIELDS) if response_feature else HUMAN_DIM)
-    # one planner configuration for acting and validation (the validated net may be the EMA copy)
+    # one planner configuration for acting and validation
     planner_for = functools.partial(Planner, env_cfg=env_cfg, gamma=cfg.gamma, bf16=cfg.bf16_acting,
-                                    closest_only=cfg.closest_only, predict_beep=cfg.predict_beep,
-                                    value_bound=cfg.value_bound, response_tracking=cfg.response_tracking,
+                                    closest_only=cfg.closest_only, value_bound=cfg.value_bound,
+                                    response_tracking=cfg.response_tracking,
                                     compliance_prior=cfg.compliance_prior, response_pooling=cfg.response_pooling,
                                     beep_outcomes=cfg.beep_outcomes)
     planner = planner_for(net, meta={"policy": cfg.policy, "beta": cfg.beta})
@@ -431,11 +342,6 @@ def train(cfg: TrainConfig, out: Path, resume: bool = False, progress: bool = Tr
         print(f"resumed {out} at episode {state['episode']}")
     wall0 = state["wall_time"]  # wall time of earlier sessions of this run (resume)
     target = copy.deepcopy(net).eval()
-    # Polyak average of the weights: validated, selected and shipped (0 = use the raw weights)
-    ema = torch.optim.swa_utils.AveragedModel(
-        net, multi_avg_fn=torch.optim.swa_utils.get_ema_multi_avg_fn(cfg.ema_decay)) if cfg.ema_decay > 0 else None
-    if ema is not None and blob is not None and blob.get("ema") is not None:
-        ema.load_state_dict(blob["ema"])
 
     # 1) imitation learning from an ORCA robot --------------------------------------------------
     memory = ReplayMemory(cfg.replay_capacity, n_max, net.human_dim)
@@ -446,7 +352,7 @@ def train(cfg: TrainConfig, out: Path, resume: bool = False, progress: bool = Tr
         losses = []
         if len(values):
             demos = demonstration_states(robots, humans_list, n_max, cfg.compliance_prior if response_feature else None)
-            losses = fit_values(net, demos, values, cfg.il_epochs, cfg.il_lr, cfg.il_batch, gen, cfg.pack_humans)
+            losses = fit_values(net, demos, values, cfg.il_epochs, cfg.il_lr, cfg.il_batch, gen)
             if cfg.il_in_replay:  # CrowdNav: RL starts from the imitation memory; y = the return
                 memory.push(demos, values, demos, np.ones(len(values), dtype=bool))
         target.load_state_dict(net.state_dict())
@@ -458,9 +364,8 @@ def train(cfg: TrainConfig, out: Path, resume: bool = False, progress: bool = Tr
               f"{time.time() - t0:.0f}s", flush=True)
 
     # 2) V-learning ------------------------------------------------------------------------------
-    staging = EpisodeStaging(cfg.num_envs) if cfg.timeouts == "drop" else None
-    # outcomes whose transition has no successor value: y = r (time limit too with timeouts=terminal)
-    ends = ("success", "collision", "timeout") if cfg.timeouts == "terminal" else ("success", "collision")
+    # outcomes whose transition has no successor value: y = r (a timeout bootstraps: the state is not terminal)
+    ends = ("success", "collision")
     log_path = out / "log.csv"
     new_log = not (resume and log_path.is_file())
     log_file = log_path.open("w" if new_log else "a", newline="")
@@ -472,7 +377,7 @@ def train(cfg: TrainConfig, out: Path, resume: bool = False, progress: bool = Tr
     tracking = cfg.response_tracking and env_cfg.beep
     vec = VecWorlds(env_cfg, cfg.num_envs, "train", case_counter,
                     lambda: int(rng.choice(densities_at(cfg, state["episode"]))), n_max,
-                    cfg.world_variant if cfg.env_mix else None, planner.new_tracker if tracking else None, warm)
+                    cfg.world_variant if cfg.env_mix else None, planner.new_tracker if tracking else None)
     recent: list[str] = []
     beeps = steps = 0
     loss_val = float("nan")
@@ -484,7 +389,7 @@ def train(cfg: TrainConfig, out: Path, resume: bool = False, progress: bool = Tr
     t_act = t_learn = 0.0
     val_start = cfg.val_from * cfg.rl_episodes - 1e-9  # first validated episode (val_from <= 1: the last always is)
     autocast = torch.autocast("cpu", dtype=torch.bfloat16, enabled=cfg.bf16_learning)
-    v_net, v_target = value_fn(net, cfg.pack_humans), value_fn(target, cfg.pack_humans)
+    v_net, v_target = net.forward_packed, target.forward_packed  # TD updates on real humans only
     lr_decay = torch.optim.lr_scheduler.LambdaLR(
         optimizer, lambda _: 1.0 - (1.0 - cfg.lr_final_fraction) * min(1.0, state["episode"] / cfg.rl_episodes))
     idx = vec.active  # the train stream never runs out: every world stays active
@@ -504,17 +409,7 @@ def train(cfg: TrainConfig, out: Path, resume: bool = False, progress: bool = Tr
         s2 = (*rotate(obs[0], obs[1], response(idx)), obs[2])
         rewards = np.array([r.reward for r in results])
         terminal = np.array([r.outcome in ends for r in results])
-        # TD ceiling of V(s'): the return the reward still allows from s' at t' (same bound as acting)
-        ceiling = value_ceiling(s2[0][:, 0], s2[0][:, 2], obs[3], env_cfg, discount) if cfg.td_value_bound else None
-        if staging is None:
-            memory.push(s, rewards, s2, terminal, ceiling)
-        else:  # whole episodes enter the memory when they end, timeouts are dropped (CrowdNav)
-            staging.add(s, rewards, s2, terminal, ceiling)
-            for k, r in enumerate(results):
-                if r.outcome is not None:
-                    episode = staging.pop(k)
-                    if r.outcome != "timeout":
-                        memory.push(*episode)
+        memory.push(s, rewards, s2, terminal)
         # the next step starts from s2, except in worlds that start a new episode
         restarted = vec.restart_finished(idx)
         if restarted:
@@ -532,15 +427,12 @@ def train(cfg: TrainConfig, out: Path, resume: bool = False, progress: bool = Tr
         t1 = time.perf_counter()
         t_act += t1 - t0
         # TD updates: y = r + gamma^(dt v_pref) V_target(s') for non-terminal s'
-        # (td_value_bound: V_target(s') clipped to its ceiling, the bound the planner acts with)
         if len(memory) >= cfg.batch_size:
             net.train()
             for _ in range(cfg.grad_steps_per_step):
-                bs, br, bs2, bt, bc = memory.sample(cfg.batch_size, gen)
+                bs, br, bs2, bt = memory.sample(cfg.batch_size, gen)
                 with torch.no_grad(), autocast:
                     v2 = v_target(*bs2).float()
-                    if cfg.td_value_bound:
-                        v2 = torch.minimum(v2, bc)
                     y = br + discount * v2 * (~bt).float()
                 with autocast:
                     pred = v_net(*bs).float()
@@ -549,8 +441,6 @@ def train(cfg: TrainConfig, out: Path, resume: bool = False, progress: bool = Tr
                 loss.backward()
                 optimizer.step()
                 state["grad_steps"] += 1
-                if ema is not None:
-                    ema.update_parameters(net)
                 if state["grad_steps"] % cfg.target_update_steps == 0:
                     target.load_state_dict(net.state_dict())
             lr_decay.step()
@@ -567,13 +457,12 @@ def train(cfg: TrainConfig, out: Path, resume: bool = False, progress: bool = Tr
             # so skipping the early ones (val_from) changes only which checkpoints may be selected
             table = None
             if state["episode"] >= val_start:
-                shipped = ema.module if ema is not None else net
-                table = validate(planner_for(shipped), cfg, env_cfg, warm)
+                table = validate(planner_for(net), cfg, env_cfg)
                 if table["score"] > state["best_score"]:
                     state["best_score"] = table["score"]
                     state["best_episode"] = state["episode"]
                     state["best_val"] = table
-                    torch.save(shipped.state_dict(), out / "best_net.pt")
+                    torch.save(net.state_dict(), out / "best_net.pt")
             log.writerow([state["episode"], state["step"], state["grad_steps"],
                           round(epsilon_at(cfg, state["episode"]), 3), rates["success"], rates["collision"],
                           rates["timeout"], beeps / max(1, steps), loss_val, "" if table is None else table["score"],
@@ -587,43 +476,31 @@ def train(cfg: TrainConfig, out: Path, resume: bool = False, progress: bool = Tr
             ckpt_next += cfg.checkpoint_every
             state["wall_time"] = wall0 + time.time() - t_start
             torch.save({"net": net.state_dict(), "optimizer": optimizer.state_dict(), "state": state,
-                        "gen": gen.get_state(),
-                        "ema": ema.state_dict() if ema is not None else None}, ckpt)
+                        "gen": gen.get_state()}, ckpt)
     bar.close()
     log_file.close()
     rl_s = time.time() - t_rl
     wall = wall0 + time.time() - t_start
     state["wall_time"] = wall
 
-    # 3) select the best validated weights, evaluate, write the model ------------------------------
+    # 3) select the best validated weights, write the model ---------------------------------------
     if (out / "best_net.pt").is_file():
         net.load_state_dict(torch.load(out / "best_net.pt", weights_only=True))
     planner.bf16 = False
-    final = {}
-    t_eval = time.time()
-    if cfg.final_eval_cases > 0:
-        from ..eval.cli import evaluate_planner
-
-        final = evaluate_planner(planner, cfg.final_eval_densities, cfg.final_eval_cases, first_case=0,
-                                 workers=workers)
-        print(format_table(final, "final evaluation (test cases)"), flush=True)
     meta = {"policy": cfg.policy, "beta": cfg.beta, "action_set": len(planner.actions),
             "config": dataclasses.asdict(cfg),
             "commit": commit, "wall_time_s": round(wall, 1), "rl_wall_time_s": round(rl_s, 1),
-            "final_eval_s": round(time.time() - t_eval, 1),
             "imitation": state["il"], "rl_episodes": state["episode"], "env_steps": int(steps),
             "grad_steps": state["grad_steps"],
             "timing": {"acting_s": round(t_act, 1), "learning_s": round(t_learn, 1),
                        "env_steps_per_s": round(steps / max(t_act, 1e-9), 1),
                        "grad_steps_per_s": round(state["grad_steps"] / max(t_learn, 1e-9), 1)},
             "best_episode": state.get("best_episode"),
-            **({"handover_from_sha256": driver_sha, "handover_skipped": vec.skipped} if cfg.handover_from else {}),
-            "validation": state.get("best_val"), "evaluation": final, "torch": torch.__version__,
+            "validation": state.get("best_val"), "torch": torch.__version__,
             "cpu": cpu_info(),  # the host of the session that finished the run
             "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
     path = planner.save(out / "model.pt", meta)
     torch.save({"net": net.state_dict(), "optimizer": optimizer.state_dict(), "state": state,
-                "gen": gen.get_state(),
-                        "ema": ema.state_dict() if ema is not None else None}, ckpt)
+                "gen": gen.get_state()}, ckpt)
     print(f"wrote {path} ({wall:.0f}s wall, {state['grad_steps']} gradient steps)", flush=True)
     return path

@@ -6,13 +6,10 @@ from collections.abc import Callable
 import numpy as np
 
 from ..sim.config import EnvConfig
+from ..sim.metrics import episode_dict
 from ..sim.scenario import case_rng, circle_crossing
 from ..sim.world import World
 from .planner import pad_humans
-from .response import ResponseTracker
-
-#: consecutive cases a warm-up may skip before :class:`VecWorlds` gives up (no handover in that world)
-MAX_SKIPS = 1000
 
 
 class VecWorlds:
@@ -22,17 +19,13 @@ class VecWorlds:
     case indices (so train, validation and test episodes come from disjoint, fixed streams).
     ``variant(case)`` returns environment overrides of that case's world (e.g. a compliance);
     ``tracker`` makes one :class:`~l2b_nav.learn.response.ResponseTracker` per world (the planner's
-    ``new_tracker``), fed with every decision and observation of its world. ``warm_up(world, tracker)`` runs on
-    each new world (and its reset tracker, or None) before its first observation (``learn.handover.warm_up``); a
-    world it returns False for is skipped for the next case, and :data:`MAX_SKIPS` in a row are an error.
+    ``new_tracker``), fed with every decision and observation of its world.
     """
 
     def __init__(self, cfg: EnvConfig, num: int, stream: str, cases, density: Callable[[], int], n_max: int,
-                 variant: Callable[[int], dict] | None = None, tracker: Callable | None = None,
-                 warm_up: Callable[[World, ResponseTracker | None], bool] | None = None):
+                 variant: Callable[[int], dict] | None = None, tracker: Callable | None = None):
         self.cfg, self.stream, self.cases, self.density, self.n_max = cfg, stream, iter(cases), density, n_max
-        self.variant, self.warm_up = variant, warm_up
-        self.skipped = 0  # cases whose warm-up ended the episode
+        self.variant = variant
         self.worlds: list[World | None] = [None] * num
         self.trackers = [tracker() for _ in range(num)] if tracker is not None else None
         self.case_of = [-1] * num
@@ -40,24 +33,14 @@ class VecWorlds:
             self._restart(i)
 
     def _restart(self, i: int) -> None:
-        tracker = self.trackers[i] if self.trackers is not None else None
-        for _ in range(MAX_SKIPS):
-            k = next(self.cases, None)
-            if k is None:
-                self.worlds[i] = None
-                return
-            cfg = self.cfg.replace(num_humans=int(self.density()), **(self.variant(k) if self.variant else {}))
-            world = World(cfg, circle_crossing(cfg, case_rng(self.stream, k)))
-            if tracker is not None:
-                tracker.reset()
-            if self.warm_up is None or self.warm_up(world, tracker):
-                break
-            self.skipped += 1
-        else:
-            raise RuntimeError(f"{MAX_SKIPS} {self.stream} cases in a row ended before their warm-up handed over "
-                               f"(the last at N = {world.crowd.n}, {self.variant(k) if self.variant else 'no variant'}"
-                               "): a handover needs a crowd that answers beeps; check handover_from and env_mix")
-        self.worlds[i] = world
+        k = next(self.cases, None)
+        if k is None:
+            self.worlds[i] = None
+            return
+        cfg = self.cfg.replace(num_humans=int(self.density()), **(self.variant(k) if self.variant else {}))
+        if self.trackers is not None:
+            self.trackers[i].reset()
+        self.worlds[i] = World(cfg, circle_crossing(cfg, case_rng(self.stream, k)))
         self.case_of[i] = k
 
     @property
@@ -107,3 +90,28 @@ class VecWorlds:
                 self._restart(i)
                 restarted.append(pos)
         return restarted
+
+
+# -- batched evaluation (training-time validation) --------------------------------------------
+def run_batched(planner, base_cfg: EnvConfig, densities: list[int], cases: list[int], stream: str = "val",
+                num_envs: int = 64, variant=None) -> dict[int, list[dict]]:
+    """Greedy episodes of all (N, case) pairs, many worlds per forward pass (fast, not bit-exact).
+    ``variant(case)``: environment overrides of a case's world."""
+    out: dict[int, list[dict]] = {}
+    tracking = getattr(planner, "response_tracking", False) and base_cfg.beep
+    for n in densities:
+        vec = VecWorlds(base_cfg, min(num_envs, len(cases)), stream, list(cases), lambda n=n: n, max(n, 1),
+                        variant, planner.new_tracker if tracking else None)
+        eps = []
+        while vec.active:
+            idx = vec.active
+            robot, humans, mask, t = vec.observe(idx)
+            gain, verified = vec.gains(idx)
+            a = planner.act_batch(robot, humans, mask, t, gain=gain, verified=verified)
+            _, finished = vec.step(idx, planner.actions[a])
+            eps.extend(episode_dict(k, m) for k, _, m in finished)
+            vec.restart_finished(idx)
+        out[n] = sorted(eps, key=lambda e: e["case"])
+    return out
+
+
