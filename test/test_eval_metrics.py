@@ -5,7 +5,7 @@ import math
 
 import pytest
 
-from l2b_nav.eval.metrics import crowd_cost, mean_ci, selection_score, summarize, wilson
+from l2b_nav.sim.metrics import crowd_cost, mean_ci, selection_score, summarize, wilson
 
 
 def ep(outcome, time, steps, beeps=0, disc=0, sep=0.5, path=8.0, **extra):
@@ -74,16 +74,17 @@ def test_eval_stored_writes_the_models_own_table_with_its_sha256(tmp_path, capsy
     from l2b_nav.learn.planner import bundled_model_path
 
     out = tmp_path / "sarl.json"
-    assert main(["eval", "--policy", "sarl", "--stored", "--json", str(out)]) == 0
+    raw = ["--stall-window", "0", "--goal-tiebreak", "0"]  # the stored table is of the learnt decision alone
+    assert main(["eval", "--policy", "sarl", "--stored", *raw, "--json", str(out)]) == 0
     data = json.loads(out.read_text())
     meta = json.loads(bundled_model_path("sarl").with_suffix(".json").read_text())
     assert data["model_sha256"] == file_sha256(bundled_model_path("sarl")) and data["commit"] == meta["commit"]
     assert data["20"] == meta["evaluation"]["20"] and data["stream"] == "test" and data["first_case"] == 0
     for extra, word in ((["--cases", "100"], "with [500] test cases"), (["--env-set", "compliance=0.5"], "--env-set"),
                         (["--policy", "l2b_sarl"], "is a sarl model")):
-        args = ["eval", "--policy", "sarl", "--stored", *extra]
+        args = ["eval", "--policy", "sarl", "--stored", *raw, *extra]
         if extra[0] == "--policy":
-            args = ["eval", *extra, "--model", str(bundled_model_path("sarl")), "--stored"]
+            args = ["eval", *extra, "--model", str(bundled_model_path("sarl")), "--stored", *raw]
         assert main(args) == 2
         err = capsys.readouterr().err
         assert word in err and "Traceback" not in err

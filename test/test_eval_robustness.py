@@ -44,31 +44,18 @@ def test_a_policy_without_beeps_meets_one_world_in_all(tmp_path):
 def test_robustness_rejects_bad_values(capsys):
     assert main(["robustness", "--policy", "sarl", "--worlds", "rainy"]) == 2
     assert "--worlds rainy is invalid" in capsys.readouterr().err
-    assert main(["robustness", "--policy", "l2b_sarl", "--compliance-prior", "1.5", "--cases", "1"]) == 2
-    assert "--compliance-prior=1.5" in capsys.readouterr().err
-    assert main(["robustness", "--policy", "l2b_sarl", "--response-pooling", "-2", "--cases", "1"]) == 2
-    assert "--response-pooling=-2.0 is invalid" in capsys.readouterr().err
     assert main(["robustness", "--policy", "l2b_sarl", "--stall-window", "-1", "--cases", "1"]) == 2
     assert "--stall-window=-1.0 is invalid" in capsys.readouterr().err
     assert main(["eval", "--policy", "sarl", "--stall-window", "100", "--cases", "1"]) == 2
     assert "--stall-window=100.0 is invalid" in capsys.readouterr().err
-    assert main(["eval", "--policy", "orca", "--stall-window", "2", "--cases", "1"]) == 2
-    assert "--stall-window: a setting of a learned value (sarl, l2b_sarl)" in capsys.readouterr().err
-    assert main(["eval", "--policy", "sarl", "--stall-window", "2", "--query-env", "--cases", "1"]) == 2
-    assert "--stall-window=2.0 and --query-env cannot be combined" in capsys.readouterr().err
-    assert main(["eval", "--policy", "l2b_sarl", "--stored", "--stall-window", "2"]) == 2
-    assert "--stall-window asks for another evaluation" in capsys.readouterr().err
+    # the bundled models' stored tables are of the learnt decision alone: --stored asks for the guards off
+    assert main(["eval", "--policy", "l2b_sarl", "--stored"]) == 2
+    assert "measured with --stall-window 0 --goal-tiebreak 0" in capsys.readouterr().err
+    assert main(["eval", "--policy", "l2b_sarl", "--stored", "--stall-window", "0", "--goal-tiebreak", "0"]) == 0
     assert main(["robustness", "--policy", "l2b_sarl", "--goal-tiebreak", "1.5", "--cases", "1"]) == 2
     assert "--goal-tiebreak=1.5 is invalid" in capsys.readouterr().err
-    assert main(["eval", "--policy", "orca", "--goal-tiebreak", "0.01", "--cases", "1"]) == 2
-    assert "--goal-tiebreak: a setting of a learned value" in capsys.readouterr().err
-    assert main(["eval", "--policy", "sarl", "--goal-tiebreak", "0.01", "--query-env", "--cases", "1"]) == 2
-    assert "--goal-tiebreak=0.01 and --query-env cannot be combined" in capsys.readouterr().err
-    assert main(["eval", "--policy", "l2b_sarl", "--stored", "--goal-tiebreak", "0.01"]) == 2
-    assert "--goal-tiebreak asks for another evaluation" in capsys.readouterr().err
     assert main(["robustness", "--policy", "l2b_sarl", "--env-set", "beep=false", "--cases", "1"]) == 2
-    assert "--beep-override never" in capsys.readouterr().err
-    assert resolve_worlds(["bar", "evac_c1.0", "gaussian_c1.0"]) == BAR_WORLDS + ["gaussian_c1.0"]
+    assert "action set is fixed" in capsys.readouterr().err
 
 
 def test_eval_json_names_the_model_by_sha256(tmp_path):
@@ -140,31 +127,17 @@ def test_world_only_env_set_changes_the_world_not_the_planner():
     assert episode_env(wrapped, 5).compliance == 0.0 and wrapped.planner.env_cfg.compliance == 1.0
 
 
-def test_beep_override_tells_the_tracker_the_beep_actually_sent():
-    import numpy as np
-
-    from l2b_nav.eval.ablation import BeepOverride
-    from l2b_nav.eval.runner import run_case
-    from l2b_nav.learn.planner import load_planner
-
-    planner = load_planner("l2b_sarl", 0.2, num_threads=1)
-    planner.response_tracking = True
-    never = BeepOverride(planner, "never")
-    world = run_case(never, planner.env_cfg.replace(num_humans=10), 0)
-    assert world.metrics.beeps == 0
-    g, observed = planner._tracker.gains(np.arange(10))
-    assert not observed.any() and (g == planner.compliance_prior).all()  # no beep was sent: nobody was scored
-
-
-def test_site_memory_grid_calibrates_on_validation_then_a_distrusted_site_is_the_robust_model(tmp_path):
+def test_site_memory_grid_calibrates_on_validation_then_a_distrusted_site_is_the_robust_model(tmp_path, monkeypatch):
     """robustness --site-memory (eval.site): each world's calibration on validation cases gives the verdict the
     grid keeps; where nobody reacts the site is distrusted and every row equals the model's own grid."""
+    from l2b_nav.eval import site as eval_site
     from l2b_nav.learn.planner import MODELS_DIR
 
+    monkeypatch.setattr(eval_site, "CALIBRATION_CAP", 30)  # a short calibration for the test
     common = ["--policy", "l2b_sarl", "--worlds", "nobody_c0.0", "--humans", "10", "20", "--cases", "3",
-              "--stall-window", "2", "--goal-tiebreak", "0.01", "--workers", "1"]
+              "--workers", "1"]
     site_json, plain_json = tmp_path / "site.json", tmp_path / "plain.json"
-    assert main(["robustness", *common, "--site-memory", "--calibration-cap", "30", "--json", str(site_json)]) == 0
+    assert main(["robustness", *common, "--site-memory", "--json", str(site_json)]) == 0
     assert main(["robustness", *common, "--json", str(plain_json)]) == 0
     site, plain = json.loads(site_json.read_text()), json.loads(plain_json.read_text())
     w = site["worlds"]["nobody_c0.0"]
@@ -172,30 +145,19 @@ def test_site_memory_grid_calibrates_on_validation_then_a_distrusted_site_is_the
     assert 1 <= w["site"]["calibration_episodes"] <= 30 and w["site"]["calibration_first_case"] == 3000
     settings = site["site_memory"]
     assert settings["trusting_model_sha256"] == sha(MODELS_DIR / "l2b_sarl_beta0.2_paperworld.pt")
-    assert (settings["site_trust"], settings["site_window"], settings["site_probe"]) == (0.95, 250, False)
+    assert (settings["site_trust"], settings["site_window"]) == (0.95, 250)
+    assert (plain["stall_window"], plain["goal_tiebreak"]) == (2.0, 0.01)  # the deployed robot by default
     for n in ("10", "20"):
         mine, theirs = w[n], plain["worlds"]["nobody_c0.0"][n]
         assert {k: mine[k] for k in theirs} == theirs  # distrusted: the robust model alone, decision for decision
 
 
 def test_site_memory_bad_combinations_are_one_line(capsys):
-    assert main(["robustness", "--policy", "l2b_sarl", "--site-trust", "0.9", "--cases", "1"]) == 2
-    assert "--site-trust is invalid without --site-memory" in capsys.readouterr().err
-    assert main(["robustness", "--policy", "l2b_sarl", "--site-probe", "--cases", "1"]) == 2
-    assert "--site-probe is invalid without --site-memory" in capsys.readouterr().err
     assert main(["robustness", "--policy", "sarl", "--site-memory", "--cases", "1"]) == 2
     assert "--site-memory is invalid with this model" in capsys.readouterr().err
-    assert main(["robustness", "--policy", "l2b_sarl", "--site-memory", "--compliance-prior", "0.5", "--cases",
-                 "1"]) == 2
-    assert "--compliance-prior=0.5 and --site-memory cannot be combined" in capsys.readouterr().err
-    assert main(["robustness", "--policy", "l2b_sarl", "--site-memory", "--site-trust", "1.0", "--cases", "1"]) == 2
-    assert "site_trust=1.0 is invalid" in capsys.readouterr().err
     assert main(["robustness", "--policy", "l2b_sarl", "--site-memory", "--stream", "val", "--first-case", "3100",
                  "--cases", "5"]) == 2
     assert "--calibration-first-case=3000 is invalid" in capsys.readouterr().err
-    assert main(["robustness", "--policy", "l2b_sarl", "--site-memory", "--trusting-model", "nope.pt",
-                 "--cases", "1"]) == 2
-    assert "--trusting-model=nope.pt is invalid" in capsys.readouterr().err
 
 
 def test_a_calibration_counts_what_its_episodes_cost_the_crowd():

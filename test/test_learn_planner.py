@@ -83,27 +83,6 @@ def test_epsilon_greedy_explores_only_when_asked():
     assert len(set(explored.tolist())) > 5
 
 
-def test_query_env_lookahead_reads_a_copy_of_the_simulator():
-    from l2b_nav.eval.runner import run_case
-    from l2b_nav.learn.query_env import QueryEnvPlanner
-    from l2b_nav.sim import World
-    from l2b_nav.sim.scenario import case_rng, circle_crossing
-
-    cfg = EnvConfig(num_humans=5)
-    world = World(cfg, circle_crossing(cfg, case_rng("test", 0)))
-    before = world.human_states().copy()
-    q = QueryEnvPlanner(Planner.untrained("l2b_sarl", cfg))
-    scores = q.scores_worlds([world])
-    assert scores.shape == (1, 17) and np.isfinite(scores).all()
-    np.testing.assert_array_equal(world.human_states(), before)  # the real world did not move
-    assert world.time == 0.0
-    twin = world.clone()
-    twin.step(0.0, 1.0, False)
-    world.step(0.0, 1.0, False)
-    np.testing.assert_allclose(twin.human_states(), world.human_states())  # the copy predicts exactly
-    assert run_case(q, cfg, 1).metrics.outcome in ("success", "collision", "timeout")
-
-
 def test_beep_distance_center_penalises_only_within_reach():
     from l2b_nav.sim.reward import reward_scalar, reward_social
 
@@ -115,13 +94,6 @@ def test_beep_distance_center_penalises_only_within_reach():
     # surface gap 0.2 m = centre 0.8 m: inside the reach, beta (0.8 - 1.0) with centre distance
     assert reward_social(0.2, True, center) == pytest.approx(0.2 * (0.8 - 1.0))
     assert reward_scalar(0.2, False, True, 1.0, center)[1] == pytest.approx(float(reward_social(0.2, True, center)))
-
-
-def test_a_lookahead_blind_to_the_beep_sees_no_reason_to_beep():
-    robot, humans = _blocked_scene()
-    p = _planner(True)
-    p.predict_beep = False
-    assert not p.decide(robot, humans, 0.0).beep
 
 
 class ConstantValue(nn.Module):
@@ -148,26 +120,6 @@ def test_value_bound_makes_a_time_blind_value_reach_the_goal():
     assert reach(bounded.decide(robot, humans, t))
     for late in (40.0, 100.0):  # a deployed robot past the time limit plans as at its last step
         assert reach(bounded.decide(robot, humans, late))
-
-
-def test_value_bound_in_the_query_env_lookahead():
-    from l2b_nav.learn.query_env import QueryEnvPlanner
-    from l2b_nav.sim import World
-    from l2b_nav.sim.scenario import Scenario
-
-    cfg = EnvConfig(beep=True, num_humans=1)
-    scenario = Scenario(np.array([0.0, -0.4]), np.array([0.0, 0.0]), np.array([[5.0, 5.0]]),
-                        np.array([[5.0, 5.0]]), np.array([0.3]))
-    world = World(cfg, scenario)
-    world.time = 15.0
-    blind = QueryEnvPlanner(Planner(ConstantValue(), cfg))
-    bounded = QueryEnvPlanner(Planner(ConstantValue(), cfg, value_bound=True))
-    outcome = {}
-    for name, planner in (("blind", blind), ("bounded", bounded)):
-        twin = world.clone()
-        d = planner.decide_world(twin)
-        outcome[name] = twin.step(d.vx, d.vy, d.beep).outcome
-    assert outcome == {"blind": None, "bounded": "success"}, outcome
 
 
 def test_value_bound_is_saved_with_the_model(tmp_path):

@@ -44,13 +44,16 @@ def test_bundled_l2b_models_share_one_training_recipe():
 
 def test_every_eval_json_under_docs_names_a_bundled_model_or_a_sweep_run():
     """Issue 13: a table in docs/ names the model it measured by sha256, and that model is a bundled file
-    or a run of the committed sweep index (the orca baseline has no model file)."""
+    or a run of the committed sweep index, or a model docs/models_history.json says git history keeps (the orca
+    baseline has no model file)."""
     from l2b_nav import PACKAGE_DIR
-    from l2b_nav.eval.metrics import density_rows
     from l2b_nav.provenance import file_sha256
+    from l2b_nav.sim.metrics import density_rows
 
     docs = PACKAGE_DIR.parent / "docs"
     known = {file_sha256(p) for p in MODELS_DIR.glob("*.pt")}
+    # models that left the package (issue 36) are named with where git history keeps them
+    known |= {m["sha256"] for m in json.loads((docs / "models_history.json").read_text())["models"]}
     for index in docs.rglob("sweep.json"):
         known |= {r["model_sha256"] for r in json.loads(index.read_text())["runs"] if r.get("model_sha256")}
     bad = []
