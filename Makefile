@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.stamp-install
 
-.PHONY: all venv test lint demo bench report report-pool report-outcomes colcon clean
+.PHONY: all venv test lint demo bench report colcon clean
 
 all: test
 
@@ -34,19 +34,12 @@ bench: $(STAMP)
 	$(BIN)/python -m l2b_nav bench sim
 	$(BIN)/python -m l2b_nav bench planner
 
-# docs/report/ (Table I, Fig. 4-6, claims) from the committed sweep tables in docs/sweep_fast, the fast recipe's
-# sweep (scripts/sweep.sh); Fig. 5-6 re-run its chosen models, found by sha256 among the bundled files and the export
+# docs/report/ (Table I, Fig. 4-6, claims) of the shipped recipe: its sweep's committed tables in
+# docs/sweep_outcomes (L2B-SARL, beep_outcomes and compliance_prior 0.5, 4 beta x 4 seeds) and, for the SARL
+# column, the bundled SARL model's test table docs/eval/sarl.json; Fig. 5-6 re-run the bundled models, found
+# by the sha256 their tables name
 report: $(STAMP)
-	$(BIN)/python -m l2b_nav report --paper docs/sweep_fast --out docs/report
-
-# docs/report_pool/: the same from the pooled recipe's sweep (docs/results.md section P)
-report-pool: $(STAMP)
-	$(BIN)/python -m l2b_nav report --paper docs/sweep_pool --out docs/report_pool
-
-# docs/report_outcomes/: the same from the sweep of the bundled recipe since docs/results.md section Y
-# (scripts/sweep_outcomes.sh: beep_outcomes and compliance_prior 0.5, L2B-SARL only)
-report-outcomes: $(STAMP)
-	$(BIN)/python -m l2b_nav report --paper docs/sweep_outcomes --out docs/report_outcomes
+	$(BIN)/python -m l2b_nav report --paper docs/sweep_outcomes docs/eval/sarl.json --out docs/report
 
 colcon: $(STAMP)
 	. $(BIN)/activate && colcon build --base-paths . --build-base build --install-base install

@@ -5,19 +5,12 @@ import json
 import pytest
 
 from l2b_nav.__main__ import main
-from l2b_nav.eval.metrics import wilson
-from l2b_nav.eval.paper import (
-    CROWD_DELAY_FLOOR,
-    Record,
-    claims,
-    compare_means,
-    compare_rates,
-    load_source,
-    stat,
-    verdict,
-)
-from l2b_nav.eval.report import PAPER
+from l2b_nav.eval.claims import CROWD_DELAY_FLOOR, claims, verdict
+from l2b_nav.eval.reference import PAPER
+from l2b_nav.eval.sources import Record, best, group, load_source
+from l2b_nav.eval.stats import compare_means, compare_rates, stat
 from l2b_nav.learn.planner import MODELS_DIR, bundled_model_path
+from l2b_nav.sim.metrics import wilson
 from l2b_nav.sweep.grid import file_sha256
 
 NS = ["5", "10", "15", "20"]
@@ -101,7 +94,7 @@ def test_crowd_flow_claim_needs_a_difference_above_the_floor():
     assert verdict_of(0.1, 0.5, 0.05) == "reversed"
     # significant over seeds (they agree to 1 ms) but smaller than the floor: no harm to speak of
     assert verdict_of(0.1 + CROWD_DELAY_FLOOR / 2, 0.1, 0.05) == "not reproduced"
-    assert verdict_of(-0.00, -0.01, 0.01) == "not reproduced"  # §Z's two near-zero delays
+    assert verdict_of(-0.00, -0.01, 0.01) == "not reproduced"  # two near-zero delays, as the shipped sweep measured
 
 
 def test_claims_follow_the_data():
@@ -215,12 +208,12 @@ def test_paper_report_from_a_sweep_folder_without_model_files(tmp_path, capsys):
     assert found["At N=20, success decreases as β becomes lower"]["verdict"] == "reproduced"
 
 
-def test_an_exported_run_finds_its_weights_beside_its_table(tmp_path):
-    """An export (``sweep --export``) keeps a run's weights as <run>/model.pt; its test.json names the path the
-    sweep wrote (runs/..., gone in a later session). The figures must find the file beside the table."""
+def test_a_sweep_run_finds_its_weights_beside_its_table(tmp_path):
+    """A sweep run folder keeps its weights as <run>/model.pt; its test.json names the path the sweep wrote
+    (runs/..., elsewhere once the folder is copied or moved). The figures must find the file beside the table."""
     run_dir = tmp_path / "l2b_sarl_b0.2_s0"
     run_dir.mkdir()
-    (run_dir / "model.pt").write_bytes(b"the weights of an exported run")  # found by its sha256, not loaded here
+    (run_dir / "model.pt").write_bytes(b"the weights of a sweep run")  # found by its sha256, not loaded here
     sha = file_sha256(run_dir / "model.pt")
     table = _eval_json("l2b_sarl", 0.2, _tables(0.9, 0.3), "/gone/runs/sweep/l2b_sarl_b0.2_s0/model.pt")
     (run_dir / "test.json").write_text(json.dumps(table))
@@ -251,8 +244,6 @@ def test_models_of_another_training_recipe_are_not_pooled_as_seeds(tmp_path):
 def test_figures_show_the_seed_the_bundling_rule_picks(tmp_path):
     """Fig. 5 / 6 use best(): the run with the best *training* validation score, the rule of
     ``sweep --bundle`` (not the sweep's own 200-case val stage, which may rank seeds otherwise)."""
-    from l2b_nav.eval.paper import best, group
-
     runs = [_sweep_run(tmp_path, 0.2, seed, f"{seed:064d}", _tables(0.9, 0.3),
                        training_validation={n: _row(training) for n in NS},
                        tables={"val": {n: _row(stage) for n in NS}})
@@ -262,3 +253,32 @@ def test_figures_show_the_seed_the_bundling_rule_picks(tmp_path):
     for r in records:
         r.model_path = tmp_path / "m.pt"  # as if every model file were here
     assert best(group(records, "l2b_sarl", 0.2)).seed == "seed 1"
+
+
+def test_a_figure_without_its_model_file_names_the_retired_file_and_the_commit_that_keeps_it():
+    from l2b_nav.eval.model_lookup import MODELS_DIR as LOOKUP_DIR
+    from l2b_nav.eval.model_lookup import RETIRED_AT, RETIRED_MODELS, missing_model
+    from l2b_nav.eval.paper import why_no_model
+
+    assert LOOKUP_DIR == MODELS_DIR
+    retired = {v: k for k, v in RETIRED_MODELS.items()}["l2b_sarl_beta0.2_fast.pt"]
+    assert not (MODELS_DIR / "l2b_sarl_beta0.2_fast.pt").exists() or file_sha256(
+        MODELS_DIR / "l2b_sarl_beta0.2_fast.pt") == retired
+    shipped = {file_sha256(p): p.name for p in MODELS_DIR.glob("*.pt")}
+    assert all(shipped.get(sha) in (None, name) for sha, name in RETIRED_MODELS.items())  # found, not retired
+    history = MODELS_DIR.parent.parent / "docs" / "models_history.json"  # the docs' list of the same files
+    if history.is_file():
+        models = json.loads(history.read_text())["models"]
+        listed = {m["sha256"]: m["file"] for m in models if m["file"].endswith(".pt")}
+        assert RETIRED_MODELS == {sha: f for sha, f in listed.items() if sha not in shipped}
+    text = missing_model(retired, "runs/b0.2/test.json")
+    assert f"l2b_sarl_beta0.2_fast.pt (sha256 {retired}" in text and "runs/b0.2/test.json" in text
+    assert f"git show {RETIRED_AT}:l2b_nav/models/l2b_sarl_beta0.2_fast.pt" in text and RETIRED_AT == "efec798"
+    assert missing_model("c" * 64, "x.json") == f"no file here has sha256 {'c' * 64} (the model of x.json)"
+    # the note names the model the figure would show: the best training validation score of the group
+    recs = [_rec("l2b_sarl", 0.2, {}, "seed 0"), _rec("l2b_sarl", 0.2, {}, "seed 1")]
+    recs[1].sha, recs[1].val_score, recs[0].val_score = retired, 0.9, 0.5
+    note = why_no_model("Fig. 5 needs the model files", [recs, []])
+    assert note.startswith("Fig. 5 needs the model files; not found here: L2B-SARL β=0.2: l2b_sarl_beta0.2_fast.pt")
+    recs[0].model_path = MODELS_DIR / "l2b_sarl_beta0.2.pt"  # a file here: nothing missing in that group
+    assert why_no_model("Fig. 5", [recs]) == "Fig. 5; not found here."

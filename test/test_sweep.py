@@ -56,10 +56,8 @@ def test_grid_rejects_axes_in_set_and_bad_factors(factors, fixed, message):
     (["--factor", "env.no_such=[1,2]"], "env.no_such: unknown environment parameter"),
     (["--val-cases", "0"], "--val-cases 0 is invalid"),
     (["--humans", "60"], "--humans [60] is invalid"),
-    (["--max-runs", "0"], "--max-runs 0 is invalid"),
-    (["--bundle-keep", "old"], "--bundle-keep given without --bundle"),
-    (["--bundle", "0.2", "--bundle-keep", "a/b"], "--bundle-keep 'a/b' is invalid"),
-    (["--time-budget", "0"], "--time-budget 0.0 is invalid"),
+    (["--bundle-record", "choice.json"], "--bundle-record given without --bundle"),
+    (["--bundle", "1.5"], "--bundle [1.5] is invalid"),
 ])
 def test_cli_errors_name_the_value(tmp_path, capsys, args, message):
     assert main(["sweep", "--out", str(tmp_path), "--dry-run", *args]) == 2
@@ -103,12 +101,10 @@ def test_stage_commands_and_stale_evaluations(tmp_path):
         return stage_done("robustness", tmp_path, EvalPlan(robustness=True, robustness_args=args), "a" * 64)
 
     assert done([*same, "--humans", "20", "5", "5"])  # the same densities, given otherwise
-    assert done([*same, "--compliance-prior", "1"])  # the knob at the value the grid ran with
     for other in (["--worlds", "bar", "--cases", "4", "--humans", "5", "20"],  # more worlds
                   [*same[:3], "--cases", "8", "--humans", "5", "20"],  # more cases
                   [*same, "--stream", "val"], [*same, "--first-case", "100"], [*same[:6], "5"],  # other cases, N
-                  [*same, "--env-set", "escape_speed=1.0"], [*same, "--beep-override", "never"],
-                  [*same, "--compliance-prior", "0.5"]):  # other worlds, settings
+                  [*same, "--env-set", "escape_speed=1.0"]):  # other worlds
         assert not done(other), other
     with pytest.raises(ValueError, match="--robustness-args '--worlds nowhere' is invalid"):
         EvalPlan(robustness=True, robustness_args=["--worlds", "nowhere"]).stages()
@@ -165,23 +161,6 @@ def test_smoke_sweep_on_local_ray_resumes_without_retraining(tmp_path, capsys):
     assert {n: (out / n / "model.pt").stat().st_mtime_ns for n in names} == mtimes
     assert len(index["sessions"]) == 2
 
-    # --reindex: the index follows the grid asked for, from the folders, without Ray or training
-    def reindex(*policies):
-        assert main(["sweep", "--out", str(out), "--policy", *policies, "--beta", "0.2", "--seeds", "0",
-                     "--set", *TINY, "--humans", "5", "--val-cases", "2", "--test-cases", "2", "--robustness",
-                     "--robustness-args=--cases 1 --humans 5 --worlds nobody_c0.0", "--reindex"]) == 0
-        printed = capsys.readouterr()
-        assert "Started a local Ray" not in printed.out + printed.err
-        return json.loads((out / "sweep.json").read_text())
-
-    assert [r["name"] for r in reindex("l2b_sarl")["runs"]] == names[:1]
-    index = reindex("l2b_sarl", "sarl")
-    assert [r["name"] for r in index["runs"]] == names and all(r["state"] == "done" for r in index["runs"])
-    assert index["sessions"][-1]["reindex"] and index["sessions"][-1]["results"] == {}
-    assert "ray" not in index["sessions"][-1] and "ray" in index["sessions"][0]  # Ray was not started
-    assert {n: (out / n / "model.pt").stat().st_mtime_ns for n in names} == mtimes
-    assert len(index["sessions"]) == 4
-
     # interrupted runs: one lost its model (training stopped after its checkpoint), one its test table
     l2b, sarl = out / names[0], out / names[1]
     (l2b / "model.pt").unlink()
@@ -197,133 +176,41 @@ def test_smoke_sweep_on_local_ray_resumes_without_retraining(tmp_path, capsys):
     assert (sarl / "model.pt").stat().st_mtime_ns == mtimes[names[1]]
     assert all(r["state"] == "done" for r in index["runs"])
 
-    # publishing: the tables without the weights, and the bundling rule on the finished runs
-    from l2b_nav.sweep import publish
+    # bundling: the rule on the finished runs installs the chosen weights, sha256-checked
+    from l2b_nav.sweep import bundle
 
-    docs = tmp_path / "docs_sweep"
     models = tmp_path / "models"
     models.mkdir()
-    written = publish.export(out, docs, models)
-    assert (docs / "sweep.json").is_file() and (docs / names[0] / "test.json").is_file()
-    # nothing bundled yet: the export keeps the weights of each group's chosen run (here both), checked
-    assert sorted(p.parent.name for p in docs.rglob("*.pt")) == names and all(p.is_file() for p in written)
-    assert file_sha256(docs / names[1] / "model.pt") == file_sha256(sarl / "model.pt")
-    no_models = tmp_path / "no_models"
-    no_models.mkdir()
-    got = publish.restore(docs, tmp_path / "fresh", no_models)  # the export's own weights, sha256-checked
-    assert got == {"restored": names, "archived": [], "present": [], "to_train": []}
-    assert all(run_state(tmp_path / "fresh" / n, plan) == "done" for n in names)
-    good = (docs / names[1] / "model.pt").read_bytes()
-    (docs / names[1] / "model.pt").write_bytes(good[:-1] + bytes([good[-1] ^ 1]))  # one bit off
-    with pytest.raises(RuntimeError, match="nothing copied"):
-        publish.restore(docs, tmp_path / "bad", no_models)
-    assert not list((tmp_path / "bad" / names[1]).glob("model.pt*"))  # no wrong weights to be taken as trained
-    (docs / names[1] / "model.pt").write_bytes(good)
     (models / "l2b_sarl_beta0.2.pt").write_bytes(b"older weights")  # a bundled file the docs may name
     (models / "l2b_sarl_beta0.2.json").write_text("{}")
-    chosen = publish.bundle(out, [0.2], models, tmp_path / "selection.json", keep="prev")["betas"]["0.2"]
-    assert (models / "l2b_sarl_beta0.2_prev.pt").read_bytes() == b"older weights"  # kept, not overwritten
-    assert (models / "l2b_sarl_beta0.2_prev.json").read_text() == "{}"
-    assert chosen["replaced"] == {"model_sha256": file_sha256(models / "l2b_sarl_beta0.2_prev.pt"),
-                                  "kept_as": "l2b_sarl_beta0.2_prev.pt"}
-    (models / "l2b_sarl_beta0.2.pt").write_bytes(b"third")  # the suffix is taken by other weights: refused
-    with pytest.raises(ValueError, match="holds other weights.*nothing was installed"):
-        publish.bundle(out, [0.2], models, keep="prev")
-    assert (models / "l2b_sarl_beta0.2.pt").read_bytes() == b"third"
-    chosen = publish.bundle(out, [0.2], models, tmp_path / "selection.json")["betas"]["0.2"]  # not kept: warned
-    assert "l2b_sarl_beta0.2.pt (sha256 " in capsys.readouterr().err and chosen["replaced"]["kept_as"] is None
-    assert publish.bundle(out, [0.2], models)["betas"]["0.2"]["replaced"] is None  # the same weights: nothing replaced
+    older = file_sha256(models / "l2b_sarl_beta0.2.pt")
+    chosen = bundle.bundle(out, [0.2], models, tmp_path / "selection.json")["betas"]["0.2"]
+    assert "l2b_sarl_beta0.2.pt (sha256 " in capsys.readouterr().err  # other weights replaced: warned
+    assert chosen["replaced"] == {"model_sha256": older}
+    assert bundle.bundle(out, [0.2], models)["betas"]["0.2"]["replaced"] is None  # the same weights: nothing replaced
     assert chosen["chosen"]["run"] == names[0] and len(chosen["candidates"]) == 1
     assert file_sha256(models / "l2b_sarl_beta0.2.pt") == file_sha256(l2b / "model.pt")
+    assert json.loads((models / "l2b_sarl_beta0.2.json").read_text())["beta"] == 0.2
     assert json.loads((tmp_path / "selection.json").read_text())["betas"]["0.2"]["chosen"]["seed"] == 0
     with pytest.raises(ValueError, match="no finished L2B-SARL run at beta 0.3"):
-        publish.bundle(out, [0.3], models)
-    got = publish.bundle_sarl(out, models, tmp_path / "selection.json")["sarl"]  # the same rule for SARL
+        bundle.bundle(out, [0.3], models)
+    got = bundle.bundle_sarl(out, models, tmp_path / "selection.json")["sarl"]  # the same rule for SARL
     assert got["chosen"]["run"] == names[1] and file_sha256(models / "sarl_sweep.pt") == file_sha256(sarl / "model.pt")
     assert json.loads((models / "sarl_sweep.json").read_text())["policy"] == "sarl"
     record = json.loads((tmp_path / "selection.json").read_text())  # both choices kept in one record
     assert record["sarl"]["chosen"]["run"] == names[1] and record["betas"]["0.2"]["chosen"]["run"] == names[0]
-    publish.export(out, docs, models)  # both bundled now: the export drops its copies
-    assert not list(docs.rglob("*.pt"))
-    # the next session has no runs/: the export puts both runs back, and they count as done; the one whose
-    # weights are neither bundled nor exported comes back archived (tables and sha256) and is never re-run
-    (models / "l2b_sarl_beta0.2.pt").unlink()  # only the SARL run's weights stay bundled
-    again = tmp_path / "sweep_again"
-    got = publish.restore(docs, again, models)
-    assert got == {"restored": [names[1]], "archived": [names[0]], "present": [], "to_train": []}
-    assert file_sha256(again / names[1] / "model.pt") == file_sha256(sarl / "model.pt")
-    assert not (again / names[0] / "model.pt").exists()
-    assert run_state(again / names[1], plan) == "done" and run_state(again / names[0], plan) == "done"
-    assert json.loads((again / "sweep.json").read_text())["sessions"] == index["sessions"]
-    restored, printed = _sweep(again, capsys)
-    assert "2 runs, 2 done (skipped)" in printed and restored["sessions"][-1]["submitted"] == []
-    entry = {r["name"]: r for r in restored["runs"]}
-    assert entry[names[0]]["weights"] == "archived" and entry[names[1]]["weights"] == "kept"
-    assert entry[names[0]]["model_sha256"] == file_sha256(l2b / "model.pt") and entry[names[0]]["model"] is None
-    assert entry[names[0]]["tables"]["test"] == index["runs"][0]["tables"]["test"]
-    assert entry[names[0]]["config"] == index["runs"][0]["config"]  # from model.json: config.json is not exported
-    before = sorted(p.name for p in models.iterdir())
-    with pytest.raises(ValueError, match="whose weights this sweep folder does not have"):
-        publish.bundle(again, [0.2], models)  # ranked with its score, but it cannot be installed
-    assert sorted(p.name for p in models.iterdir()) == before  # nothing installed
-    assert publish.restore(docs, again, models)["present"] == names  # a second restore leaves both alone
-    publish.export(again, docs, models)  # the chosen run is archived here: warned, no copy to write
-    assert "cannot be bundled from this export" in capsys.readouterr().err
-    archive = tmp_path / "archive"
-    shutil.copytree(again, archive)
-    (archive / names[0] / "val.json").unlink()  # an archive short of a planned table is trained again
-    assert run_state(archive / names[0], plan) == "new"
-    shutil.copyfile(l2b / "model.pt", models / "l2b_sarl_beta0.2.pt")  # its weights bundled again: the archived
-    assert publish.restore(docs, again, models)["restored"] == [names[0]]  # run gets them back
-    assert run_state(again / names[0], plan) == "done" and not (again / names[0] / "archived.json").exists()
-    part = tmp_path / "docs_part"  # an export of a sweep still under way: its unfinished run is left to train
-    shutil.copytree(docs, part)
-    part_index = json.loads((part / "sweep.json").read_text())
-    part_index["runs"][1].update(state="resume", model_sha256=None)
-    (part / "sweep.json").write_text(json.dumps(part_index))
-    assert publish.restore(part, tmp_path / "third", models)["to_train"] == [names[1]]
-    with pytest.raises(ValueError, match="is the sweep folder itself"):
-        publish.restore(docs, docs, models)
-
-    # a run trained by hand with a grid point's config (the precision may differ) is adopted, then only evaluated
-    by_hand = tmp_path / "by_hand"
-    shutil.copytree(l2b, by_hand)
-    config = json.loads((by_hand / "config.json").read_text())
-    (by_hand / "config.json").write_text(json.dumps({**config, "bf16_acting": not config["bf16_acting"]}))
-    grid = ["--policy", "l2b_sarl", "sarl", "--beta", "0.2", "--seeds", "0", "--set", *TINY]
-    adopting = tmp_path / "adopting"
-    assert main(["sweep", "--out", str(adopting), *grid, "--adopt", str(by_hand)]) == 0
-    assert f"adopted {by_hand} as {names[0]}" in capsys.readouterr().out
-    assert file_sha256(adopting / names[0] / "model.pt") == file_sha256(l2b / "model.pt")
-    assert run_state(adopting / names[0], plan) == "eval"  # trained, not yet evaluated
-    record = json.loads((adopting / names[0] / "sweep_run.json").read_text())
-    assert record["spec"]["policy"] == "l2b_sarl" and record["sessions"][0]["adopted_from"] == str(by_hand)
-    index, printed = _sweep(adopting, capsys)  # the sweep evaluates the adopted run and trains only SARL
-    results = index["sessions"][-1]["results"]
-    assert results[names[0]]["status"] == "evaluated" and "train" not in results[names[0]]["stages_s"]
-    assert results[names[1]]["status"] == "trained"
-    assert file_sha256(adopting / names[0] / "model.pt") == file_sha256(l2b / "model.pt")
-    assert [s["status"] for s in json.loads((adopting / names[0] / "sweep_run.json").read_text())["sessions"]] == [
-        "adopted", "evaluated"]
-    assert main(["sweep", "--out", str(adopting), *grid, "--adopt", str(by_hand)]) == 2
-    assert "already has a run" in capsys.readouterr().err
-    other = ["--policy", "l2b_sarl", "--beta", "0.2", "--seeds", "0", "--set", *TINY[:-1], "env.time_limit=5"]
-    assert main(["sweep", "--out", str(tmp_path / "other"), *other, "--adopt", str(by_hand)]) == 2
-    assert "nearest l2b_sarl_b0.2_s0, differing in ['env']" in capsys.readouterr().err
-    assert main(["sweep", "--out", str(tmp_path / "other"), *other, "--adopt", str(tmp_path)]) == 2
-    assert "no model.pt, model.json, config.json there" in capsys.readouterr().err
-    # bf16_acting fixed to what this host's auto gave, which the by-hand run no longer has (either host kind)
-    fixed = ["--policy", "l2b_sarl", "--beta", "0.2", "--seeds", "0", "--set", *TINY,
-             f"bf16_acting={str(config['bf16_acting']).lower()}"]
-    assert main(["sweep", "--out", str(tmp_path / "other"), *fixed, "--adopt", str(by_hand)]) == 2  # not auto:
-    assert "differing in ['bf16_acting']" in capsys.readouterr().err  # the precision must then be equal too
-    assert main(["sweep", "--out", str(tmp_path / "other"), *grid, "--adopt", str(by_hand), "--dry-run"]) == 2
-    assert "without --dry-run" in capsys.readouterr().err
     empty = tmp_path / "no_sarl"
     empty.mkdir()
     (empty / "sweep.json").write_text(json.dumps({"runs": [r for r in index["runs"] if r["policy"] != "sarl"]}))
     with pytest.raises(ValueError, match="no finished SARL run"):
-        publish.bundle_sarl(empty, models)
+        bundle.bundle_sarl(empty, models)
+    bad = tmp_path / "bad_copy"  # weights that are not the ones the index names are never installed
+    shutil.copytree(l2b, bad / names[0])
+    (bad / names[0] / "model.pt").write_bytes(b"other weights")
+    before = (models / "l2b_sarl_beta0.2.pt").read_bytes()
+    with pytest.raises(RuntimeError, match="nothing copied"):
+        bundle._install(bad, chosen["chosen"], models / "l2b_sarl_beta0.2.pt")
+    assert (models / "l2b_sarl_beta0.2.pt").read_bytes() == before and not list(models.glob("*.tmp"))
 
 
 def test_a_changed_set_does_not_reuse_another_points_folder(tmp_path, capsys):
@@ -420,131 +307,23 @@ class _FakeRay:
         pass
 
 
-def test_time_budget_starts_only_runs_expected_to_finish_and_keeps_the_slots():
-    from l2b_nav.sweep.cli import Admission, budget_slots, run_on_ray
+def test_run_on_ray_submits_every_point_and_records_a_dead_worker_as_failed():
+    from l2b_nav.sweep.cli import run_on_ray
 
     clock = _Clock()
+    ray = _FakeRay(clock)
     specs = expand_grid(["l2b_sarl", "sarl"], [0.1, 0.2], [0], {}, {})  # b0.1, b0.2, sarl
     points = [(s, Path("/nowhere") / s.name) for s in specs]
-    expected = {"l2b_sarl_b0.1_s0": 150.0, "l2b_sarl_b0.2_s0": 150.0, "sarl_s0": 50.0}
-    admit = Admission(None, 200.0, expected, t0=0.0, clock=clock)
-    ray, seen = _FakeRay(clock), []
-    left = run_on_ray(ray, points, EvalPlan(), lambda r: seen.append(r["name"]), admit, lambda: 1)
-    # b0.1 starts at 0 s (150 <= 200); at 100 s b0.2 needs 150 > 100 left; SARL needs 50 <= 100: started;
-    # at 200 s b0.2 is offered again and refused again
-    assert ray.log == [("l2b_sarl_b0.1_s0", 0.0), ("sarl_s0", 100.0)]
-    assert left == ["l2b_sarl_b0.2_s0"] and seen == ["l2b_sarl_b0.1_s0", "sarl_s0"]
-    assert admit.reasons["l2b_sarl_b0.2_s0"] == ("expected 150 s, 0 s of --time-budget 200 s left; "
-                                                 "a later call starts it")
-    # two slots: both L2B-SARL runs start at once, SARL when the first ends
-    clock, admit = _Clock(), None
-    ray = _FakeRay(clock)
-    assert run_on_ray(ray, points, EvalPlan(), lambda r: None, Admission(None, 1000.0, expected, 0.0, clock),
-                      lambda: 2) == []
-    assert ray.log == [("l2b_sarl_b0.1_s0", 0.0), ("l2b_sarl_b0.2_s0", 0.0), ("sarl_s0", 100.0)]
-    assert budget_slots(ray, 1) == 2 and budget_slots(ray, 2) == 1 and budget_slots(ray, 4) == 1  # live nodes only
-    # a run longer than the whole budget is never started, and says so
-    never = Admission(None, 100.0, expected, t0=0.0, clock=_Clock())
-    assert not never(specs[0]) and "more than the whole --time-budget 100 s" in never.reasons[specs[0].name]
-    # without an estimate a run starts while time is left, never after
-    late_clock = _Clock()
-    late = Admission(None, 50.0, {}, t0=0.0, clock=late_clock)
-    assert late(specs[0])
-    late_clock.now = 60.0
-    assert not late(specs[1]) and late.reasons[specs[1].name].startswith("no estimate, 0 s of")
-    # --max-runs counts the runs started; no limits: everything is submitted at once
-    capped = Admission(2, None, {}, t0=0.0, clock=clock)
-    assert [capped(s) for s in specs] == [True, True, False]
-    ray = _FakeRay(_Clock())
-    assert run_on_ray(ray, points, EvalPlan(), lambda r: None) == []
-    assert len({t for _, t in ray.log}) == 1 and len(ray.log) == 3
+    got = []
+    run_on_ray(ray, points, EvalPlan(), got.append)
+    assert ray.log == [(s.name, 0.0) for s in specs]  # all at once: Ray schedules them
+    assert [r["name"] for r in got] == [s.name for s in specs] and all(r["status"] == "trained" for r in got)
 
+    def dead(ref):
+        raise ray.exceptions.RayError("worker killed")
 
-def test_a_run_this_call_trained_replaces_the_index_estimate_of_its_kind_for_runs_to_train():
-    from l2b_nav.sweep.cli import Admission
-    from l2b_nav.sweep.grid import run_kind
-
-    kinds = {"a": run_kind("sarl", {}), "b": run_kind("sarl", {}), "c": run_kind("sarl", {}),
-             "x": run_kind("sarl", {"rl_episodes": 10})}
-    own = Admission(None, 10_000.0, {"b": 50.0, "c": 70.0, "x": 5.0}, t0=0.0, clock=_Clock(), kinds=kinds,
-                    states={"b": "new", "c": "eval", "x": "new"})
-    own.observe({"name": "zz", "status": "trained", "wall_time_s": 9000.0})  # not of this grid: no kind
-    own.observe({"name": "a", "status": "resumed", "wall_time_s": 8000.0})  # part of a run only
-    assert own.need("b") == 50.0
-    for wall in (2000.0, 3000.0, 2500.0):
-        own.observe({"name": "a", "status": "trained", "wall_time_s": wall})
-    assert own.need("b") == 3000.0  # the longest of this call's
-    assert own.need("c") == 70.0  # a run to evaluate only keeps the index's figure
-    assert own.need("x") == 5.0  # another --factor level is another kind
-
-
-def test_expected_wall_time_is_the_longest_of_the_kinds_latest_results():
-    from l2b_nav.sweep.grid import expected_wall_s, run_kind
-
-    def result(status, **stages):
-        return {"status": status, "stages_s": stages}
-
-    sessions = [{"results": {"a": result("trained", train=900.0, val=100.0), "s": result("trained", train=50.0)}},
-                {"results": {"b": result("trained", train=2000.0, val=100.0, robustness=300.0),
-                             "c": result("evaluated", val=200.0, robustness=600.0),
-                             "d": result("failed", train=9000.0, val=9000.0),
-                             "e": result("resumed", train=7000.0), "f": result("trained", train=8000.0)}}]
-    l2b, sarl = run_kind("l2b_sarl", {}), run_kind("sarl", {})
-    kinds = {"a": l2b, "b": l2b, "c": l2b, "d": l2b, "e": l2b, "f": run_kind("l2b_sarl", {"rl_episodes": 9}),
-             "s": sarl}
-    assert expected_wall_s(sessions, kinds, l2b, "new") == 2400.0  # 1000, 2400: trained runs of the kind only
-    assert expected_wall_s(sessions, kinds, l2b, "resume") == 2400.0
-    assert expected_wall_s(sessions, kinds, l2b, "eval") == 800.0  # 100, 400, 800 (not the failed 9000)
-    assert expected_wall_s(sessions, kinds, sarl, "new") == 50.0
-    many = [{"results": {"a": result("trained", train=t)}} for t in (5000.0, 100.0, 200.0, 300.0, 400.0)]
-    assert expected_wall_s(many, kinds, l2b, "new") == 400.0  # the latest four only
-    assert expected_wall_s(sessions, {}, sarl, "new") is None
-    assert expected_wall_s([], kinds, sarl, "eval") is None
-
-
-def test_time_budget_in_a_sweep_call_defers_what_would_not_finish(tmp_path, capsys, monkeypatch):
-    """The CLI's wiring, with a fake Ray and clock: estimates from sweep.json, the slots of the live nodes,
-    this call's own run replacing the index's figure, and the session record."""
-    import types
-
-    from l2b_nav.sweep import cli
-
-    out = tmp_path / "sweep"
-    out.mkdir()
-    history = {"runs": [{"name": "l2b_sarl_b0.2_s9", "policy": "l2b_sarl", "factors": {}},
-                        {"name": "sarl_s9", "policy": "sarl", "factors": {}}],
-               "sessions": [{"results": {"l2b_sarl_b0.2_s9": {"status": "trained", "stages_s": {"train": 1000.0}},
-                                         "sarl_s9": {"status": "trained", "stages_s": {"train": 300.0}}}}]}
-    (out / "sweep.json").write_text(json.dumps(history))
-    clock = _Clock()
-    fake = _FakeRay(clock, step=1200.0)
-    monkeypatch.setattr(cli, "time", types.SimpleNamespace(time=clock, strftime=lambda *a: "t", gmtime=lambda: 0))
-    monkeypatch.setattr(cli, "start_ray", lambda address, num_cpus: fake)
-    args = ["sweep", "--out", str(out), "--policy", "l2b_sarl", "sarl", "--beta", "0.2", "--seeds", "0", "1",
-            "--time-budget", "1500"]
-    assert main([*args, "--dry-run"]) == 0
-    assert "l2b_sarl_b0.2_s1                         new (expected 1000 s)" in capsys.readouterr().out
-    assert main(args) == 0
-    printed = capsys.readouterr().out
-    session = json.loads((out / "sweep.json").read_text())["sessions"][-1]
-    # 0 s: b0.2 s0 (1000 s) and sarl s0 (300 s) fill the 2 live slots; 1200 s: b0.2 s0 took 1200 s, so
-    # b0.2 s1 needs 1200 > 300 left, sarl s1 needs 300: started; after that nothing is left to start
-    assert fake.log == [("l2b_sarl_b0.2_s0", 0.0), ("sarl_s0", 0.0), ("sarl_s1", 1200.0)]
-    assert session["submitted"] == ["l2b_sarl_b0.2_s0", "sarl_s0", "sarl_s1"]
-    assert list(session["deferred"]) == ["l2b_sarl_b0.2_s1"] and "expected 1200 s" in session["deferred"][
-        "l2b_sarl_b0.2_s1"]
-    assert session["limits"] == {"max_runs": None, "time_budget_s": 1500.0, "slots": 2,
-                                 "expected_s": {"l2b_sarl_b0.2_s0": 1000.0, "sarl_s0": 300.0,
-                                                "l2b_sarl_b0.2_s1": 1000.0, "sarl_s1": 300.0}}
-    assert "deferred l2b_sarl_b0.2_s1: expected 1200 s" in printed and "; 1 deferred)" in printed
-    assert "[1/2 started] l2b_sarl_b0.2_s0: trained" in printed
-    # --max-runs without a budget: the first K at once, no slot limit
-    fake.log.clear()
-    assert main(["sweep", "--out", str(out), "--policy", "sarl", "--seeds", "5", "6", "7", "--max-runs", "2"]) == 0
-    session = json.loads((out / "sweep.json").read_text())["sessions"][-1]
-    assert [n for n, _ in fake.log] == ["sarl_s5", "sarl_s6"] and len({t for _, t in fake.log}) == 1
-    assert session["deferred"] == {"sarl_s7": "--max-runs 2 started already; the next call starts it"}
-    assert "slots" not in session["limits"]
-    # --reindex trains nothing: the limits make no sense there
-    assert main([*args, "--reindex"]) == 2
-    assert "--reindex trains nothing" in capsys.readouterr().err
+    ray.get = dead
+    got.clear()
+    run_on_ray(ray, points[:1], EvalPlan(), got.append)
+    assert got == [{"name": specs[0].name, "status": "failed", "error": "Ray task failed: worker killed",
+                    "wall_time_s": None}]

@@ -1,38 +1,16 @@
-"""``python -m l2b_nav report``: Markdown tables (with the paper's Table I beside) and figures."""
+"""``python -m l2b_nav report``: Markdown tables (with the paper's Table I beside) and figures of eval JSON files,
+the quality-bar ranking (``--rank``), robustness grids (``eval.robustness``), and with ``--paper`` the paper
+report (``eval.paper``). The paper's numbers and the bar live in ``eval.reference``."""
 from __future__ import annotations
 
 import argparse
 import json
 from pathlib import Path
 
-from .metrics import selection_score, wilson
+from ..sim.metrics import selection_score, wilson
+from .reference import PAPER, bar_checks
 
-#: Paper Table I: N -> (success, collision, timeout, time)
-PAPER = {
-    "l2b_sarl": {"20": (0.906, 0.094, 0.000, 13.85), "15": (0.880, 0.118, 0.002, 11.60),
-                 "10": (0.904, 0.086, 0.004, 11.31), "5": (0.978, 0.020, 0.002, 10.14)},
-    "sarl": {"20": (0.700, 0.184, 0.116, 13.50), "15": (0.778, 0.064, 0.158, 12.43),
-             "10": (0.922, 0.046, 0.032, 11.91), "5": (0.966, 0.032, 0.002, 10.09)},
-}
-
-
-#: The learning issue's quality bar per density, against the paper's L2B-SARL row
-BAR = {"success_min": 0.95, "timeout_max": 0.01, "time_over_paper_max": 1.10}
-
-
-def bar_checks(result: dict) -> dict[str, bool]:
-    """Which quality-bar criteria ``result`` meets: success >= 0.95, collision <= the paper's,
-    timeout <= 0.01 and time <= 1.1 x the paper's, at each density the paper reports."""
-    checks = {}
-    for n, (_s, collision, _t, time) in PAPER["l2b_sarl"].items():
-        row = result.get(n)
-        if row is None:
-            continue
-        checks[f"success@{n}"] = row["success"] >= BAR["success_min"]
-        checks[f"collision@{n}"] = row["collision"] <= collision
-        checks[f"timeout@{n}"] = row["timeout"] <= BAR["timeout_max"]
-        checks[f"time@{n}"] = row["time"] is not None and row["time"] <= BAR["time_over_paper_max"] * time
-    return checks
+__all__ = ["PAPER", "bar_checks", "ranking", "markdown", "crowd_cell", "figures", "add_arguments", "main"]
 
 
 def ranking(results: list[dict], names: list[str]) -> str:

@@ -28,9 +28,7 @@ from .grid import (
     check_spec,
     collect_run,
     expand_grid,
-    expected_wall_s,
     read_json,
-    run_kind,
     run_point,
     run_state,
     write_index,
@@ -71,39 +69,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--num-cpus", type=int, default=None, help="cores of the local Ray (default: all)")
     p.add_argument("--cpus-per-run", type=int, default=1,
                    help="cores one run holds (its training is single-threaded; evals use this many workers)")
-    p.add_argument("--max-runs", type=int, default=None, metavar="K",
-                   help="start at most K runs in this call (in grid order); the others are left for the next call")
-    p.add_argument("--time-budget", type=float, default=None, metavar="SECONDS",
-                   help="start a run only while it is expected to finish within SECONDS of this call's start "
-                        "(expected: the longest of the latest four runs of its policy and --factor levels in "
-                        "sweep.json, or of this call's own once it has trained one; with none yet it starts "
-                        "while time is left); running runs are never stopped, the others are left for a later "
-                        "call. For a session or a cluster allocation of limited length")
     p.add_argument("--dry-run", action="store_true", help="print the grid and what each run still needs; run nothing")
-    p.add_argument("--reindex", action="store_true",
-                   help="rewrite sweep.json for this grid from what its run folders hold (e.g. after a sweep of "
-                        "part of the grid); trains and evaluates nothing, starts no Ray")
-    p.add_argument("--export", type=Path, default=None, metavar="DIR",
-                   help="copy the sweep's index and every run's tables to DIR, e.g. docs/sweep, with the weights of "
-                        "each beta's chosen run not bundled yet (sweep/publish.py); trains nothing")
-    p.add_argument("--restore", type=Path, default=None, metavar="DIR",
-                   help="put back into --out the finished runs of the export DIR (e.g. docs/sweep_fast), so the "
-                        "sweep skips them: with their weights where DIR or l2b_nav/models has them (found by "
-                        "sha256), else archived (tables only); trains nothing")
-    p.add_argument("--adopt", type=Path, nargs="+", default=None, metavar="RUN_DIR",
-                   help="take finished `train --out RUN_DIR` runs made by hand in as the grid points whose config "
-                        "they have (all but the precision equal; sweep/publish.py); the next sweep evaluates "
-                        "them; trains nothing")
     p.add_argument("--bundle", type=float, nargs="+", default=None, metavar="BETA",
                    help="install the chosen L2B-SARL run of each BETA as l2b_nav/models/l2b_sarl_beta<BETA>.pt "
-                        "(rule: the highest training validation score; sweep/publish.py); trains nothing")
+                        "(rule: the highest training validation score; sweep/bundle.py); trains nothing")
     p.add_argument("--bundle-sarl", action="store_true",
                    help="install the SARL run chosen by the same rule as l2b_nav/models/sarl_sweep.pt (the report's "
                         "figures find it there by sha256; sarl.pt stays); trains nothing")
-    p.add_argument("--bundle-keep", default=None, metavar="SUFFIX",
-                   help="--bundle / --bundle-sarl: a bundled file with other weights is first renamed "
-                        "<name>_SUFFIX.pt (+ .json) instead of overwritten, e.g. --bundle-keep fastval, so that "
-                        "the evaluations that name it stay reproducible")
     p.add_argument("--bundle-record", type=Path, default=None, metavar="JSON",
                    help="--bundle / --bundle-sarl: also write the candidates and the choice per beta here")
 
@@ -179,33 +151,11 @@ def start_ray(address: str | None, num_cpus: int | None):
     return ray
 
 
-def run_on_ray(ray, points: list, plan: EvalPlan, on_result, admit=None, slots=None, on_submit=None) -> list[str]:
-    """One task per (spec, run_dir); ``on_result(result)`` as each finishes (any order).
-
-    Without ``admit`` every point is submitted at once and Ray schedules them. With ``admit(spec) -> bool``
-    the points are offered in grid order and submitted only if ``admit`` takes them; one it refuses stays
-    in the queue and is offered again whenever a run finishes. ``slots()`` (optional) is how many points
-    may run at once, counted again before each round. Returns the names of the points never submitted;
-    ``on_submit()`` after each round that submitted one."""
+def run_on_ray(ray, points: list, plan: EvalPlan, on_result) -> None:
+    """One task per (spec, run_dir), all submitted at once (Ray schedules them on the free cores);
+    ``on_result(result)`` as each finishes (any order). A task whose worker died is a failed result."""
     task = ray.remote(num_cpus=plan.workers, max_retries=0)(run_point)
-    queue, pending = list(points), {}
-
-    def fill():
-        cap = None if slots is None else slots()
-        submitted = False
-        for item in list(queue):
-            if cap is not None and len(pending) >= cap:
-                break
-            spec, run_dir = item
-            if admit is not None and not admit(spec):
-                continue
-            queue.remove(item)
-            pending[task.remote(spec, run_dir, plan)] = spec
-            submitted = True
-        if submitted and on_submit is not None:
-            on_submit()
-
-    fill()
+    pending = {task.remote(spec, run_dir, plan): spec for spec, run_dir in points}
     while pending:
         done, _ = ray.wait(list(pending), num_returns=1)
         for ref in done:
@@ -216,127 +166,45 @@ def run_on_ray(ray, points: list, plan: EvalPlan, on_result, admit=None, slots=N
                 result = {"name": spec.name, "status": "failed", "error": f"Ray task failed: {exc}",
                           "wall_time_s": None}
             on_result(result)
-        fill()
-    return [spec.name for spec, _ in queue]
 
 
-def budget_slots(ray, workers: int) -> int:
-    """Runs of ``workers`` cores that fit on the cluster's live nodes now (at least 1)."""
-    try:
-        nodes = [n for n in ray.nodes() if n.get("Alive")]
-    except Exception:  # noqa: BLE001 - a client without node listing: one run at a time
-        nodes = []
-    return max(1, sum(int((n.get("Resources") or {}).get("CPU", 0) // workers) for n in nodes))
-
-
-class Admission:
-    """Which runs a call with ``--max-runs`` / ``--time-budget`` starts (``run_on_ray``'s ``admit``).
-
-    ``expected``: name -> seconds a run is expected to take (``grid.expected_wall_s``, from the index);
-    ``kinds``: name -> ``grid.run_kind``. Once this call has trained a run of a kind, the longest such run
-    of this call replaces the index's figure for the runs of that kind still to train (the same host, under
-    the same load); runs to evaluate only keep the index's figure."""
-
-    def __init__(self, max_runs: int | None, budget_s: float | None, expected: dict[str, float | None],
-                 t0: float, clock=None, kinds: dict[str, str] | None = None, states: dict[str, str] | None = None):
-        self.max_runs, self.budget_s, self.expected, self.t0 = max_runs, budget_s, expected, t0
-        self.clock = clock or time.time
-        self.kinds, self.states = kinds or {}, states or {}
-        self.own: dict[str, list[float]] = {}  # kind -> wall times of the runs this call trained
-        self.admitted, self.reasons = [], {}  # names started; name -> why it was not (yet)
-
-    def observe(self, result: dict) -> None:
-        """A finished run of this call (``run_point``'s result)."""
-        kind = self.kinds.get(result.get("name"))
-        if kind is not None and result.get("status") == "trained" and result.get("wall_time_s"):
-            self.own.setdefault(kind, []).append(float(result["wall_time_s"]))
-
-    def need(self, name: str) -> float | None:
-        own = self.own.get(self.kinds.get(name))
-        if own and self.states.get(name) in ("new", "resume"):
-            return max(own)
-        return self.expected.get(name)
-
-    def __call__(self, spec) -> bool:
-        if self.max_runs is not None and len(self.admitted) >= self.max_runs:
-            self.reasons[spec.name] = f"--max-runs {self.max_runs} started already; the next call starts it"
-            return False
-        if self.budget_s is not None:
-            left = self.budget_s - (self.clock() - self.t0)
-            need = self.need(spec.name)
-            if need is not None and need > self.budget_s:
-                self.reasons[spec.name] = (f"expected {need:.0f} s, more than the whole --time-budget "
-                                           f"{self.budget_s:g} s: give it a larger budget")
-                return False
-            if left <= 0 or (need is not None and need > left):
-                self.reasons[spec.name] = (f"expected {need:.0f} s" if need is not None else "no estimate") + \
-                    f", {max(left, 0.0):.0f} s of --time-budget {self.budget_s:g} s left; a later call starts it"
-                return False
-        self.reasons.pop(spec.name, None)
-        self.admitted.append(spec.name)
-        return True
-
-
-def check_limits(args) -> None:
-    if args.max_runs is not None and args.max_runs < 1:
-        raise ValueError(f"--max-runs {args.max_runs} is invalid: expected an integer >= 1 (leave it out for all runs)")
-    if args.time_budget is not None and not 0.0 < args.time_budget < float("inf"):
-        raise ValueError(f"--time-budget {args.time_budget} is invalid: expected seconds > 0, e.g. 9000 for 2.5 h")
-
-
-def publish(args: argparse.Namespace) -> int:
+def install(args: argparse.Namespace) -> int:
+    """``--bundle`` / ``--bundle-sarl``: install the chosen runs of the sweep folder as bundled models."""
     from ..learn.planner import MODELS_DIR
-    from . import publish as pub
+    from . import bundle as bun
 
     sweep_dir = args.out.resolve()
-    if args.restore is not None:
-        got = pub.restore(args.restore, sweep_dir, MODELS_DIR)
-        print(f"restored {len(got['restored'])} runs with their weights into {sweep_dir} from {args.restore} "
-              f"({', '.join(got['restored']) or 'none'}), {len(got['archived'])} archived (tables only, done); "
-              f"already there: {len(got['present'])}; unfinished (to train): {len(got['to_train'])}")
 
     def show(name: str, c: dict, target: str) -> None:
         ranks = ", ".join(f"seed {x['seed']} {x['score']:.4f}" for x in c["candidates"])
         print(f"{name}: {c['chosen']['run']} -> l2b_nav/models/{target} "
               f"(sha256 {c['chosen']['model_sha256'][:12]}; candidates: {ranks})")
         if c.get("replaced"):
-            print(f"  replaced sha256 {c['replaced']['model_sha256'][:12]}, "
-                  + (f"kept as l2b_nav/models/{c['replaced']['kept_as']}" if c["replaced"]["kept_as"] else "not kept"))
+            print(f"  replaced sha256 {c['replaced']['model_sha256'][:12]}")
 
-    pub.check_keep_suffix(args.bundle_keep)
     if args.bundle is not None:
         bad = [b for b in args.bundle if not 0.0 < b <= 1.0]
         if bad:
             raise ValueError(f"--bundle {bad} is invalid: expected beta values in (0, 1]")
-        if args.bundle_sarl and not pub.candidates(sweep_dir, None, "sarl"):  # install nothing if a part fails
+        if args.bundle_sarl and not bun.candidates(sweep_dir, None, "sarl"):  # install nothing if a part fails
             raise ValueError(f"--bundle-sarl: no finished SARL run in {sweep_dir}")
-        out = pub.bundle(sweep_dir, args.bundle, MODELS_DIR, args.bundle_record, args.bundle_keep)
+        out = bun.bundle(sweep_dir, args.bundle, MODELS_DIR, args.bundle_record)
         print(f"rule: {out['rule']}")
         for beta, c in out["betas"].items():
             show(f"beta {beta}", c, f"l2b_sarl_beta{beta}.pt")
     if args.bundle_sarl:
-        c = pub.bundle_sarl(sweep_dir, MODELS_DIR, args.bundle_record, args.bundle_keep)["sarl"]
+        c = bun.bundle_sarl(sweep_dir, MODELS_DIR, args.bundle_record)["sarl"]
         show("sarl", c, c["installed_as"])
-    if args.export is not None:
-        files = pub.export(sweep_dir, args.export, MODELS_DIR)
-        weights = [f for f in files if f.suffix == ".pt"]
-        print(f"exported {len(files)} files to {args.export} (weights of the {len(weights)} chosen runs not "
-              "bundled yet)")
     return 0
 
 
 def main(args: argparse.Namespace) -> int:
     t0 = time.time()
-    publishing = [f for f, on in (("--export", args.export is not None), ("--bundle", args.bundle is not None),
-                                  ("--bundle-sarl", args.bundle_sarl), ("--restore", args.restore is not None)) if on]
-    if args.bundle_keep is not None and args.bundle is None and not args.bundle_sarl:
-        raise ValueError("--bundle-keep given without --bundle / --bundle-sarl")
-    if args.adopt and publishing:
-        raise ValueError(f"--adopt with {', '.join(publishing)}: give --adopt in a call of its own")
-    if args.export is not None or args.bundle is not None or args.bundle_sarl or args.restore is not None:
-        return publish(args)
+    if args.bundle_record is not None and args.bundle is None and not args.bundle_sarl:
+        raise ValueError("--bundle-record given without --bundle / --bundle-sarl")
+    if args.bundle is not None or args.bundle_sarl:
+        return install(args)
     address = check_address(args.address)
-    check_limits(args)
     plan = plan_from_args(args)
     fixed = parse_key_values(args.set, "--set")
     factors = parse_key_values(args.factor, "--factor")
@@ -349,58 +217,29 @@ def main(args: argparse.Namespace) -> int:
     points = [(spec, sweep_dir / spec.name) for spec in specs]
     for spec, run_dir in points:
         check_spec(run_dir, spec)
-    if args.adopt:
-        from .publish import adopt
-
-        if args.dry_run or args.reindex:
-            raise ValueError("--adopt trains and evaluates nothing: give it without --dry-run / --reindex")
-
-        for src in args.adopt:
-            print(f"adopted {src} as {adopt(src, specs, sweep_dir).name}")
-        return 0
     states = {spec.name: run_state(run_dir, plan) for spec, run_dir in points}
     todo = [(spec, d) for spec, d in points if states[spec.name] != "done"]
     print(f"sweep {sweep_dir}: {len(points)} runs, {len(points) - len(todo)} done (skipped), "
           f"{sum(s == 'resume' for s in states.values())} to resume, {sum(s == 'eval' for s in states.values())} "
           f"to evaluate, {sum(s == 'new' for s in states.values())} to train", flush=True)
-    old = read_json(sweep_dir / INDEX) or {}
-    kinds = {r["name"]: run_kind(r.get("policy"), r.get("factors") or {}) for r in old.get("runs", [])}
-    kinds.update({spec.name: run_kind(spec.policy, spec.factors) for spec, _ in points})
-    expected = {spec.name: expected_wall_s(old.get("sessions", []), kinds, kinds[spec.name], states[spec.name])
-                for spec, _ in todo}
     for name, state in states.items():
-        guess = expected.get(name)
-        print(f"  {name:<40} {state}" + (f" (expected {guess:.0f} s)" if guess is not None and
-                                           args.time_budget is not None else ""))
+        print(f"  {name:<40} {state}")
     if args.dry_run:
         return 0
-    if args.reindex:
-        if args.max_runs is not None or args.time_budget is not None:
-            raise ValueError("--reindex trains nothing: give it without --max-runs / --time-budget")
-        todo = []
 
     from ..provenance import git_commit
 
     sweep_dir.mkdir(parents=True, exist_ok=True)
+    old = read_json(sweep_dir / INDEX) or {}
     session = {"started": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), "argv": sys.argv[1:],
-               "commit": git_commit(), "address": address or "local",
-               "reindex": bool(args.reindex), "submitted": [s.name for s, _ in todo],
+               "commit": git_commit(), "address": address or "local", "submitted": [s.name for s, _ in todo],
                "skipped": [s.name for s, _ in points if states[s.name] == "done"], "results": {}}
     index = {"format": 1, "grid": {"policy": args.policy, "beta": args.beta, "seeds": args.seeds,
                                    "factors": factors, "set": fixed, "config": config},
              "eval": plan.__dict__, "sessions": old.get("sessions", []) + [session], "runs": []}
 
-    admit = slots = None  # --max-runs / --time-budget: which runs this call starts (Admission)
-    if todo and (args.max_runs is not None or args.time_budget is not None):
-        admit = Admission(args.max_runs, args.time_budget, expected, t0, clock=time.time, kinds=kinds, states=states)
-        session["submitted"], session["deferred"] = [], {}
-        session["limits"] = {"max_runs": args.max_runs, "time_budget_s": args.time_budget, "expected_s": expected}
-
     def refresh():
         session["wall_time_s"] = round(time.time() - t0, 1)
-        if admit is not None:
-            session["submitted"] = list(admit.admitted)
-            session["deferred"] = {n: why for n, why in admit.reasons.items() if n not in admit.admitted}
         index["runs"] = [collect_run(spec, sweep_dir, plan) for spec, _ in points]
         write_index(sweep_dir, index)
 
@@ -416,35 +255,22 @@ def main(args: argparse.Namespace) -> int:
         def on_result(result):
             nonlocal finished
             finished += 1
-            if admit is not None:
-                admit.observe(result)
             session["results"][result["name"]] = {k: result.get(k) for k in ("status", "stages_s", "stages_cpu_s",
                                                                               "wall_time_s", "host", "error")}
             stages = result.get("stages_s") or {}
-            of = len(todo) if admit is None else f"{len(admit.admitted)} started"
-            print(f"[{finished}/{of}] {result['name']}: {result['status']} ({result.get('wall_time_s')} s"
+            print(f"[{finished}/{len(todo)}] {result['name']}: {result['status']} ({result.get('wall_time_s')} s"
                   + "".join(f", {k} {v} s" for k, v in stages.items()) + ")", flush=True)
             if result.get("error"):
                 print(result["error"], file=sys.stderr, flush=True)
             refresh()
 
-        if args.time_budget is not None:  # a run must start when admitted, or the budget check means nothing
-            def slots():
-                return budget_slots(ray, plan.workers)
-
-            session["limits"]["slots"] = slots()
         try:
-            left = run_on_ray(ray, todo, plan, on_result, admit, slots, refresh)
+            run_on_ray(ray, todo, plan, on_result)
         finally:
             ray.shutdown()
-        if admit is not None:
-            session["deferred"] = {n: admit.reasons.get(n, "") for n in left}
-            for name, why in session["deferred"].items():
-                print(f"deferred {name}: {why}", flush=True)
         session["host_probe_s"]["end"] = host_probe()
     refresh()
     failed = [n for n, r in session["results"].items() if r["status"] == "failed"]
-    deferred = session.get("deferred") or {}
     print(f"wrote {sweep_dir / 'sweep.json'} ({time.time() - t0:.1f} s; {len(failed)} failed"
-          f"{': ' + ', '.join(failed) if failed else ''}" + (f"; {len(deferred)} deferred" if deferred else "") + ")")
+          f"{': ' + ', '.join(failed) if failed else ''})")
     return 1 if failed else 0

@@ -28,14 +28,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from .. import PACKAGE_DIR
-from ..eval.metrics import density_rows
 from ..provenance import file_sha256
+from ..sim.metrics import density_rows
 
 INDEX = "sweep.json"  # the sweep's index, in SWEEP_DIR
 RUN_FILE = "sweep_run.json"  # a grid point's spec and the sweep sessions that worked on it
-#: a run put back from an export without its weights (``sweep --restore``): ``{"model_sha256": ...}`` of the
-#: weights its tables measured; it counts as done while its tables hold the plan, and it is never evaluated again
-ARCHIVE = "archived.json"
 REPO_ROOT = PACKAGE_DIR.parent
 AXES = ("policy", "beta", "seed")  # the grid's own axes: not allowed as --set / --factor keys
 
@@ -114,12 +111,13 @@ def _robustness_plan(args: tuple[str, ...]) -> dict:
         raise ValueError(f"{bad}: {why} (see python -m l2b_nav robustness --help)") from None
     except ValueError as exc:
         raise ValueError(f"{bad}: {exc}") from None
-    knobs = {k: getattr(ns, k) for k in ("compliance_prior", "response_pooling") if getattr(ns, k) is not None}
-    if ns.response_tracking is not None:
+    # the decision knobs the verb takes and records at the top of its JSON (those it has: getattr)
+    knobs = {k: getattr(ns, k) for k in ("compliance_prior", "response_pooling") if getattr(ns, k, None) is not None}
+    if getattr(ns, "response_tracking", None) is not None:
         knobs["response_tracking"] = ns.response_tracking == "on"
     return {"stream": ns.stream, "first_case": ns.first_case, "cases": ns.cases, "humans": sorted(set(ns.humans)),
             "worlds": worlds, "env_sets": {w: {**WORLDS[w][0], **extra} for w in worlds},
-            "beep_override": ns.beep_override, "knobs": knobs}
+            "beep_override": getattr(ns, "beep_override", None), "knobs": knobs}
 
 
 def _short(value) -> str:
@@ -171,38 +169,6 @@ def host_probe(n: int = 3_000_000) -> float:
     return round(time.perf_counter() - t0, 3)
 
 
-#: how many of the latest recorded results of a kind of run estimate the wall time of its next run
-RECENT_RESULTS = 4
-
-
-def run_kind(policy: str | None, factors: dict) -> str:
-    """Runs that are expected to take as long as each other: the same policy and --factor levels (beta and
-    seed do not change a run's length)."""
-    return json.dumps([policy, factors], sort_keys=True, default=str)
-
-
-def expected_wall_s(sessions: list[dict], kinds: dict[str, str], kind: str, state: str) -> float | None:
-    """The wall time a run of ``kind`` (:func:`run_kind`) in ``state`` (new / resume / eval) is expected to
-    take at most: the longest of the latest :data:`RECENT_RESULTS` results of that kind recorded in the
-    index's ``sessions`` (``kinds``: run name -> kind; results of other names are not counted). A run to train
-    takes what a trained run took in all its stages; a run to evaluate takes the evaluation stages of any
-    result. None: no such result yet. The longest, not the median: the index may hold sessions of a faster
-    host, and a run that overruns a budget is lost."""
-    times = []
-    for session in sessions:
-        for name, result in (session.get("results") or {}).items():
-            stages = result.get("stages_s") or {}
-            if kinds.get(name) != kind or result.get("status") == "failed" or not stages:
-                continue
-            if state == "eval":
-                evals = [v for k, v in stages.items() if k != "train"]
-                if evals:
-                    times.append(sum(evals))
-            elif result.get("status") == "trained":
-                times.append(sum(stages.values()))
-    return max(times[-RECENT_RESULTS:]) if times else None
-
-
 # -- commands ----------------------------------------------------------------------------------
 def _verb(*args: str) -> list[str]:
     return [sys.executable, "-m", "l2b_nav", *args]
@@ -244,16 +210,9 @@ def trained(run_dir: Path) -> bool:
     return (run_dir / "model.pt").is_file() and (run_dir / "model.json").is_file()
 
 
-def archived_sha(run_dir: Path) -> str | None:
-    """The sha256 of the weights an archived run (:data:`ARCHIVE`, no ``model.pt``) was measured with, else None."""
-    if (run_dir / "model.pt").is_file() or not (run_dir / "model.json").is_file():
-        return None
-    return (read_json(run_dir / ARCHIVE) or {}).get("model_sha256")
-
-
 def model_sha(run_dir: Path) -> str | None:
-    """The sha256 of a run's weights: its ``model.pt``, or what an archived run recorded; None if untrained."""
-    return file_sha256(run_dir / "model.pt") if trained(run_dir) else archived_sha(run_dir)
+    """The sha256 of a run's weights (its ``model.pt``); None if untrained."""
+    return file_sha256(run_dir / "model.pt") if trained(run_dir) else None
 
 
 def stage_done(stage: str, run_dir: Path, plan: EvalPlan, model_sha: str | None = None) -> bool:
@@ -279,12 +238,8 @@ def stage_done(stage: str, run_dir: Path, plan: EvalPlan, model_sha: str | None 
 
 def run_state(run_dir: Path, plan: EvalPlan) -> str:
     """new (nothing yet) | resume (training started, not finished) | eval (trained, an evaluation
-    missing or stale) | done (every evaluation there; an archived run, :data:`ARCHIVE`, is done or, lacking one
-    that cannot be run without weights, new)."""
+    missing or stale) | done (every evaluation there)."""
     if not trained(run_dir):
-        sha = archived_sha(run_dir)  # without weights nothing can be evaluated: complete, or trained again
-        if sha and all(stage_done(s, run_dir, plan, sha) for s in plan.stages()):
-            return "done"
         return "resume" if (run_dir / "config.json").is_file() else "new"
     sha = file_sha256(run_dir / "model.pt")
     return "done" if all(stage_done(s, run_dir, plan, sha) for s in plan.stages()) else "eval"
@@ -369,9 +324,6 @@ def run_point(spec: RunSpec, run_dir: Path, plan: EvalPlan) -> dict:
     status = {"new": "trained", "resume": "resumed", "eval": "evaluated", "done": "skipped"}[session["state_before"]]
     try:
         if not trained(run_dir):
-            if (run_dir / ARCHIVE).is_file():  # an archive short of this plan's tables: train it again
-                (run_dir / "model.json").unlink(missing_ok=True)
-                (run_dir / ARCHIVE).unlink()
             resume = (run_dir / "config.json").is_file()
             session["stages_s"]["train"], session["stages_cpu_s"]["train"] = _run(
                 train_command(spec, run_dir, resume, plan.workers), run_dir / "train.log", plan.workers)
@@ -412,7 +364,7 @@ def collect_run(spec: RunSpec, sweep_dir: Path, plan: EvalPlan) -> dict:
             "factors": spec.factors, "set": spec.fixed, "state": run_state(run_dir, plan),
             "config": read_json(run_dir / "config.json") or model.get("config"), "commit": model.get("commit"),
             "model": f"{spec.name}/model.pt" if trained(run_dir) else None, "model_sha256": sha,
-            "weights": "kept" if trained(run_dir) else ("archived" if sha else None),
+            "weights": "kept" if trained(run_dir) else None,
             "train_wall_time_s": model.get("wall_time_s"), "final_eval_s": model.get("final_eval_s"),
             "sessions": record.get("sessions", []),
             "sweep_wall_time_s": round(sum(s.get("wall_time_s", 0.0) for s in record.get("sessions", [])), 1),
