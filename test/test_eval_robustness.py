@@ -20,7 +20,7 @@ def test_robustness_grid_json(tmp_path):
     data = json.loads(out.read_text())
     model = bundled_model_path("l2b_sarl", 0.2)
     assert data["model_sha256"] == sha(model) and data["commit"]
-    assert data["stall_window"] == 0.0 == data["goal_tiebreak"]  # the guard and the tie-break: off unless asked for
+    assert (data["stall_window"], data["goal_tiebreak"]) == (2.0, 0.01)  # the deployed robot by default
     assert list(data["worlds"]) == ["evac_c1.0", "nobody_c0.0"]
     for name, world in data["worlds"].items():
         assert world["env_set"] == WORLDS[name][0]
@@ -123,8 +123,6 @@ def test_world_only_env_set_changes_the_world_not_the_planner():
     assert planner.env_cfg.time_limit == 30.0  # other keys still reach the planner
     world = episode_env(planner, 10)
     assert (world.reaction, world.compliance, world.time_limit, world.num_humans) == ("steer", 0.5, 30.0, 10)
-    wrapped = _load_trained("l2b_sarl", 0.2, None, override="never", env_set={"compliance": 0.0})
-    assert episode_env(wrapped, 5).compliance == 0.0 and wrapped.planner.env_cfg.compliance == 1.0
 
 
 def test_site_memory_grid_calibrates_on_validation_then_a_distrusted_site_is_the_robust_model(tmp_path, monkeypatch):

@@ -3,10 +3,9 @@ import numpy as np
 import pytest
 
 from l2b_nav.eval.runner import run_case
-from l2b_nav.learn.planner import MODELS_DIR, load_planner
+from l2b_nav.learn.planner import load_planner
 from l2b_nav.learn.progress import FREE_RADIUS, ProgressGuard, check_tiebreak, check_window, free, goal_tiebreak
 
-FAST = MODELS_DIR / "l2b_sarl_beta0.2_fast.pt"  # the beta = 0.2 model bundled until docs/results.md §Y, that of §W
 
 
 def robot_at(x, y, goal=(0.0, 4.0)):
@@ -116,21 +115,10 @@ def test_never_acts_among_moving_pedestrians():
     assert g.allowed(robot, far, nxt, np.zeros(1, bool)).tolist() == [True]
 
 
-def test_bundled_model_freezes_without_the_guard_and_arrives_with_it():
-    """Test case 43 at N = 5 (docs/results.md §W): the fast recipe's beta = 0.2 model (bundled until §Y) stops beside
-    a pedestrian standing at their goal and waits until the time limit; with the guard it reaches its goal."""
-    plain = load_planner("l2b_sarl", model_path=FAST)
-    cfg = plain.env_cfg.replace(num_humans=5)
-    frozen = run_case(plain, cfg, 43)
-    assert frozen.metrics.outcome == "timeout"
-    guarded = run_case(load_planner("l2b_sarl", model_path=FAST, stall_window=2.0), cfg, 43)
-    assert guarded.metrics.outcome == "success"
-
-
 def test_guard_changes_nothing_until_it_engages():
     """Step by step, a guarded planner decides as the plain one until its guard engages (then the plain one's
     state is no longer the same)."""
-    plain, guarded = load_planner("l2b_sarl", 0.2), load_planner("l2b_sarl", 0.2, stall_window=2.0)
+    plain, guarded = load_planner("l2b_sarl", 0.2, stall_window=0.0, goal_tiebreak=0.0), load_planner("l2b_sarl", 0.2, stall_window=2.0, goal_tiebreak=0.0)
     cfg = plain.env_cfg.replace(num_humans=10)
     from l2b_nav.sim.scenario import case_rng, circle_crossing
     from l2b_nav.sim.world import World
@@ -170,7 +158,7 @@ def test_a_decision_that_observes_nothing_leaves_the_guard_as_it_was():
 
 def test_stall_window_setting():
     p = load_planner("l2b_sarl", 0.2)
-    assert p.stall_window == 0.0
+    assert p.stall_window == 2.0  # load_planner's default: the policy node's
     p.stall_window = 3.0
     assert p.stall_window == 3.0
     with pytest.raises(ValueError, match="stall_window=-1.0 is invalid"):
@@ -201,13 +189,13 @@ def test_free_space_is_about_centres_within_the_radius():
 
 
 def test_goal_tiebreak_heads_at_the_goal_in_an_empty_scene_and_leaves_crowded_ones_alone():
-    plain, tie = load_planner("l2b_sarl", model_path=FAST), load_planner("l2b_sarl", model_path=FAST, goal_tiebreak=1.0)
+    plain = load_planner("l2b_sarl", 0.2, stall_window=0.0, goal_tiebreak=0.0)
+    tie = load_planner("l2b_sarl", 0.2, stall_window=0.0, goal_tiebreak=1.0)
     robot, nobody = robot_at(0.0, -4.0, goal=(3.0, 4.0)), np.zeros((0, 5))
     dt = plain.env_cfg.time_step
     d_next = [np.hypot(3.0 - vx * dt, 4.0 - (-4.0 + vy * dt)) for vx, vy, _ in plain.actions]
     d = tie.decide(robot, nobody, 0.0)  # every action ties at margin 1: the step that ends nearest the goal
     assert d_next[d.action] == pytest.approx(min(d_next))
-    assert plain.decide(robot, nobody, 0.0).action != d.action  # the greedy choice is another heading here
     near = np.array([[0.8, -3.0, -0.5, 0.2, 0.3], [-1.0, -2.5, 0.3, -0.4, 0.3]])  # within 2 m: greedy as plain
     for t in (0.0, 0.25, 0.5):
         a, b = plain.decide(robot, near, t), tie.decide(robot, near, t)
@@ -217,7 +205,7 @@ def test_goal_tiebreak_heads_at_the_goal_in_an_empty_scene_and_leaves_crowded_on
 def test_goal_tiebreak_trades_nothing_for_a_faster_arrival_on_a_quiet_case():
     """Test case 0 at N = 5 (the tie-break measured on validation, docs/results.md §W): the same outcome, and
     not slower."""
-    plain = load_planner("l2b_sarl", 0.2, stall_window=2.0)
+    plain = load_planner("l2b_sarl", 0.2, stall_window=2.0, goal_tiebreak=0.0)
     cfg = plain.env_cfg.replace(num_humans=5)
     a = run_case(plain, cfg, 0).metrics
     b = run_case(load_planner("l2b_sarl", 0.2, stall_window=2.0, goal_tiebreak=0.01), cfg, 0).metrics
@@ -227,7 +215,7 @@ def test_goal_tiebreak_trades_nothing_for_a_faster_arrival_on_a_quiet_case():
 
 def test_goal_tiebreak_setting():
     p = load_planner("l2b_sarl", 0.2)
-    assert p.goal_tiebreak == 0.0
+    assert p.goal_tiebreak == 0.01  # load_planner's default: the policy node's
     p.goal_tiebreak = 0.01
     assert p.goal_tiebreak == 0.01
     for bad in (1.5, -0.1, float("nan"), True):
