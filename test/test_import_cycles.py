@@ -1,4 +1,4 @@
-"""No import cycle among the report and sweep modules: every ``import`` / ``from ... import`` in a file counts,
+"""No import cycle in l2b_nav, and floors that hold: every ``import`` / ``from ... import`` in a file counts,
 at module level and inside functions (a function-level import still ties the two modules together)."""
 import ast
 from pathlib import Path
@@ -6,9 +6,6 @@ from pathlib import Path
 import l2b_nav
 
 PKG = Path(l2b_nav.__file__).resolve().parent
-#: cycles still allowed: eval.robustness reads PAPER and bar_checks from eval.report (not from eval.reference);
-#: empty this once robustness imports them from .reference
-KNOWN = [{"l2b_nav.eval.report", "l2b_nav.eval.robustness"}]
 
 
 def _graph() -> dict[str, set[str]]:
@@ -32,7 +29,7 @@ def _graph() -> dict[str, set[str]]:
             for t in targets:
                 while t and t not in mods:  # the module a name belongs to
                     t = t.rsplit(".", 1)[0] if "." in t else ""
-                if t and t != m:
+                if t and t != m and not m.startswith(t + "."):  # a package's own __init__ is no import of it
                     deps.add(t)
         graph[m] = deps
     return graph
@@ -69,11 +66,18 @@ def _cycles(graph: dict[str, set[str]]) -> list[set[str]]:
     return out
 
 
-def test_the_report_and_sweep_modules_import_in_one_direction():
+def test_no_import_circles_and_floors_that_hold():
+    """No cycle anywhere in l2b_nav (module- and function-level imports); training (learn) never imports eval or a
+    CLI, and sim / learn / eval never import rclpy or the ros package."""
     graph = _graph()
     assert "l2b_nav.eval.report" not in graph["l2b_nav.eval.paper"]  # the paper report reads eval.reference
-    ours = [c for c in _cycles(graph) if any(m.startswith(("l2b_nav.eval", "l2b_nav.sweep")) for m in c)]
-    assert all(c in KNOWN for c in ours), ours
+    assert _cycles(graph) == []
+    for mod, deps in graph.items():
+        if mod.startswith(("l2b_nav.learn", "l2b_nav.sim")):
+            assert not [d for d in deps if d.startswith(("l2b_nav.eval", "l2b_nav.sweep", "l2b_nav.bench",
+                                                         "l2b_nav.ros", "l2b_nav.__main__"))], (mod, deps)
+        if mod.startswith(("l2b_nav.learn", "l2b_nav.sim", "l2b_nav.eval")):
+            assert not [d for d in deps if d.startswith("l2b_nav.ros")], (mod, deps)
 
 
 def test_the_cycle_finder_finds_a_function_level_cycle(tmp_path):

@@ -191,8 +191,8 @@ def bar_checks(grid: dict, sarl: dict | None) -> dict[str, bool]:
     paper world: success >= 0.95, collision <= the paper's, timeout <= 0.01, time <= 1.1 x the paper's;
     evac compliance 0.5: success >= 0.95; steer and compliance 0: success >= SARL's - 0.02; the beep
     pays: at N = 15 and 20 in the paper world, time >= 1.5 s below SARL's. Criteria need their worlds."""
-    from .report import PAPER
-    from .report import bar_checks as paper_bar
+    from .reference import PAPER
+    from .reference import bar_checks as paper_bar
 
     worlds = grid["worlds"]
     checks = {}
