@@ -5,7 +5,7 @@ import hashlib
 import json
 
 from l2b_nav.__main__ import main
-from l2b_nav.eval.robustness import BAR_WORLDS, WORLDS, resolve_worlds, world_key
+from l2b_nav.eval.robustness import BAR_WORLDS, WORLDS, world_key
 from l2b_nav.learn.planner import bundled_model_path
 
 

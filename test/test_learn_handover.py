@@ -1,20 +1,14 @@
 """learn.handover: the robust planner judges the crowd by its responses to beeps, probes with beeps, hands over
 to a trusting planner only on evidence, hands back on the first ignored beep; warm_up and training from it."""
-import json
 
 import numpy as np
 import pytest
 
-from l2b_nav.learn.handover import REFUTE, TRUST, Handover, check_answers, judge, warm_up
-from l2b_nav.learn.planner import MODELS_DIR, Planner, load_planner
-from l2b_nav.learn.train import TrainConfig, train
-from l2b_nav.learn.vec import VecWorlds
-from l2b_nav.provenance import file_sha256
+from l2b_nav.learn.handover import REFUTE, TRUST, Handover, judge, warm_up
+from l2b_nav.learn.planner import Planner, load_planner
 from l2b_nav.sim.config import EnvConfig
 from l2b_nav.sim.scenario import case_rng, circle_crossing
 from l2b_nav.sim.world import World
-
-from .test_learn_train import PAPER_WORLD, SMOKE
 
 
 def _world(n: int, case: int, **env) -> World:

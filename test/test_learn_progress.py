@@ -7,7 +7,6 @@ from l2b_nav.learn.planner import load_planner
 from l2b_nav.learn.progress import FREE_RADIUS, ProgressGuard, check_tiebreak, check_window, free, goal_tiebreak
 
 
-
 def robot_at(x, y, goal=(0.0, 4.0)):
     return np.array([x, y, 0.0, 0.0, 0.3, goal[0], goal[1], 1.0, 0.0, 1.0])
 
