@@ -117,7 +117,8 @@ def test_never_acts_among_moving_pedestrians():
 def test_guard_changes_nothing_until_it_engages():
     """Step by step, a guarded planner decides as the plain one until its guard engages (then the plain one's
     state is no longer the same)."""
-    plain, guarded = load_planner("l2b_sarl", 0.2, stall_window=0.0, goal_tiebreak=0.0), load_planner("l2b_sarl", 0.2, stall_window=2.0, goal_tiebreak=0.0)
+    plain = load_planner("l2b_sarl", 0.2, stall_window=0.0, goal_tiebreak=0.0)
+    guarded = load_planner("l2b_sarl", 0.2, stall_window=2.0, goal_tiebreak=0.0)
     cfg = plain.env_cfg.replace(num_humans=10)
     from l2b_nav.sim.scenario import case_rng, circle_crossing
     from l2b_nav.sim.world import World
