@@ -1,6 +1,7 @@
 # policy node parameters (ROS 2 params file: `policy --ros-args --params-file config/policy.yaml`).
 # The node also reads this file (from the source tree or share/l2b_nav/config) for its defaults
 # (all but use_sim_time, which applies only when the file is given as --params-file).
+# The model's own settings (compliance prior, response pooling, beep outcomes) come from its metadata.
 policy:
   ros__parameters:
     policy: l2b_sarl             # l2b_sarl (17 actions, may beep) | sarl (9 actions); live: loads the model
@@ -15,15 +16,8 @@ policy:
     cmd_vel_frame: body          # body (REP 103) | world (/odom's header.frame_id)
     default_human_radius: 0.3    # m, for /humans clouds without a radius field
     max_human_speed: 2.0         # m/s, clouds without vx, vy: association gate between clouds
-    stall_window: 2.0            # s; freezing-robot guard (l2b_nav.learn.progress): force progress after this long without it, among pedestrians who stand still; 0 = off; live (2.0: docs/results.md §W)
-    goal_tiebreak: 0.01          # value margin; goal tie-break (l2b_nav.learn.progress): where nobody is within 2 m, the action nearest the goal among those within this margin of the best; 0 = off; live (0.01: docs/results.md §W)
-    site_memory: false           # remember over the goals whether this site's crowd obeys beeps (l2b_nav.learn.site, docs/results.md §AB); set at start
-    trusting_model_path: ""      # site_memory: the beep-trusting model; "" = l2b_sarl_beta0.2_paperworld.pt; set at start
-    site_trust: 0.95             # site_memory: responsive share to exceed (95 % Wilson lower bound) before beeps are trusted; set at start
-    site_window: 250             # site_memory: observed pedestrians remembered; set at start
-    site_probe: false            # site_memory: an unknown site also beeps at pedestrians not yet observed (judged ~3x sooner, 2-3x the beeps meanwhile); set at start
+    stall_window: 2.0            # s; freezing-robot guard (l2b_nav.learn.progress): force progress after this long without it, among pedestrians who stand still; 0 = off; live
+    goal_tiebreak: 0.01          # value margin; goal tie-break (l2b_nav.learn.progress): where nobody is within 2 m, the action nearest the goal among those within this margin of the best; 0 = off; live
+    site_memory: false           # remember over the goals whether this site's crowd obeys beeps (l2b_nav.learn.site): trusted sites start each goal with the bundled beep-trusting model (l2b_sarl_beta0.2_paperworld.pt), judged over the newest 250 observed pedestrians at trust 0.95, no probing beeps; set at start
     site_memory_file: ""         # site_memory: JSON file keeping the site's memory across restarts; "" = this process only; set at start
-    # assumed_compliance: default = the model's compliance_prior (0.0 .. 1.0); set it to override
-    # response_pooling: default = the model's response_pooling (0.1 for the bundled L2B-SARL; 0 = off); > 0 learns the crowd's compliance
-    # beep_outcomes: default = the model's beep_outcomes (true for the bundled L2B-SARL since docs/results.md §Y); false scores a beep by one predicted step with each reaction scaled by its response estimate
     use_sim_time: true           # crowd_sim stamps with simulated time and publishes /clock

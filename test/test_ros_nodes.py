@@ -24,7 +24,9 @@ from .ros_util import REPO, ros_context, spinner, wait_for
 
 
 class StubPlanner:
-    """Planner stand-in: a fixed decision (or a failure), recording what it was asked and when."""
+    """Planner stand-in with the planner's ``decide`` signature: a fixed decision (or a failure), recording what it
+    was asked and when. A call with ``record=False`` (the node's prewarm) leaves it as it was, as the planner's
+    contract says: it is answered, not recorded."""
 
     def __init__(self, vx=0.0, vy=1.0, beep=False, fail=False):
         self.env_cfg, self.meta, self.actions = EnvConfig(), {"policy": "stub"}, list(range(17))
@@ -33,7 +35,12 @@ class StubPlanner:
         self.resets = 0
         self.compliance_prior = 1.0
 
-    def decide(self, robot, humans, t, ids=None):
+    def decide(self, robot, humans, t, ids=None, observe=True, record=True):
+        if not record:
+            return SimpleNamespace(vx=self.vx, vy=self.vy, beep=self.beep, action=0)
+        return self._answer(robot, humans, t, ids)
+
+    def _answer(self, robot, humans, t, ids):
         self.calls.append(SimpleNamespace(robot=np.array(robot), humans=np.array(humans), t=t,
                                           ids=None if ids is None else np.array(ids), wall_ns=time.time_ns()))
         if self.fail:
@@ -563,7 +570,7 @@ def test_rate_trigger_estimates_velocities_of_a_detector_cloud():
 
 
 class SideEffectPlanner(StubPlanner):
-    """A planner whose decide takes observe/record (the real one's signature): the node may pre-warm it."""
+    """A planner that records every call, the prewarm's (``record=False``) too, with its observe/record flags."""
 
     def __init__(self, fail_prewarm=False, **kw):
         super().__init__(**kw)
@@ -574,7 +581,7 @@ class SideEffectPlanner(StubPlanner):
         if not record and self.fail_prewarm:
             self.failed += 1
             raise RuntimeError("prewarm boom")
-        d = super().decide(robot, humans, t, ids)
+        d = self._answer(robot, humans, t, ids)
         self.calls[-1].observe, self.calls[-1].record = observe, record
         return d
 
@@ -736,85 +743,33 @@ def test_live_beta_and_model_path_switch(tmp_path, model):
         assert node.planner.meta["beta"] == 0.1
 
 
-def test_assumed_compliance_default_override_and_model_switch():
-    from l2b_nav.learn.planner import load_planner
+def test_the_models_own_settings_are_used_and_follow_a_model_switch(tmp_path):
+    """The planner's settings from its model's metadata (compliance prior, response pooling, beep outcomes) are
+    used as they are: no policy parameter overrides them, and a model switch brings the new model's own."""
+    from l2b_nav.learn.planner import MODELS_DIR, bundled_model_path, load_planner
 
-    with ros_context() as (ctx, ex):
-        p02 = load_planner("l2b_sarl", 0.2, num_threads=1)
-        node = PolicyNode(planner=p02, context=ctx, parameter_overrides=[Parameter("use_sim_time", value=False)])
-        ex.add_node(node)
-        model_value = float(getattr(p02, "compliance_prior", 1.0))
-        assert node.get_parameter("assumed_compliance").value == model_value  # default: the model's
-        d = node.describe_parameter("assumed_compliance")
-        assert d.floating_point_range[0].from_value == 0.0 and d.floating_point_range[0].to_value == 1.0
-        assert not node.set_parameters([Parameter("assumed_compliance", value=1.5)])[0].successful
-        assert node.set_parameters([Parameter("beta", value=0.4)])[0].successful  # not set: follows the model
-        new_model_value = float(getattr(node.planner, "compliance_prior", 1.0))
-        assert node.get_parameter("assumed_compliance").value == new_model_value
-        assert node.set_parameters([Parameter("assumed_compliance", value=0.35)])[0].successful
-        if hasattr(node.planner, "compliance_prior"):
-            assert node.planner.compliance_prior == 0.35
-        assert node.set_parameters([Parameter("beta", value=0.2)])[0].successful  # explicit: survives
-        assert node.get_parameter("assumed_compliance").value == 0.35
-        if hasattr(node.planner, "compliance_prior"):
-            assert node.planner.compliance_prior == 0.35
-        explicit = PolicyNode(planner=load_planner("l2b_sarl", 0.2, num_threads=1), context=ctx,
-                              parameter_overrides=[Parameter("assumed_compliance", value=0.6)])
-        ex.add_node(explicit)
-        assert explicit.get_parameter("assumed_compliance").value == 0.6
-        if hasattr(explicit.planner, "compliance_prior"):
-            assert explicit.planner.compliance_prior == 0.6
-
-
-def test_response_pooling_follows_the_model_unless_set(tmp_path):
-    """response_pooling defaults to the loaded model's value, follows a model switch, and a value the user
-    set survives one; a negative value is refused with the old one kept."""
-    from l2b_nav.learn.planner import bundled_model_path, load_planner
-
+    meta = json.loads(bundled_model_path("l2b_sarl", 0.2).with_suffix(".json").read_text())
     pooled = load_planner("l2b_sarl", 0.2, num_threads=1)
     pooled.response_pooling = 2.0
     path = pooled.save(tmp_path / "pooled.pt")
+    old = str(MODELS_DIR / "l2b_sarl_beta0.2_paperworld.pt")  # a model that predates beep_outcomes: off
     with ros_context() as (ctx, ex):
         node = PolicyNode(planner=load_planner("l2b_sarl", 0.2, num_threads=1), context=ctx,
                           parameter_overrides=[Parameter("use_sim_time", value=False)])
         ex.add_node(node)
-        bundled = json.loads(bundled_model_path("l2b_sarl", 0.2).with_suffix(".json").read_text())["response_pooling"]
-        assert bundled == 0.1  # the bundled model's own setting (its recipe trained with it)
-        assert node.get_parameter("response_pooling").value == bundled == node.planner.response_pooling
+        for name in ("assumed_compliance", "response_pooling", "beep_outcomes"):
+            assert not node.has_parameter(name), name
+        p = node.planner
+        assert (p.compliance_prior, p.response_pooling, p.beep_outcomes) == (
+            meta["compliance_prior"], meta["response_pooling"], meta["beep_outcomes"])
         assert node.set_parameters([Parameter("model_path", value=str(path))])[0].successful
-        assert node.get_parameter("response_pooling").value == 2.0 == node.planner.response_pooling
-        res = node.set_parameters([Parameter("response_pooling", value=-1.0)])[0]
-        assert not res.successful and node.planner.response_pooling == 2.0
-        assert node.set_parameters([Parameter("response_pooling", value=0.5)])[0].successful
-        assert node.planner.response_pooling == 0.5 and node.planner.new_tracker().pooling == 0.5
-        assert node.set_parameters([Parameter("model_path", value="")])[0].successful  # explicit: survives
-        assert node.get_parameter("response_pooling").value == 0.5 == node.planner.response_pooling
-        prior = json.loads(bundled_model_path("l2b_sarl", 0.2).with_suffix(".json").read_text())["compliance_prior"]
-        assert node.get_parameter("assumed_compliance").value == node.planner.compliance_prior == prior
-
-
-def test_beep_outcomes_follows_the_model_unless_set():
-    """beep_outcomes (the lookahead that scores a beep by both outcomes) defaults to the loaded model's setting,
-    follows a model switch, a value the user set reaches the planner and survives a switch, and a non-boolean
-    value is refused with the old one kept."""
-    from l2b_nav.learn.planner import MODELS_DIR, bundled_model_path, load_planner
-
-    own = json.loads(bundled_model_path("l2b_sarl", 0.2).with_suffix(".json").read_text())["beep_outcomes"]
-    old = str(MODELS_DIR / "l2b_sarl_beta0.2_paperworld.pt")  # a model that predates the key: off
-    with ros_context() as (ctx, ex):
-        node = PolicyNode(planner=load_planner("l2b_sarl", 0.2, num_threads=1), context=ctx,
-                          parameter_overrides=[Parameter("use_sim_time", value=False)])
-        ex.add_node(node)
-        assert node.get_parameter("beep_outcomes").value is own is node.planner.beep_outcomes
-        assert node.set_parameters([Parameter("model_path", value=old)])[0].successful  # not set: follows
-        assert node.get_parameter("beep_outcomes").value is False is node.planner.beep_outcomes
-        assert node.set_parameters([Parameter("beep_outcomes", value=True)])[0].successful
-        assert node.planner.beep_outcomes is True
-        res = node.set_parameters([Parameter("beep_outcomes", value="yes")])[0]
-        assert not res.successful and node.planner.beep_outcomes is True
-        assert node.set_parameters([Parameter("beep_outcomes", value=not own)])[0].successful
-        assert node.set_parameters([Parameter("model_path", value="")])[0].successful  # explicit: survives
-        assert node.get_parameter("beep_outcomes").value is (not own) is node.planner.beep_outcomes
+        assert node.planner.response_pooling == 2.0 and node.planner.new_tracker().pooling == 2.0
+        assert node.set_parameters([Parameter("model_path", value=old)])[0].successful
+        assert node.planner.beep_outcomes is False
+        assert node.set_parameters([Parameter("model_path", value="")])[0].successful
+        p = node.planner
+        assert (p.compliance_prior, p.response_pooling, p.beep_outcomes) == (
+            meta["compliance_prior"], meta["response_pooling"], meta["beep_outcomes"])
 
 
 def test_stall_window_sets_the_planners_guard_live():
@@ -890,47 +845,43 @@ def test_beep_reaches_crowd_sim_end_to_end_without_use_sim_time():
 
 
 def test_site_memory_starts_a_trusted_site_with_the_trusting_model_and_survives_a_model_switch(capfd):
-    """site_memory: the node decides with a learn.handover.Handover whose learn.site.SiteMemory lasts across goals
-    and model switches; the model knobs and guards reach the loaded (robust) model; the site settings are set at
-    start; the verdict is logged when it changes."""
+    """site_memory: the node decides with a learn.handover.Handover whose learn.site.SiteMemory (fixed settings:
+    trust 0.95, window 250, the bundled trusting model, no probing beeps) lasts across goals and model switches; the
+    guards reach the loaded (robust) model; the site settings are set at start; the verdict is logged when it
+    changes."""
     from l2b_nav.learn.handover import Handover
+    from l2b_nav.learn.site import SITE_TRUST, SITE_WINDOW
 
     with ros_context() as (ctx, ex):
         node = PolicyNode(context=ctx, parameter_overrides=[
-            Parameter("site_memory", value=True), Parameter("site_trust", value=0.6),
-            Parameter("use_sim_time", value=False), Parameter("stall_window", value=3.0)])
+            Parameter("site_memory", value=True), Parameter("use_sim_time", value=False),
+            Parameter("stall_window", value=3.0)])
         ex.add_node(node)
         h = node.planner
         assert isinstance(h, Handover) and h.verdict == "unknown" and h.state == "judging"
-        assert not h.probe and h.answers == 2  # learn.site.site_handover: the robot docs/results.md §AB measured
+        assert not h.probe and h.answers == 2  # learn.site.site_handover: no probing beeps, two answers
+        assert (h.site.trust, h.site.window) == (SITE_TRUST, SITE_WINDOW) == (0.95, 250)
         assert h.site.episodes == 0  # the warm-up decisions are no goal of the site
         assert h.robust.meta["beta"] == 0.2 and h.meta["handover_to"]["beta"] == 0.2 and h.trusting is not h.robust
         assert h.robust.stall_window == 3.0 and h.robust.guard is h.trusting.guard
-        assert node.get_parameter("assumed_compliance").value == h.robust.compliance_prior == 0.5
-        assert node.set_parameters([Parameter("assumed_compliance", value=0.35)])[0].successful
-        assert h.tracker.prior == 0.35  # the shared tracker: what both planners read
+        assert h.tracker.prior == h.robust.compliance_prior == 0.5  # the model's own, in the shared tracker
         assert node.set_parameters([Parameter("goal_tiebreak", value=0.05)])[0].successful
         assert h.robust.goal_tiebreak == h.trusting.goal_tiebreak == 0.05
+        for name in ("trusting_model_path", "site_trust", "site_window", "site_probe"):
+            assert not node.has_parameter(name), name
         site = h.site
-        site.remember([1.0] * 30)  # thirty pedestrians seen to respond over the past goals
+        site.remember([1.0] * 100)  # a hundred pedestrians seen to respond over the past goals
         node._reset_planner()  # a new goal
         assert h.state == "trusting" and h.handed_over == 0.0 and not h.trusting.response_tracking
         assert node.set_parameters([Parameter("beta", value=0.4)])[0].successful  # a model switch
         assert node.planner is not h and node.planner.site is site and node.planner.state == "trusting"
         assert node.planner.robust.meta["beta"] == 0.4
-        res = node.set_parameters([Parameter("site_trust", value=0.9)])[0]
-        assert not res.successful and "read-only" in res.reason and node.planner.site.trust == 0.6
-        res = node.set_parameters([Parameter("site_probe", value=True)])[0]
-        assert not res.successful and "read-only" in res.reason and not node.planner.probe
-        probing = PolicyNode(context=ctx, parameter_overrides=[
-            Parameter("site_memory", value=True), Parameter("site_probe", value=True),
-            Parameter("use_sim_time", value=False)])
-        ex.add_node(probing)  # destroyed with the context
-        assert probing.planner.probe and probing.planner.verdict == "unknown"  # site_probe: an unknown site probes
+        res = node.set_parameters([Parameter("site_memory_file", value="x.json")])[0]
+        assert not res.successful and "read-only" in res.reason and node.site.path == ""
     err = capfd.readouterr().err
-    assert "site: unknown (0 of 0 observed" in err and "site: trusted (30 of 30 observed" in err
-    assert "site_memory: trusting_model=bundled paper-world site_trust=0.6 site_window=250 site_probe=false" in err
-    assert "site_probe=true" in err
+    assert "site: unknown (0 of 0 observed" in err and "site: trusted (100 of 100 observed" in err
+    assert ("site_memory: trusting_model=l2b_sarl_beta0.2_paperworld.pt trust=0.95 window=250 "
+            "site_memory_file=(none)") in err
 
 
 def test_site_memory_file_keeps_the_site_across_restarts_and_refuses_a_corrupt_file(tmp_path, capfd):
@@ -979,17 +930,9 @@ def test_site_memory_file_keeps_the_site_across_restarts_and_refuses_a_corrupt_f
     assert err.count("site memory not written") == 1 and "No space left on device" in err
 
 
-def test_site_memory_needs_an_l2b_sarl_model_and_a_trusting_file(tmp_path):
+def test_site_memory_needs_an_l2b_sarl_model():
     with ros_context() as (ctx, _ex):
         with pytest.raises(ParameterError, match="site_memory=True is invalid with policy='sarl'") as e:
             PolicyNode(context=ctx, parameter_overrides=[Parameter("site_memory", value=True),
                                                          Parameter("policy", value="sarl")])
         assert "\n" not in str(e.value) and "site_memory:=false" in str(e.value)
-        from l2b_nav.learn.planner import ModelError
-        missing = tmp_path / "nope.pt"
-        with pytest.raises(ModelError, match=str(missing)):
-            PolicyNode(context=ctx, parameter_overrides=[Parameter("site_memory", value=True),
-                                                         Parameter("trusting_model_path", value=str(missing))])
-        with pytest.raises(ParameterError, match="site_trust"):
-            PolicyNode(context=ctx, parameter_overrides=[Parameter("site_memory", value=True),
-                                                         Parameter("site_trust", value=1.0)])

@@ -110,7 +110,7 @@ def test_launcher_passes_the_freezing_robot_guard(tmp_path):
                           capture_output=True, text=True, env=env_with_repo(), cwd=REPO, timeout=240)
     assert proc.returncode == 0, proc.stdout + proc.stderr
     (e,) = json.loads(out_json.read_text())["episodes"]
-    planner = load_planner("l2b_sarl", 0.2, num_threads=1, stall_window=2.0)
+    planner = load_planner("l2b_sarl", 0.2, num_threads=1, stall_window=2.0, goal_tiebreak=0.0)  # as the demo ran
     m = run_case(planner, planner.env_cfg.replace(num_humans=5), 43).metrics
     assert e["result"] == m.outcome == "success"
     assert (e["steps"], e["beeps"], e["cmd_timeouts"]) == (m.steps, m.beeps, 0)
@@ -144,7 +144,10 @@ def test_launcher_bad_argument_is_one_line(model):
     assert proc.returncode == 2 and "--goal-tiebreak=2.0 is invalid" in proc.stderr and "Traceback" not in proc.stderr
     for argv, message in ((["--site-memory-file", "s.json"], "--site-memory-file=s.json is invalid without"),
                           (["--site-memory", "--policy", "sarl"], "--site-memory is invalid with --policy=sarl"),
-                          (["--site-probe"], "--site-probe is invalid without --site-memory"),
+                          (["--site-probe"], "unrecognized arguments: --site-probe"),  # removed
+                          (["--rtf", "2"], "unrecognized arguments: --rtf"),  # now --real-time-factor
+                          (["--real-time-factor", "0"], "--real-time-factor=0.0 is invalid"),
+                          (["--num-threads", "0"], "--num-threads=0 is invalid"),
                           (["--compliance", "1.5"], "--compliance=1.5 is invalid")):
         proc = subprocess.run([sys.executable, "-m", "l2b_nav", "demo", *argv, "--model", str(model)],
                               capture_output=True, text=True, env=env_with_repo(), cwd=REPO, timeout=120)

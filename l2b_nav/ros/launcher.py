@@ -32,10 +32,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--episodes", type=int, default=5, help="episodes to run (default 5)")
     p.add_argument("--first-case", type=int, default=0, help="test-case index of the first episode (default 0)")
     p.add_argument("--mode", choices=("lockstep", "realtime"), default="lockstep", help="crowd_sim mode")
-    p.add_argument("--rtf", type=float, default=1.0, help="real-time factor in realtime mode (default 1)")
+    p.add_argument("--real-time-factor", type=float, default=1.0, metavar="F",
+                   help="crowd_sim's real_time_factor in realtime mode: simulated seconds per wall second (default 1)")
     p.add_argument("--cmd-timeout", type=float, default=5.0,
                    help="crowd_sim's cmd_timeout in wall seconds (default 5)")
-    p.add_argument("--threads", type=int, default=1, help="torch threads of the policy node (default 1)")
+    p.add_argument("--num-threads", type=int, default=1, metavar="N",
+                   help="the policy node's num_threads: torch threads of its value network (default 1)")
     p.add_argument("--stall-window", type=float, default=DEPLOYED_WINDOW, metavar="S",
                    help=f"the policy node's freezing-robot guard stall_window in seconds, 0 = off (default "
                         f"{DEPLOYED_WINDOW:g}, the node's own; eval's default is 0)")
@@ -51,9 +53,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "(l2b_nav.learn.site); the site's last verdict is printed at the end")
     p.add_argument("--site-memory-file", type=Path, default=None, metavar="FILE",
                    help="with --site-memory: keep the site's memory in this JSON file across runs")
-    p.add_argument("--site-probe", action="store_true",
-                   help="with --site-memory: an unknown site also beeps at pedestrians not yet observed (the "
-                        "policy node's site_probe)")
     p.add_argument("--plots", type=Path, default=None, help="write one trajectory figure per episode here")
     p.add_argument("--json", type=Path, default=None, help="write episode records and the summary here")
     p.add_argument("--log-dir", type=Path, default=None, help="children's logs (default: a temporary folder)")
@@ -70,19 +69,17 @@ def _check(args) -> None:
         raise ValueError(f"--episodes={args.episodes} is invalid: expected an integer >= 1")
     if args.first_case < 0:
         raise ValueError(f"--first-case={args.first_case} is invalid: expected an integer >= 0")
-    if not (0.01 <= args.rtf <= 1000):
-        raise ValueError(f"--rtf={args.rtf} is invalid: expected a number in [0.01, 1000]")
+    if not (0.01 <= args.real_time_factor <= 1000):
+        raise ValueError(f"--real-time-factor={args.real_time_factor} is invalid: expected a number in [0.01, 1000]")
     if not 0.01 <= args.cmd_timeout <= 600:
         raise ValueError(f"--cmd-timeout={args.cmd_timeout} is invalid: expected seconds in [0.01, 600]")
-    if args.threads < 1:
-        raise ValueError(f"--threads={args.threads} is invalid: expected an integer >= 1")
+    if not 1 <= args.num_threads <= 64:
+        raise ValueError(f"--num-threads={args.num_threads} is invalid: expected an integer in [1, 64]")
     check_window(args.stall_window, "--stall-window")
     check_tiebreak(args.goal_tiebreak, "--goal-tiebreak")
     if args.site_memory_file is not None and not args.site_memory:
         raise ValueError(f"--site-memory-file={args.site_memory_file} is invalid without --site-memory: add "
                          "--site-memory, or drop the file")
-    if args.site_probe and not args.site_memory:
-        raise ValueError("--site-probe is invalid without --site-memory: add --site-memory, or drop --site-probe")
     if args.site_memory and args.policy != "l2b_sarl":
         raise ValueError(f"--site-memory is invalid with --policy={args.policy}: it needs an L2B-SARL model "
                          "(--policy l2b_sarl)")
@@ -99,13 +96,14 @@ def model_env(policy: str, beta: float, model: Path | None):
     return path, planner.env_cfg
 
 
-def crowd_sim_params(env_cfg, humans: int, mode: str, rtf: float, episodes: int, first_case: int,
+def crowd_sim_params(env_cfg, humans: int, mode: str, real_time_factor: float, episodes: int, first_case: int,
                      cmd_timeout: float, plots: Path | None, world: dict | None = None) -> dict:
     """The ``crowd_sim: ros__parameters:`` mapping: the model's environment at density ``humans``, with the
     world-only changes of ``world`` (``compliance``, ``reaction``)."""
     values = env_cfg.replace(num_humans=humans, **(world or {})).to_dict()
-    values.update(mode=mode, real_time_factor=float(rtf), episodes=int(episodes), first_case=int(first_case),
-                  cmd_timeout=float(cmd_timeout), plots_dir=str(plots.resolve()) if plots else "")
+    values.update(mode=mode, real_time_factor=float(real_time_factor), episodes=int(episodes),
+                  first_case=int(first_case), cmd_timeout=float(cmd_timeout),
+                  plots_dir=str(plots.resolve()) if plots else "")
     return {"crowd_sim": {"ros__parameters": values}}
 
 
@@ -222,21 +220,20 @@ def run(args) -> int:
     log_dir.mkdir(parents=True, exist_ok=True)
     params = log_dir / "crowd_sim_params.yaml"
     world = {k: v for k, v in (("compliance", args.compliance), ("reaction", args.reaction)) if v is not None}
-    params.write_text(yaml.safe_dump(crowd_sim_params(env_cfg, args.humans, args.mode, args.rtf, args.episodes,
-                                                      args.first_case, args.cmd_timeout, args.plots, world)))
+    params.write_text(yaml.safe_dump(crowd_sim_params(env_cfg, args.humans, args.mode, args.real_time_factor,
+                                                      args.episodes, args.first_case, args.cmd_timeout, args.plots,
+                                                      world)))
     site_args = []
     if args.site_memory:
         site_args = ["-p", "site_memory:=true"]
         if args.site_memory_file is not None:
             site_args += ["-p", f"site_memory_file:={args.site_memory_file.resolve()}"]
-        if args.site_probe:
-            site_args += ["-p", "site_probe:=true"]
     if args.timeout is not None:
         limit = args.timeout
     elif args.mode == "lockstep":
         limit = 120.0 + args.episodes * env_cfg.time_limit * 2.0
     else:
-        limit = 120.0 + args.episodes * (env_cfg.time_limit + 1.0) / args.rtf * 1.5
+        limit = 120.0 + args.episodes * (env_cfg.time_limit + 1.0) / args.real_time_factor * 1.5
 
     ctx = rclpy.Context()
     rclpy.init(context=ctx, signal_handler_options=SignalHandlerOptions.NO)
@@ -257,7 +254,7 @@ def run(args) -> int:
     t0 = time.monotonic()
     printed = 0
     print(f"demo: {args.policy} beta={args.beta:g} N={args.humans} {args.episodes} episode(s) {args.mode}"
-          + (f" rtf={args.rtf:g}" if args.mode == "realtime" else "")
+          + (f" real_time_factor={args.real_time_factor:g}" if args.mode == "realtime" else "")
           + "".join(f" {k}={v}" for k, v in world.items()) + (" site_memory" if args.site_memory else "")
           + f"; model {model_path}; logs {log_dir}", flush=True)
     try:
@@ -265,7 +262,7 @@ def run(args) -> int:
                               log_dir, args.verbose))
         children.append(Child("policy", node_argv("l2b_nav.ros.policy_node", [
             "-p", f"policy:={args.policy}", "-p", f"beta:={float(args.beta)!r}", "-p", f"model_path:={model_path}",
-            "-p", f"num_threads:={args.threads}", "-p", f"stall_window:={float(args.stall_window)!r}",
+            "-p", f"num_threads:={args.num_threads}", "-p", f"stall_window:={float(args.stall_window)!r}",
             "-p", f"goal_tiebreak:={float(args.goal_tiebreak)!r}", *site_args,
             "-p", "use_sim_time:=true"]), log_dir, args.verbose))
         while len(records) < args.episodes:

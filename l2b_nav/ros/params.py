@@ -3,6 +3,10 @@
 Every environment parameter of :class:`l2b_nav.sim.EnvConfig` becomes a crowd_sim parameter of the
 same name. Defaults come from ``config/crowd_sim.yaml`` (the file that also works as ``--params-file``);
 the built-in values below are used only when that file cannot be found.
+
+The specifications are plain data: ROS (``rcl_interfaces``, ``rclpy``) is imported only by
+:meth:`Spec.descriptor` and :func:`declare`, so the policy node's ROS-free parts can check values with
+them.
 """
 from __future__ import annotations
 
@@ -12,9 +16,8 @@ from pathlib import Path
 from typing import Any
 
 import yaml
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType
-from rclpy.exceptions import InvalidParameterTypeException, ParameterException
 
+from l2b_nav.learn.handover import TRUSTING_MODEL
 from l2b_nav.learn.progress import DEPLOYED_TIEBREAK, DEPLOYED_WINDOW, FREE_RADIUS
 from l2b_nav.learn.progress import summary as guard_summary
 from l2b_nav.learn.site import SITE_TRUST, SITE_WINDOW
@@ -37,7 +40,10 @@ class Spec:
     hi: float | None = None
     choices: tuple[str, ...] = ()
 
-    def descriptor(self, name: str, read_only: bool = False) -> ParameterDescriptor:
+    def descriptor(self, name: str, read_only: bool = False):
+        """The ``rcl_interfaces/ParameterDescriptor``: type, description, range or choices, read-only."""
+        from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType
+
         d = ParameterDescriptor(name=name, description=self.description, read_only=read_only)
         if self.type is bool:
             d.type = ParameterType.PARAMETER_BOOL
@@ -169,50 +175,24 @@ POLICY_SPECS: dict[str, Spec] = {
     "max_human_speed": Spec(float, "clouds without vx, vy: fastest plausible pedestrian [m/s] (associates "
                                    "detections between clouds)", 0.1, 10.0),
     "stall_window": Spec(float, f"freezing-robot guard [s, ROS time] (l2b_nav.learn.progress): {guard_summary()}; "
-                                f"0 = off; the default {DEPLOYED_WINDOW:g} is the window chosen in docs/results.md §W",
-                          0.0, 60.0),
+                                f"0 = off; the default {DEPLOYED_WINDOW:g} is the deployed window "
+                                "(learn.progress.DEPLOYED_WINDOW)", 0.0, 60.0),
     "goal_tiebreak": Spec(float, f"goal tie-break [value margin] (l2b_nav.learn.progress): where no pedestrian is "
                                  f"within {FREE_RADIUS:g} m, take the action nearest the goal among those scoring "
                                  f"within this margin of the best; 0 = off; the default {DEPLOYED_TIEBREAK:g} is the "
-                                 "margin chosen in docs/results.md §W", 0.0, 1.0),
+                                 "deployed margin (learn.progress.DEPLOYED_TIEBREAK)", 0.0, 1.0),
     "site_memory": Spec(bool, "remember over the goals whether this site's crowd obeys beeps (l2b_nav.learn.site): "
-                              "a trusted site starts each goal with the beep-trusting model (trusting_model_path), "
-                              "a distrusted one with the loaded model alone, an unknown one hands over within the goal "
-                              "once two pedestrians were seen to respond (l2b_nav.learn.handover, no probing beeps); "
-                              "false = the loaded model alone; "
+                              f"the site is trusted once the 95 % Wilson lower bound of the responsive share of its "
+                              f"newest {SITE_WINDOW} observed pedestrians reaches {SITE_TRUST:g}, distrusted once the "
+                              "upper bound is below it; a trusted site starts each goal with the bundled beep-trusting "
+                              f"model ({TRUSTING_MODEL}), a distrusted one with the loaded model alone, an unknown one "
+                              "hands over within the goal once two pedestrians were seen to respond "
+                              "(l2b_nav.learn.handover, no probing beeps); false = the loaded model alone; "
                               "L2B-SARL only; set at start"),
-    "trusting_model_path": Spec(str, "site_memory: the beep-trusting model (a file, or the name of a bundled file); "
-                                     "empty = l2b_sarl_beta0.2_paperworld.pt; set at start"),
-    "site_trust": Spec(float, "site_memory: the responsive share the site must be shown to exceed (95 % Wilson "
-                              "lower bound over the remembered pedestrians) before beeps are trusted; set at start",
-                       0.5, 0.999),
-    "site_window": Spec(int, "site_memory: observed pedestrians remembered (the newest); set at start", 1, 100000),
-    "site_probe": Spec(bool, "site_memory: while the site is unknown, also beep at pedestrians not yet observed "
-                             "(l2b_nav.learn.handover's probing beeps): a site is judged about three times sooner, "
-                             "for two to three times the beeps while it is (docs/results.md §AB); set at start"),
     "site_memory_file": Spec(str, "site_memory: a JSON file that keeps the site's memory across restarts (read at "
                                   "start if it exists, written after every goal); empty = this process only; set "
                                   "at start"),
 }
-
-#: Declared after the model is loaded: its default is the model's own compliance_prior.
-ASSUMED_COMPLIANCE = Spec(float, "assumed probability that a pedestrian never beeped before responds to a beep "
-                                 "(default: the model's compliance_prior; an explicit value survives a model "
-                                 "switch)", 0.0, 1.0)
-RESPONSE_POOLING = Spec(float, "> 0: a pedestrian never beeped before is expected to respond as the crowd has so "
-                               "far (its mean observed response, the assumed compliance worth this many "
-                               "observations); 0 = off (default: the model's response_pooling; an explicit value "
-                               "survives a model switch)", 0.0, 100.0)
-BEEP_OUTCOMES = Spec(bool, "score a beep that reaches pedestrians not yet seen to respond by both outcomes, "
-                           "p V(they react) + (1 - p) V(they do not) (l2b_nav.learn.planner; default: the model's "
-                           "beep_outcomes, on for the bundled L2B-SARL models; false skips the two extra value passes "
-                           "of each such beep; an explicit value survives a model switch)")
-#: policy parameters whose default is a setting of the loaded model: parameter -> (planner attribute, spec,
-#: the value of a planner without that setting, i.e. what models from before it did)
-MODEL_KNOBS = {"assumed_compliance": ("compliance_prior", ASSUMED_COMPLIANCE, 1.0),
-               "response_pooling": ("response_pooling", RESPONSE_POOLING, 0.0),
-               "beep_outcomes": ("beep_outcomes", BEEP_OUTCOMES, False)}
-MODEL_KNOB_SPECS = {name: spec for name, (_, spec, _) in MODEL_KNOBS.items()}
 
 BUILTIN_SIM_DEFAULTS = {"mode": "lockstep", "real_time_factor": 1.0, "episodes": 0, "first_case": 0,
                         "cmd_timeout": 2.0, "frame_id": "map", "plots_dir": "", "cmd_vel_frame": "body",
@@ -221,9 +201,7 @@ BUILTIN_POLICY_DEFAULTS = {"policy": "l2b_sarl", "beta": 0.2, "model_path": "", 
                            "observation_timeout": 1.0, "latency_report_period": 30.0, "trigger": "auto",
                            "control_rate": 0.0, "prewarm": 0.005, "cmd_vel_frame": "body", "default_human_radius": 0.3,
                            "max_human_speed": 2.0, "stall_window": DEPLOYED_WINDOW,
-                           "goal_tiebreak": DEPLOYED_TIEBREAK, "site_memory": False, "trusting_model_path": "",
-                           "site_trust": SITE_TRUST, "site_window": SITE_WINDOW, "site_probe": False,
-                           "site_memory_file": ""}
+                           "goal_tiebreak": DEPLOYED_TIEBREAK, "site_memory": False, "site_memory_file": ""}
 
 
 def find_config(filename: str) -> Path | None:
@@ -268,6 +246,8 @@ def declare(node, specs: dict[str, Spec], values: dict[str, Any], read_only=()) 
     Overrides from ``-p name:=value`` or ``--params-file`` that have the wrong type or lie out of range
     raise :class:`ParameterError` with one clear line (rclpy's own exceptions are long and nested).
     """
+    from rclpy.exceptions import InvalidParameterTypeException, ParameterException
+
     out = {}
     for name, spec in specs.items():
         try:
