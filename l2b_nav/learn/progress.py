@@ -3,21 +3,21 @@
 The value network does not see time (Eq. 10), and far from the goal beside pedestrians who stand still (people
 who reached their own goals) its values for every action can lie within a few hundredths of each other. There the
 greedy choice can be to stop, and stopping leads back to the same state: the robot stands still until the time
-limit (the 1.6-3.0 % of N = 5 timeouts of docs/results.md §T; §W). The guard watches the distance to the goal
+limit (the 1.6-3.0 % of N = 5 timeouts of docs/lab_log.md). The guard watches the distance to the goal
 at each observation. When it has fallen by less than ``progress`` metres over the last ``window`` seconds, the
 guard engages, and while it is engaged and every pedestrian within ``quiet_radius`` of the robot moves slower than
 ``quiet_speed`` (a scene the one-step constant-velocity prediction gets right), the planner chooses the best-scored
 action among those that bring the robot closer to its goal and are not predicted to collide. If there is no such
 action, it keeps its own choice. The guard disengages once the robot is ``release`` metres closer than where it
 engaged. It never acts among moving pedestrians, where waiting for a gap may be right (there, forcing progress
-collided: docs/results.md §W).
+collided: docs/lab_log.md).
 
 The goal tie-break (``goal_tiebreak``, a margin of the lookahead value; 0 = off) is the same idea where nobody is
 near: when no pedestrian's centre is within ``FREE_RADIUS`` of the robot's, the planner takes, among the actions
 that score within the margin of the best one (and that the guard allows, if it is engaged), the one whose
 predicted next position is nearest the goal. The value network's scores of nearby headings differ by thousandths
 there, and the greedy choice wanders (0.1-0.15 s of the N = 5 time on validation, 0.02-0.05 s on test:
-docs/results.md §W). Among people the same margins decide how cautious the robot is, and the tie-break never acts
+docs/lab_log.md). Among people the same margins decide how cautious the robot is, and the tie-break never acts
 there (where it did, it collided).
 
 Only observations are used (the robot's position, its goal and the pedestrians' positions and velocities), so the
@@ -32,7 +32,7 @@ import numpy as np
 
 #: an action counts as progress if it brings the robot at least this much closer to its goal [m]
 MIN_STEP_PROGRESS = 0.05
-#: the window chosen on validation (docs/results.md §W) and the default of the policy node and of ``demo``;
+#: the window chosen on validation (docs/lab_log.md) and the default of the policy node and of ``demo``;
 #: ``eval``, ``robustness`` and training keep 0 (off), so every table of docs/results.md stays reproducible
 DEPLOYED_WINDOW = 2.0
 #: the guard's thresholds (ProgressGuard's defaults): progress expected per window and release distance [m], the
@@ -42,7 +42,7 @@ PROGRESS, RELEASE, QUIET_RADIUS, QUIET_SPEED = 0.5, 1.0, 3.0, 0.3
 
 #: the goal tie-break acts only where no pedestrian's centre is within this distance of the robot's [m]
 FREE_RADIUS = 2.0
-#: the goal tie-break's margin chosen on validation (docs/results.md §W) and the default of the policy node and of
+#: the goal tie-break's margin chosen on validation (docs/lab_log.md) and the default of the policy node and of
 #: ``demo``; ``eval``, ``robustness`` and training keep 0 (off)
 DEPLOYED_TIEBREAK = 0.01
 

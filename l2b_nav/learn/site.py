@@ -1,6 +1,6 @@
 """What a robot learns about its site over many episodes: does this crowd obey beeps?
 
-Within one episode the robot learns too late whether beeps work (docs/results.md §AA): the beep reaches
+Within one episode the robot learns too late whether beeps work (docs/results.md): the beep reaches
 r_b = 1 m, so the first responses are seen in the crowd, 4.8-6.6 s into a 9-13 s crossing. A robot that works
 at one site meets the same kind of crowd goal after goal. :class:`SiteMemory` keeps, over the last ``window``
 pedestrians it observed (``learn.response``), whether each was *responsive*: a mean observed response of at
@@ -11,9 +11,9 @@ least ``handover.REFUTE``. The site is
 - **distrusted** once the upper bound is below ``trust``: the robust planner alone, no probing beeps;
 - **unknown** otherwise: the robust planner decides and hands over to the (guarded) trusting one within the
   episode once two pedestrians were seen to respond (``Handover``), without probing beeps: the robot beeps only
-  where the robust planner would (:func:`site_handover`, the robot docs/results.md §AB measured). With
-  ``probe=True`` (the policy node's ``site_probe``) an unknown site also beeps at pedestrians not yet observed,
-  as §AA's probe does: it is judged about three times sooner, for two to three times the beeps while it is.
+  where the robust planner would (:func:`site_handover`, the robot docs/results.md measures). With
+  ``probe=True`` (no default uses it) an unknown site also beeps at pedestrians not yet observed: it is judged
+  about three times sooner, for two to three times the beeps while it is.
 
 The robot keeps scoring the responses to its beeps in every state, so a site that changes changes its verdict
 (a window of 250 pedestrians forgets the oldest). :meth:`SiteMemory.save` and :meth:`SiteMemory.load` keep the
@@ -53,7 +53,7 @@ def check_site(trust, window) -> tuple[float, int]:
 def site_handover(robust, trusting, site: SiteMemory, probe: bool = False) -> Handover:
     """The robot of a site memory (the policy node's ``site_memory``, ``robustness --site-memory``): the robust and
     the trusting planner behind one ``Handover`` with the site's memory, 2 answers; ``probe``: an unknown site's
-    probing beeps (``site_probe``, off by default: docs/results.md §AB)."""
+    probing beeps (off in every robot the package builds)."""
     return Handover(robust, trusting, probe=probe, site=site)
 
 

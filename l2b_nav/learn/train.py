@@ -40,7 +40,7 @@ DEFAULT_CONFIG = PACKAGE_DIR.parent / "config" / "train.yaml"
 
 def native_bf16() -> bool:
     """Whether this x86 CPU has bf16 arithmetic in hardware (AVX512-BF16 or AMX). Elsewhere torch emulates it and
-    the training loop ran 2.2x slower in bf16 than in fp32 (docs/results.md §U), so ``bf16_*: auto`` means fp32
+    the training loop ran 2.2x slower in bf16 than in fp32 (docs/lab_log.md), so ``bf16_*: auto`` means fp32
     there. Other CPUs (ARM with bf16 included) read as False: fp32, the safe choice."""
     try:
         return bool(torch.cpu._is_avx512_bf16_supported() or torch.cpu._is_amx_tile_supported())

@@ -71,7 +71,7 @@ def return_bound(d_goal, t, cfg: EnvConfig, discount: float, radius=None) -> np.
     steps, so the return is at most max(0, discount^(k-1) (1 - alpha (t + k dt) / t_lim)).
     ``radius`` is the robot radius r_c of each state (default: the config's).
     The planner's ``value_bound`` clips V(s') to this: V does not see time (Eq. 10), so near
-    the goal late in an episode it overestimates what is left (docs/results.md §4c).
+    the goal late in an episode it overestimates what is left (docs/lab_log.md).
     """
     d_goal = np.asarray(d_goal, dtype=float)
     r_c = cfg.robot_radius if radius is None else np.asarray(radius, dtype=float)
