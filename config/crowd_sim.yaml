@@ -31,12 +31,10 @@ crowd_sim:
     success_reward: 1.0
     beta: 0.2
     eta: 0.5
-    rs_time_scaling: true
     reaction: evac
     compliance: 1.0
     escape_speed: 1.5
     beep_zone: front
-    beep_distance: center
     robot_visible: false
     beep: true
     neighbor_dist: 10.0

@@ -15,12 +15,11 @@ collision_penalty: -0.25 # R_e on collision, Eq. (6)
 success_reward: 1.0      # R_e at the goal before decay, Eq. (6)
 beta: 0.2                # path-clearing penalty factor of Eq. (7); paper default 0.2, sweep 0.1..0.4
 eta: 0.5                 # discomfort penalty factor of Eq. (7), paper Sec. V-A
-rs_time_scaling: true    # multiply R_s by time_step as CrowdNav does for discomfort (see docs/results.md)
+# (R_s of Eq. 7 is multiplied by time_step, as CrowdNav scales discomfort; its beep term measures d_t between centres, as Eq. 8-9)
 reaction: evac           # beep reaction: gaussian = Eq. (8)-(9); evac = authors' ERVO push (docs/results.md); steer = push through ORCA
 compliance: 1.0          # share of pedestrians that react to beeps at all (drawn per episode from the case seed); 1.0 = paper world
 escape_speed: 1.5        # m/s; reaction steer: speed cap of a beeped pedestrian for that step
 beep_zone: front         # front = half-disc ahead of the robot (Fig. 3); full = whole disc of radius r_b
-beep_distance: center    # d_t of the beta term of Eq. (7): center (as Eq. 8-9, docs/results.md) or surface
 robot_visible: false     # humans ignore the robot, as in all of CrowdNav's published results
 beep: true               # 17-action set with beeps (L2B-SARL); false = SARL's 9 actions
 neighbor_dist: 10.0      # m; ORCA, CrowdNav env.config

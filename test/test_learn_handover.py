@@ -1,10 +1,10 @@
-"""learn.handover: the robust planner judges the crowd by its responses to beeps, probes with beeps, hands over
-to a trusting planner only on evidence, hands back on the first ignored beep; warm_up and training from it."""
+"""learn.handover: the robust planner judges the crowd by its responses to beeps, hands over to a trusting
+planner only on evidence, hands back on the first ignored beep."""
 
 import numpy as np
 import pytest
 
-from l2b_nav.learn.handover import REFUTE, TRUST, Handover, judge, warm_up
+from l2b_nav.learn.handover import REFUTE, Handover
 from l2b_nav.learn.planner import Planner, load_planner
 from l2b_nav.sim.config import EnvConfig
 from l2b_nav.sim.scenario import case_rng, circle_crossing
@@ -33,21 +33,25 @@ def _untrained(tracking: bool = True) -> Planner:
     return planner
 
 
-def test_warm_up_hands_over_only_in_a_crowd_that_obeys_and_on_enough_answers():
-    driver = judge("l2b_sarl_beta0.2.pt", answers=2)
-    over = []
+def test_a_crowd_that_obeys_is_handed_over_on_enough_answers_and_one_that_ignores_never():
+    robust = load_planner("l2b_sarl", 0.2, stall_window=2.0, goal_tiebreak=0.01)
+    handover = Handover(robust, _untrained(False), answers=2)
+    over = 0
     for case in range(8):
-        world = _world(15, case)
-        if warm_up(world, None, driver):
-            over.append(case)
-            seen = driver.responses()
-            assert driver.state == "trusting" and len(seen) >= 2 and min(seen) >= TRUST
-            assert not world.done and world.time == driver.handed_over > 0.0
-    assert len(over) >= 4, over  # a crowd that obeys every beep is recognised in most N = 15 cases
-    for case in range(8):  # nobody reacts: every probe is answered by nothing, never a handover
-        world = _world(15, case, compliance=0.0)
-        assert not warm_up(world, None, driver) and driver.state != "trusting"
-        assert driver.state == "judging" or min(driver.responses()) < REFUTE
+        states = run_states(handover, _world(15, case))
+        if "trusting" in states:
+            over += 1
+            seen = handover.responses()
+            assert len(seen) >= 2 and handover.handed_over > 0.0
+    assert over >= 3, over  # a crowd that obeys every beep is recognised in most N = 15 cases
+    for case in range(8):  # nobody reacts: every beep is answered by nothing, never a handover
+        states = run_states(handover, _world(15, case, compliance=0.0))
+        assert "trusting" not in states
+        assert states[-1] == "judging" or min(handover.responses()) < REFUTE
+    with pytest.raises(ValueError, match="trusting planner"):
+        Handover(robust, None)
+    with pytest.raises(ValueError, match="answers=0 is invalid"):
+        Handover(robust, _untrained(False), answers=0)
 
 
 def test_the_first_ignored_beep_hands_back_for_good():
@@ -79,45 +83,20 @@ def test_a_beep_scores_whom_it_reaches_with_a_measurable_push():
     assert len(tracker._pending) == 1
 
 
-def test_a_probe_beeps_a_silent_step_that_would_reach_someone_not_yet_observed():
-    robust = _untrained()
-    handover = Handover(robust, _untrained(False), answers=2)
-    probed = silent = 0
-    for case in range(6):
-        world = _world(10, case)
-        handover.reset()
-        twin = _untrained()  # the same weights, deciding alone on the same observations
-        for _ in range(12):
-            if world.done:
-                break
-            robot, humans = world.robot_state(), world.human_states()
-            _, observed = handover.tracker.gains(np.arange(len(humans)))
-            alone = twin.decide(robot, humans, world.time, observe=False, record=False)
-            d = handover.decide(robot, humans, world.time)
-            assert (d.vx, d.vy) == (alone.vx, alone.vy)  # judging: the robust planner's velocity
-            scored = [i for i, *_ in handover.tracker.scored(robot, humans, np.arange(len(humans)), d.vx, d.vy)]
-            reach_new = any(not observed[i] for i in scored) and (d.vx, d.vy) != (0.0, 0.0)
-            if not alone.beep:
-                assert d.beep == reach_new
-                probed += reach_new
-                silent += not reach_new
-            twin._tracker = handover.tracker  # keep the twin's evidence equal to the handover's
-            world.step(d.vx, d.vy, d.beep)
-    assert probed and silent
-
-
 def test_a_trusting_planner_decides_after_the_handover_with_the_shared_evidence():
     robust = load_planner("l2b_sarl", 0.2, stall_window=2.0, goal_tiebreak=0.01)
     trusting = _untrained(False)
     handover = Handover(robust, trusting, answers=1)
-    assert trusting.response_tracking and trusting.tracker is robust.tracker  # guarded by default
+    assert trusting.response_tracking and trusting.tracker is robust.tracker  # with the shared tracker
     assert trusting.guard is robust.guard
-    assert not Handover(robust, _untrained(True), guarded=False).trusting.response_tracking
-    world = _world(15, 1)
-    handover.reset()
-    while not world.done and handover.state == "judging":
-        d = handover.decide(world.robot_state(), world.human_states(), world.time)
-        world.step(d.vx, d.vy, d.beep)
+    for case in range(8):  # the first case whose crowd is seen to obey
+        world = _world(15, case)
+        handover.reset()
+        while not world.done and handover.state == "judging":
+            d = handover.decide(world.robot_state(), world.human_states(), world.time)
+            world.step(d.vx, d.vy, d.beep)
+        if handover.state == "trusting":
+            break
     assert handover.state == "trusting"
     robot, humans = world.robot_state(), world.human_states()
     d = handover.decide(robot, humans, world.time)

@@ -31,7 +31,7 @@ def _blocked_scene():
 
 
 def _planner(beep, beta=0.2):
-    cfg = EnvConfig(beep=beep, beta=beta, reaction="evac", rs_time_scaling=True)
+    cfg = EnvConfig(beep=beep, beta=beta, reaction="evac")
     return Planner(CrowdingValue(), cfg)
 
 
@@ -83,16 +83,14 @@ def test_epsilon_greedy_explores_only_when_asked():
     assert len(set(explored.tolist())) > 5
 
 
-def test_beep_distance_center_penalises_only_within_reach():
+def test_the_beep_term_penalises_only_within_reach():
     from l2b_nav.sim.reward import reward_scalar, reward_social
 
-    surface = EnvConfig(rs_time_scaling=False, beta=0.2, beep_distance="surface")
-    center = surface.replace(beep_distance="center")
+    center = EnvConfig(beta=0.2)
     # closest surface gap 0.6 m = centre distance 1.2 m: beyond the reach of the beep (r_b = 1 m)
-    assert reward_social(0.6, True, surface) == pytest.approx(0.2 * (0.6 - 1.0))
     assert reward_social(0.6, True, center) == pytest.approx(0.0)
-    # surface gap 0.2 m = centre 0.8 m: inside the reach, beta (0.8 - 1.0) with centre distance
-    assert reward_social(0.2, True, center) == pytest.approx(0.2 * (0.8 - 1.0))
+    # surface gap 0.2 m = centre 0.8 m: inside the reach, beta (0.8 - 1.0) dt with centre distance
+    assert reward_social(0.2, True, center) == pytest.approx(0.25 * 0.2 * (0.8 - 1.0))
     assert reward_scalar(0.2, False, True, 1.0, center)[1] == pytest.approx(float(reward_social(0.2, True, center)))
 
 

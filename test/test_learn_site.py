@@ -45,10 +45,10 @@ def test_bad_site_settings_give_one_line_errors(trust, window):
     assert "\n" not in str(e.value) and ("site_trust" in str(e.value) or "site_window" in str(e.value))
 
 
-def _robot(site: SiteMemory, probe: bool = False) -> Handover:
+def _robot(site: SiteMemory) -> Handover:
     robust = load_planner("l2b_sarl", 0.2, stall_window=2.0, goal_tiebreak=0.01)
     trusting = load_planner(None, None, MODELS_DIR / "l2b_sarl_beta0.2_paperworld.pt")
-    return site_handover(robust, trusting, site, probe)
+    return site_handover(robust, trusting, site)
 
 
 def _episode(robot: Handover, case: int, **env) -> list[str]:
@@ -77,30 +77,6 @@ def test_episodes_teach_the_site_and_its_verdict_starts_the_next_episode():
     assert set(states) == {"robust"} and robot.handed_over is None and robot.handed_back is None
 
 
-def test_an_unknown_site_that_probes_observes_more_pedestrians_per_episode_and_only_while_unknown():
-    """site_probe: while the site is unknown, silent steps become beeps that reach pedestrians not yet observed,
-    so the episode's pedestrians teach the site sooner; a distrusted site never probes."""
-    def seen(probe: bool, site: SiteMemory, case: int) -> tuple[int, int]:
-        robot = _robot(site, probe)
-        cfg = EnvConfig(num_humans=10)
-        world = World(cfg, circle_crossing(cfg, case_rng("val", case)))
-        robot.reset()
-        beeps = 0
-        while not world.done:
-            d = robot.decide(world.robot_state(), world.human_states(), world.time)
-            beeps += d.beep
-            world.step(d.vx, d.vy, d.beep)
-        return len(robot.responses()), beeps
-
-    assert site_handover(*(_robot(SiteMemory()).robust, _robot(SiteMemory()).trusting), SiteMemory()).probe is False
-    plain = [seen(False, SiteMemory(), k) for k in range(3)]
-    probed = [seen(True, SiteMemory(), k) for k in range(3)]
-    assert sum(o for o, _ in probed) > sum(o for o, _ in plain) and sum(b for _, b in probed) > sum(b for _, b in plain)
-    distrusted = SiteMemory(trust=0.6)
-    distrusted.remember([0.0] * 10)
-    assert seen(True, distrusted, 0) == seen(False, distrusted, 0)  # the robust planner alone, no probes
-
-
 def test_a_trusted_site_still_hands_back_on_a_pedestrian_who_ignores_beeps():
     site = SiteMemory(trust=0.6, window=250)
     site.remember([1.0] * 30)
@@ -114,7 +90,7 @@ def test_a_trusted_site_still_hands_back_on_a_pedestrian_who_ignores_beeps():
 def test_a_site_needs_a_trusting_planner():
     robust = load_planner("l2b_sarl", 0.2)
     with pytest.raises(ValueError, match="trusting planner"):
-        Handover(robust, None, site=SiteMemory())
+        site_handover(robust, None, SiteMemory())
     assert SITE_TRUST == SiteMemory().trust
 
 

@@ -859,7 +859,7 @@ def test_site_memory_starts_a_trusted_site_with_the_trusting_model_and_survives_
         ex.add_node(node)
         h = node.planner
         assert isinstance(h, Handover) and h.verdict == "unknown" and h.state == "judging"
-        assert not h.probe and h.answers == 2  # learn.site.site_handover: no probing beeps, two answers
+        assert h.answers == 2  # learn.site.site_handover: two answers
         assert (h.site.trust, h.site.window) == (SITE_TRUST, SITE_WINDOW) == (0.95, 250)
         assert h.site.episodes == 0  # the warm-up decisions are no goal of the site
         assert h.robust.meta["beta"] == 0.2 and h.meta["handover_to"]["beta"] == 0.2 and h.trusting is not h.robust

@@ -27,7 +27,7 @@ def test_robot_is_the_site_handover_with_fixed_settings_and_one_memory_across_mo
     log = Log()
     keeper = SiteKeeper("", log, num_threads=1)
     h = keeper.robot(load_planner("l2b_sarl", 0.2, num_threads=1))
-    assert isinstance(h, Handover) and not h.probe and h.answers == 2
+    assert isinstance(h, Handover) and h.answers == 2
     assert (h.site.trust, h.site.window) == (SITE_TRUST, SITE_WINDOW) and h.site is keeper.site
     assert h.meta["handover_to"]["beta"] == 0.2 and h.trusting is not h.robust
     again = keeper.robot(load_planner("l2b_sarl", 0.4, num_threads=1))  # a model switch: the same memory

@@ -101,7 +101,7 @@ def test_beep_pushes_the_pedestrian_in_front_away_and_leaves_the_one_behind(reac
     np.testing.assert_allclose(w.human_vel[0], [0.0, speed], atol=1e-4)
     np.testing.assert_allclose(front[1] - FRONT[1], speed * cfg.time_step, atol=1e-4)
     # beeping with someone 0.2 m (surface) = 0.8 m (centre) away costs beta (d - r_b) dt, with the
-    # default beep_distance = center
+    # the centre distance
     assert res.d_t == pytest.approx(0.2, abs=1e-9)
     assert res.r_s == pytest.approx(0.25 * 0.2 * (0.8 - 1.0))
 

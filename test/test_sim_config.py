@@ -22,7 +22,7 @@ BAD = [
     ("eta", math.inf), ("alpha", -1.0), ("beep_range", 0.0), ("discomfort_dist", -0.2),
     ("v_pref", 0.0), ("human_v_pref", math.nan), ("collision_penalty", 0.5), ("success_reward", 0.0),
     ("circle_radius", -4.0), ("max_neighbors", 0), ("max_neighbors", 1.5),
-    ("rs_time_scaling", "yes"), ("rs_time_scaling", 1), ("robot_visible", None), ("beep", 0),
+    ("robot_visible", "yes"), ("robot_visible", 1), ("robot_visible", None), ("beep", 0),
 ]
 
 

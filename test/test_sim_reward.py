@@ -1,4 +1,5 @@
-"""Reward of paper Eq. (5)-(7): every branch of R_e and R_s, with and without rs_time_scaling."""
+"""Reward of paper Eq. (5)-(7): every branch of R_e and R_s (R_s times the time step, its beep term on the
+centre distance)."""
 from __future__ import annotations
 
 import numpy as np
@@ -7,9 +8,10 @@ import pytest
 from l2b_nav.sim.config import EnvConfig
 from l2b_nav.sim.reward import reward, reward_env, reward_social
 
-# beta 0.2, eta 0.5, r_b 1.0, d_disc 0.2, alpha 0.1, t_lim 25; the beta term on the surface distance
-RAW = EnvConfig(rs_time_scaling=False, beep_distance="surface")
-SCALED = EnvConfig(rs_time_scaling=True, beep_distance="surface")  # the same, R_s times time_step 0.25
+# beta 0.2, eta 0.5, r_b 1.0, d_disc 0.2, alpha 0.1, t_lim 25, time step 0.25; both radii 0.3 m, so the beep
+# term's centre distance is the surface distance d_t + 0.6
+RAW = EnvConfig()
+DT = 0.25
 
 
 # -- R_e (Eq. 6) ---------------------------------------------------------------------------
@@ -45,40 +47,50 @@ def test_re_collision_penalty_is_configurable():
 
 
 # -- R_s (Eq. 7) ---------------------------------------------------------------------------
-@pytest.mark.parametrize("d_t", [0.0, 0.1, 0.5, 0.99])
+@pytest.mark.parametrize("d_t", [0.0, 0.1, 0.3, 0.39])
 def test_rs_beep_within_range(d_t):
-    assert reward_social(d_t, True, RAW) == pytest.approx(0.2 * (d_t - 1.0))
-    assert reward_social(d_t, True, SCALED) == pytest.approx(0.25 * 0.2 * (d_t - 1.0))
+    """Centre distance d_t + 0.6 below r_b = 1 m: beta (d - r_b), times the time step."""
+    assert reward_social(d_t, True, RAW) == pytest.approx(DT * 0.2 * (d_t + 0.6 - 1.0))
 
 
 def test_rs_beep_branch_comes_before_discomfort():
     # d_t = 0.1 < d_disc and beeping: beta branch (Eq. 7 "if ... else if"), not eta
-    assert reward_social(0.1, True, RAW) == pytest.approx(0.2 * (0.1 - 1.0))
-    assert reward_social(0.1, True, RAW) != pytest.approx(0.5 * (0.1 - 0.2))
+    assert reward_social(0.1, True, RAW) == pytest.approx(DT * 0.2 * (0.7 - 1.0))
+    assert reward_social(0.1, True, RAW) != pytest.approx(DT * 0.5 * (0.1 - 0.2))
 
 
 @pytest.mark.parametrize("d_t", [0.0, 0.05, 0.19])
 def test_rs_discomfort_without_beep(d_t):
-    assert reward_social(d_t, False, RAW) == pytest.approx(0.5 * (d_t - 0.2))
-    assert reward_social(d_t, False, SCALED) == pytest.approx(0.25 * 0.5 * (d_t - 0.2))
+    assert reward_social(d_t, False, RAW) == pytest.approx(DT * 0.5 * (d_t - 0.2))
 
 
-@pytest.mark.parametrize(("d_t", "beep"), [(0.2, False), (0.5, False), (1.0, True), (1.5, True), (np.inf, True),
-                                          (np.inf, False)])
+@pytest.mark.parametrize(("d_t", "beep"), [(0.2, False), (0.5, False), (0.4, True), (0.6, True), (1.5, True),
+                                          (np.inf, True), (np.inf, False)])
 def test_rs_otherwise_zero(d_t, beep):
+    """A beep whose centre distance is r_b or more costs nothing (surface 0.6 m = centre 1.2 m: out of reach)."""
     assert reward_social(d_t, beep, RAW) == 0.0
-    assert reward_social(d_t, beep, SCALED) == 0.0
 
 
 def test_rs_beta_and_eta_are_the_factors():
-    cfg = EnvConfig(beta=0.4, eta=0.9, rs_time_scaling=False, beep_distance="surface")
-    assert reward_social(0.5, True, cfg) == pytest.approx(0.4 * -0.5)
-    assert reward_social(0.1, False, cfg) == pytest.approx(0.9 * -0.1)
+    cfg = EnvConfig(beta=0.4, eta=0.9)
+    assert reward_social(0.2, True, cfg) == pytest.approx(DT * 0.4 * (0.8 - 1.0))
+    assert reward_social(0.1, False, cfg) == pytest.approx(DT * 0.9 * -0.1)
 
 
-def test_rs_time_scaling_uses_the_time_step():
-    cfg = EnvConfig(time_step=0.1, rs_time_scaling=True, beep_distance="surface")
-    assert reward_social(0.5, True, cfg) == pytest.approx(0.1 * 0.2 * -0.5)
+def test_rs_is_scaled_by_the_time_step_and_the_radii_set_the_beep_distance():
+    assert reward_social(0.2, True, EnvConfig(time_step=0.1)) == pytest.approx(0.1 * 0.2 * (0.8 - 1.0))
+    small = EnvConfig(robot_radius=0.2, human_radius=0.2)  # centre distance d_t + 0.4
+    assert reward_social(0.5, True, small) == pytest.approx(DT * 0.2 * (0.9 - 1.0))
+
+
+@pytest.mark.parametrize(("name", "value"), [("rs_time_scaling", False), ("beep_distance", "surface")])
+def test_a_retired_reward_variant_is_refused_and_its_only_value_accepted(name, value):
+    """A model's recorded env may still name the retired keys at their only value; any other value is an error."""
+    from l2b_nav.sim.config import RETIRED
+
+    assert EnvConfig.from_dict({name: RETIRED[name], "beta": 0.3}) == EnvConfig(beta=0.3)
+    with pytest.raises(ValueError, match=rf"{name}={value!r} is invalid: .*removed"):
+        EnvConfig.from_dict({name: value})
 
 
 def test_reward_is_vectorised_and_returns_both_terms():
@@ -87,10 +99,11 @@ def test_reward_is_vectorised_and_returns_both_terms():
     beep = np.array([False, False, True, True, False])
     r_e, r_s = reward(d, reached, beep, 5.0, RAW)
     np.testing.assert_allclose(r_e, [-0.25, 0.0, 1 - 0.1 * 5 / 25, 0.0, 1 - 0.1 * 5 / 25])
-    np.testing.assert_allclose(r_s, [0.5 * -0.3, 0.5 * -0.1, 0.2 * -0.9, 0.2 * -0.5, 0.0])
+    np.testing.assert_allclose(r_s, [DT * 0.5 * -0.3, DT * 0.5 * -0.1, DT * 0.2 * -0.3, 0.0, 0.0])
 
 
-@pytest.mark.parametrize("cfg", [RAW, SCALED, EnvConfig(beta=0.4, eta=0.9, alpha=0.3, collision_penalty=-1.0),
+@pytest.mark.parametrize("cfg", [RAW, EnvConfig(time_step=0.1), EnvConfig(beta=0.4, eta=0.9, alpha=0.3,
+                                                                           collision_penalty=-1.0),
                                  EnvConfig(beta=0.3)])
 def test_scalar_reward_equals_the_vectorised_one(cfg):
     """The simulator's scalar hot path (reward_scalar) gives bit-identical values to reward()."""

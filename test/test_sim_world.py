@@ -87,16 +87,16 @@ def test_near_miss_is_not_a_collision_but_discomfort():
     assert w.metrics.discomfort_steps == 1 and w.metrics.min_separation == pytest.approx(0.02, abs=1e-6)
 
 
-@pytest.mark.parametrize(("scaling", "factor"), [(True, 0.25), (False, 1.0)])
-def test_reward_terms_in_a_constructed_state(scaling, factor):
-    cfg = EnvConfig(rs_time_scaling=scaling, beep_distance="surface")
+@pytest.mark.parametrize(("time_step", "factor"), [(0.25, 0.25), (0.1, 0.1)])
+def test_reward_terms_in_a_constructed_state(time_step, factor):
+    cfg = EnvConfig(time_step=time_step)
     w = make_world(cfg, [(0.0, 0.7)])  # surface distance 0.1 m, robot standing
     res = w.step(0.0, 0.0, False)
     assert res.d_t == pytest.approx(0.1, abs=1e-6)
     assert res.r_s == pytest.approx(factor * 0.5 * (0.1 - 0.2), abs=1e-6)
     w = make_world(cfg, [(0.0, 0.7)])
-    res = w.step(0.0, 0.0, True)  # beeping at it: beta branch
-    assert res.r_s == pytest.approx(factor * 0.2 * (0.1 - 1.0), abs=1e-6)
+    res = w.step(0.0, 0.0, True)  # beeping at it: beta branch, on the centre distance 0.7 m
+    assert res.r_s == pytest.approx(factor * 0.2 * (0.7 - 1.0), abs=1e-6)
     w = make_world(cfg, [(0.0, -1.7)])  # 1.1 m away and behind: beeping costs nothing in Eq. (7)
     res = w.step(0.0, 0.0, True)
     assert res.d_t == pytest.approx(1.1, abs=1e-6) and res.r_s == 0.0 and res.reacted == 0

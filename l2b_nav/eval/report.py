@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 from pathlib import Path
 
 from ..sim.metrics import selection_score, wilson
@@ -32,6 +33,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", type=Path, default=None,
                    help="write the Markdown here (default: print); with --paper: the report folder (docs/report)")
     p.add_argument("--figures", type=Path, default=None, help="write success/beep-frequency PNGs here")
+    p.add_argument("--pair", type=Path, nargs=2, metavar=("BEFORE", "AFTER"), default=None,
+                   help="pair two eval/robustness JSON files or folders case by case (same model, world and N), "
+                        "McNemar on success; exit 1 if a success rate falls significantly (e.g. docs/eval/deployed/"
+                        "efec798 against a new folder)")
     from .paper import add_arguments as add_paper_arguments  # the paper report (Table I, Fig. 4-6, claims)
 
     add_paper_arguments(p)
@@ -87,7 +92,28 @@ def figures(results: list[dict], out: Path) -> list[Path]:
     return paths
 
 
+def pair_main(args: argparse.Namespace) -> int:
+    """``report --pair BEFORE AFTER``: the paired table (eval.pairing), printed or written to --out."""
+    from . import pairing
+
+    before, after = args.pair
+    rows = pairing.pair(pairing.load(before), pairing.load(after))
+    text = pairing.markdown(rows, str(before), str(after))
+    if args.out:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text(text)
+        print(f"wrote {args.out}")
+    print(text)
+    fell = [f"{r['world']} N = {r['n']}" for r in rows if r["significant"] and r["success_after"] < r["success_before"]]
+    if fell:
+        print("success fell significantly: " + ", ".join(fell), file=sys.stderr)
+        return 1
+    return 0
+
+
 def main(args: argparse.Namespace) -> int:
+    if args.pair is not None:
+        return pair_main(args)
     if args.paper is not None:
         from .paper import main as paper_main
 

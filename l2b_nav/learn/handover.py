@@ -2,25 +2,20 @@
 
 A robot cannot tell from positions alone whether the crowd around it obeys beeps; it learns it from the
 responses it observes after its beeps (``learn.response``). The :class:`Handover` decides with the *robust*
-planner (trained where a beep may fail) while it judges the crowd, probing with a beep a pedestrian not yet
-seen to respond when a step would otherwise be silent, and hands over to the *trusting* planner (trained
-where every beep works, e.g. ``l2b_sarl_beta0.2_paperworld.pt``) once ``answers`` pedestrians have been observed,
-each with a mean observed response of at least ``TRUST``. A pedestrian whose mean observed response is below
+planner (trained where a beep may fail) while it judges the crowd, beeping only where that planner would,
+and hands over to the *trusting* planner (trained where every beep works, e.g.
+``l2b_sarl_beta0.2_paperworld.pt``) once ``answers`` pedestrians have been observed, each with a mean observed
+response of at least ``TRUST``. A pedestrian whose mean observed response is below
 ``REFUTE`` hands the robot back to the robust planner for the rest of the episode.
 Both share one response tracker and one freezing-robot guard (the evidence and the progress are the robot's):
 the trusting planner reads the robust planner's tracker, with *its* compliance prior and pooling. After a
-handover it plans, by default (guarded), with that tracker's estimates and the step's collision check that never
-trusts a pedestrian not yet seen to respond (``predictor.predict``); ``guarded=False`` plans without a tracker
-(every beep obeyed at once, no such check), as a model trained without response tracking was.
-
-:func:`warm_up` runs the judging phase alone on a simulated world, so that a trusting planner can be trained
-on the states in which a handover happens (``TrainConfig.handover_from``); the learner's tracker then continues
-the driver's evidence and settings, as the deployed trusting planner reads the driver's tracker.
+handover within an episode it plans with that tracker's estimates and the step's collision check that never
+trusts a pedestrian not yet seen to respond (``predictor.predict``).
 
 With a ``site`` (``learn.site.SiteMemory``) the handover also remembers across episodes: each episode's observed
 pedestrians join the site's memory when the next one starts, and a *trusted* site starts the episode with the
 trusting planner as it was trained (the site's evidence stands in for the tracker's; a refuting pedestrian still
-hands back), a *distrusted* one with the robust planner alone (no probes, no handover).
+hands back), a *distrusted* one with the robust planner alone (no handover).
 """
 from __future__ import annotations
 
@@ -29,9 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..sim.actions import with_beep
-from .planner import MODELS_DIR, Decision, Planner, check_observation, load_planner
-from .progress import DEPLOYED_TIEBREAK, DEPLOYED_WINDOW
+from .planner import MODELS_DIR, Decision, Planner, check_observation
 from .response import default_ids
 
 #: the beep-trusting model of a handover by default (trained where every pedestrian obeys every beep)
@@ -42,7 +35,7 @@ TRUST = 0.8
 REFUTE = 0.5
 
 
-def check_answers(value, name: str = "handover_answers") -> int:
+def check_answers(value, name: str = "answers") -> int:
     """``answers`` is an integer >= 1 (observed responses before a handover)."""
     if isinstance(value, bool) or not isinstance(value, int) or value < 1:
         raise ValueError(f"{name}={value!r} is invalid: expected an integer >= 1 (observed responses before "
@@ -64,7 +57,7 @@ def _robust_setting(name: str, both: bool = False) -> property:
 
 
 class Handover:
-    """``decide`` of the robust planner while judging (with probes), of the trusting one after a handover."""
+    """``decide`` of the robust planner while judging, of the trusting one after a handover."""
 
     # the shared tracker's settings (the trusting planner reads that tracker), the robust planner's lookahead,
     # the shared guard's window, and each planner's goal tie-break
@@ -74,19 +67,17 @@ class Handover:
     stall_window = _robust_setting("stall_window")
     goal_tiebreak = _robust_setting("goal_tiebreak", both=True)
 
-    def __init__(self, robust: Planner, trusting: Planner | None, answers: int = 2, probe: bool = True,
-                 guarded: bool = True, site=None):
-        """``trusting`` None: the judging phase alone (:func:`warm_up`); ``site``: a ``learn.site.SiteMemory``."""
-        if not (robust.response_tracking and robust.env_cfg.beep) or (trusting and not trusting.env_cfg.beep):
+    def __init__(self, robust: Planner, trusting: Planner, answers: int = 2, site=None):
+        """``answers``: observed responses before a handover; ``site``: a ``learn.site.SiteMemory``."""
+        if trusting is None:
+            raise ValueError("a handover needs a trusting planner to hand a crowd that obeys to")
+        if not (robust.response_tracking and robust.env_cfg.beep) or not trusting.env_cfg.beep:
             raise ValueError("a handover needs L2B-SARL planners, the robust one with response tracking "
                              "(e.g. the bundled l2b_sarl_beta0.2.pt)")
-        if site is not None and trusting is None:
-            raise ValueError("a site memory needs a trusting planner to hand a trusted site to")
         self.robust, self.trusting, self.site = robust, trusting, site
-        self.answers, self.probe, self.guarded = check_answers(answers), bool(probe), bool(guarded)
+        self.answers = check_answers(answers)
         self.tracker, self.guard = robust.tracker, robust.guard
-        if trusting is not None:  # it reads the shared tracker (guarded: its estimates and the unverified check)
-            trusting.share_robot(robust)
+        trusting.share_robot(robust)  # it reads the shared tracker: its estimates and the unverified check
         self._decided = False
         self.reset()
 
@@ -102,7 +93,7 @@ class Handover:
     @property
     def meta(self) -> dict:
         """The robust model's metadata, with the trusting model's beside it."""
-        trusting = getattr(self.trusting, "meta", None) or {}
+        trusting = self.trusting.meta or {}
         return {**(self.robust.meta or {}), "handover_to": {k: trusting.get(k) for k in ("policy", "beta", "env")}}
 
     def reset(self) -> None:
@@ -118,8 +109,8 @@ class Handover:
             self.state, self.handed_over = "trusting", 0.0
         elif self.verdict == "distrusted":
             self.state = "robust"
-        if self.trusting is not None:  # a trusted site: as trained; within the episode: as ``guarded`` says
-            self.trusting.response_tracking = self.guarded and self.verdict != "trusted"
+        # a trusted site: the trusting planner as trained; a handover within the episode: with the tracker
+        self.trusting.response_tracking = self.verdict != "trusted"
 
     def discard_episode(self) -> None:
         """Forget the decisions since :meth:`reset` without remembering them at the site (a warm-up, no episode)."""
@@ -160,8 +151,6 @@ class Handover:
         tracker (whom its beep reached)."""
         planner = self.trusting if self.state == "trusting" else self.robust
         d = planner.decide(robot, humans, t, ids=ids, observe=False, record=False)
-        if self.probe and self.state == "judging" and not d.beep and len(humans):
-            d = self._probe(d, robot, humans, ids)
         if record:
             self.tracker.record(robot, humans, ids, d.vx, d.vy, d.beep)
         return d
@@ -170,43 +159,8 @@ class Handover:
         """The command actually sent after ``decide(..., record=False)`` (:meth:`Planner.record`)."""
         self.robust.record(robot_state, humans, vx, vy, beep, ids)
 
-    def _probe(self, d: Decision, robot: np.ndarray, humans: np.ndarray, ids) -> Decision:
-        """The same velocity with a beep, when that beep would score a pedestrian not yet seen to respond (one it
-        reaches with a push the tracker can measure, ``ResponseTracker.scored``)."""
-        loud = with_beep(d.action)
-        if loud is None:  # standing still: no beeping action
-            return d
-        _, observed = self.tracker.gains(ids)
-        new = any(not observed[i] for i, *_ in self.tracker.scored(robot, humans, ids, d.vx, d.vy))
-        return Decision(d.vx, d.vy, True, loud) if new else d
-
 
 def model_file(name: str | Path) -> Path:
     """A model given as a path, or as the name of a file of ``l2b_nav/models`` (e.g. l2b_sarl_beta0.2.pt)."""
     path = Path(name)
     return path if path.is_file() or path.is_absolute() or len(path.parts) > 1 else MODELS_DIR / path
-
-
-def judge(robust_model: str | Path, answers: int = 2) -> Handover:
-    """The judging phase of :class:`Handover` with the robust model of a file, in the deployed setting (the
-    freezing-robot guard and the goal tie-break of the policy node): the driver of :func:`warm_up`."""
-    robust = load_planner(None, None, model_file(robust_model), stall_window=DEPLOYED_WINDOW,
-                          goal_tiebreak=DEPLOYED_TIEBREAK)
-    return Handover(robust, None, answers)
-
-
-def warm_up(world, tracker, driver: Handover) -> bool:
-    """Step ``world`` (a fresh ``sim.world.World``) with ``driver`` while it judges the crowd; True once it would
-    hand over (the world is left at that observation, and ``tracker``, the learner's response tracker or None,
-    continues the driver's), False if the episode ended or the crowd refuted first."""
-    driver.reset()
-    while not world.done:
-        robot, humans, ids = world.robot_state(), world.human_states(), np.arange(world.crowd.n)
-        state = driver.observe(robot, humans, world.time, ids)
-        if state == "trusting" and tracker is not None:
-            tracker.adopt(driver.tracker)
-        if state != "judging":
-            return state == "trusting"
-        d = driver.act(robot, humans, world.time, ids)
-        world.step(d.vx, d.vy, d.beep)
-    return False

@@ -8,12 +8,10 @@ least ``handover.REFUTE``. The site is
 
 - **trusted** once the 95 % Wilson lower bound of the responsive share is at least ``trust``: with 0.95 about
   75 responsive pedestrians in a row, the robot then starts every episode with the beep-trusting planner;
-- **distrusted** once the upper bound is below ``trust``: the robust planner alone, no probing beeps;
-- **unknown** otherwise: the robust planner decides and hands over to the (guarded) trusting one within the
-  episode once two pedestrians were seen to respond (``Handover``), without probing beeps: the robot beeps only
-  where the robust planner would (:func:`site_handover`, the robot docs/results.md measures). With
-  ``probe=True`` (no default uses it) an unknown site also beeps at pedestrians not yet observed: it is judged
-  about three times sooner, for two to three times the beeps while it is.
+- **distrusted** once the upper bound is below ``trust``: the robust planner alone;
+- **unknown** otherwise: the robust planner decides and hands over to the trusting one (with the response
+  tracker) within the episode once two pedestrians were seen to respond (``Handover``): the robot beeps only
+  where the robust planner would (:func:`site_handover`, the robot docs/results.md measures).
 
 The robot keeps scoring the responses to its beeps in every state, so a site that changes changes its verdict
 (a window of 250 pedestrians forgets the oldest). :meth:`SiteMemory.save` and :meth:`SiteMemory.load` keep the
@@ -50,11 +48,10 @@ def check_site(trust, window) -> tuple[float, int]:
     return float(trust), window
 
 
-def site_handover(robust, trusting, site: SiteMemory, probe: bool = False) -> Handover:
+def site_handover(robust, trusting, site: SiteMemory) -> Handover:
     """The robot of a site memory (the policy node's ``site_memory``, ``robustness --site-memory``): the robust and
-    the trusting planner behind one ``Handover`` with the site's memory, 2 answers; ``probe``: an unknown site's
-    probing beeps (off in every robot the package builds)."""
-    return Handover(robust, trusting, probe=probe, site=site)
+    the trusting planner behind one ``Handover`` with the site's memory, 2 answers."""
+    return Handover(robust, trusting, site=site)
 
 
 class SiteMemory:

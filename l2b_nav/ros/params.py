@@ -21,7 +21,7 @@ from l2b_nav.learn.handover import TRUSTING_MODEL
 from l2b_nav.learn.progress import DEPLOYED_TIEBREAK, DEPLOYED_WINDOW, FREE_RADIUS
 from l2b_nav.learn.progress import summary as guard_summary
 from l2b_nav.learn.site import SITE_TRUST, SITE_WINDOW
-from l2b_nav.sim.config import BEEP_DISTANCES, BEEP_ZONES, MAX_HUMANS, REACTIONS, EnvConfig
+from l2b_nav.sim.config import BEEP_ZONES, MAX_HUMANS, REACTIONS, EnvConfig
 
 PACKAGE = "l2b_nav"
 
@@ -101,15 +101,12 @@ ENV_SPECS: dict[str, Spec] = {
     "success_reward": Spec(float, "reward R_e at the goal before decay, Eq. (6)", 0.01, 10.0),
     "beta": Spec(float, "path-clearing (beep) penalty factor of the reward, Eq. (7)", 0.0, 10.0),
     "eta": Spec(float, "discomfort penalty factor of the reward, Eq. (7)", 0.0, 10.0),
-    "rs_time_scaling": Spec(bool, "multiply R_s by time_step as CrowdNav does for discomfort"),
     "reaction": Spec(str, "beep reaction: gaussian = Eq. (8)-(9); evac = authors' ERVO push (after ORCA, "
                           "unclipped); steer = push added to the preferred velocity before ORCA", choices=REACTIONS),
     "compliance": Spec(float, "probability that a pedestrian reacts to beeps at all (drawn per episode from the "
                               "case seed; 1.0 = everyone, the paper's world)", 0.0, 1.0),
     "escape_speed": Spec(float, "reaction steer: speed cap [m/s] of a beeped pedestrian for that step", 0.05, 5.0),
     "beep_zone": Spec(str, "front = half-disc ahead of the robot (Fig. 3); full = whole disc", choices=BEEP_ZONES),
-    "beep_distance": Spec(str, "d_t of the beta term of Eq. (7): surface or center distance",
-                          choices=BEEP_DISTANCES),
     "robot_visible": Spec(bool, "pedestrians avoid the robot (false in CrowdNav's published results)"),
     "beep": Spec(bool, "beeps are effective (L2B-SARL); false = beeps are ignored (SARL world)"),
     "neighbor_dist": Spec(float, "ORCA neighbour distance [m]", 0.1, 100.0),

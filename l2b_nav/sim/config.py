@@ -12,8 +12,10 @@ import yaml
 
 REACTIONS = ("gaussian", "evac", "steer")
 BEEP_ZONES = ("front", "full")
-BEEP_DISTANCES = ("surface", "center")
 MAX_HUMANS = 50
+#: keys removed in issue 36, with the only value they may still have in a model's recorded env: R_s is scaled by
+#: the time step (as CrowdNav scales discomfort), and the beep term's d_t is the centre distance (as Eq. 8-9)
+RETIRED = {"rs_time_scaling": True, "beep_distance": "center"}
 
 
 @dataclass(frozen=True)
@@ -36,12 +38,10 @@ class EnvConfig:
     success_reward: float = 1.0
     beta: float = 0.2
     eta: float = 0.5
-    rs_time_scaling: bool = True
     reaction: str = "evac"
     compliance: float = 1.0
     escape_speed: float = 1.5
     beep_zone: str = "front"
-    beep_distance: str = "center"
     robot_visible: bool = False
     beep: bool = True
     neighbor_dist: float = 10.0
@@ -66,8 +66,7 @@ class EnvConfig:
             raise ValueError(f"time_step={self.time_step} must not exceed time_limit={self.time_limit}")
         _check_choice(self, "reaction", REACTIONS)
         _check_choice(self, "beep_zone", BEEP_ZONES)
-        _check_choice(self, "beep_distance", BEEP_DISTANCES)
-        for name in ("rs_time_scaling", "robot_visible", "beep"):
+        for name in ("robot_visible", "beep"):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"{name}={getattr(self, name)!r} must be true or false")
 
@@ -80,6 +79,13 @@ class EnvConfig:
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> EnvConfig:
+        """From a mapping (a YAML file, a model's recorded env); a retired key is accepted at its only value."""
+        data = dict(data)
+        for name, only in RETIRED.items():
+            value = data.pop(name, only)
+            if value != only:
+                raise ValueError(f"{name}={value!r} is invalid: this environment parameter was removed and is "
+                                 f"always {only!r} now; drop it (git show efec798 has the variant)")
         known = {f.name for f in fields(cls)}
         unknown = sorted(set(data) - known)
         if unknown:

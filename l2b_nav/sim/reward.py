@@ -21,21 +21,20 @@ def reward_env(d_t, reached, t, cfg: EnvConfig) -> np.ndarray:
 
 
 def _beep_offset(cfg: EnvConfig) -> float:
-    """``beep_distance: center`` measures the beep term's d_t between centres (as Eq. 8-9 do)."""
-    return cfg.robot_radius + cfg.human_radius if cfg.beep_distance == "center" else 0.0
+    """The beep term's d_t is between centres (as Eq. 8-9 measure the beep's reach): surface plus both radii."""
+    return cfg.robot_radius + cfg.human_radius
 
 
 def reward_social(d_t, beep, cfg: EnvConfig) -> np.ndarray:
     """R_s of Eq. (7): beta (d_t - r_b) if beeping at someone within r_b, else eta (d_t - d_disc)
-    inside the discomfort distance, else 0; times the time step if ``rs_time_scaling``.
-    The beep term's d_t is the surface distance, or the centre distance with
-    ``beep_distance: center``."""
+    inside the discomfort distance, else 0; times the time step (as CrowdNav scales discomfort).
+    The discomfort term's d_t is the surface distance, the beep term's the centre distance."""
     d_t = np.asarray(d_t, dtype=float)
     beep = np.asarray(beep, dtype=bool)
     d_b = d_t + _beep_offset(cfg)
     rs = np.where(beep & (d_b < cfg.beep_range), cfg.beta * (d_b - cfg.beep_range),
                   np.where(d_t < cfg.discomfort_dist, cfg.eta * (d_t - cfg.discomfort_dist), 0.0))
-    return rs * cfg.time_step if cfg.rs_time_scaling else rs
+    return rs * cfg.time_step
 
 
 def reward(d_t, reached, beep, t, cfg: EnvConfig) -> tuple[np.ndarray, np.ndarray]:
@@ -58,7 +57,7 @@ def reward_scalar(d_t: float, reached: bool, beep: bool, t: float, cfg: EnvConfi
         r_s = cfg.eta * (d_t - cfg.discomfort_dist)
     else:
         r_s = 0.0
-    return float(r_e), float(r_s * cfg.time_step if cfg.rs_time_scaling else r_s)
+    return float(r_e), float(r_s * cfg.time_step)
 
 
 def return_bound(d_goal, t, cfg: EnvConfig, discount: float, radius=None) -> np.ndarray:
