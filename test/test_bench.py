@@ -108,3 +108,20 @@ def test_bench_train_variants_differ_only_in_what_they_compare():
     bf16, fp32 = LOOPS["large_batch"], LOOPS["large_batch_fp32"]
     assert {k for k in bf16 if bf16[k] != fp32[k]} == {"bf16_learning", "bf16_acting"}
     assert bf16["bf16_learning"] and not fp32["bf16_learning"] and not fp32["bf16_acting"]
+
+
+def test_bench_sim_times_a_baseline_tree_in_the_same_run(tmp_path):
+    """``--baseline TREE`` (here today's tree itself) adds the tree's commit, medians and today / baseline per N;
+    a folder without l2b_nav is refused in one line."""
+    from pathlib import Path
+
+    from l2b_nav.bench import sim
+
+    tree = Path(sim.__file__).resolve().parents[2]
+    out = sim.run(repeats=1, quick=True, baseline=tree)["baseline"]
+    assert out["tree"] == str(tree) and set(out["ratio_step_only"]) == {"5", "10", "15", "20"}
+    assert out["commit"] == sim.tree_commit(tree) and all(v > 0 for v in out["step_only_per_s"].values())
+    proc = subprocess.run([sys.executable, "-m", "l2b_nav", "bench", "sim", "--baseline", str(tmp_path)],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode != 0 and "is invalid: expected a source tree" in proc.stderr
+    assert "Traceback" not in proc.stderr

@@ -20,7 +20,7 @@ def make_world(cfg: EnvConfig, humans, goals=None, robot=(0.0, 0.0), goal=(0.0, 
     goals = starts.copy() if goals is None else np.asarray(goals, dtype=float).reshape(-1, 2)
     scenario = Scenario(np.asarray(robot, float), np.asarray(goal, float), starts, goals,
                         np.full(len(starts), cfg.human_radius))
-    return World(cfg.replace(num_humans=len(starts)), scenario)
+    return World(cfg.replace(num_humans=len(starts)), scenario, measure_crowd=True)
 
 
 # -- Gamma (Eq. 8) -------------------------------------------------------------------------
@@ -157,3 +157,21 @@ def test_gaussian_escape_goes_through_orca_but_evac_push_does_not():
     res = w.step(0.0, 0.0, True)
     assert res.reacted == 1 and res.human_overlaps == 1 and w.metrics.human_overlaps == 1
     assert np.linalg.norm(w.human_pos[0] - w.human_pos[1]) < 0.6
+
+
+@pytest.mark.parametrize("zone", ["front", "full"])
+def test_the_crowds_beep_geometry_is_affecteds_bit_for_bit(zone):
+    """Crowd._reached and escape_units (one robot, fewer array operations) give beep.affected's mask and units."""
+    from l2b_nav.sim.crowd import escape_units
+
+    rng = np.random.default_rng(3)
+    cfg = EnvConfig(beep_zone=zone)
+    for _ in range(300):
+        n = int(rng.integers(1, 30))
+        w = make_world(cfg, rng.uniform(-1.5, 1.5, (n, 2)))
+        robot, front = rng.uniform(-0.5, 0.5, 2), bm.front_direction(rng.normal(size=2), np.zeros(2))
+        w.crowd.positions[0] = robot  # a pedestrian on the robot's centre: no escape direction
+        mask, rel, d = w.crowd._reached(robot, front)
+        want_mask, _, want_unit = bm.affected(w.crowd.positions, robot, front, cfg.beep_range, zone)
+        np.testing.assert_array_equal(mask, want_mask)
+        np.testing.assert_array_equal(escape_units(rel, d, mask), np.where(mask[:, None], want_unit, 0.0))

@@ -15,7 +15,7 @@ def make_world(cfg: EnvConfig, humans, goals=None, robot=(0.0, 0.0), goal=(0.0, 
     goals = starts.copy() if goals is None else np.asarray(goals, dtype=float).reshape(-1, 2)
     scenario = Scenario(np.asarray(robot, float), np.asarray(goal, float), starts, goals,
                         np.full(len(starts), cfg.human_radius), None if u is None else np.asarray(u, float))
-    return World(cfg.replace(num_humans=len(starts)), scenario)
+    return World(cfg.replace(num_humans=len(starts)), scenario, measure_crowd=True)
 
 
 # -- compliance draws -----------------------------------------------------------------------
@@ -76,14 +76,14 @@ def scripted(world: World, beep: bool, steps: int = 30):
 def test_compliance_zero_makes_beeps_change_nothing(reaction):
     cfg = EnvConfig(num_humans=10, compliance=0.0, reaction=reaction, robot_visible=False)
     sc = circle_crossing(cfg, case_rng("test", 11))
-    beeping, silent = World(cfg, sc), World(cfg, sc)
+    beeping, silent = World(cfg, sc, measure_crowd=True), World(cfg, sc, measure_crowd=True)
     a, b = scripted(beeping, True), scripted(silent, False)
     assert beeping.metrics.beeps > 0 and beeping.metrics.reactions == 0
     assert len(a) == len(b)
     for x, y in zip(a, b):
         np.testing.assert_array_equal(x, y)
     # the same case in a compliant world does change
-    loud = World(cfg.replace(compliance=1.0), sc)
+    loud = World(cfg.replace(compliance=1.0), sc, measure_crowd=True)
     c = scripted(loud, True)
     assert loud.metrics.reactions > 0 and not all(np.array_equal(x, y) for x, y in zip(c, b))
 
@@ -122,7 +122,7 @@ def test_steer_cap_binds_for_a_lone_pedestrian():
 # -- crowd delay ----------------------------------------------------------------------------
 def test_crowd_delay_is_zero_without_beeps():
     cfg = EnvConfig(num_humans=10)
-    w = World(cfg, circle_crossing(cfg, case_rng("test", 5)))
+    w = World(cfg, circle_crossing(cfg, case_rng("test", 5)), measure_crowd=True)
     scripted(w, False, steps=200)
     assert w.done and w.metrics.beeps == 0
     assert crowd_delay(w) == 0.0

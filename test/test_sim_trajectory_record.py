@@ -61,7 +61,7 @@ def exact(x):
 
 def make_world(cfg: EnvConfig, case: int) -> World:
     """Case ``case`` of the test stream with every per-step figure of the crowd's cost measured."""
-    return World(cfg, circle_crossing(cfg, case_rng("test", case)))
+    return World(cfg, circle_crossing(cfg, case_rng("test", case)), measure_crowd=True)
 
 
 def make_env(cfg: EnvConfig) -> CrowdNavEnv:

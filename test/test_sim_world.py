@@ -12,13 +12,14 @@ from l2b_nav.sim.scenario import Scenario
 from l2b_nav.sim.world import COLLISION, SUCCESS, TIMEOUT, World
 
 
-def make_world(cfg: EnvConfig, humans=(), goals=None, robot=(0.0, 0.0), goal=(0.0, 4.0)) -> World:
+def make_world(cfg: EnvConfig, humans=(), goals=None, robot=(0.0, 0.0), goal=(0.0, 4.0),
+               measure_crowd: bool = False) -> World:
     """A world from a hand-made scenario; humans without goals stand still (goal = start)."""
     starts = np.asarray(humans, dtype=float).reshape(-1, 2)
     goals = starts.copy() if goals is None else np.asarray(goals, dtype=float).reshape(-1, 2)
     scenario = Scenario(np.asarray(robot, float), np.asarray(goal, float), starts, goals,
                         np.full(len(starts), cfg.human_radius))
-    return World(cfg.replace(num_humans=len(starts)), scenario)
+    return World(cfg.replace(num_humans=len(starts)), scenario, measure_crowd=measure_crowd)
 
 
 def snapshot(w: World):
@@ -103,7 +104,7 @@ def test_reward_terms_in_a_constructed_state(scaling, factor):
 
 
 def test_no_humans_means_infinite_distance():
-    w = make_world(EnvConfig())
+    w = make_world(EnvConfig(), measure_crowd=True)
     res = w.step(0.0, 1.0, True)
     assert res.d_t == math.inf and res.r_s == 0.0 and res.reacted == 0 and res.human_overlaps == 0
     assert w.closest_human().tolist() == [0.0] * 5
@@ -212,3 +213,18 @@ def test_visible_robot_is_avoided():
     assert w.metrics.outcome != COLLISION and dmin > -0.01
     assert swerve > 0.3 and w.human_pos[0, 1] < -1.0  # it went around the robot and on to its goal
     assert w.crowd.n == 1  # the robot is an extra ORCA agent, not a human
+
+
+def test_the_crowds_cost_is_measured_only_when_asked():
+    """Training worlds leave the per-step overlaps and arrivals out; crowd_delay then refuses to guess."""
+    from l2b_nav.sim.crowd_cost import crowd_delay
+
+    plain, measured = (make_world(EnvConfig(), [(1.0, 1.0), (-1.0, 1.0)], measure_crowd=m) for m in (False, True))
+    a, b = plain.step(0.0, 1.0, False), measured.step(0.0, 1.0, False)
+    assert a.human_overlaps is None and plain.metrics.human_overlaps is None
+    assert b.human_overlaps == 0 and measured.metrics.human_overlaps == 0
+    assert np.isnan(plain.human_arrival).all() and measured.human_arrival.tolist() == [0.25, 0.25]  # standing at goal
+    assert (a.reward, a.d_t) == (b.reward, b.d_t)
+    np.testing.assert_array_equal(plain.human_pos, measured.human_pos)
+    with pytest.raises(ValueError, match="measure_crowd=True"):
+        crowd_delay(plain)

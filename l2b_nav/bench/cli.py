@@ -18,6 +18,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--quick", action="store_true", help="shorter runs (smoke test)")
     p.add_argument("--model", type=Path, default=None,
                    help="planner, ros: an L2B-SARL model file to measure instead of the bundled beta = 0.2")
+    p.add_argument("--baseline", type=Path, default=None,
+                   help="sim: also time this source tree of l2b_nav (e.g. a git worktree), runs alternating")
 
 
 def main(args: argparse.Namespace) -> int:
@@ -31,6 +33,10 @@ def main(args: argparse.Namespace) -> int:
         if not args.model.is_file():
             raise ValueError(f"--model {args.model} is not a file: give an l2b_sarl model file (.pt)")
         extra["model"] = args.model
+    if getattr(args, "baseline", None) is not None:
+        if args.target != "sim":
+            raise ValueError(f"--baseline is invalid for bench {args.target}: only bench sim compares trees")
+        extra["baseline"] = args.baseline
     result = importlib.import_module(TARGETS[args.target]).run(repeats=args.repeats, quick=args.quick, **extra)
     if args.json is not None:
         args.json.parent.mkdir(parents=True, exist_ok=True)

@@ -7,14 +7,22 @@ is steps divided by the wall time of the whole loop, **resets included** (scenar
 and building the RVO2 simulator are part of the cost of an episode). ``step_only_per_s``
 excludes the time spent in ``reset``. Each figure is the median of ``repeats`` runs. One
 process, one thread, no torch: this measures the simulator alone.
+
+``--baseline TREE`` times another source tree of l2b_nav (e.g. a ``git worktree`` of an older
+commit) in the same run: today's tree and the baseline's each run :func:`measure` in a worker
+process of their own (the tree first on ``sys.path``, the editable install's finder removed), the
+runs alternating A B A B ..., and the table adds the baseline's medians and today / baseline.
 """
 from __future__ import annotations
 
+import json
 import os
 import platform
 import statistics
+import subprocess
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -49,17 +57,95 @@ def measure(num_humans: int, steps: int, seed: int = SEED) -> dict:
             "reset_ms": 1e3 * t_reset / (episodes + 1), "episodes": episodes}
 
 
-def run(repeats: int = 5, quick: bool = False) -> dict:
-    """Median steps/s per N over ``repeats`` runs; prints a table and returns the figures."""
+#: a worker: the tree of argv[1] first on sys.path (editable finders removed), then one measure(n, steps)
+#: per input line "n steps", answered as a JSON line
+WORKER = """
+import json, sys
+sys.meta_path[:] = [f for f in sys.meta_path if 'editable' not in repr(f).lower()]
+sys.path.insert(0, sys.argv[1])
+from l2b_nav.bench.sim import measure
+measure(5, 200)
+print(json.dumps({'ready': True}), flush=True)
+for line in sys.stdin:
+    n, steps = map(int, line.split())
+    print(json.dumps(measure(n, steps)), flush=True)
+"""
+
+
+class Worker:
+    """A process measuring the simulator of source tree ``tree``."""
+
+    def __init__(self, tree: Path):
+        self.tree = tree
+        self.proc = subprocess.Popen([sys.executable, "-c", WORKER, str(tree)], stdin=subprocess.PIPE,
+                                     stdout=subprocess.PIPE, text=True)
+        self._answer()
+
+    def _answer(self) -> dict:
+        line = self.proc.stdout.readline()
+        if not line:
+            raise RuntimeError(f"the bench worker of {self.tree} stopped (see its error above)")
+        return json.loads(line)
+
+    def measure(self, num_humans: int, steps: int) -> dict:
+        self.proc.stdin.write(f"{num_humans} {steps}\n")
+        self.proc.stdin.flush()
+        return self._answer()
+
+    def close(self) -> None:
+        self.proc.stdin.close()
+        self.proc.wait()
+
+
+def tree_commit(tree: Path) -> str | None:
+    """``git rev-parse HEAD`` of ``tree`` (None outside git)."""
+    out = subprocess.run(["git", "-C", str(tree), "rev-parse", "HEAD"], capture_output=True, text=True)
+    return out.stdout.strip() if out.returncode == 0 else None
+
+
+def medians(runs: list[dict]) -> dict:
+    """The median of every figure of :func:`measure` over ``runs``."""
+    return {key: statistics.median(r[key] for r in runs) for key in runs[0]}
+
+
+def run_against(baseline: Path, repeats: int, steps: int) -> tuple[dict, dict]:
+    """Per N, the medians of today's tree and of ``baseline``, their runs alternating (A B A B ...)."""
+    today = Path(__file__).resolve().parents[2]
+    workers = [Worker(today), Worker(baseline)]
+    rows, base_rows = {}, {}
+    try:
+        for n in NUM_HUMANS:
+            runs = [[w.measure(n, steps) for w in workers] for _ in range(repeats)]
+            rows[n], base_rows[n] = medians([a for a, _ in runs]), medians([b for _, b in runs])
+    finally:
+        for w in workers:
+            w.close()
+    return rows, base_rows
+
+
+def check_tree(baseline: Path) -> Path:
+    """``baseline`` resolved, once it is known to hold l2b_nav's simulator bench."""
+    baseline = Path(baseline).resolve()
+    if not (baseline / "l2b_nav" / "bench" / "sim.py").is_file():
+        raise ValueError(f"--baseline {baseline} is invalid: expected a source tree of l2b_nav "
+                         "(a checkout or git worktree holding l2b_nav/bench/sim.py)")
+    return baseline
+
+
+def run(repeats: int = 5, quick: bool = False, baseline: Path | None = None) -> dict:
+    """Median steps/s per N over ``repeats`` runs (and of a ``baseline`` tree); prints a table, returns the figures."""
     if repeats < 1:
         raise ValueError(f"repeats={repeats} is invalid: expected an integer >= 1")
     steps = 500 if quick else 5000
-    measure(5, 200)  # warm-up: imports, first RVO2 simulator
-    rows = {}
-    for n in NUM_HUMANS:
-        runs = [measure(n, steps) for _ in range(repeats)]
-        rows[n] = {key: statistics.median(r[key] for r in runs) for key in runs[0]}
+    if baseline is not None:
+        baseline = check_tree(baseline)
+        rows, base_rows = run_against(baseline, repeats, steps)
+    else:
+        measure(5, 200)  # warm-up: imports, first RVO2 simulator
+        rows = {n: medians([measure(n, steps) for _ in range(repeats)]) for n in NUM_HUMANS}
     print(f"crowd simulator, random 17-action robot, {steps} steps per run, median of {repeats} runs")
+    if baseline is not None:
+        print(f"today: {Path(__file__).resolve().parents[2]} (commit {tree_commit(Path(__file__).parent)})")
     print("(steps/s includes env.reset at episode ends; 'step only' leaves reset time out)")
     print(f"{'N':>3} {'steps/s':>10} {'step only':>10} {'reset ms':>9} {'episodes':>9}")
     for n, r in rows.items():
@@ -68,7 +154,7 @@ def run(repeats: int = 5, quick: bool = False) -> dict:
     n20 = rows[20]["steps_per_s"]
     verdict = "meets" if n20 >= TARGET_N20 else "misses"
     print(f"N=20: {n20:.0f} steps/s {verdict} the target of {TARGET_N20:.0f} steps/s")
-    return {
+    result = {
         "sim_steps_per_s": {str(n): round(r["steps_per_s"], 1) for n, r in rows.items()},
         "step_only_per_s": {str(n): round(r["step_only_per_s"], 1) for n, r in rows.items()},
         "reset_ms": {str(n): round(r["reset_ms"], 3) for n, r in rows.items()},
@@ -84,3 +170,22 @@ def run(repeats: int = 5, quick: bool = False) -> dict:
         "machine": {"python": platform.python_version(), "numpy": np.__version__,
                     "processor": platform.processor() or platform.machine(), "cpus": os.cpu_count()},
     }
+    if baseline is not None:
+        result["baseline"] = compare(rows, base_rows, baseline)
+    return result
+
+
+def compare(rows: dict, base_rows: dict, tree: Path) -> dict:
+    """Prints and returns the baseline's medians and today / baseline per N."""
+    ratio = {n: rows[n]["step_only_per_s"] / base_rows[n]["step_only_per_s"] for n in rows}
+    ratio_all = {n: rows[n]["steps_per_s"] / base_rows[n]["steps_per_s"] for n in rows}
+    commit = tree_commit(tree)
+    print(f"baseline {tree} (commit {commit}), runs alternating with today's")
+    print(f"{'N':>3} {'steps/s':>10} {'step only':>10} {'today/base':>11} {'(step only)':>11}")
+    for n, r in base_rows.items():
+        print(f"{n:>3} {r['steps_per_s']:>10.0f} {r['step_only_per_s']:>10.0f} {ratio_all[n]:>11.2f} {ratio[n]:>11.2f}")
+    return {"tree": str(tree), "commit": commit,
+            "sim_steps_per_s": {str(n): round(r["steps_per_s"], 1) for n, r in base_rows.items()},
+            "step_only_per_s": {str(n): round(r["step_only_per_s"], 1) for n, r in base_rows.items()},
+            "ratio_steps_per_s": {str(n): round(v, 3) for n, v in ratio_all.items()},
+            "ratio_step_only": {str(n): round(v, 3) for n, v in ratio.items()}}

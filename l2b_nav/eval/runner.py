@@ -15,8 +15,10 @@ def run_case(planner, env_cfg: EnvConfig, case_index: int, stream: str = "test",
              crowd_cost: bool = False):
     """One episode of ``case_index`` with ``planner.decide`` each step; returns the World.
 
-    ``crowd_cost``: also measure the crowd's delay (``sim.crowd_cost``) into ``world.metrics``."""
-    world = World(env_cfg, circle_crossing(env_cfg, case_rng(stream, case_index)), record=record)
+    The world measures the crowd's cost every step (pedestrian overlaps, arrivals); ``crowd_cost``: also
+    measure the crowd's delay (``sim.crowd_cost``) into ``world.metrics``."""
+    world = World(env_cfg, circle_crossing(env_cfg, case_rng(stream, case_index)), record=record,
+                  measure_crowd=True)
     if hasattr(planner, "reset"):
         planner.reset()  # a new episode: no pedestrian has been seen to respond to a beep
     while not world.done:

@@ -68,16 +68,27 @@ class VecWorlds:
 
     def step(self, idx: list[int], commands: np.ndarray):
         """Step worlds ``idx`` with rows (vx, vy, beep); returns (results, finished metrics list)."""
+        rows = np.asarray(commands, dtype=float).reshape(-1, 3)
+        steps = zip(idx, rows[:, 0].tolist(), rows[:, 1].tolist(), (rows[:, 2] > 0.5).tolist())
+        if self.trackers is not None:
+            return self._step_tracked(steps)
+        worlds, results, finished = self.worlds, [], []
+        for i, vx, vy, beep in steps:
+            w = worlds[i]
+            results.append(w.step(vx, vy, beep))
+            if w.done:
+                finished.append((self.case_of[i], w.crowd.n, w.metrics))
+        return results, finished
+
+    def _step_tracked(self, steps):
+        """:meth:`step` with every world's tracker fed its decision and what followed."""
         results, finished = [], []
-        for i, (vx, vy, beep) in zip(idx, commands):
-            w = self.worlds[i]
-            tracker = self.trackers[i] if self.trackers is not None else None
-            if tracker is not None:
-                tracker.record(w.robot_state(), w.human_states(), np.arange(w.crowd.n), vx, vy, beep > 0.5)
-            res = w.step(vx, vy, beep > 0.5)
-            results.append(res)
-            if tracker is not None:  # the final state too: its response features enter s' of the transition
-                tracker.observe(w.human_states(), np.arange(w.crowd.n))
+        for i, vx, vy, beep in steps:
+            w, tracker = self.worlds[i], self.trackers[i]
+            tracker.record(w.robot_state(), w.human_states(), np.arange(w.crowd.n), vx, vy, beep)
+            results.append(w.step(vx, vy, beep))
+            # the final state too: its response features enter s' of the transition
+            tracker.observe(w.human_states(), np.arange(w.crowd.n))
             if w.done:
                 finished.append((self.case_of[i], w.crowd.n, w.metrics))
         return results, finished

@@ -1,6 +1,8 @@
 """The crowd: all humans in one RVO2 (pyrvo) simulator, with the beep reaction on top."""
 from __future__ import annotations
 
+from collections import deque
+
 import numpy as np
 import pyrvo
 
@@ -8,6 +10,14 @@ from . import beep as beep_model
 from .config import EnvConfig
 
 _to_tuple = pyrvo.Vector2.to_tuple
+
+
+def escape_units(rel: np.ndarray, d: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    """Eq. (9)'s unit escape vectors (p_i - p) / d_i of the humans in ``mask`` (0 elsewhere and where d_i <= 1e-9)."""
+    unit = np.zeros_like(rel)
+    away = mask & (d > 1e-9)
+    unit[away] = rel[away] / d[away, None]
+    return unit
 
 
 class Crowd:
@@ -35,6 +45,9 @@ class Crowd:
             self._robot_id = self._sim.add_agent((0.0, 0.0))
             self._sim.set_agent_radius(self._robot_id, robot_radius + cfg.rvo_radius_margin)
             self._sim.set_agent_max_speed(self._robot_id, cfg.v_pref)
+        self._ids = range(self.n)
+        self._nobody = np.zeros(self.n, dtype=bool)  # the mask of a step without a beep (read-only, shared)
+        self._nobody.flags.writeable = False
 
     def clone(self) -> Crowd:
         """An independent copy (same positions, velocities, goals) for privileged lookahead."""
@@ -48,9 +61,10 @@ class Crowd:
     def preferred_velocities(self) -> np.ndarray:
         """CrowdNav's humans: goal - position, normalised to v_pref when longer."""
         pref = self.goals - self.positions
-        speed = np.sqrt((pref * pref).sum(1, keepdims=True))
-        scale = np.where(speed > self.cfg.human_v_pref, self.cfg.human_v_pref / np.maximum(speed, 1e-12), 1.0)
-        return pref * scale
+        speed = np.sqrt((pref * pref).sum(1))
+        # min(1, v / |p|) is v / |p| exactly where |p| > v and 1 elsewhere (as where(|p| > v, v / |p|, 1))
+        pref *= np.minimum(self.cfg.human_v_pref / np.maximum(speed, 1e-12), 1.0)[:, None]
+        return pref
 
     def step(self, robot_pos: np.ndarray, robot_vel: np.ndarray, front: np.ndarray, beep: bool) -> np.ndarray:
         """Advance one time step; returns the mask of humans that reacted to the beep.
@@ -63,44 +77,67 @@ class Crowd:
         and the pedestrian's speed is capped at ``escape_speed`` for this step, so beeped
         pedestrians still avoid each other. Unresponsive pedestrians (``responsive``) never react.
         """
-        cfg = self.cfg
         pref = self.preferred_velocities()
-        mask = np.zeros(self.n, dtype=bool)
-        unit = None
+        mask = self._nobody
         if beep and self.n:
-            mask, _, unit = beep_model.affected(self.positions, robot_pos, front, cfg.beep_range, cfg.beep_zone)
-            mask &= self.responsive
-            if cfg.reaction == "gaussian" and mask.any():
-                escape, _ = beep_model.react(self.positions, pref, robot_pos, front, True, cfg.beep_range,
-                                             "gaussian", cfg.beep_zone)
-                pref = np.where(mask[:, None], escape, pref)  # unresponsive pedestrians keep their way
+            mask, rel, d = self._reached(robot_pos, front)
+        if mask.any():
+            hit = np.flatnonzero(mask).tolist()
+            vel = self._react(pref, mask, hit, escape_units(rel, d, mask), robot_pos, robot_vel, front)
+        else:
+            mask = self._nobody
+            vel = self._orca_step(pref, robot_pos, robot_vel)
+        # Positions follow the step's velocity exactly (RVO2 integrates p += v dt the same way).
+        self.positions = self.positions + vel * self.cfg.time_step
+        self.velocities = vel
+        if mask is not self._nobody and self.cfg.reaction == "evac":
+            sim = self._sim
+            for i, p, v in zip(hit, self.positions[hit].tolist(), vel[hit].tolist()):
+                sim.set_agent_velocity(i, v)
+                sim.set_agent_position(i, p)
+        return mask
+
+    def _reached(self, robot_pos: np.ndarray, front: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Responsive humans that a beep reaches (Fig. 3), with their offsets from the robot and distances:
+        ``beep.affected``'s mask for one robot in fewer array operations (the same sums)."""
+        cfg = self.cfg
+        rel = self.positions - robot_pos
+        d = np.sqrt((rel * rel).sum(1))
+        mask = d < cfg.beep_range
+        if cfg.beep_zone == "front":
+            mask &= (rel * front).sum(1) > 0.0
+        mask &= self.responsive
+        return mask, rel, d
+
+    def _react(self, pref, mask, hit, unit, robot_pos, robot_vel, front) -> np.ndarray:
+        """The ORCA step of humans ``hit`` (``mask``) reacting to a beep as ``cfg.reaction`` says; its velocities."""
+        cfg = self.cfg
         sim = self._sim
-        ids = range(self.n)
-        steer = cfg.reaction == "steer" and mask.any()
-        if steer:
+        if cfg.reaction == "gaussian":  # Eq. (9): the escape velocity replaces the preferred one
+            escape, _ = beep_model.react(self.positions, pref, robot_pos, front, True, cfg.beep_range, "gaussian",
+                                         cfg.beep_zone)
+            pref = np.where(mask[:, None], escape, pref)  # unresponsive pedestrians keep their way
+        elif cfg.reaction == "steer":
             pref = np.where(mask[:, None], beep_model.capped(pref + unit, cfg.escape_speed), pref)
-            for i in np.flatnonzero(mask):
-                sim.set_agent_max_speed(int(i), cfg.escape_speed)
-        for _ in map(sim.set_agent_pref_velocity, ids, pref.tolist()):  # hot path: no per-agent Python frame
-            pass
+            for i in hit:
+                sim.set_agent_max_speed(i, cfg.escape_speed)
+        vel = self._orca_step(pref, robot_pos, robot_vel)
+        if cfg.reaction == "steer":
+            for i in hit:
+                sim.set_agent_max_speed(i, cfg.human_v_pref)
+        elif cfg.reaction == "evac":
+            vel = vel + np.where(mask[:, None], unit, 0.0)
+        return vel
+
+    def _orca_step(self, pref: np.ndarray, robot_pos: np.ndarray, robot_vel: np.ndarray) -> np.ndarray:
+        """Preferred velocities in, one ORCA step (the visible robot as an agent at its command), velocities out."""
+        sim = self._sim
+        deque(map(sim.set_agent_pref_velocity, self._ids, pref.tolist()), maxlen=0)  # no per-agent Python frame
         if self._robot_id is not None:
             rid = self._robot_id
+            rv = (float(robot_vel[0]), float(robot_vel[1]))
             sim.set_agent_position(rid, (float(robot_pos[0]), float(robot_pos[1])))
-            sim.set_agent_velocity(rid, (float(robot_vel[0]), float(robot_vel[1])))
-            sim.set_agent_pref_velocity(rid, (float(robot_vel[0]), float(robot_vel[1])))
+            sim.set_agent_velocity(rid, rv)
+            sim.set_agent_pref_velocity(rid, rv)
         sim.do_step()
-        vel = np.array(list(map(_to_tuple, map(sim.get_agent_velocity, ids))), dtype=float).reshape(-1, 2)
-        if steer:
-            for i in np.flatnonzero(mask):
-                sim.set_agent_max_speed(int(i), cfg.human_v_pref)
-        if cfg.reaction == "evac" and mask.any():
-            vel = vel + np.where(mask[:, None], unit, 0.0)
-            for i in np.flatnonzero(mask):
-                sim.set_agent_velocity(int(i), (float(vel[i, 0]), float(vel[i, 1])))
-        # Positions follow the step's velocity exactly (RVO2 integrates p += v dt the same way).
-        self.positions = self.positions + vel * cfg.time_step
-        if cfg.reaction == "evac" and mask.any():
-            for i in np.flatnonzero(mask):
-                sim.set_agent_position(int(i), (float(self.positions[i, 0]), float(self.positions[i, 1])))
-        self.velocities = vel
-        return mask
+        return np.array([*map(_to_tuple, map(sim.get_agent_velocity, self._ids))], dtype=float).reshape(-1, 2)

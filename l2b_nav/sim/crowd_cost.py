@@ -36,7 +36,9 @@ def arrival_times(crowd: Crowd, t0: float, arrived: np.ndarray, cap: float) -> n
 
 def crowd_delay(world: World, cap: float | None = None) -> float:
     """Mean extra seconds the pedestrians of a finished episode need to reach their goals, against
-    the same case without beeps (0.0 with no pedestrians)."""
+    the same case without beeps (0.0 with no pedestrians); needs a world built with ``measure_crowd=True``."""
+    if not world.measure_crowd:
+        raise ValueError("crowd_delay needs the pedestrians' arrival times: build the World with measure_crowd=True")
     if world.crowd.n == 0 or (world.metrics.reactions == 0 and not world.cfg.robot_visible):
         return 0.0  # nobody reacted and the robot is invisible: this crowd is the undisturbed one
     cap = CAP_TIME_LIMITS * world.cfg.time_limit if cap is None else float(cap)

@@ -23,18 +23,21 @@ class CrowdNavEnv(gym.Env):
     Observation (Dict): ``robot`` (10: px, py, vx, vy, radius, gx, gy, v_pref, theta, r_b),
     ``humans`` (N x 5: px, py, vx, vy, radius) and ``closest`` (5, the crowd-agent state of
     Eq. 11). ``options={"stream": "test", "case": k}`` in ``reset`` replays a fixed case.
-    Use :meth:`step_command` for a raw (vx, vy, beep) command.
+    Use :meth:`step_command` for a raw (vx, vy, beep) command. ``measure_crowd``: the worlds also
+    measure the crowd's cost every step (``info["human_overlaps"]``, else None; see ``World``).
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 4}
 
-    def __init__(self, config: EnvConfig | None = None, render_mode: str | None = None, **kwargs: Any):
+    def __init__(self, config: EnvConfig | None = None, render_mode: str | None = None, *,
+                 measure_crowd: bool = False, **kwargs: Any):
         cfg = config if config is not None else EnvConfig()
         self.cfg = cfg.replace(**kwargs) if kwargs else cfg
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode={render_mode!r} is invalid: expected one of "
                              f"{self.metadata['render_modes']} or None")
         self.render_mode = render_mode
+        self.measure_crowd = measure_crowd
         self.actions = action_table(self.cfg.beep, self.cfg.v_pref)
         self._commands = [(float(vx), float(vy), bool(b)) for vx, vy, b in self.actions]  # as Python scalars
         self.action_space = spaces.Discrete(len(self.actions))
@@ -54,7 +57,8 @@ class CrowdNavEnv(gym.Env):
             rng = case_rng(options.get("stream", "test"), int(options["case"]))
         else:
             rng = self.np_random
-        self.world = World(self.cfg, circle_crossing(self.cfg, rng), record=self.render_mode is not None)
+        self.world = World(self.cfg, circle_crossing(self.cfg, rng), record=self.render_mode is not None,
+                           measure_crowd=self.measure_crowd)
         return self._obs(), {}
 
     def step(self, action):

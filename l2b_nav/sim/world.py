@@ -17,7 +17,7 @@ from .scenario import Scenario, circle_crossing
 SUCCESS, COLLISION, TIMEOUT = "success", "collision", "timeout"
 
 
-@dataclass
+@dataclass(slots=True)
 class StepResult:
     reward: float
     r_e: float
@@ -25,7 +25,7 @@ class StepResult:
     d_t: float  # surface distance to the closest pedestrian during the step (inf with no humans)
     beep: bool
     reacted: int  # humans that reacted to the beep
-    human_overlaps: int  # pairs of humans overlapping after the step
+    human_overlaps: int | None  # pairs of humans overlapping after the step (None: not measured)
     outcome: str | None  # success / collision / timeout, None while running
 
 
@@ -40,7 +40,7 @@ class EpisodeMetrics:
     beeps: int = 0
     discomfort_steps: int = 0
     min_separation: float = math.inf
-    human_overlaps: int = 0
+    human_overlaps: int | None = 0  # None: not measured (World(measure_crowd=False))
     reactions: int = 0  # beep reactions (pedestrians that reacted, summed over steps)
     crowd_delay: float | None = None  # set by sim.crowd_cost.crowd_delay (evaluation only)
     ret: float = 0.0
@@ -56,10 +56,15 @@ def responsive_set(scenario: Scenario, compliance: float) -> np.ndarray:
 
 
 class World:
-    """Robot (holonomic, velocity set instantly, clipped to v_pref) among an ORCA crowd."""
+    """Robot (holonomic, velocity set instantly, clipped to v_pref) among an ORCA crowd.
+
+    ``measure_crowd``: also measure, every step, what only an evaluation of the crowd's cost reads
+    (pedestrian pairs overlapping, each pedestrian's arrival time for ``sim.crowd_cost``); training
+    worlds leave it off, ``eval.runner`` turns it on. Nothing else depends on it.
+    """
 
     def __init__(self, cfg: EnvConfig, scenario: Scenario | None = None,
-                 rng: np.random.Generator | None = None, record: bool = False):
+                 rng: np.random.Generator | None = None, record: bool = False, measure_crowd: bool = False):
         self.cfg = cfg
         if scenario is None:
             scenario = circle_crossing(cfg, rng if rng is not None else np.random.default_rng())
@@ -74,7 +79,8 @@ class World:
         self.time = 0.0
         self.done = False
         self.record = record
-        self.metrics = EpisodeMetrics()
+        self.measure_crowd = measure_crowd
+        self.metrics = EpisodeMetrics(human_overlaps=0 if measure_crowd else None)
         self.last_beep = False
         if record:
             self._record()
@@ -95,8 +101,8 @@ class World:
     def robot_state(self) -> np.ndarray:
         """Full robot state: px, py, vx, vy, radius, gx, gy, v_pref, theta, r_b."""
         c = self.cfg
-        return np.array([*self.robot_pos, *self.robot_vel, c.robot_radius, *self.robot_goal,
-                         c.v_pref, 0.0, c.beep_range])
+        return np.array((*self.robot_pos.tolist(), *self.robot_vel.tolist(), c.robot_radius,
+                         *self.robot_goal.tolist(), c.v_pref, 0.0, c.beep_range))
 
     def human_states(self) -> np.ndarray:
         """Observable state of every human: px, py, vx, vy, radius (N, 5)."""
@@ -107,8 +113,7 @@ class World:
         if self.crowd.n == 0:
             return -1
         rel = self.human_pos - self.robot_pos
-        x, y = rel[:, 0], rel[:, 1]
-        return int(np.argmin(np.sqrt(x * x + y * y) - self.human_radii))
+        return int(np.argmin(np.sqrt((rel * rel).sum(1)) - self.human_radii))  # (x x + y y: the same sums)
 
     def closest_human(self) -> np.ndarray:
         """Observable state of the closest pedestrian (crowd-agent state of Eq. 11), zeros if none."""
@@ -128,35 +133,39 @@ class World:
         return twin
 
     def clip_command(self, vx: float, vy: float) -> np.ndarray:
-        v = np.array([vx, vy], dtype=float)
-        if not np.isfinite(v).all():
+        return np.array(self._clip(vx, vy))
+
+    def _clip(self, vx: float, vy: float) -> tuple[float, float]:
+        """The command (vx, vy) as floats, scaled down to v_pref when faster; a non-finite one is an error."""
+        vx, vy = float(vx), float(vy)
+        if not (math.isfinite(vx) and math.isfinite(vy)):
             raise ValueError(f"robot command ({vx}, {vy}) is not finite; expected finite velocities in m/s")
-        speed = math.hypot(v[0], v[1])
+        speed = math.hypot(vx, vy)
         if speed > self.cfg.v_pref:
-            v *= self.cfg.v_pref / speed
-        return v
+            scale = self.cfg.v_pref / speed
+            vx, vy = vx * scale, vy * scale
+        return vx, vy
 
     def step(self, vx: float, vy: float, beep: bool) -> StepResult:
         """Apply velocity (vx, vy) [m/s, map frame] and beep for one time step."""
         if self.done:
             raise RuntimeError("episode is over; start a new one")
         cfg = self.cfg
-        v = self.clip_command(vx, vy)
+        vx, vy = self._clip(vx, vy)
+        v = np.array((vx, vy))
         beep = bool(beep) and cfg.beep
         dt = cfg.time_step
         crowd = self.crowd
-        p0_h = crowd.positions
+        p_rel = crowd.positions - self.robot_pos  # before the crowd moves
         front = self._front(v) if beep else v
         mask = crowd.step(self.robot_pos, v, front, beep)
-        if crowd.n:
-            centre = closest_distance(p0_h - self.robot_pos, crowd.velocities - v, dt)
-            d_t = float((centre - crowd.radii).min()) - cfg.robot_radius
-        else:
-            d_t = math.inf
-        new_pos = self.robot_pos + v * dt
+        reacted = int(np.count_nonzero(mask)) if beep else 0
+        d_t = self._closest_gap(p_rel, v)
+        px, py = self.robot_pos.tolist()
+        px, py = px + vx * dt, py + vy * dt
         self.time += dt
-        to_goal = new_pos - self.robot_goal
-        reached = math.hypot(to_goal[0], to_goal[1]) < cfg.robot_radius
+        gx, gy = self.robot_goal.tolist()
+        reached = math.hypot(px - gx, py - gy) < cfg.robot_radius
         r_e, r_s = reward_scalar(d_t, reached, beep, self.time, cfg)
         if d_t < 0:
             outcome = COLLISION
@@ -166,25 +175,42 @@ class World:
             outcome = TIMEOUT
         else:
             outcome = None
-        overlaps = self._human_overlaps()
-        self._mark_arrivals()
+        self.robot_pos, self.robot_vel, self.last_beep = np.array((px, py)), v, beep
+        overlaps = self._measure_crowd() if self.measure_crowd else None
+        self._count(math.hypot(vx, vy) * dt, beep, d_t, reacted, r_e + r_s, outcome)
+        if self.record:
+            self._record()
+        return StepResult(r_e + r_s, r_e, r_s, d_t, beep, reacted, overlaps, outcome)
+
+    def _closest_gap(self, p_rel: np.ndarray, v: np.ndarray) -> float:
+        """d_t of Eq. (6-7): the surface distance to the closest pedestrian during the step (inf with nobody)."""
+        crowd = self.crowd
+        if not crowd.n:
+            return math.inf
+        centre = closest_distance(p_rel, crowd.velocities - v, self.cfg.time_step)
+        return float((centre - crowd.radii).min()) - self.cfg.robot_radius
+
+    def _count(self, path: float, beep: bool, d_t: float, reacted: int, reward: float, outcome: str | None) -> None:
+        """The step's share of the episode's figures (EpisodeMetrics)."""
         m = self.metrics
-        m.path_length += math.hypot(v[0], v[1]) * dt
-        self.robot_pos, self.robot_vel, self.last_beep = new_pos, v, beep
+        m.path_length += path
         m.steps += 1
         m.time = self.time
-        m.beeps += int(beep)
-        m.discomfort_steps += int(d_t < cfg.discomfort_dist)
+        m.beeps += beep
+        m.discomfort_steps += d_t < self.cfg.discomfort_dist
         m.min_separation = min(m.min_separation, d_t)
-        m.human_overlaps += overlaps
-        m.reactions += int(mask.sum())
-        m.ret += r_e + r_s
+        m.reactions += reacted
+        m.ret += reward
         if outcome is not None:
             self.done = True
             m.outcome = outcome
-        if self.record:
-            self._record()
-        return StepResult(r_e + r_s, r_e, r_s, d_t, beep, int(mask.sum()), overlaps, outcome)
+
+    def _measure_crowd(self) -> int:
+        """The step's pedestrian overlaps (added to the episode's) and first arrivals; returns the overlaps."""
+        overlaps = self._human_overlaps()
+        self._mark_arrivals()
+        self.metrics.human_overlaps += overlaps
+        return overlaps
 
     def _front(self, v: np.ndarray) -> np.ndarray:
         """beep.front_direction for one robot, in scalar arithmetic (same values, no array overhead)."""
