@@ -269,7 +269,8 @@ def test_a_figure_without_its_model_file_names_the_retired_file_and_the_commit_t
     history = MODELS_DIR.parent.parent / "docs" / "models_history.json"  # the docs' list of the same files
     if history.is_file():
         models = json.loads(history.read_text())["models"]
-        listed = {m["sha256"]: m["file"] for m in models if m["file"].endswith(".pt")}
+        listed = {m["sha256"]: m["file"] for m in models  # the files git history keeps (not a never-bundled one)
+                  if m["file"].endswith(".pt") and m["where"].startswith(f"git show {RETIRED_AT}:")}
         assert RETIRED_MODELS == {sha: f for sha, f in listed.items() if sha not in shipped}
     text = missing_model(retired, "runs/b0.2/test.json")
     assert f"l2b_sarl_beta0.2_fast.pt (sha256 {retired}" in text and "runs/b0.2/test.json" in text
