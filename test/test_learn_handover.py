@@ -103,18 +103,6 @@ def test_a_trusting_planner_decides_after_the_handover_with_the_shared_evidence(
     assert d.action == trusting.decide(robot, humans, world.time, observe=False, record=False).action
 
 
-def test_the_beeping_twin_of_each_action():
-    from l2b_nav.sim.actions import action_table, with_beep
-
-    acts = action_table(True)
-    for k in range(16):
-        twin = with_beep(k)
-        assert acts[twin, 2] == 1.0 and np.array_equal(acts[twin, :2], acts[k, :2])
-    assert with_beep(16) is None  # standing still has no beeping action
-    with pytest.raises(ValueError, match="action 17 is invalid"):
-        with_beep(17)
-
-
 def test_run_cases_keeps_what_a_decision_maker_adds_to_each_episode():
     from l2b_nav.eval.runner import run_cases
 

@@ -107,7 +107,6 @@ def test_no_humans_means_infinite_distance():
     w = make_world(EnvConfig(), measure_crowd=True)
     res = w.step(0.0, 1.0, True)
     assert res.d_t == math.inf and res.r_s == 0.0 and res.reacted == 0 and res.human_overlaps == 0
-    assert w.closest_human().tolist() == [0.0] * 5
 
 
 # -- timeout and success -------------------------------------------------------------------

@@ -44,12 +44,6 @@ class ResponseTracker:
         self._sum: dict[int, float] = {}  # id -> sum of observed responses in [0, 1]
         self._pending: list[tuple[int, tuple, tuple, float]] = []  # (id, unit, v_before, full push)
 
-    def adopt(self, other: ResponseTracker) -> None:
-        """Continue ``other``'s episode: its settings (prior, pseudo-count, pooling) and a copy of its evidence."""
-        self.prior, self.pseudo_count, self.pooling = other.prior, other.pseudo_count, other.pooling
-        self._free, self._n, self._sum = dict(other._free), dict(other._n), dict(other._sum)
-        self._pending = list(other._pending)
-
     def observe(self, humans: np.ndarray, ids: np.ndarray) -> None:
         """A new observation (N, 5) with ids (N,): score the response to the last beep, if any."""
         # plain Python floats: a decision allocates no small arrays here (the ROS node's latency tail)

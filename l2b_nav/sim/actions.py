@@ -21,12 +21,5 @@ def action_table(beep: bool, v_pref: float = 1.0) -> np.ndarray:
     return np.concatenate([moves, beeps, stop])
 
 
-def with_beep(k: int) -> int | None:
-    """The 17-set index of move ``k`` with a beep (``k`` itself if it beeps already); None for standing still."""
-    if not 0 <= k < 17:
-        raise ValueError(f"action {k} is invalid: expected an index of the 17-action set (0..16)")
-    return None if k == 16 else k % 8 + 8
-
-
 def num_actions(beep: bool) -> int:
     return 17 if beep else 9

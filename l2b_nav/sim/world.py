@@ -115,11 +115,6 @@ class World:
         rel = self.human_pos - self.robot_pos
         return int(np.argmin(np.sqrt((rel * rel).sum(1)) - self.human_radii))  # (x x + y y: the same sums)
 
-    def closest_human(self) -> np.ndarray:
-        """Observable state of the closest pedestrian (crowd-agent state of Eq. 11), zeros if none."""
-        i = self.closest_index()
-        return np.zeros(5) if i < 0 else self.human_states()[i]
-
     # -- dynamics ------------------------------------------------------------------------
     def clone(self) -> World:
         """An independent copy of the current state (no trajectory recording): CrowdNav's
@@ -131,9 +126,6 @@ class World:
         twin.metrics = dataclasses.replace(self.metrics, trajectory=[])
         twin.record = False
         return twin
-
-    def clip_command(self, vx: float, vy: float) -> np.ndarray:
-        return np.array(self._clip(vx, vy))
 
     def _clip(self, vx: float, vy: float) -> tuple[float, float]:
         """The command (vx, vy) as floats, scaled down to v_pref when faster; a non-finite one is an error."""
