@@ -1,4 +1,4 @@
-"""Run policies on fixed cases: one episode at a time (exact, as the ROS node decides) or batched."""
+"""Run policies on fixed cases, exactly as the ROS node decides: one episode at a time, or many together."""
 from __future__ import annotations
 
 import os
@@ -9,6 +9,7 @@ from ..sim.crowd_cost import crowd_delay
 from ..sim.metrics import episode_dict
 from ..sim.scenario import case_rng, circle_crossing
 from ..sim.world import World
+from .batched import batchable, run_batch
 
 
 def run_case(planner, env_cfg: EnvConfig, case_index: int, stream: str = "test", record: bool = False,
@@ -50,6 +51,8 @@ def _run_chunk(job):
     n, cases, stream = job
     planner = _WORKER["planner"]
     cfg = episode_env(planner, n)
+    if batchable(planner):  # the same episodes, decided together (eval.batched)
+        return n, [episode_dict(k, w.metrics) for k, w in zip(cases, run_batch(planner, cfg, cases, stream, True))]
     extra = getattr(planner, "episode_extra", None)  # what a decision maker adds to each episode's record
     return n, [{**episode_dict(k, run_case(planner, cfg, k, stream, crowd_cost=True).metrics),
                 **(extra() if extra else {})} for k in cases]
@@ -61,10 +64,12 @@ def run_cases(loader, loader_args: tuple, densities: list[int], cases: list[int]
 
     ``loader(*loader_args)`` builds the planner inside each worker (models are not pickled); a planner with an
     ``episode_extra()`` method adds its dict to each episode's record (e.g. when a ``learn.handover`` handed over).
-    Results do not depend on the number of workers: every episode is decided on its own.
+    Results do not depend on the number of workers: every episode is decided as on its own (a plain ``Planner``
+    decides the episodes of a job together, ``eval.batched``, with the same decisions).
     """
     workers = workers or os.cpu_count() or 1
-    chunk = max(1, len(cases) // (4 * workers) + 1)
+    # one process: one job per N, so that the batched runner keeps its batch full
+    chunk = len(cases) if workers == 1 else max(1, len(cases) // (4 * workers) + 1)
     jobs = [(n, cases[i:i + chunk], stream) for n in densities for i in range(0, len(cases), chunk)]
     out: dict[int, list[dict]] = {n: [] for n in densities}
     if workers == 1:

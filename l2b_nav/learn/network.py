@@ -40,26 +40,29 @@ class ValueNetwork(nn.Module):
         self._linears = tuple(tuple(m for m in seq if isinstance(m, nn.Linear))
                               for seq in (self.mlp1, self.mlp2, self.attention, self.mlp3))
 
-    def forward(self, self_f: torch.Tensor, human_f: torch.Tensor, mask: torch.Tensor | None) -> torch.Tensor:
+    def forward(self, self_f: torch.Tensor, human_f: torch.Tensor, mask: torch.Tensor | None,
+                segments: list[int] | None = None) -> torch.Tensor:
         """``mask`` None: every row of ``human_f`` is a real human (N >= 1), as in one robot's lookahead;
-        the same values bit for bit as an all-true mask (tested), without the masking operations."""
+        the same values bit for bit as an all-true mask (tested), without the masking operations.
+        ``segments``: the states are consecutive groups of these sizes, each one decision's pass (batched exact
+        evaluation): the value of every state is then bit for bit the one of its group's own pass (:func:`_dense`)."""
         # The layers are applied with functional calls instead of through nn.Sequential: the same
         # operations in the same order (bit for bit, tested), without the per-module call overhead.
         beside = _beside_humans  # a per-state row next to each of its N humans: (B, d) -> (B, 1, d)
         e, h = self._embed(human_f, self_f, beside)  # (B, N, 100), (B, N, 50)
         if mask is None:  # x * 1 and a count of N: what the masked lines below compute for an all-true mask
             mean = e.sum(1) / e.new_full((e.shape[0], 1), float(e.shape[1]))
-            weights = torch.softmax(self._scores(e, mean, beside), dim=1)
-            return self._value(self_f, (weights[..., None] * h).sum(1))
+            weights = torch.softmax(self._scores(e, mean, beside, segments), dim=1)
+            return self._value(self_f, (weights[..., None] * h).sum(1), segments)
         m = mask.to(e.dtype)[..., None]
         count = m.sum(1).clamp(min=1.0)
         mean = (e * m).sum(1) / count  # (B, 100)
-        scores = self._scores(e, mean, beside)
+        scores = self._scores(e, mean, beside, segments)
         scores = scores.masked_fill(~mask, float("-inf"))
         weights = torch.softmax(scores, dim=1)
         weights = torch.nan_to_num(weights, nan=0.0)  # rows with no human at all
         crowd = (weights[..., None] * h).sum(1)  # (B, 50)
-        return self._value(self_f, crowd)
+        return self._value(self_f, crowd, segments)
 
     def forward_packed(self, self_f: torch.Tensor, human_f: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
         """The same V(s^jn) with the per-human layers run on the real humans only (``mask``), not on
@@ -91,16 +94,16 @@ class ValueNetwork(nn.Module):
         e = _dense(mlp1[1:], e, last_relu=True)
         return e, _dense(mlp2, e)
 
-    def _scores(self, e: torch.Tensor, mean: torch.Tensor, beside) -> torch.Tensor:
+    def _scores(self, e: torch.Tensor, mean: torch.Tensor, beside, segments=None) -> torch.Tensor:
         """Attention score of each human, attention([e_i, mean(e)]), with the mean part of the first layer
         computed once per state."""
         first, d_e = self._linears[2][0], e.shape[-1]
         a = F.linear(e, first.weight[:, :d_e]) + beside(F.linear(mean, first.weight[:, d_e:], first.bias))
-        return _dense(self._linears[2][1:], torch.relu(a)).squeeze(-1)
+        return _dense(self._linears[2][1:], torch.relu(a), segments=segments).squeeze(-1)
 
-    def _value(self, self_f: torch.Tensor, crowd: torch.Tensor) -> torch.Tensor:
+    def _value(self, self_f: torch.Tensor, crowd: torch.Tensor, segments=None) -> torch.Tensor:
         """mlp3([s, crowd feature])."""
-        return _dense(self._linears[3], torch.cat([self_f, crowd], dim=-1)).squeeze(-1)
+        return _dense(self._linears[3], torch.cat([self_f, crowd], dim=-1), segments=segments).squeeze(-1)
 
 
 def _beside_humans(x: torch.Tensor) -> torch.Tensor:
@@ -108,14 +111,29 @@ def _beside_humans(x: torch.Tensor) -> torch.Tensor:
     return x[:, None, :]
 
 
-def _dense(layers, x: torch.Tensor, last_relu: bool = False) -> torch.Tensor:
+def _dense(layers, x: torch.Tensor, last_relu: bool = False, segments: list[int] | None = None) -> torch.Tensor:
     """``x`` through Linear ``layers`` with a ReLU between two of them (and after the last with
-    ``last_relu``): what the nn.Sequential of :func:`mlp` computes."""
+    ``last_relu``): what the nn.Sequential of :func:`mlp` computes. With ``segments`` (group sizes along the
+    first axis) a layer with one output runs on each group alone (:func:`_per_segment`)."""
     for i, layer in enumerate(layers):
-        x = F.linear(x, layer.weight, layer.bias)
+        if segments is not None and layer.out_features == 1:
+            x = _per_segment(layer, x, segments)
+        else:
+            x = F.linear(x, layer.weight, layer.bias)
         if last_relu or i < len(layers) - 1:
             x = torch.relu(x)
     return x
+
+
+def _per_segment(layer: nn.Linear, x: torch.Tensor, segments: list[int]) -> torch.Tensor:
+    """A one-output Linear layer on each group of ``segments`` rows of ``x`` alone, concatenated.
+
+    MKL's matrix-vector product rounds the last (rows mod 4) rows of a call differently from the others, so a
+    value depends on where its row falls in the call; layers with many outputs give every row the same bits for
+    any call of 4 or more rows (tested for the sizes of this network). Group inputs start 16-byte aligned
+    (copied if not): results also depend on an input misaligned by less (tested)."""
+    parts = [p if p.data_ptr() % 16 == 0 else p.clone() for p in x.split(segments)]
+    return torch.cat([F.linear(p, layer.weight, layer.bias) for p in parts])
 
 
 def joint_forward(net: ValueNetwork, self_f: torch.Tensor, human_f: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:

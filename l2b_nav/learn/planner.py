@@ -11,6 +11,7 @@ import json
 import math
 from dataclasses import dataclass
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 import torch
@@ -119,6 +120,18 @@ class _Outcomes:
             v_out = bounded_value(v_out, robot, t_next, cfg, planner.discount)
         react, ignore = v_out[:len(self.p)], v_out[len(self.p):]
         v[self.bi, self.ai] = self.p * react + (1.0 - self.p) * ignore
+
+
+class _Observation(NamedTuple):
+    """One robot's checked observation (:meth:`Planner._observe`): robot (1, 10), humans (N, 5), their padding
+    h (1, N', 5) and mask (1, N'), the pedestrian ids and response gains (None without response tracking)."""
+    robot: np.ndarray
+    humans: np.ndarray
+    h: np.ndarray
+    m: np.ndarray
+    ids: np.ndarray | None
+    gain: np.ndarray | None
+    verified: np.ndarray | None
 
 
 def _stack_rows(*parts: tuple) -> tuple:
@@ -270,9 +283,11 @@ class Planner:
 
     # -- values ---------------------------------------------------------------------------
     def value(self, robot: np.ndarray, humans: np.ndarray, mask: np.ndarray,
-              response: tuple[np.ndarray, np.ndarray] | None = None) -> torch.Tensor:
+              response: tuple[np.ndarray, np.ndarray] | None = None, segments: list[int] | None = None
+              ) -> torch.Tensor:
         """V of joint states: robot (B, 10), humans (B, N, 5), mask (B, N); ``response`` = (estimate,
-        observed) (B, N) for networks with the response features (default: nobody beeped yet)."""
+        observed) (B, N) for networks with the response features (default: nobody beeped yet); ``segments``:
+        the states are groups of these sizes, each valued bit for bit as in its own pass (``ValueNetwork``)."""
         if self.response_feature:
             response = self.default_response(mask) if response is None else response
         else:
@@ -284,6 +299,8 @@ class Planner:
         if mask.all() and isinstance(self.net, ValueNetwork):  # every row a real human: no masking, same bits
             m = None  # (other value modules keep the (self, human, mask) contract)
         with torch.inference_mode():
+            if segments is not None:  # batched exact evaluation (float32 only: ``eval.batched``)
+                return self.net(s, h, m, segments)
             if not self.bf16:  # no autocast context at all (even disabled, entering one costs ~4 us)
                 return self.net(s, h, m)
             with torch.autocast("cpu", dtype=torch.bfloat16):
@@ -298,8 +315,9 @@ class Planner:
         the simulator, whose episodes end at t_lim)."""
         return self._lookahead(robot, humans, mask, t, gain, verified)[0]
 
-    def _lookahead(self, robot, humans, mask, t, gain=None, verified=None):
-        """(:meth:`scores`, the predictor's :class:`~.predictor.Lookahead`)."""
+    def _lookahead(self, robot, humans, mask, t, gain=None, verified=None, segmented: bool = False):
+        """(:meth:`scores`, the predictor's :class:`~.predictor.Lookahead`); ``segmented``: every robot's scores
+        bit for bit those of its own B = 1 call (:meth:`decide_all`)."""
         t = np.minimum(np.asarray(t, dtype=float), self.env_cfg.time_limit - self.env_cfg.time_step)
         look = predict(self.env_cfg, self.actions, robot, humans, mask, t, gain, verified)
         b, a = look.reward.shape
@@ -314,15 +332,28 @@ class Planner:
         if self.beep_outcomes and gain is not None and verified is not None:
             outcomes = self._outcome_states(look, robot, humans, mask, gain, verified)
         if outcomes is None:
-            v, v_out = self.value(*rows).numpy().reshape(b, a), None
+            v, v_out = self._values(rows, np.repeat(np.arange(b), a) if segmented else None).reshape(b, a), None
         else:  # V of every s'_a and of both outcomes of its beeps in one forward pass
-            v = self.value(*_stack_rows(rows, *outcomes.rows)).numpy()
+            owner = np.concatenate([np.repeat(np.arange(b), a), outcomes.bi, outcomes.bi]) if segmented else None
+            v = self._values(_stack_rows(rows, *outcomes.rows), owner)
             v, v_out = v[:b * a].reshape(b, a), v[b * a:]
         if self.value_bound:
             v = bounded_value(v, look.robot, t[:, None] + self.env_cfg.time_step, self.env_cfg, self.discount)
         if outcomes is not None:
             outcomes.apply(v, v_out, t, self)
         return look.reward + np.where(look.terminal, 0.0, self.discount * v), look
+
+    def _values(self, rows: tuple, owner: np.ndarray | None) -> np.ndarray:
+        """V of the value-call arguments ``rows``; with ``owner`` (the robot of each row) in one pass whose rows
+        are grouped robot by robot in the order of that robot's own call, each group valued as in that call."""
+        if owner is None:
+            return self.value(*rows).numpy()
+        order = np.argsort(owner, kind="stable")
+        response = None if rows[3] is None else tuple(x[order] for x in rows[3])
+        v = np.empty(len(order), dtype=np.float32)
+        v[order] = self.value(*(x[order] for x in rows[:3]), response,
+                              segments=np.bincount(owner).tolist()).numpy()
+        return v
 
     def _outcome_states(self, look, robot, humans, mask, gain, verified) -> _Outcomes | None:
         """The beeps whose V(s'_a) is p V(s'_react) + (1 - p) V(s'_ignore), and those two states (None: no such
@@ -378,6 +409,33 @@ class Planner:
         faster than its detector), so it scores no response; ``record=False``: the caller sends another
         beep than the one decided and reports it with :meth:`record`. With both False the planner's
         state is left as it was (the policy node's ``prewarm`` relies on it)."""
+        obs = self._observe(robot_state, humans, t, ids, observe, self._tracker, self._guard)
+        scores, look = self._lookahead(obs.robot, obs.h, obs.m, np.array([t]), obs.gain, obs.verified)
+        return self._decision(obs, scores[0], look, 0, self._tracker, self._guard, record)
+
+    def decide_all(self, robot_states: list, humans: list, t: list, robots: list[tuple]) -> list[Decision]:
+        """:meth:`decide` for several robots at once, each with its own (tracker, guard) of ``robots`` (from
+        :meth:`new_robot`), all with the same number of pedestrians: every robot's decision is the one
+        :meth:`decide` takes with that tracker and guard (the same bits), and all lookaheads share one forward
+        pass."""
+        obs = [self._observe(r, h, ti, None, True, *robot) for r, h, ti, robot in zip(robot_states, humans, t, robots)]
+        gain = None if obs[0].gain is None else np.concatenate([o.gain for o in obs])
+        verified = None if gain is None else np.concatenate([o.verified for o in obs])
+        scores, look = self._lookahead(np.concatenate([o.robot for o in obs]), np.concatenate([o.h for o in obs]),
+                                       np.concatenate([o.m for o in obs]), np.array(t, dtype=float), gain, verified,
+                                       segmented=True)
+        return [self._decision(o, scores[i], look, i, *robot, True) for i, (o, robot) in enumerate(zip(obs, robots))]
+
+    def new_robot(self) -> tuple[ResponseTracker, ProgressGuard]:
+        """A fresh (response tracker, freezing-robot guard) with this planner's settings: one robot's episode for
+        :meth:`decide_all`."""
+        g = self._guard
+        return self.new_tracker(), ProgressGuard(g.window, g.progress, g.release, g.quiet_radius, g.quiet_speed)
+
+    def _observe(self, robot_state, humans, t, ids, observe: bool, tracker: ResponseTracker,
+                 guard: ProgressGuard) -> _Observation:
+        """A decision's first half for one robot: check and pad the observation, let ``tracker`` score the
+        responses to the last beep and ``guard`` note the distance to the goal (``observe``); the gains."""
         robot_state = np.asarray(robot_state, dtype=float).reshape(1, 10)
         humans = np.asarray(humans, dtype=float).reshape(-1, 5)
         check_observation(robot_state, humans, t)
@@ -386,33 +444,34 @@ class Planner:
         if self.response_tracking and self.env_cfg.beep:
             ids = default_ids(humans, ids)
             if observe:
-                self._tracker.observe(humans, ids)
-            g, ver = self._tracker.gains(ids)
+                tracker.observe(humans, ids)
+            g, ver = tracker.gains(ids)
             gain, verified = pad_humans_rows(g, h.shape[1], 1.0), pad_humans_rows(ver, h.shape[1], True)
-        if self._guard.window > 0.0 or self._tiebreak > 0.0:
-            k = self._guarded_action(robot_state, humans, h, m, t, gain, verified, observe)
-        else:
-            k = int(self.act_batch(robot_state, h, m, np.array([t]), gain=gain, verified=verified)[0])
+        if observe and guard.window > 0.0:
+            robot = robot_state[0]
+            guard.observe(t, math.hypot(robot[5] - robot[0], robot[6] - robot[1]))
+        return _Observation(robot_state, humans, h, m, ids, gain, verified)
+
+    def _decision(self, obs: _Observation, scores: np.ndarray, look, i: int, tracker: ResponseTracker,
+                  guard: ProgressGuard, record: bool) -> Decision:
+        """A decision's second half for robot ``i`` of ``look``: its action from its ``scores`` (A,)
+        (:meth:`_choose`), whom its beep reached noted by ``tracker`` (``record``)."""
+        k = self._choose(obs.robot[0], obs.humans, scores, look.robot[i], look.collided[i], guard)
         vx, vy, beep = self.actions[k]
-        if gain is not None and record:
-            self._tracker.record(robot_state[0], humans, ids, float(vx), float(vy), bool(beep > 0.5))
+        if obs.gain is not None and record:
+            tracker.record(obs.robot[0], obs.humans, obs.ids, float(vx), float(vy), bool(beep > 0.5))
         return Decision(float(vx), float(vy), bool(beep > 0.5), k)
 
-    def _guarded_action(self, robot_state, humans, h, m, t, gain, verified, observe: bool) -> int:
+    def _choose(self, robot, humans, scores, next_robot, collided, guard: ProgressGuard) -> int:
         """The greedy action, or with the freezing-robot guard engaged in a quiet scene the best-scored one that
         makes progress towards the goal without a predicted collision; with the goal tie-break on and nobody near,
         the one of these nearest the goal among those within its margin of the best (``learn.progress``)."""
-        robot = robot_state[0]
-        if observe:
-            self._guard.observe(t, math.hypot(robot[5] - robot[0], robot[6] - robot[1]))
-        scores, look = self._lookahead(robot_state, h, m, np.array([t]), gain, verified)
-        scores = scores[0]
-        allowed = None
-        if self._guard.engaged:
-            allowed = self._guard.allowed(robot, humans, look.robot[0], look.collided[0])
+        allowed = guard.allowed(robot, humans, next_robot, collided) if guard.engaged else None
+        if allowed is None and self._tiebreak <= 0.0:
+            return int(np.argmax(scores))
         candidates = np.arange(scores.size) if allowed is None else np.flatnonzero(allowed)
         if self._tiebreak > 0.0 and free(robot, humans):
-            return goal_tiebreak(candidates, scores, look.robot[0], self._tiebreak)
+            return goal_tiebreak(candidates, scores, next_robot, self._tiebreak)
         return int(candidates[np.argmax(scores[candidates])])
 
     def record(self, robot_state: np.ndarray, humans: np.ndarray, vx: float, vy: float, beep: bool, ids=None) -> None:

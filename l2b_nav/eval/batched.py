@@ -1,0 +1,52 @@
+"""Exact evaluation at batch speed: many episodes of one density in lockstep, one forward pass per step.
+
+Each world keeps its own case and its own robot (response tracker and freezing-robot guard,
+``Planner.new_robot``); ``Planner.decide_all`` takes for every robot the decision ``Planner.decide`` takes
+(the same bits: ``ValueNetwork``'s ``segments``), so every episode is the one ``runner.run_case`` runs, as the
+policy node decides it, while the per-call overhead of a decision is shared by the batch. A world that finishes
+makes room for the next case.
+"""
+from __future__ import annotations
+
+import sys
+
+from ..sim.config import EnvConfig
+from ..sim.crowd_cost import crowd_delay
+from ..sim.scenario import case_rng, circle_crossing
+from ..sim.world import World
+
+#: worlds decided together (the gain levels off beyond a few dozen)
+BATCH = 32
+
+
+def batchable(planner) -> bool:
+    """``planner`` is a plain float32 :class:`Planner` around a :class:`ValueNetwork` (what ``decide_all`` decides
+    exactly); other decision makers (ORCA, ``learn.handover``, bf16) keep the one-episode runner."""
+    planner_module = sys.modules.get("l2b_nav.learn.planner")  # loaded if ``planner`` is one (ORCA needs no torch)
+    if planner_module is None or type(planner) is not planner_module.Planner:
+        return False
+    return not planner.bf16 and type(planner.net) is planner_module.ValueNetwork
+
+
+def run_batch(planner, env_cfg: EnvConfig, cases: list[int], stream: str = "test",
+              crowd_cost: bool = False, size: int = BATCH) -> list[World]:
+    """``runner.run_case`` of every case of ``cases`` (one density), ``size`` worlds at a time; the worlds in
+    the order of ``cases``."""
+    pending, active, done = list(reversed(cases)), [], {}
+    while True:
+        while pending and len(active) < size:
+            k = pending.pop()
+            world = World(env_cfg, circle_crossing(env_cfg, case_rng(stream, k)), measure_crowd=True)
+            active.append((k, world, planner.new_robot()))
+        if not active:
+            return [done[k] for k in cases]
+        worlds = [w for _, w, _ in active]
+        decisions = planner.decide_all([w.robot_state() for w in worlds], [w.human_states() for w in worlds],
+                                       [w.time for w in worlds], [r for _, _, r in active])
+        for (k, world, _), d in zip(active, decisions):
+            world.step(d.vx, d.vy, d.beep)
+            if world.done:
+                if crowd_cost:
+                    world.metrics.crowd_delay = crowd_delay(world)
+                done[k] = world
+        active = [a for a in active if not a[1].done]
