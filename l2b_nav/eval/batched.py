@@ -15,8 +15,11 @@ from ..sim.crowd_cost import crowd_delay
 from ..sim.scenario import case_rng, circle_crossing
 from ..sim.world import World
 
-#: worlds decided together (the gain levels off beyond a few dozen)
-BATCH = 32
+
+def batch_size(num_humans: int) -> int:
+    """Worlds decided together at density N: about 160 pedestrians in all, 8 to 32 worlds (the fastest per decision
+    on one core: a larger pass outgrows the caches)."""
+    return max(8, min(32, 160 // max(num_humans, 1)))
 
 
 def batchable(planner) -> bool:
@@ -29,9 +32,10 @@ def batchable(planner) -> bool:
 
 
 def run_batch(planner, env_cfg: EnvConfig, cases: list[int], stream: str = "test",
-              crowd_cost: bool = False, size: int = BATCH) -> list[World]:
-    """``runner.run_case`` of every case of ``cases`` (one density), ``size`` worlds at a time; the worlds in
-    the order of ``cases``."""
+              crowd_cost: bool = False, size: int | None = None) -> list[World]:
+    """``runner.run_case`` of every case of ``cases`` (one density), ``size`` worlds at a time (default
+    :func:`batch_size`); the worlds in the order of ``cases``."""
+    size = size or batch_size(env_cfg.num_humans)
     pending, active, done = list(reversed(cases)), [], {}
     while True:
         while pending and len(active) < size:
