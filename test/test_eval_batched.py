@@ -1,4 +1,5 @@
 """eval.batched: episodes decided together are the episodes run_case decides one at a time (as the node)."""
+import copy
 import dataclasses
 
 import numpy as np
@@ -39,10 +40,7 @@ def test_decide_all_gives_each_robot_its_decide():
     cfg = episode_env(planner, 10)
     solo = [load_planner("l2b_sarl", 0.2, num_threads=1) for _ in range(3)]
     worlds = [run_case(p, cfg, k) for p, k in zip(solo, (7, 8, 9))]  # a tracker and guard with a history
-    robots = [planner.new_robot() for _ in worlds]
-    for robot, p in zip(robots, solo):
-        robot[0].adopt(p.tracker)
-        robot[1]._history, robot[1]._engaged_at = list(p.guard._history), p.guard._engaged_at
+    robots = [(copy.deepcopy(p.tracker), copy.deepcopy(p.guard)) for p in solo]
     obs = [(w.robot_state(), w.human_states(), w.time + 0.25) for w in worlds]
     together = planner.decide_all(*map(list, zip(*obs)), robots)
     assert together == [p.decide(*o) for p, o in zip(solo, obs)]
