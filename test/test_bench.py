@@ -125,3 +125,20 @@ def test_bench_sim_times_a_baseline_tree_in_the_same_run(tmp_path):
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode != 0 and "is invalid: expected a source tree" in proc.stderr
     assert "Traceback" not in proc.stderr
+
+
+def test_bench_eval_times_a_baseline_tree_and_checks_it_gives_the_same_table():
+    """``bench eval --baseline TREE`` (here today's tree itself): both trees' wall times, their ratio, and whether
+    the tables agree; the table is the deployed robot's (success of a fixed set of cases)."""
+    from pathlib import Path
+
+    from l2b_nav.bench import eval as bench_eval
+
+    tree = Path(bench_eval.__file__).resolve().parents[2]
+    out = bench_eval.run(repeats=1, quick=True, baseline=tree)
+    assert out["episodes"] == 40 and set(out["table"]) == {"5", "10", "15", "20"}
+    assert out["baseline"]["same_table"] and out["baseline"]["speedup"] > 0 and out["wall_s"] > 0
+    assert all(0.0 <= row["success"] <= 1.0 for row in out["table"].values())
+    proc = subprocess.run([sys.executable, "-m", "l2b_nav", "bench", "train", "--baseline", str(tree)],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode != 0 and "only bench sim and eval compare trees" in proc.stderr

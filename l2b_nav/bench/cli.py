@@ -1,4 +1,4 @@
-"""``python -m l2b_nav bench {sim,train,ros,planner}``: print medians, optionally write JSON."""
+"""``python -m l2b_nav bench {sim,eval,train,ros,planner}``: print medians, optionally write JSON."""
 from __future__ import annotations
 
 import argparse
@@ -6,9 +6,10 @@ import importlib
 import json
 from pathlib import Path
 
-TARGETS = {"sim": "l2b_nav.bench.sim", "train": "l2b_nav.bench.train", "ros": "l2b_nav.bench.ros",
-           "planner": "l2b_nav.bench.planner"}
+TARGETS = {"sim": "l2b_nav.bench.sim", "eval": "l2b_nav.bench.eval", "train": "l2b_nav.bench.train",
+           "ros": "l2b_nav.bench.ros", "planner": "l2b_nav.bench.planner"}
 MODEL_TARGETS = ("planner", "ros")
+BASELINE_TARGETS = ("sim", "eval")
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -19,7 +20,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--model", type=Path, default=None,
                    help="planner, ros: an L2B-SARL model file to measure instead of the bundled beta = 0.2")
     p.add_argument("--baseline", type=Path, default=None,
-                   help="sim: also time this source tree of l2b_nav (e.g. a git worktree), runs alternating")
+                   help="sim, eval: also time this source tree of l2b_nav (e.g. a git worktree of efec798), runs "
+                        "alternating")
 
 
 def main(args: argparse.Namespace) -> int:
@@ -34,8 +36,9 @@ def main(args: argparse.Namespace) -> int:
             raise ValueError(f"--model {args.model} is not a file: give an l2b_sarl model file (.pt)")
         extra["model"] = args.model
     if getattr(args, "baseline", None) is not None:
-        if args.target != "sim":
-            raise ValueError(f"--baseline is invalid for bench {args.target}: only bench sim compares trees")
+        if args.target not in BASELINE_TARGETS:
+            raise ValueError(f"--baseline is invalid for bench {args.target}: only bench "
+                             f"{' and '.join(BASELINE_TARGETS)} compare trees")
         extra["baseline"] = args.baseline
     result = importlib.import_module(TARGETS[args.target]).run(repeats=args.repeats, quick=args.quick, **extra)
     if args.json is not None:
