@@ -84,3 +84,14 @@ def test_from_yaml_overrides_are_validated(tmp_path):
     assert (cfg.num_humans, cfg.beta) == (10, 0.4)
     with pytest.raises(ValueError, match="num_humans"):
         EnvConfig.from_yaml(p, num_humans=-3)
+
+
+def test_every_env_key_is_documented_in_the_training_page():
+    """docs/training.md's table of environment keys names every EnvConfig field (a key nobody can find is a bug)."""
+    from dataclasses import fields
+    from pathlib import Path
+
+    page = (Path(__file__).resolve().parents[1] / "docs" / "training.md").read_text()
+    table = page[page.index("## Environment keys"):]
+    missing = [f.name for f in fields(EnvConfig) if f"`{f.name}`" not in table]
+    assert not missing, missing
