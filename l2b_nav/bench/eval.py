@@ -16,14 +16,11 @@ import tempfile
 import time
 from pathlib import Path
 
-from .sim import check_tree, tree_commit
+from .sim import TREE_FIRST, check_tree, tree_commit
 
 DENSITIES = ("5", "10", "15", "20")
-#: the eval of a tree: argv[1] first on sys.path (editable finders removed), the rest is eval's command line
-RUN_TREE = """
-import sys
-sys.meta_path[:] = [f for f in sys.meta_path if 'editable' not in repr(f).lower()]
-sys.path.insert(0, sys.argv[1])
+#: the eval of the tree of argv[1]; the rest of argv is eval's command line
+RUN_TREE = TREE_FIRST + """
 from l2b_nav.__main__ import main
 sys.exit(main(sys.argv[2:]))
 """

@@ -57,12 +57,15 @@ def measure(num_humans: int, steps: int, seed: int = SEED) -> dict:
             "reset_ms": 1e3 * t_reset / (episodes + 1), "episodes": episodes}
 
 
-#: a worker: the tree of argv[1] first on sys.path (editable finders removed), then one measure(n, steps)
-#: per input line "n steps", answered as a JSON line
-WORKER = """
+#: the start of a ``python -c`` program that imports l2b_nav from the source tree of argv[1] (editable finders
+#: removed, so an installed checkout does not shadow it)
+TREE_FIRST = """
 import json, sys
 sys.meta_path[:] = [f for f in sys.meta_path if 'editable' not in repr(f).lower()]
 sys.path.insert(0, sys.argv[1])
+"""
+#: a worker of that tree: one measure(n, steps) per input line "n steps", answered as a JSON line
+WORKER = TREE_FIRST + """
 from l2b_nav.bench.sim import measure
 measure(5, 200)
 print(json.dumps({'ready': True}), flush=True)
