@@ -118,8 +118,12 @@ def test_bench_sim_times_a_baseline_tree_in_the_same_run(tmp_path):
     from l2b_nav.bench import sim
 
     tree = Path(sim.__file__).resolve().parents[2]
-    out = sim.run(repeats=1, quick=True, baseline=tree)["baseline"]
+    result = sim.run(repeats=1, quick=True, baseline=tree)
+    out = result["baseline"]
     assert out["tree"] == str(tree) and set(out["ratio_step_only"]) == {"5", "10", "15", "20"}
+    for n, floor in result["rvo_floor_per_s"].items():  # RVO2's calls alone are faster than any whole step
+        assert floor > result["step_only_per_s"][n] and floor > out["step_only_per_s"][n]
+        assert abs(out["ratio_floor_over_step_only"][n] - floor / out["step_only_per_s"][n]) < 0.1
     assert out["commit"] == sim.tree_commit(tree) and all(v > 0 for v in out["step_only_per_s"].values())
     proc = subprocess.run([sys.executable, "-m", "l2b_nav", "bench", "sim", "--baseline", str(tmp_path)],
                           capture_output=True, text=True, timeout=120)

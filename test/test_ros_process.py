@@ -236,3 +236,23 @@ def test_bench_ros_quick_runs(tmp_path, model):
     from l2b_nav.provenance import file_sha256
 
     assert data["model_sha256"] == file_sha256(model) and data["commit"]
+
+
+def test_bench_ros_baseline_times_both_trees_on_the_same_model(tmp_path, model):
+    """``bench ros --baseline TREE`` (here today's tree itself): both nodes' lockstep and robot-feed latencies from
+    runs in their own processes, and the ratios baseline / today."""
+    out = tmp_path / "bench.json"
+    proc = subprocess.run([sys.executable, "-m", "l2b_nav", "bench", "ros", "--quick", "--repeats", "1", "--model",
+                           str(model), "--baseline", str(REPO), "--json", str(out)], capture_output=True, text=True,
+                          env=env_with_repo(), cwd=REPO, timeout=360)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    data = json.loads(out.read_text())
+    from l2b_nav.provenance import file_sha256
+
+    assert data["model_sha256"] == file_sha256(model) and data["baseline"]["commit"] == data["commit"]
+    for side in (data, data["baseline"]):
+        assert len(side["runs"]) == 1 and side["runs"][0]["lockstep"]["outcomes"]["success"] >= 0
+        for mode in ("lockstep", "robot"):
+            assert side[mode]["latency_p99_ms"] >= side[mode]["latency_p50_ms"] > 0
+    assert all(r > 0 for r in data["baseline"]["p99_ratio_baseline_over_today"].values())
+    assert "base/today" in proc.stdout

@@ -9,7 +9,7 @@ from pathlib import Path
 TARGETS = {"sim": "l2b_nav.bench.sim", "eval": "l2b_nav.bench.eval", "train": "l2b_nav.bench.train",
            "ros": "l2b_nav.bench.ros", "planner": "l2b_nav.bench.planner"}
 MODEL_TARGETS = ("planner", "ros")
-BASELINE_TARGETS = ("sim", "eval")
+BASELINE_TARGETS = ("sim", "eval", "ros")
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -20,7 +20,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--model", type=Path, default=None,
                    help="planner, ros: an L2B-SARL model file to measure instead of the bundled beta = 0.2")
     p.add_argument("--baseline", type=Path, default=None,
-                   help="sim, eval: also time this source tree of l2b_nav (e.g. a git worktree of efec798), runs "
+                   help="sim, eval, ros: also time this source tree of l2b_nav (e.g. a git worktree of efec798), runs "
                         "alternating")
 
 
@@ -38,7 +38,7 @@ def main(args: argparse.Namespace) -> int:
     if getattr(args, "baseline", None) is not None:
         if args.target not in BASELINE_TARGETS:
             raise ValueError(f"--baseline is invalid for bench {args.target}: only bench "
-                             f"{' and '.join(BASELINE_TARGETS)} compare trees")
+                             f"{', '.join(BASELINE_TARGETS)} compare trees")
         extra["baseline"] = args.baseline
     result = importlib.import_module(TARGETS[args.target]).run(repeats=args.repeats, quick=args.quick, **extra)
     if args.json is not None:

@@ -27,6 +27,12 @@ process, N = 20, episodes from the test cases; every figure is the median of ``r
   processes of the machine are not kept off the policy's core). ``robot.tick_late_*``: how late the
   tick's callback began after its scheduled time (executor delays; not part of the latency).
 
+With ``--baseline TREE`` (``python -m l2b_nav bench ros --baseline TREE``, e.g. a git worktree of efec798) the bench
+measures instead the two defaults, lockstep and robot feed, of today's policy node and of that tree's, each run
+in a fresh process of its tree, the two trees alternating (which goes first rotates per repeat), on the same model
+file and cases: their p50 / p99 and the ratios baseline / today. crowd_sim and the relay, which only feed the
+measured node, are today's in both.
+
 ``python -m l2b_nav.bench.ros --soak 200`` runs both nodes as child processes for 200 lockstep
 episodes and reports their resident memory after a warm-up and at the end (target growth < 20 MB).
 """
@@ -42,6 +48,8 @@ import time
 from pathlib import Path
 
 import yaml
+
+from .sim import TREE_FIRST, check_tree, tree_commit
 
 HUMANS = 20
 TARGET_P99_MS = 5.0
@@ -244,11 +252,83 @@ def _rotated(order: list[str], i: int) -> list[str]:
     return order[k:] + order[:k]
 
 
-def run(repeats: int = 5, quick: bool = False, model: Path | None = None, prewarm: float = 0.005) -> dict:
+#: one paired run of the tree of argv[1]: its policy node's lockstep and robot-feed defaults, as one JSON line
+PAIR_RUN = TREE_FIRST + """
+import tempfile
+from pathlib import Path
+from l2b_nav.bench.ros import HUMANS, measure, measure_robot
+model, episodes, robot_episodes, first = Path(sys.argv[2]), int(sys.argv[3]), int(sys.argv[4]), int(sys.argv[5])
+with tempfile.TemporaryDirectory(prefix='l2b_bench_ros_') as d:
+    lockstep = measure(model, HUMANS, episodes, first, Path(d))
+    robot = measure_robot(model, HUMANS, robot_episodes, first + 1000, Path(d))
+print(json.dumps({'lockstep': lockstep, 'robot': robot}))
+"""
+PAIRED = ("latency_p50_ms", "latency_p99_ms")
+
+
+def _pair_run(tree: Path, model: Path, episodes: int, robot_episodes: int, first_case: int) -> dict:
+    """:data:`PAIR_RUN` of ``tree`` in a new process: {"lockstep": measure(...), "robot": measure_robot(...)}."""
+    import subprocess
+
+    cmd = [sys.executable, "-c", PAIR_RUN, str(tree), str(model), str(episodes), str(robot_episodes), str(first_case)]
+    done = subprocess.run(cmd, capture_output=True, text=True, cwd=tree)
+    if done.returncode != 0:
+        raise RuntimeError(f"bench ros of {tree} failed ({done.returncode}): {done.stderr.strip()[-600:]}")
+    return json.loads(done.stdout.strip().splitlines()[-1])
+
+
+def _brief(runs: list[dict]) -> list[dict]:
+    """Each paired run's latencies and outcomes, per mode."""
+    return [{mode: {k: r[mode][k] for k in (*PAIRED, "outcomes")} for mode in ("lockstep", "robot")} for r in runs]
+
+
+def compare(baseline: Path, repeats: int = 5, quick: bool = False, model: Path | None = None) -> dict:
+    """Today's policy node against ``baseline``'s (a source tree), alternating, on the same model and cases."""
+    from l2b_nav.provenance import file_sha256
+
+    episodes, robot_episodes = (3, 1) if quick else (10, 2)
+    today = Path(__file__).resolve().parents[2]
+    trees = [today, check_tree(baseline)]
+    runs: list[list[dict]] = [[], []]  # today's, the baseline's (by position: the two may be one tree)
+    with tempfile.TemporaryDirectory(prefix="l2b_bench_ros_") as d:
+        model, what = _model(Path(d), model)
+        for i in range(repeats):
+            for k in (0, 1) if i % 2 == 0 else (1, 0):
+                runs[k].append(_pair_run(trees[k], model, episodes, robot_episodes, 3000 + 100 * i))
+        sha = file_sha256(model)
+    now, then = ({mode: {k: statistics.median(r[mode][k] for r in rs) for k in PAIRED}
+                  for mode in ("lockstep", "robot")} for rs in runs)
+    base = trees[1]
+    out = {"humans": HUMANS, "repeats": repeats, "episodes_per_run": episodes, "robot_episodes_per_run": robot_episodes,
+           "model": what, "model_sha256": sha, "cpus": os.cpu_count(), "loadavg_1min_after": os.getloadavg()[0],
+           "commit": tree_commit(today), **now,
+           "runs": _brief(runs[0]),
+           "baseline": {"tree": str(base), "commit": tree_commit(base), **then, "runs": _brief(runs[1]),
+                        "p99_ratio_baseline_over_today": {
+                            m: then[m]["latency_p99_ms"] / now[m]["latency_p99_ms"]
+                            for m in ("lockstep", "robot")}},
+           "targets": {"latency_p99_ms": TARGET_P99_MS}}
+    print(f"bench ros --baseline: N={HUMANS}, {repeats} run(s) per tree ({episodes} lockstep and {robot_episodes} "
+          f"realtime episodes each), model: {what}; {os.cpu_count()} CPUs, load average "
+          f"{out['loadavg_1min_after']:.1f} afterwards")
+    print(f"{'figure [ms]':<34} {'today':>8} {'baseline':>9} {'base/today':>11} {'target':>7}")
+    for mode, name in (("lockstep", "lockstep"), ("robot", "robot feed")):
+        for k, q in (("latency_p50_ms", "p50"), ("latency_p99_ms", "p99")):
+            a, b = now[mode][k], then[mode][k]
+            print(f"{f'{name}: decision latency {q}':<34} {a:>8.2f} {b:>9.2f} {b / a:>10.2f}x "
+                  f"{'<= 5' if q == 'p99' else '':>7}")
+    print(f"today {tree_commit(today)}, baseline {tree_commit(base)} ({base})")
+    return out
+
+
+def run(repeats: int = 5, quick: bool = False, model: Path | None = None, prewarm: float = 0.005,
+        baseline: Path | None = None) -> dict:
     from l2b_nav.provenance import file_sha256, git_commit
 
     if repeats < 1:
         raise ValueError(f"repeats={repeats} is invalid: expected an integer >= 1")
+    if baseline is not None:
+        return compare(baseline, repeats, quick, model)
     episodes = 3 if quick else 10
     robot_episodes = 1 if quick else 2
     with tempfile.TemporaryDirectory(prefix="l2b_bench_ros_") as d:

@@ -8,6 +8,11 @@ and building the RVO2 simulator are part of the cost of an episode). ``step_only
 excludes the time spent in ``reset``. Each figure is the median of ``repeats`` runs. One
 process, one thread, no torch: this measures the simulator alone.
 
+``rvo_floor_per_s`` is the floor of any simulator built on pyrvo: steps per second of a loop that does only the
+crowd's unavoidable RVO2 calls per step (set N preferred velocities, ``do_step``, read N velocities) on the same
+layouts, with nothing computed in Python. No bookkeeping, reward or robot can make a step faster than that, so
+``rvo_floor_per_s`` / the baseline's ``step_only_per_s`` bounds the speed-up any pure-Python change can reach.
+
 ``--baseline TREE`` times another source tree of l2b_nav (e.g. a ``git worktree`` of an older
 commit) in the same run: today's tree and the baseline's each run :func:`measure` in a worker
 process of their own (the tree first on ``sys.path``, the editable install's finder removed), the
@@ -55,6 +60,33 @@ def measure(num_humans: int, steps: int, seed: int = SEED) -> dict:
     total = clock() - start
     return {"steps_per_s": steps / total, "step_only_per_s": steps / (total - t_reset),
             "reset_ms": 1e3 * t_reset / (episodes + 1), "episodes": episodes}
+
+
+def measure_floor(num_humans: int, steps: int, seed: int = SEED, episode_steps: int = 100) -> float:
+    """Steps/s of the crowd's RVO2 calls alone (module docstring), over ``steps`` steps of ``episode_steps`` each
+    from layouts of ``env.reset``; preferred velocities are each episode's first (nothing else is computed)."""
+    from collections import deque
+
+    import pyrvo
+
+    from l2b_nav.sim.env import CrowdNavEnv
+
+    env = CrowdNavEnv(num_humans=num_humans)
+    env.reset(seed=seed)
+    to_tuple, clock, done, spent = pyrvo.Vector2.to_tuple, time.perf_counter, 0, 0.0
+    while done < steps:
+        crowd = env.world.crowd
+        sim, ids, pref = crowd._sim, range(crowd.n), crowd.preferred_velocities().tolist()
+        k = min(episode_steps, steps - done)
+        start = clock()
+        for _ in range(k):
+            deque(map(sim.set_agent_pref_velocity, ids, pref), maxlen=0)
+            sim.do_step()
+            [*map(to_tuple, map(sim.get_agent_velocity, ids))]
+        spent += clock() - start
+        done += k
+        env.reset()
+    return steps / spent
 
 
 #: the start of a ``python -c`` program that imports l2b_nav from the source tree of argv[1] (editable finders
@@ -146,14 +178,16 @@ def run(repeats: int = 5, quick: bool = False, baseline: Path | None = None) -> 
     else:
         measure(5, 200)  # warm-up: imports, first RVO2 simulator
         rows = {n: medians([measure(n, steps) for _ in range(repeats)]) for n in NUM_HUMANS}
+    measure_floor(5, 200)  # warm-up
+    floor = {n: statistics.median(measure_floor(n, steps) for _ in range(repeats)) for n in NUM_HUMANS}
     print(f"crowd simulator, random 17-action robot, {steps} steps per run, median of {repeats} runs")
     if baseline is not None:
         print(f"today: {Path(__file__).resolve().parents[2]} (commit {tree_commit(Path(__file__).parent)})")
     print("(steps/s includes env.reset at episode ends; 'step only' leaves reset time out)")
-    print(f"{'N':>3} {'steps/s':>10} {'step only':>10} {'reset ms':>9} {'episodes':>9}")
+    print(f"{'N':>3} {'steps/s':>10} {'step only':>10} {'reset ms':>9} {'episodes':>9} {'RVO2 floor':>11}")
     for n, r in rows.items():
         print(f"{n:>3} {r['steps_per_s']:>10.0f} {r['step_only_per_s']:>10.0f} {r['reset_ms']:>9.2f} "
-              f"{r['episodes']:>9.0f}")
+              f"{r['episodes']:>9.0f} {floor[n]:>11.0f}")
     n20 = rows[20]["steps_per_s"]
     verdict = "meets" if n20 >= TARGET_N20 else "misses"
     print(f"N=20: {n20:.0f} steps/s {verdict} the target of {TARGET_N20:.0f} steps/s")
@@ -162,6 +196,7 @@ def run(repeats: int = 5, quick: bool = False, baseline: Path | None = None) -> 
         "step_only_per_s": {str(n): round(r["step_only_per_s"], 1) for n, r in rows.items()},
         "reset_ms": {str(n): round(r["reset_ms"], 3) for n, r in rows.items()},
         "episodes_per_run": {str(n): r["episodes"] for n, r in rows.items()},
+        "rvo_floor_per_s": {str(n): round(v, 1) for n, v in floor.items()},
         "resets_included": True,
         "repeats": repeats,
         "steps_per_run": steps,
@@ -175,6 +210,10 @@ def run(repeats: int = 5, quick: bool = False, baseline: Path | None = None) -> 
     }
     if baseline is not None:
         result["baseline"] = compare(rows, base_rows, baseline)
+        bound = {str(n): round(floor[n] / base_rows[n]["step_only_per_s"], 3) for n in rows}
+        result["baseline"]["ratio_floor_over_step_only"] = bound
+        print("the RVO2 floor / the baseline's step only (the most any pure-Python step could gain): "
+              + ", ".join(f"N={n} {v:.2f}x" for n, v in bound.items()))
     return result
 
 
