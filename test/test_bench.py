@@ -145,4 +145,4 @@ def test_bench_eval_times_a_baseline_tree_and_checks_it_gives_the_same_table():
     assert all(0.0 <= row["success"] <= 1.0 for row in out["table"].values())
     proc = subprocess.run([sys.executable, "-m", "l2b_nav", "bench", "train", "--baseline", str(tree)],
                           capture_output=True, text=True, timeout=120)
-    assert proc.returncode != 0 and "only bench sim and eval compare trees" in proc.stderr
+    assert proc.returncode != 0 and "only bench sim, eval and ros compare trees" in proc.stderr

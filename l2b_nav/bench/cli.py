@@ -38,7 +38,7 @@ def main(args: argparse.Namespace) -> int:
     if getattr(args, "baseline", None) is not None:
         if args.target not in BASELINE_TARGETS:
             raise ValueError(f"--baseline is invalid for bench {args.target}: only bench "
-                             f"{', '.join(BASELINE_TARGETS)} compare trees")
+                             f"{', '.join(BASELINE_TARGETS[:-1])} and {BASELINE_TARGETS[-1]} compare trees")
         extra["baseline"] = args.baseline
     result = importlib.import_module(TARGETS[args.target]).run(repeats=args.repeats, quick=args.quick, **extra)
     if args.json is not None:
