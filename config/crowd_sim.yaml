@@ -42,3 +42,7 @@ crowd_sim:
     time_horizon: 5.0
     time_horizon_obst: 5.0
     rvo_radius_margin: 0.01
+    kinematics: holonomic
+    omega_max: 2.0
+    accel_max: 0.0
+    angular_accel_max: 0.0

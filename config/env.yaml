@@ -27,3 +27,7 @@ max_neighbors: 10        # ORCA, CrowdNav
 time_horizon: 5.0        # s; ORCA, CrowdNav
 time_horizon_obst: 5.0   # s; ORCA, CrowdNav
 rvo_radius_margin: 0.01  # m; CrowdNav adds 0.01 to radii inside RVO2
+kinematics: holonomic    # holonomic = the paper's robot, velocity (vx, vy) set instantly; unicycle = differential drive (v, omega), exact arcs (issue 38; CrowdNav++ agent.py)
+omega_max: 2.0           # rad/s; unicycle turn-rate limit; issue 38's probe turned at 2 rad/s (holonomic: unused)
+accel_max: 0.0           # m/s^2; limit of the speed change per step, 0 = unlimited (the paper's robot; unicycle recipe: config/train_unicycle.yaml)
+angular_accel_max: 0.0   # rad/s^2; unicycle limit of the turn-rate change per step, 0 = unlimited (holonomic: unused)

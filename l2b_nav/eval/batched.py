@@ -46,9 +46,10 @@ def run_batch(planner, env_cfg: EnvConfig, cases: list[int], stream: str = "test
             return [done[k] for k in cases]
         worlds = [w for _, w, _ in active]
         decisions = planner.decide_all([w.robot_state() for w in worlds], [w.human_states() for w in worlds],
-                                       [w.time for w in worlds], [r for _, _, r in active])
+                                       [w.time for w in worlds], [r for _, _, r in active],
+                                       [w.robot_omega for w in worlds])
         for (k, world, _), d in zip(active, decisions):
-            world.step(d.vx, d.vy, d.beep)
+            world.step(*d.command(env_cfg.kinematics), d.beep)
             if world.done:
                 if crowd_cost:
                     world.metrics.crowd_delay = crowd_delay(world)

@@ -19,6 +19,9 @@ POLICY_CHOICES = ("l2b_sarl", "sarl", "orca")
 #: --env-set keys that change only the world (how pedestrians answer a beep), never what a trained planner
 #: assumes: its predictor and response tracker keep the reaction model of the model's metadata
 WORLD_ONLY = ("reaction", "compliance", "escape_speed")
+#: --env-set keys of the robot's kinematics (``sim.kinematics``): for a holonomic model with kinematics=unicycle they
+#: go to the world only, and the model drives the unicycle through ``learn.tracker`` (issue 38's baseline)
+KINEMATIC_KEYS = ("kinematics", "omega_max", "accel_max", "angular_accel_max")
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -72,11 +75,23 @@ def _load_trained(policy, beta, model, env_set=None, stall_window=DEPLOYED_WINDO
     env_set = dict(env_set or {})
     # how pedestrians answer a beep is the world's business: the planner keeps what it was trained to assume
     world_set = {k: env_set.pop(k) for k in WORLD_ONLY if k in env_set}
+    kinematics = env_set.get("kinematics", planner.env_cfg.kinematics)
+    tracked = kinematics != planner.env_cfg.kinematics
+    if tracked and planner.env_cfg.unicycle:
+        raise ValueError(f"--env-set kinematics={kinematics} is invalid for a unicycle model: it drives a "
+                         "differential-drive robot only (evaluate a holonomic model there)")
+    if tracked:  # the holonomic model on a differential drive: the robot's kinematics are the world's
+        world_set.update({k: env_set.pop(k) for k in KINEMATIC_KEYS if k in env_set})
     if env_set:
         planner.env_cfg = planner.env_cfg.replace(**env_set)
     if env_set or world_set:
         planner.meta = {**planner.meta, "env_set": {**env_set, **world_set}}
     planner.world_set = world_set  # runner.episode_env builds the evaluation world with these
+    if tracked:
+        from ..learn.tracker import TrackedPlanner
+
+        planner = TrackedPlanner(planner, planner.env_cfg.replace(**world_set))
+        planner.meta = {**planner.meta, "tracker": "learn.tracker: a holonomic model on a differential drive"}
     return planner
 
 
@@ -220,6 +235,7 @@ def main(args: argparse.Namespace) -> int:
                    "compliance_prior": getattr(planner, "compliance_prior", None),
                    "response_pooling": getattr(planner, "response_pooling", None),
                    **decision_guards_of(planner),
+                   "tracker": (planner.meta or {}).get("tracker"),
                    "env_set": args.env_set, "stream": args.stream, "first_case": args.first_case,
                    "wall_time_s": round(time.time() - t0, 1)})
     print(format_table(result, f"{args.policy} (beta={beta}) on {args.stream} cases {args.first_case}.."

@@ -22,9 +22,11 @@ def run_case(planner, env_cfg: EnvConfig, case_index: int, stream: str = "test",
                   measure_crowd=True)
     if hasattr(planner, "reset"):
         planner.reset()  # a new episode: no pedestrian has been seen to respond to a beep
+    turn = env_cfg.unicycle  # a unicycle's planner reads its current turn rate (angular_accel_max)
     while not world.done:
-        d = planner.decide(world.robot_state(), world.human_states(), world.time)
-        world.step(d.vx, d.vy, d.beep)
+        extra = {"omega": world.robot_omega} if turn else {}
+        d = planner.decide(world.robot_state(), world.human_states(), world.time, **extra)
+        world.step(*d.command(env_cfg.kinematics), d.beep)
     if crowd_cost:
         world.metrics.crowd_delay = crowd_delay(world)
     return world

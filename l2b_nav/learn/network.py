@@ -25,17 +25,19 @@ class ValueNetwork(nn.Module):
     """
 
     def __init__(self, mlp1=(150, 100), mlp2=(100, 50), attention=(100, 100), mlp3=(150, 100, 100),
-                 human_dim: int = HUMAN_DIM):
+                 human_dim: int = HUMAN_DIM, self_dim: int = SELF_DIM):
         super().__init__()
         self.sizes = {"mlp1": list(mlp1), "mlp2": list(mlp2), "attention": list(attention), "mlp3": list(mlp3)}
         if human_dim != HUMAN_DIM:  # response features (learn.features); older files have no such key
             self.sizes["human_dim"] = int(human_dim)
-        self.human_dim = int(human_dim)
-        d_in = SELF_DIM + human_dim
+        if self_dim != SELF_DIM:  # heading features (unicycle models, learn.features); holonomic files have none
+            self.sizes["self_dim"] = int(self_dim)
+        self.human_dim, self.self_dim = int(human_dim), int(self_dim)
+        d_in = self_dim + human_dim
         self.mlp1 = mlp([d_in, *mlp1], last_relu=True)
         self.mlp2 = mlp([mlp1[-1], *mlp2])
         self.attention = mlp([2 * mlp1[-1], *attention, 1])
-        self.mlp3 = mlp([SELF_DIM + mlp2[-1], *mlp3, 1])
+        self.mlp3 = mlp([self_dim + mlp2[-1], *mlp3, 1])
         # the Linear layers of each MLP, for the functional forward pass (the same module objects)
         self._linears = tuple(tuple(m for m in seq if isinstance(m, nn.Linear))
                               for seq in (self.mlp1, self.mlp2, self.attention, self.mlp3))

@@ -20,7 +20,7 @@ from .. import PACKAGE_DIR
 from ..sim.actions import action_table
 from ..sim.config import EnvConfig
 from ..sim.reward import return_bound
-from .features import FEATURE_LAYOUT, FEATURE_LAYOUT_RESPONSE, HUMAN_DIM, LAYOUTS, closest_only, rotate, to_tensors
+from .features import HEADING_FIELDS, HUMAN_DIM, LAYOUTS, SELF_DIM, closest_only, feature_layout, rotate, to_tensors
 from .network import ValueNetwork
 from .predictor import crowd_velocities, predict, step_humans
 from .progress import (
@@ -45,10 +45,28 @@ class ModelError(RuntimeError):
 
 @dataclass
 class Decision:
+    """One decision: (vx, vy) the robot's map-frame velocity over the step (a unicycle's chord velocity), the beep,
+    the action index (-1: none), and (v, omega) the command a unicycle executes (``World.step(v, omega, beep)``);
+    for a holonomic robot v = |(vx, vy)| and omega = 0 (it sends (vx, vy))."""
     vx: float
     vy: float
     beep: bool
     action: int
+    v: float | None = None
+    omega: float = 0.0
+
+    def __post_init__(self) -> None:
+        if self.v is None:
+            self.v = math.hypot(self.vx, self.vy)
+
+    def command(self, kinematics: str) -> tuple[float, float]:
+        """(u0, u1) of ``World.step`` for a robot of this kinematics: (vx, vy) or (v, omega)."""
+        return (self.v, self.omega) if kinematics == "unicycle" else (self.vx, self.vy)
+
+
+def self_dim(cfg: EnvConfig) -> int:
+    """The value network's self-feature count for this robot: unicycle models see the heading (learn.features)."""
+    return SELF_DIM + len(HEADING_FIELDS) if cfg.unicycle else SELF_DIM
 
 
 def pad_humans(humans_list: list[np.ndarray], n_max: int | None = None) -> tuple[np.ndarray, np.ndarray]:
@@ -89,7 +107,7 @@ def epsilon_greedy(scores: np.ndarray, epsilon: float = 0.0, rng: np.random.Gene
 def value_ceiling(d_goal, radius, t_next, cfg: EnvConfig, discount: float) -> np.ndarray:
     """Upper bound of V(s'): the return Eq. 5-7 still allow from s' at time t' (``sim.reward.return_bound``);
     t' past the time limit counts as t_lim. Used by the lookahead."""
-    return return_bound(d_goal, np.minimum(t_next, cfg.time_limit), cfg, discount, radius=radius)
+    return return_bound(d_goal, np.minimum(t_next, cfg.t_lim), cfg, discount, radius=radius)
 
 
 def bounded_value(v: np.ndarray, robot_next: np.ndarray, t_next: np.ndarray, cfg: EnvConfig,
@@ -176,7 +194,7 @@ class Planner:
     def env_cfg(self, cfg: EnvConfig) -> None:
         """The action table (v_pref) and the discount gamma^(dt v_pref) follow every new config."""
         self._env_cfg = cfg
-        self.actions = action_table(cfg.beep, cfg.v_pref)
+        self.actions = action_table(cfg.beep, cfg.v_pref, cfg.kinematics, cfg.omega_max)
         self.discount = self.gamma ** (cfg.time_step * cfg.v_pref)
         self._tracker.cfg = cfg
 
@@ -270,12 +288,17 @@ class Planner:
         _check_policy(policy)
         torch.manual_seed(seed)
         cfg = (env_cfg or EnvConfig()).replace(beep=policy == "l2b_sarl")
-        return cls(ValueNetwork(), cfg, meta={"policy": policy, "untrained": True})
+        return cls(ValueNetwork(self_dim=self_dim(cfg)), cfg, meta={"policy": policy, "untrained": True})
 
     @property
     def response_feature(self) -> bool:
         """The value network sees the response estimate of every pedestrian (learn.features)."""
         return getattr(self.net, "human_dim", HUMAN_DIM) > HUMAN_DIM
+
+    @property
+    def heading_feature(self) -> bool:
+        """The value network sees the robot's heading (unicycle models, learn.features)."""
+        return getattr(self.net, "self_dim", SELF_DIM) > SELF_DIM
 
     def default_response(self, mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Response features of pedestrians nobody has beeped yet: (prior, not observed)."""
@@ -292,7 +315,7 @@ class Planner:
             response = self.default_response(mask) if response is None else response
         else:
             response = None
-        self_f, human_f = rotate(robot, humans, response)
+        self_f, human_f = rotate(robot, humans, response, self.heading_feature)
         if self.closest_only:
             mask = closest_only(human_f, mask)
         s, h, m = to_tensors(self_f, human_f, mask)
@@ -307,19 +330,21 @@ class Planner:
                 return self.net(s, h, m).float()
 
     def scores(self, robot: np.ndarray, humans: np.ndarray, mask: np.ndarray, t: np.ndarray,
-               gain: np.ndarray | None = None, verified: np.ndarray | None = None) -> np.ndarray:
-        """Lookahead value of every action, (B, A); ``gain``/``verified`` (B, N) from response trackers.
+               gain: np.ndarray | None = None, verified: np.ndarray | None = None,
+               omega: np.ndarray | None = None) -> np.ndarray:
+        """Lookahead value of every action, (B, A); ``gain``/``verified`` (B, N) from response trackers;
+        ``omega`` (B,) a unicycle's current turn rates (read with angular_accel_max only; default 0).
 
         A deployed robot is never stopped at the time limit: past its last step (t_lim - dt) it
         plans as at that step, so the goal reward and the value bound stop falling (a no-op in
         the simulator, whose episodes end at t_lim)."""
-        return self._lookahead(robot, humans, mask, t, gain, verified)[0]
+        return self._lookahead(robot, humans, mask, t, gain, verified, omega=omega)[0]
 
-    def _lookahead(self, robot, humans, mask, t, gain=None, verified=None, segmented: bool = False):
+    def _lookahead(self, robot, humans, mask, t, gain=None, verified=None, segmented: bool = False, omega=None):
         """(:meth:`scores`, the predictor's :class:`~.predictor.Lookahead`); ``segmented``: every robot's scores
         bit for bit those of its own B = 1 call (:meth:`decide_all`)."""
-        t = np.minimum(np.asarray(t, dtype=float), self.env_cfg.time_limit - self.env_cfg.time_step)
-        look = predict(self.env_cfg, self.actions, robot, humans, mask, t, gain, verified)
+        t = np.minimum(np.asarray(t, dtype=float), self.env_cfg.t_lim - self.env_cfg.time_step)
+        look = predict(self.env_cfg, self.actions, robot, humans, mask, t, gain, verified, omega)
         b, a = look.reward.shape
         n = humans.shape[1]
         response = None
@@ -397,23 +422,26 @@ class Planner:
         return _Outcomes(bi, beeping[ai], p, tuple(rows))
 
     def act_batch(self, robot, humans, mask, t, epsilon: float = 0.0, rng: np.random.Generator | None = None,
-                  gain: np.ndarray | None = None, verified: np.ndarray | None = None):
+                  gain: np.ndarray | None = None, verified: np.ndarray | None = None, omega: np.ndarray | None = None):
         """Greedy (or epsilon-greedy, training only) action index per environment."""
-        return epsilon_greedy(self.scores(robot, humans, mask, t, gain, verified), epsilon, rng)
+        return epsilon_greedy(self.scores(robot, humans, mask, t, gain, verified, omega), epsilon, rng)
 
     def decide(self, robot_state: np.ndarray, humans: np.ndarray, t: float = 0.0, ids=None, observe: bool = True,
-               record: bool = True) -> Decision:
+               record: bool = True, omega: float = 0.0) -> Decision:
         """One decision for one robot: robot_state (10,), humans (N, 5) with N >= 0; ``ids`` (N,)
         pedestrian ids for response tracking (default: row indices). Call :meth:`reset` at the start
         of every episode. ``observe=False``: ``humans`` is no new observation (a controller deciding
         faster than its detector), so it scores no response; ``record=False``: the caller sends another
         beep than the one decided and reports it with :meth:`record`. With both False the planner's
-        state is left as it was (the policy node's ``prewarm`` relies on it)."""
+        state is left as it was (the policy node's ``prewarm`` relies on it). ``omega``: a unicycle's current turn
+        rate [rad/s] (``World.robot_omega``, odometry's angular.z), read with angular_accel_max > 0 only."""
         obs = self._observe(robot_state, humans, t, ids, observe, self._tracker, self._guard)
-        scores, look = self._lookahead(obs.robot, obs.h, obs.m, np.array([t]), obs.gain, obs.verified)
+        scores, look = self._lookahead(obs.robot, obs.h, obs.m, np.array([t]), obs.gain, obs.verified,
+                                       omega=np.array([float(omega)]))
         return self._decision(obs, scores[0], look, 0, self._tracker, self._guard, record)
 
-    def decide_all(self, robot_states: list, humans: list, t: list, robots: list[tuple]) -> list[Decision]:
+    def decide_all(self, robot_states: list, humans: list, t: list, robots: list[tuple],
+                   omega: list | None = None) -> list[Decision]:
         """:meth:`decide` for several robots at once, each with its own (tracker, guard) of ``robots`` (from
         :meth:`new_robot`), all with the same number of pedestrians: every robot's decision is the one
         :meth:`decide` takes with that tracker and guard (the same bits), and all lookaheads share one forward
@@ -423,7 +451,7 @@ class Planner:
         verified = None if gain is None else np.concatenate([o.verified for o in obs])
         scores, look = self._lookahead(np.concatenate([o.robot for o in obs]), np.concatenate([o.h for o in obs]),
                                        np.concatenate([o.m for o in obs]), np.array(t, dtype=float), gain, verified,
-                                       segmented=True)
+                                       segmented=True, omega=None if omega is None else np.asarray(omega, float))
         return [self._decision(o, scores[i], look, i, *robot, True) for i, (o, robot) in enumerate(zip(obs, robots))]
 
     def new_robot(self) -> tuple[ResponseTracker, ProgressGuard]:
@@ -457,10 +485,14 @@ class Planner:
         """A decision's second half for robot ``i`` of ``look``: its action from its ``scores`` (A,)
         (:meth:`_choose`), whom its beep reached noted by ``tracker`` (``record``)."""
         k = self._choose(obs.robot[0], obs.humans, scores, look.robot[i], look.collided[i], guard)
-        vx, vy, beep = self.actions[k]
+        beep = bool(self.actions[k, 2] > 0.5)
+        vx, vy = (float(x) for x in look.velocity[i, k])
         if obs.gain is not None and record:
-            tracker.record(obs.robot[0], obs.humans, obs.ids, float(vx), float(vy), bool(beep > 0.5))
-        return Decision(float(vx), float(vy), bool(beep > 0.5), k)
+            tracker.record(obs.robot[0], obs.humans, obs.ids, vx, vy, beep)
+        if self.env_cfg.unicycle:
+            v, w = (float(x) for x in look.command[i, k])
+            return Decision(vx, vy, beep, k, v, w)
+        return Decision(vx, vy, beep, k)
 
     def _choose(self, robot, humans, scores, next_robot, collided, guard: ProgressGuard) -> int:
         """The greedy action, or with the freezing-robot guard engaged in a quiet scene the best-scored one that
@@ -495,7 +527,7 @@ class Planner:
 
     def file_signature(self) -> dict:
         return {"format_version": FORMAT_VERSION, "policy": self.policy, "num_actions": len(self.actions),
-                "feature_layout": FEATURE_LAYOUT_RESPONSE if self.response_feature else FEATURE_LAYOUT,
+                "feature_layout": feature_layout(self.response_feature, self.heading_feature),
                 "network": self.net.sizes, "env": self.env_cfg.to_dict(),
                 "gamma": self.gamma, "closest_only": self.closest_only,
                 "value_bound": self.value_bound, "response_tracking": self.response_tracking,
@@ -515,20 +547,31 @@ def _check_policy(policy: str) -> None:
         raise ValueError(f"policy={policy!r} is invalid: expected one of {list(POLICIES)}")
 
 
-def bundled_model_path(policy: str, beta: float | None = None) -> Path:
-    """Bundled weights by name: sarl.pt, l2b_sarl_beta<beta>.pt."""
+def bundled_model_path(policy: str, beta: float | None = None, kinematics: str = "holonomic") -> Path:
+    """Bundled weights by name: sarl.pt, l2b_sarl_beta<beta>.pt; unicycle: sarl_unicycle.pt,
+    l2b_sarl_beta<beta>_unicycle.pt."""
     _check_policy(policy)
+    _check_kinematics(kinematics)
+    tail = "_unicycle" if kinematics == "unicycle" else ""
     if policy == "sarl":
-        return MODELS_DIR / "sarl.pt"
+        return MODELS_DIR / f"sarl{tail}.pt"
     beta = 0.2 if beta is None else float(beta)
-    return MODELS_DIR / f"l2b_sarl_beta{beta:g}.pt"
+    return MODELS_DIR / f"l2b_sarl_beta{beta:g}{tail}.pt"
 
 
-def train_command(policy: str, beta: float | None, path: Path | None = None) -> str:
+def _check_kinematics(kinematics: str) -> None:
+    from ..sim.config import KINEMATICS
+    if kinematics not in KINEMATICS:
+        raise ValueError(f"kinematics={kinematics!r} is invalid: expected one of {list(KINEMATICS)}")
+
+
+def train_command(policy: str, beta: float | None, path: Path | None = None, kinematics: str = "holonomic") -> str:
     """The command that makes a model; for a bundled name, also where to copy the result."""
     beta_arg = f" --beta {beta:g}" if policy == "l2b_sarl" and beta is not None else ""
-    run = f"runs/{policy}" + (f"_beta{beta:g}" if beta_arg else "")
-    cmd = f"python -m l2b_nav train --policy {policy}{beta_arg} --out {run}"
+    tail = "_unicycle" if kinematics == "unicycle" else ""
+    run = f"runs/{policy}" + (f"_beta{beta:g}" if beta_arg else "") + tail
+    config = " --config config/train_unicycle.yaml" if tail else ""
+    cmd = f"python -m l2b_nav train{config} --policy {policy}{beta_arg} --out {run}"
     if path is not None:
         cmd += f", then copy {run}/model.pt and model.json to {path} and {path.with_suffix('.json')}"
     return cmd
@@ -536,7 +579,7 @@ def train_command(policy: str, beta: float | None, path: Path | None = None) -> 
 
 def load_planner(policy: str | None = "l2b_sarl", beta: float | None = 0.2, model_path: str | Path | None = None,
                  num_threads: int | None = None, bf16: bool = False, stall_window: float = DEPLOYED_WINDOW,
-                 goal_tiebreak: float = DEPLOYED_TIEBREAK) -> Planner:
+                 goal_tiebreak: float = DEPLOYED_TIEBREAK, kinematics: str = "holonomic") -> Planner:
     """Load a bundled model by (policy, beta) or a file; checks it matches this code. The planner is the robot
     the policy node deploys: ``stall_window``, the freezing-robot guard of :meth:`Planner.decide`, and
     ``goal_tiebreak``, its goal tie-break (``learn.progress``), default to the node's values; 0 turns each off."""
@@ -547,12 +590,12 @@ def load_planner(policy: str | None = "l2b_sarl", beta: float | None = 0.2, mode
             raise ValueError(f"num_threads={num_threads} is invalid: expected an integer >= 1")
         torch.set_num_threads(int(num_threads))
     if model_path is None:
-        path = bundled_model_path(policy or "l2b_sarl", beta)
+        path = bundled_model_path(policy or "l2b_sarl", beta, kinematics)
     else:
         path = Path(model_path)
         if path.is_dir():
             path = path / "model.pt"
-    how = train_command(policy or "l2b_sarl", beta, path if model_path is None else None)
+    how = train_command(policy or "l2b_sarl", beta, path if model_path is None else None, kinematics)
     if not path.is_file():
         raise ModelError(f"model file {path} does not exist; make it with: {how}")
     try:
@@ -566,15 +609,20 @@ def load_planner(policy: str | None = "l2b_sarl", beta: float | None = 0.2, mode
         problems.append(f"format_version {meta.get('format_version')} != {FORMAT_VERSION}")
     if meta.get("feature_layout") not in LAYOUTS:
         problems.append("feature layout differs from this code")
-    elif LAYOUTS[meta["feature_layout"]] != meta.get("network", {}).get("human_dim", HUMAN_DIM):
+    elif LAYOUTS[meta["feature_layout"]] != (meta.get("network", {}).get("self_dim", SELF_DIM),
+                                             meta.get("network", {}).get("human_dim", HUMAN_DIM)):
         problems.append("feature layout and network input size disagree")
     if policy is not None and meta.get("policy") != policy:
         problems.append(f"policy {meta.get('policy')!r} != requested {policy!r}")
     if meta.get("predict_beep", True) is not True:
         problems.append("trained with predict_beep=false, an ablation this code no longer has")
     env_cfg = EnvConfig.from_dict(meta.get("env", {}))
-    if meta.get("num_actions") != len(action_table(env_cfg.beep)):
-        problems.append(f"action set size {meta.get('num_actions')} does not match beep={env_cfg.beep}")
+    if meta.get("num_actions") != len(action_table(env_cfg.beep, kinematics=env_cfg.kinematics)):
+        problems.append(f"action set size {meta.get('num_actions')} does not match beep={env_cfg.beep}, "
+                        f"kinematics={env_cfg.kinematics}")
+    if env_cfg.unicycle != (meta.get("network", {}).get("self_dim", SELF_DIM) > SELF_DIM):
+        problems.append(f"kinematics={env_cfg.kinematics} but the network {'lacks' if env_cfg.unicycle else 'has'} "
+                        "the heading features")
     if problems:
         raise ModelError(f"model file {path} does not match this code: {'; '.join(problems)}; "
                          f"re-train with: {how}")

@@ -13,6 +13,7 @@ import numpy as np
 from ..sim import beep as beep_model
 from ..sim.config import EnvConfig
 from ..sim.geometry import closest_distance
+from ..sim.kinematics import arc, heading_speed, limit_holonomic_accel, limit_unicycle
 from ..sim.reward import reward
 
 
@@ -24,12 +25,40 @@ class Lookahead:
     terminal: np.ndarray  # (B, A) predicted collision or arrival
     collided: np.ndarray  # (B, A) predicted collision (the world scores a collision before an arrival)
     reach: tuple | None = None  # the beep's geometry (:func:`beep_reach`) when the reaction was predicted
+    command: np.ndarray | None = None  # (B, A, 2) the command each action executes after the limits
+    velocity: np.ndarray | None = None  # (B, A, 2) the robot's chord velocity over the step (map frame)
+
+
+def robot_motion(cfg: EnvConfig, actions: np.ndarray, robot: np.ndarray, omega: np.ndarray | None = None):
+    """(command (B, A, 2), chord velocity (B, A, 2), next position (B, A, 2), next heading (B, A)) of every action
+    for robots (B, 10), with ``World.motion``'s rule (``sim.kinematics``); ``omega`` (B,): the current turn rates
+    (unicycle with angular_accel_max only; default 0). Holonomic without accel_max: the table itself."""
+    b, a = robot.shape[0], actions.shape[0]
+    dt = cfg.time_step
+    pos = robot[:, None, 0:2]
+    theta = robot[:, None, 8]
+    if not cfg.unicycle:
+        if cfg.accel_max > 0.0:
+            vx, vy = limit_holonomic_accel(cfg, actions[None, :, 0], actions[None, :, 1], robot[:, None, 2],
+                                           robot[:, None, 3])
+            v_a = np.stack([vx, vy], axis=-1)
+        else:
+            v_a = np.broadcast_to(actions[None, :, :2], (b, a, 2))
+        return v_a, v_a, pos + v_a * dt, np.broadcast_to(theta, (b, a))
+    w_prev = np.zeros((b, 1)) if omega is None else np.asarray(omega, dtype=float).reshape(b, 1)
+    v, w = limit_unicycle(cfg, actions[None, :, 0], actions[None, :, 1], heading_speed(robot)[:, None], w_prev)
+    v, w = np.broadcast_to(v, (b, a)), np.broadcast_to(w, (b, a))
+    x2, y2, th2 = arc(robot[:, None, 0], robot[:, None, 1], theta, v, w, dt)
+    new_pos = np.stack([x2, y2], axis=-1)
+    return np.stack([v, w], axis=-1), (new_pos - pos) / dt, new_pos, th2
 
 
 def predict(cfg: EnvConfig, actions: np.ndarray, robot: np.ndarray, humans: np.ndarray, mask: np.ndarray,
             t: np.ndarray, gain: np.ndarray | None = None,
-            verified: np.ndarray | None = None) -> Lookahead:
-    """robot (B, 10), humans (B, N, 5), mask (B, N), t (B,) seconds; actions (A, 3) = (vx, vy, beep).
+            verified: np.ndarray | None = None, omega: np.ndarray | None = None) -> Lookahead:
+    """robot (B, 10), humans (B, N, 5), mask (B, N), t (B,) seconds; actions (A, 3) = (u0, u1, beep) of
+    ``sim.actions`` (holonomic (vx, vy), unicycle (v, omega)); the robot moves as the world moves it
+    (:func:`robot_motion`; ``omega`` (B,) the current turn rates, for angular_accel_max).
 
     Pedestrians keep their velocity; a beep adds the reaction of ``cfg.reaction`` to those it
     reaches (``sim.beep.react``). Where the simulator's reaction acts on ORCA's output or its
@@ -42,11 +71,11 @@ def predict(cfg: EnvConfig, actions: np.ndarray, robot: np.ndarray, humans: np.n
     b, a = robot.shape[0], actions.shape[0]
     dt = cfg.time_step
     pos, goal = robot[:, None, 0:2], robot[:, None, 5:7]  # (B, 1, 2)
-    v_a = np.broadcast_to(actions[None, :, :2], (b, a, 2))
+    command, v_a, new_pos, theta = robot_motion(cfg, actions, robot, omega)
     beeps = np.broadcast_to(actions[None, :, 2] > 0.5, (b, a))
     h_pos = np.broadcast_to(humans[:, None, :, 0:2], (b, a) + humans.shape[1:2] + (2,))
     h_vel_still = np.broadcast_to(humans[:, None, :, 2:4], h_pos.shape)
-    reach = beep_reach(cfg, actions, robot, humans)
+    reach = beep_reach(cfg, actions, robot, humans, v_a)
     h_vel = crowd_velocities(cfg, actions, robot, humans, gain, reach) if reach is not None else h_vel_still
     radii = humans[:, None, :, 4]
     surface = _surface(pos, v_a, h_pos, h_vel, radii, robot[:, None, None, 4], mask, dt)  # (B, A, N)
@@ -58,14 +87,16 @@ def predict(cfg: EnvConfig, actions: np.ndarray, robot: np.ndarray, humans: np.n
                                    robot[:, None, None, 4], mask, dt)
         surface[:, beeping] = np.where(verified[:, None, :], loud, np.minimum(loud, still))
     d_t = surface.min(axis=-1) if surface.shape[-1] else np.full(surface.shape[:2], np.inf)
-    new_pos = pos + v_a * dt
     reached = np.sqrt(((new_pos - goal) ** 2).sum(-1)) < robot[:, None, 4]
     r_e, r_s = reward(d_t, reached, beeps, t[:, None] + dt, cfg)
     next_robot = np.empty((b, a, 10))
     next_robot[..., 0:2], next_robot[..., 2:4], next_robot[..., 4:] = new_pos, v_a, robot[:, None, 4:]
+    if cfg.unicycle:  # the heading turns; the velocity is v (cos theta', sin theta'), as the world's
+        next_robot[..., 8] = theta
+        next_robot[..., 2], next_robot[..., 3] = command[..., 0] * np.cos(theta), command[..., 0] * np.sin(theta)
     collided = d_t < 0
     return Lookahead(next_robot, step_humans(humans[:, None], h_vel, dt), r_e + r_s, reached | collided, collided,
-                     reach)
+                     reach, command, v_a)
 
 
 def crowd_velocities(cfg: EnvConfig, actions: np.ndarray, robot: np.ndarray, humans: np.ndarray,
@@ -83,15 +114,19 @@ def crowd_velocities(cfg: EnvConfig, actions: np.ndarray, robot: np.ndarray, hum
     return beep_model.respond(humans[:, None, :, 2:4], *reach, cfg.beep_range, cfg.reaction, cfg.escape_speed, scale)
 
 
-def beep_reach(cfg: EnvConfig, actions: np.ndarray, robot: np.ndarray, humans: np.ndarray) -> tuple | None:
+def beep_reach(cfg: EnvConfig, actions: np.ndarray, robot: np.ndarray, humans: np.ndarray,
+               v_a: np.ndarray | None = None) -> tuple | None:
     """(mask (B, A, N), d (B, 1, N), unit (B, 1, N, 2)) of ``sim.beep.reached`` for each action, or None when no
     action beeps. A beep sounds from the robot's current position whatever the action, so distances and escape
-    directions are computed once per robot; only the front half-disc differs per action."""
+    directions are computed once per robot; only the front half-disc differs per action: it faces the step's
+    chord velocity ``v_a`` (B, A, 2) (default: :func:`robot_motion`'s), as in the world."""
     beeps = np.broadcast_to(actions[None, :, 2] > 0.5, (robot.shape[0], actions.shape[0]))
     if not beeps.any():
         return None
     pos, goal = robot[:, None, 0:2], robot[:, None, 5:7]  # (B, 1, 2)
-    front = beep_model.front_direction(actions[None, :, :2], goal - pos)  # (B, A, 2)
+    if v_a is None:
+        v_a = robot_motion(cfg, actions, robot)[1]
+    front = beep_model.front_direction(v_a, goal - pos)  # (B, A, 2)
     return beep_model.reached(humans[:, None, :, 0:2], pos, front, beeps, cfg.beep_range, cfg.beep_zone)
 
 

@@ -10,9 +10,9 @@ from .features import HUMAN_DIM, SELF_DIM
 class ReplayMemory:
     """Ring buffer of (s, r, s', terminal) with s = (self features, human features, mask)."""
 
-    def __init__(self, capacity: int, n_max: int, human_dim: int = HUMAN_DIM):
+    def __init__(self, capacity: int, n_max: int, human_dim: int = HUMAN_DIM, self_dim: int = SELF_DIM):
         self.capacity, self.n_max = capacity, n_max
-        self.s_self = torch.zeros(capacity, SELF_DIM)
+        self.s_self = torch.zeros(capacity, self_dim)
         self.s_human = torch.zeros(capacity, n_max, human_dim)
         self.s_mask = torch.zeros(capacity, n_max, dtype=torch.bool)
         self.n_self = torch.zeros_like(self.s_self)

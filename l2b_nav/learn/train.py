@@ -30,9 +30,11 @@ from ..sim.world import World
 from .features import HUMAN_DIM, RESPONSE_FIELDS, rotate, to_tensors
 from .network import ValueNetwork
 from .orca_policy import OrcaPolicy
-from .planner import POLICIES, Planner, pad_humans
+from .planner import POLICIES, Planner, pad_humans, self_dim
+from .profile import profile_of
 from .replay import ReplayMemory
 from .response import check_pooling
+from .tracker import track
 from .vec import VecWorlds, run_batched
 
 DEFAULT_CONFIG = PACKAGE_DIR.parent / "config" / "train.yaml"
@@ -204,7 +206,9 @@ def collect_demonstrations(cfg: TrainConfig, env_cfg: EnvConfig, discount: float
         while not world.done:
             states.append((world.robot_state(), world.human_states()))
             d = orca.decide(world.robot_state(), world.human_states(), world.time)
-            rewards.append(world.step(d.vx, d.vy, False).reward)
+            # a unicycle follows ORCA's velocity through the tracker of learn.tracker
+            u = track(wcfg, d.vx, d.vy, world.robot_theta) if wcfg.unicycle else (d.vx, d.vy)
+            rewards.append(world.step(*u, False).reward)
         outcomes.append(world.metrics.outcome)
         if world.metrics.outcome in ("success", "collision"):
             for (r, h), v in zip(states, discounted_values(rewards, discount)):
@@ -214,12 +218,13 @@ def collect_demonstrations(cfg: TrainConfig, env_cfg: EnvConfig, discount: float
     return robots, humans_list, np.array(values), outcomes
 
 
-def demonstration_states(robots, humans_list, n_max: int, prior: float | None = None):
+def demonstration_states(robots, humans_list, n_max: int, prior: float | None = None, heading: bool = False):
     """Rotated joint states (self, human, mask) of demonstration steps, padded to ``n_max`` humans;
-    ``prior``: with response features, every pedestrian at (prior, not observed) (ORCA never beeps)."""
+    ``prior``: with response features, every pedestrian at (prior, not observed) (ORCA never beeps);
+    ``heading``: with the heading features (unicycle)."""
     humans, mask = pad_humans(humans_list, n_max)
     response = None if prior is None else (np.full(mask.shape, prior), np.zeros(mask.shape, dtype=bool))
-    return (*rotate(np.stack(robots), humans, response), mask)
+    return (*rotate(np.stack(robots), humans, response, heading), mask)
 
 
 def adam(net: ValueNetwork, lr: float, state: dict | None = None) -> torch.optim.Adam:
@@ -323,7 +328,9 @@ def train(cfg: TrainConfig, out: Path, resume: bool = False, progress: bool = Tr
     (out / "config.json").write_text(json.dumps(dataclasses.asdict(cfg), indent=2) + "\n")
     # the value network sees the robot's response estimates only where it tracks them (L2B-SARL)
     response_feature = cfg.response_tracking and env_cfg.beep
-    net = ValueNetwork(human_dim=HUMAN_DIM + len(RESPONSE_FIELDS) if response_feature else HUMAN_DIM)
+    net = ValueNetwork(human_dim=HUMAN_DIM + len(RESPONSE_FIELDS) if response_feature else HUMAN_DIM,
+                       self_dim=self_dim(env_cfg))
+    heading = env_cfg.unicycle  # unicycle models see their heading (learn.features)
     # one planner configuration for acting and validation
     planner_for = functools.partial(Planner, env_cfg=env_cfg, gamma=cfg.gamma, bf16=cfg.bf16_acting,
                                     closest_only=cfg.closest_only, value_bound=cfg.value_bound,
@@ -344,14 +351,15 @@ def train(cfg: TrainConfig, out: Path, resume: bool = False, progress: bool = Tr
     target = copy.deepcopy(net).eval()
 
     # 1) imitation learning from an ORCA robot --------------------------------------------------
-    memory = ReplayMemory(cfg.replay_capacity, n_max, net.human_dim)
+    memory = ReplayMemory(cfg.replay_capacity, n_max, net.human_dim, net.self_dim)
     if state["il"] is None:
         t0 = time.time()
         robots, humans_list, values, outcomes = collect_demonstrations(cfg, env_cfg, planner.discount)
         t1 = time.time()
         losses = []
         if len(values):
-            demos = demonstration_states(robots, humans_list, n_max, cfg.compliance_prior if response_feature else None)
+            demos = demonstration_states(robots, humans_list, n_max, cfg.compliance_prior if response_feature else None,
+                                         heading)
             losses = fit_values(net, demos, values, cfg.il_epochs, cfg.il_lr, cfg.il_batch, gen)
             if cfg.il_in_replay:  # CrowdNav: RL starts from the imitation memory; y = the return
                 memory.push(demos, values, demos, np.ones(len(values), dtype=bool))
@@ -398,15 +406,16 @@ def train(cfg: TrainConfig, out: Path, resume: bool = False, progress: bool = Tr
     def response(rows):  # the value network's response features of worlds ``rows`` (None without them)
         return vec.gains(rows) if response_feature else None
 
-    s = (*rotate(obs[0], obs[1], response(idx)), obs[2])
+    s = (*rotate(obs[0], obs[1], response(idx), heading), obs[2])
     while state["episode"] < cfg.rl_episodes:
         t0 = time.perf_counter()
         robot, humans, mask, t = obs
         gain, verified = vec.gains(idx)  # response estimates (None without response_tracking)
-        a = planner.act_batch(robot, humans, mask, t, epsilon_at(cfg, state["episode"]), rng, gain, verified)
+        a = planner.act_batch(robot, humans, mask, t, epsilon_at(cfg, state["episode"]), rng, gain, verified,
+                              vec.omegas(idx) if heading else None)
         results, finished = vec.step(idx, planner.actions[a])
         obs = vec.observe(idx)
-        s2 = (*rotate(obs[0], obs[1], response(idx)), obs[2])
+        s2 = (*rotate(obs[0], obs[1], response(idx), heading), obs[2])
         rewards = np.array([r.reward for r in results])
         terminal = np.array([r.outcome in ends for r in results])
         memory.push(s, rewards, s2, terminal)
@@ -414,7 +423,7 @@ def train(cfg: TrainConfig, out: Path, resume: bool = False, progress: bool = Tr
         restarted = vec.restart_finished(idx)
         if restarted:
             fresh = vec.observe([idx[k] for k in restarted])
-            fresh_s = (*rotate(fresh[0], fresh[1], response([idx[k] for k in restarted])), fresh[2])
+            fresh_s = (*rotate(fresh[0], fresh[1], response([idx[k] for k in restarted]), heading), fresh[2])
             for full, part in zip((*obs, *s2), (*fresh, *fresh_s)):
                 full[restarted] = part
         s = s2
@@ -495,6 +504,7 @@ def train(cfg: TrainConfig, out: Path, resume: bool = False, progress: bool = Tr
             "timing": {"acting_s": round(t_act, 1), "learning_s": round(t_learn, 1),
                        "env_steps_per_s": round(steps / max(t_act, 1e-9), 1),
                        "grad_steps_per_s": round(state["grad_steps"] / max(t_learn, 1e-9), 1)},
+            "profile": profile_of(env_cfg),  # the robot this model covers (learn.profile)
             "best_episode": state.get("best_episode"),
             "validation": state.get("best_val"), "torch": torch.__version__,
             "cpu": cpu_info(),  # the host of the session that finished the run

@@ -53,6 +53,10 @@ class VecWorlds:
         humans, mask = pad_humans([w.human_states() for w in ws], self.n_max)
         return np.stack([w.robot_state() for w in ws]), humans, mask, np.array([w.time for w in ws])
 
+    def omegas(self, idx: list[int]) -> np.ndarray:
+        """(B,) the robots' current turn rates (unicycle; the lookahead reads them with angular_accel_max)."""
+        return np.array([self.worlds[i].robot_omega for i in idx])
+
     def gains(self, idx: list[int]):
         """Response estimates (gain, verified), each (B, n_max), of worlds ``idx``; (None, None)
         without trackers."""
@@ -67,7 +71,7 @@ class VecWorlds:
         return gain, verified
 
     def step(self, idx: list[int], commands: np.ndarray):
-        """Step worlds ``idx`` with rows (vx, vy, beep); returns (results, finished metrics list)."""
+        """Step worlds ``idx`` with rows (u0, u1, beep) (``World.step``); returns (results, finished metrics list)."""
         rows = np.asarray(commands, dtype=float).reshape(-1, 3)
         steps = zip(idx, rows[:, 0].tolist(), rows[:, 1].tolist(), (rows[:, 2] > 0.5).tolist())
         if self.trackers is not None:
@@ -85,7 +89,9 @@ class VecWorlds:
         results, finished = [], []
         for i, vx, vy, beep in steps:
             w, tracker = self.worlds[i], self.trackers[i]
-            tracker.record(w.robot_state(), w.human_states(), np.arange(w.crowd.n), vx, vy, beep)
+            # the beep's front faces the step's motion: a unicycle's chord velocity (World.motion)
+            mx, my = w.motion(vx, vy)[1] if w.cfg.unicycle else (vx, vy)
+            tracker.record(w.robot_state(), w.human_states(), np.arange(w.crowd.n), mx, my, beep)
             results.append(w.step(vx, vy, beep))
             # the final state too: its response features enter s' of the transition
             tracker.observe(w.human_states(), np.arange(w.crowd.n))
@@ -118,7 +124,8 @@ def run_batched(planner, base_cfg: EnvConfig, densities: list[int], cases: list[
             idx = vec.active
             robot, humans, mask, t = vec.observe(idx)
             gain, verified = vec.gains(idx)
-            a = planner.act_batch(robot, humans, mask, t, gain=gain, verified=verified)
+            a = planner.act_batch(robot, humans, mask, t, gain=gain, verified=verified,
+                                  omega=vec.omegas(idx) if base_cfg.unicycle else None)
             _, finished = vec.step(idx, planner.actions[a])
             eps.extend(episode_dict(k, m) for k, _, m in finished)
             vec.restart_finished(idx)

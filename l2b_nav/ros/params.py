@@ -21,7 +21,7 @@ from l2b_nav.learn.handover import TRUSTING_MODEL
 from l2b_nav.learn.progress import DEPLOYED_TIEBREAK, DEPLOYED_WINDOW, FREE_RADIUS
 from l2b_nav.learn.progress import summary as guard_summary
 from l2b_nav.learn.site import SITE_TRUST, SITE_WINDOW
-from l2b_nav.sim.config import BEEP_ZONES, MAX_HUMANS, REACTIONS, EnvConfig
+from l2b_nav.sim.config import BEEP_ZONES, KINEMATICS, MAX_HUMANS, REACTIONS, EnvConfig
 
 PACKAGE = "l2b_nav"
 
@@ -114,6 +114,11 @@ ENV_SPECS: dict[str, Spec] = {
     "time_horizon": Spec(float, "ORCA time horizon [s]", 0.1, 100.0),
     "time_horizon_obst": Spec(float, "ORCA obstacle time horizon [s]", 0.1, 100.0),
     "rvo_radius_margin": Spec(float, "radius margin added inside RVO2 [m]", 0.0, 1.0),
+    "kinematics": Spec(str, "holonomic = velocity (vx, vy) set instantly; unicycle = differential drive "
+                            "(linear.x, angular.z), exact arcs (sim.kinematics)", choices=KINEMATICS),
+    "omega_max": Spec(float, "unicycle turn-rate limit [rad/s]", 0.01, 20.0),
+    "accel_max": Spec(float, "limit of the speed change [m/s^2], 0 = unlimited", 0.0, 100.0),
+    "angular_accel_max": Spec(float, "unicycle limit of the turn-rate change [rad/s^2], 0 = unlimited", 0.0, 1000.0),
 }
 assert set(ENV_SPECS) == {f.name for f in fields(EnvConfig)}, "ENV_SPECS out of sync with EnvConfig"
 

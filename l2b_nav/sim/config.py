@@ -12,6 +12,7 @@ import yaml
 
 REACTIONS = ("gaussian", "evac", "steer")
 BEEP_ZONES = ("front", "full")
+KINEMATICS = ("holonomic", "unicycle")
 MAX_HUMANS = 50
 #: keys removed in issue 36, with the only value they may still have in a model's recorded env: R_s is scaled by
 #: the time step (as CrowdNav scales discomfort), and the beep term's d_t is the centre distance (as Eq. 8-9)
@@ -49,6 +50,10 @@ class EnvConfig:
     time_horizon: float = 5.0
     time_horizon_obst: float = 5.0
     rvo_radius_margin: float = 0.01
+    kinematics: str = "holonomic"
+    omega_max: float = 2.0
+    accel_max: float = 0.0
+    angular_accel_max: float = 0.0
 
     def __post_init__(self) -> None:
         _check_int(self, "num_humans", 0, MAX_HUMANS)
@@ -62,13 +67,29 @@ class EnvConfig:
         _check_float(self, "collision_penalty", hi=0.0)
         _check_float(self, "compliance", lo=0.0, hi=1.0)
         _check_float(self, "success_reward", lo=0.0, lo_open=True)
-        if self.time_step > self.time_limit:
-            raise ValueError(f"time_step={self.time_step} must not exceed time_limit={self.time_limit}")
+        if self.time_step > self.t_lim:
+            raise ValueError(f"time_step={self.time_step} must not exceed the time limit time_limit / v_pref = "
+                             f"{self.t_lim:g} s")
         _check_choice(self, "reaction", REACTIONS)
         _check_choice(self, "beep_zone", BEEP_ZONES)
+        _check_choice(self, "kinematics", KINEMATICS)
+        _check_float(self, "omega_max", lo=0.0, lo_open=True)
+        for name in ("accel_max", "angular_accel_max"):  # 0 = unlimited
+            _check_float(self, name, lo=0.0)
         for name in ("robot_visible", "beep"):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"{name}={getattr(self, name)!r} must be true or false")
+
+    @property
+    def unicycle(self) -> bool:
+        """The robot is a differential drive: command (v, omega), a heading (``sim.kinematics``)."""
+        return self.kinematics == "unicycle"
+
+    @property
+    def t_lim(self) -> float:
+        """The episode's time limit [s]: ``time_limit`` is the limit of a robot at 1 m/s; it scales with the
+        crossing's duration at the robot's speed, time_limit / v_pref (the paper robot: 25 s)."""
+        return self.time_limit / self.v_pref
 
     def replace(self, **changes: Any) -> EnvConfig:
         """A copy with some fields changed (validated again)."""

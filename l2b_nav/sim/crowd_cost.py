@@ -41,7 +41,7 @@ def crowd_delay(world: World, cap: float | None = None) -> float:
         raise ValueError("crowd_delay needs the pedestrians' arrival times: build the World with measure_crowd=True")
     if world.crowd.n == 0 or (world.metrics.reactions == 0 and not world.cfg.robot_visible):
         return 0.0  # nobody reacted and the robot is invisible: this crowd is the undisturbed one
-    cap = CAP_TIME_LIMITS * world.cfg.time_limit if cap is None else float(cap)
+    cap = CAP_TIME_LIMITS * world.cfg.t_lim if cap is None else float(cap)
     sc = world.scenario
     actual = arrival_times(world.crowd.clone(), world.time, world.human_arrival, cap)
     undisturbed = arrival_times(Crowd(world.cfg, sc.human_starts, sc.human_goals, sc.human_radii),

@@ -23,7 +23,9 @@ class CrowdNavEnv(gym.Env):
     Observation (Dict): ``robot`` (10: px, py, vx, vy, radius, gx, gy, v_pref, theta, r_b),
     ``humans`` (N x 5: px, py, vx, vy, radius) and ``closest`` (5, the crowd-agent state of
     Eq. 11). ``options={"stream": "test", "case": k}`` in ``reset`` replays a fixed case.
-    Use :meth:`step_command` for a raw (vx, vy, beep) command. ``measure_crowd``: the worlds also
+    Use :meth:`step_command` for a raw (u0, u1, beep) command (``World.step``: (vx, vy) holonomic, (v, omega)
+    unicycle; ``kinematics=unicycle`` gives the unicycle action set of ``sim.actions`` and a heading in theta).
+    ``measure_crowd``: the worlds also
     measure the crowd's cost every step (``info["human_overlaps"]``, else None; see ``World``).
     """
 
@@ -38,7 +40,7 @@ class CrowdNavEnv(gym.Env):
                              f"{self.metadata['render_modes']} or None")
         self.render_mode = render_mode
         self.measure_crowd = measure_crowd
-        self.actions = action_table(self.cfg.beep, self.cfg.v_pref)
+        self.actions = action_table(self.cfg.beep, self.cfg.v_pref, self.cfg.kinematics, self.cfg.omega_max)
         self._commands = [(float(vx), float(vy), bool(b)) for vx, vy, b in self.actions]  # as Python scalars
         self.action_space = spaces.Discrete(len(self.actions))
         n = self.cfg.num_humans
@@ -67,13 +69,15 @@ class CrowdNavEnv(gym.Env):
             raise ValueError(f"action={action!r} is invalid: expected an integer in [0, {self.action_space.n - 1}]")
         return self.step_command(*self._commands[int(action)])
 
-    def step_command(self, vx: float, vy: float, beep: bool = False):
-        """Raw command: map-frame velocity in m/s (clipped to v_pref) and beep flag."""
+    def step_command(self, u0: float, u1: float, beep: bool = False):
+        """Raw command and beep flag: holonomic, map-frame velocity (vx, vy) in m/s (clipped to v_pref); unicycle,
+        (v m/s, omega rad/s) clipped to the limits (``sim.kinematics``)."""
         if self.world is None:
             raise RuntimeError("call reset() before step()")
-        if not (math.isfinite(vx) and math.isfinite(vy)):
-            raise ValueError(f"command (vx={vx}, vy={vy}) is not finite; expected finite m/s")
-        res = self.world.step(vx, vy, beep)
+        if not (math.isfinite(u0) and math.isfinite(u1)):
+            names = ("v", "omega") if self.cfg.unicycle else ("vx", "vy")
+            raise ValueError(f"command ({names[0]}={u0}, {names[1]}={u1}) is not finite; expected finite numbers")
+        res = self.world.step(u0, u1, beep)
         terminated = res.outcome in ("success", "collision")
         truncated = res.outcome == "timeout"
         info = {"r_e": res.r_e, "r_s": res.r_s, "d_t": res.d_t, "beep": res.beep, "reacted": res.reacted,

@@ -16,7 +16,7 @@ def reward_env(d_t, reached, t, cfg: EnvConfig) -> np.ndarray:
     """R_e of Eq. (6): 1 - alpha t/t_lim at the goal, -0.25 on collision (checked first), else 0."""
     d_t = np.asarray(d_t, dtype=float)
     collided = d_t < 0.0
-    goal = cfg.success_reward - cfg.alpha * np.asarray(t, dtype=float) / cfg.time_limit
+    goal = cfg.success_reward - cfg.alpha * np.asarray(t, dtype=float) / cfg.t_lim
     return np.where(collided, cfg.collision_penalty, np.where(np.asarray(reached, bool), goal, 0.0))
 
 
@@ -47,7 +47,7 @@ def reward_scalar(d_t: float, reached: bool, beep: bool, t: float, cfg: EnvConfi
     if d_t < 0.0:
         r_e = cfg.collision_penalty
     elif reached:
-        r_e = cfg.success_reward - cfg.alpha * t / cfg.time_limit
+        r_e = cfg.success_reward - cfg.alpha * t / cfg.t_lim
     else:
         r_e = 0.0
     d_b = d_t + _beep_offset(cfg)
@@ -77,5 +77,5 @@ def return_bound(d_goal, t, cfg: EnvConfig, discount: float, radius=None) -> np.
     step = cfg.v_pref * cfg.time_step
     # -1e-9: where d_goal - r_c is a whole number of steps, rounding may let the robot arrive a step early
     k = np.maximum(np.floor((d_goal - r_c) / step - 1e-9), 0.0) + 1.0
-    goal = cfg.success_reward - cfg.alpha * (np.asarray(t, dtype=float) + k * cfg.time_step) / cfg.time_limit
+    goal = cfg.success_reward - cfg.alpha * (np.asarray(t, dtype=float) + k * cfg.time_step) / cfg.t_lim
     return np.maximum(0.0, discount ** (k - 1.0) * goal)

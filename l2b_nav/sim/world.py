@@ -11,6 +11,7 @@ import numpy as np
 from .config import EnvConfig
 from .crowd import Crowd
 from .geometry import closest_distance
+from .kinematics import arc, limit_holonomic_accel, limit_unicycle
 from .reward import reward_scalar
 from .scenario import Scenario, circle_crossing
 
@@ -56,7 +57,14 @@ def responsive_set(scenario: Scenario, compliance: float) -> np.ndarray:
 
 
 class World:
-    """Robot (holonomic, velocity set instantly, clipped to v_pref) among an ORCA crowd.
+    """Robot among an ORCA crowd; ``cfg.kinematics`` (``sim.kinematics``) says what :meth:`step`'s command is.
+
+    Holonomic (the paper's robot): ``step(vx, vy, beep)``, a map-frame velocity clipped to v_pref (and with
+    accel_max > 0 to its change per step); the heading stays 0. Unicycle: ``step(v, omega, beep)``, speed along the
+    heading and turn rate, clipped to the limits; the robot starts facing its goal, moves along the exact arc,
+    and its velocity in :meth:`robot_state` is v (cos theta, sin theta) at the end of the step (odometry's). Both:
+    collisions, d_t and the crowd see the step's chord velocity (displacement / dt); :meth:`motion` gives a
+    command's executed (u0, u1), chord velocity and end pose without stepping.
 
     ``measure_crowd``: also measure, every step, what only an evaluation of the crowd's cost reads
     (pedestrian pairs overlapping, each pedestrian's arrival time for ``sim.crowd_cost``); training
@@ -72,6 +80,11 @@ class World:
         self.robot_pos = scenario.robot_start.astype(float).copy()
         self.robot_goal = scenario.robot_goal.astype(float).copy()
         self.robot_vel = np.zeros(2)
+        self.robot_theta = 0.0  # heading [rad]; a unicycle starts facing its goal
+        if cfg.unicycle:
+            d = self.robot_goal - self.robot_pos
+            self.robot_theta = math.atan2(float(d[1]), float(d[0]))
+        self.robot_speed = self.robot_omega = 0.0  # a unicycle's executed (v, omega) of the last step
         self.crowd = Crowd(cfg, scenario.human_starts, scenario.human_goals, scenario.human_radii,
                            robot_radius=cfg.robot_radius if cfg.robot_visible else None,
                            responsive=responsive_set(scenario, cfg.compliance))
@@ -102,7 +115,8 @@ class World:
         """Full robot state: px, py, vx, vy, radius, gx, gy, v_pref, theta, r_b."""
         c = self.cfg
         return np.array((*self.robot_pos.tolist(), *self.robot_vel.tolist(), c.robot_radius,
-                         *self.robot_goal.tolist(), c.v_pref, 0.0, c.beep_range))
+                         *self.robot_goal.tolist(), c.v_pref, self.robot_theta,
+                         c.beep_range))
 
     def human_states(self) -> np.ndarray:
         """Observable state of every human: px, py, vx, vy, radius (N, 5)."""
@@ -138,12 +152,31 @@ class World:
             vx, vy = vx * scale, vy * scale
         return vx, vy
 
-    def step(self, vx: float, vy: float, beep: bool) -> StepResult:
-        """Apply velocity (vx, vy) [m/s, map frame] and beep for one time step."""
+    def motion(self, u0: float, u1: float) -> tuple[tuple[float, float], tuple[float, float], tuple[float, float,
+                                                                                                  float]]:
+        """What command (u0, u1) does this step (see the class): ((u0, u1) executed, chord velocity (vx, vy),
+        end pose (px, py, theta))."""
+        cfg, dt = self.cfg, self.cfg.time_step
+        px, py = self.robot_pos.tolist()
+        if not cfg.unicycle:
+            vx, vy = self._clip(u0, u1)
+            if cfg.accel_max > 0.0:
+                vx, vy = (float(x) for x in limit_holonomic_accel(cfg, vx, vy, *self.robot_vel.tolist()))
+            return (vx, vy), (vx, vy), (px + vx * dt, py + vy * dt, self.robot_theta)
+        v, w = float(u0), float(u1)
+        if not (math.isfinite(v) and math.isfinite(w)):
+            raise ValueError(f"robot command (v={v}, omega={w}) is not finite; expected finite m/s and rad/s")
+        v, w = (float(x) for x in limit_unicycle(cfg, v, w, self.robot_speed, self.robot_omega))
+        x2, y2, th2 = (float(x) for x in arc(px, py, self.robot_theta, v, w, dt))
+        return (v, w), ((x2 - px) / dt, (y2 - py) / dt), (x2, y2, th2)
+
+    def step(self, u0: float, u1: float, beep: bool) -> StepResult:
+        """Apply command (u0, u1) and beep for one time step: (vx, vy) [m/s, map frame] for a holonomic robot,
+        (v [m/s], omega [rad/s]) for a unicycle (see the class)."""
         if self.done:
             raise RuntimeError("episode is over; start a new one")
         cfg = self.cfg
-        vx, vy = self._clip(vx, vy)
+        (c0, c1), (vx, vy), (px, py, theta) = self.motion(u0, u1)
         v = np.array((vx, vy))
         beep = bool(beep) and cfg.beep
         dt = cfg.time_step
@@ -153,8 +186,6 @@ class World:
         mask = crowd.step(self.robot_pos, v, front, beep)
         reacted = int(np.count_nonzero(mask)) if beep else 0
         d_t = self._closest_gap(p_rel, v)
-        px, py = self.robot_pos.tolist()
-        px, py = px + vx * dt, py + vy * dt
         self.time += dt
         gx, gy = self.robot_goal.tolist()
         reached = math.hypot(px - gx, py - gy) < cfg.robot_radius
@@ -163,13 +194,18 @@ class World:
             outcome = COLLISION
         elif reached:
             outcome = SUCCESS
-        elif self.time >= cfg.time_limit - 1e-9:
+        elif self.time >= cfg.t_lim - 1e-9:
             outcome = TIMEOUT
         else:
             outcome = None
         self.robot_pos, self.robot_vel, self.last_beep = np.array((px, py)), v, beep
+        path = math.hypot(vx, vy) * dt
+        if cfg.unicycle:
+            self.robot_theta, self.robot_speed, self.robot_omega = theta, c0, c1
+            self.robot_vel = np.array((c0 * math.cos(theta), c0 * math.sin(theta)))
+            path = c0 * dt  # the arc's length
         overlaps = self._measure_crowd() if self.measure_crowd else None
-        self._count(math.hypot(vx, vy) * dt, beep, d_t, reacted, r_e + r_s, outcome)
+        self._count(path, beep, d_t, reacted, r_e + r_s, outcome)
         if self.record:
             self._record()
         return StepResult(r_e + r_s, r_e, r_s, d_t, beep, reacted, overlaps, outcome)
