@@ -16,9 +16,9 @@ from l2b_nav.sim.env import HUMAN_FIELDS, ROBOT_FIELDS, CrowdNavEnv
 S2 = math.sqrt(0.5)
 
 
-@pytest.mark.parametrize("n", [0, 5, 20])
-def test_env_checker_passes(n):
-    env = CrowdNavEnv(num_humans=n)
+@pytest.mark.parametrize("n, kinematics", [(0, "holonomic"), (5, "holonomic"), (20, "holonomic"), (5, "unicycle")])
+def test_env_checker_passes(n, kinematics):
+    env = CrowdNavEnv(num_humans=n, kinematics=kinematics)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         check_env(env, skip_render_check=True)
@@ -222,3 +222,14 @@ def test_rgb_render():
     assert img.ndim == 3 and img.shape[2] == 3 and img.dtype == np.uint8 and img.std() > 0
     with pytest.raises(ValueError, match="render_mode"):
         CrowdNavEnv(render_mode="human")
+
+
+def test_unicycle_env_turns_and_reports_its_heading():
+    env = CrowdNavEnv(num_humans=3, kinematics="unicycle", beep=True)
+    assert env.action_space.n == 25
+    obs, _ = env.reset(options={"case": 2})
+    theta0 = float(obs["robot"][8])
+    obs, *_ = env.step(11)  # turn in place at +omega_max
+    assert float(obs["robot"][8]) == pytest.approx(theta0 + 0.5, abs=1e-6)
+    obs2, *_ = env.step_command(1.0, 0.0, False)
+    assert float(obs2["robot"][2]) == pytest.approx(math.cos(theta0 + 0.5), abs=1e-6)

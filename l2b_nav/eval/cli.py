@@ -39,7 +39,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--plot-cases", type=int, nargs="*", default=[0, 1, 2], help="case offsets to plot")
     p.add_argument("--env-set", nargs="*", default=[], metavar="KEY=VALUE",
                    help="evaluate in a world with these env parameters changed (e.g. compliance=0.5 reaction=steer; "
-                        f"{', '.join(WORLD_ONLY)} change the world only, not what a trained planner assumes)")
+                        f"{', '.join(WORLD_ONLY)} change the world only, not what a trained planner assumes; "
+                        "kinematics=unicycle picks the bundled differential-drive model, and with a holonomic --model "
+                        "drives that model's commands through learn.tracker: the holonomic-policy baseline)")
     add_decision_guards(p)
     p.add_argument("--env", type=Path, default=None, help="env YAML for the orca baseline (default config/env.yaml)")
     p.add_argument("--stored", action="store_true",
@@ -70,8 +72,9 @@ def _load_trained(policy, beta, model, env_set=None, stall_window=DEPLOYED_WINDO
 
     if env_set and "beep" in env_set:
         raise ValueError(f"--env-set beep={env_set['beep']} is invalid: a trained model's action set is fixed")
+    # the bundled model of the world's kinematics; a holonomic --model in a unicycle world is tracked (below)
     planner = load_planner(policy, beta, model, num_threads=1, stall_window=stall_window,
-                           goal_tiebreak=goal_tiebreak)
+                           goal_tiebreak=goal_tiebreak, kinematics=(env_set or {}).get("kinematics", "holonomic"))
     env_set = dict(env_set or {})
     # how pedestrians answer a beep is the world's business: the planner keeps what it was trained to assume
     world_set = {k: env_set.pop(k) for k in WORLD_ONLY if k in env_set}
@@ -143,7 +146,8 @@ def _model_file(args: argparse.Namespace) -> Path:
     """The model file an evaluation names: --model (a run folder means its model.pt), else the bundled one."""
     from ..learn.planner import bundled_model_path
 
-    model = Path(args.model) if args.model else bundled_model_path(args.policy, args.beta)
+    kinematics = parse_key_values(args.env_set, "--env-set").get("kinematics", "holonomic")
+    model = Path(args.model) if args.model else bundled_model_path(args.policy, args.beta, kinematics)
     return model / "model.pt" if model.is_dir() else model
 
 

@@ -88,9 +88,10 @@ def main(args: argparse.Namespace) -> int:
         raise ValueError("--beta selects an L2B-SARL model; SARL has no beep and one bundled model")
     from ..learn.planner import bundled_model_path
 
-    model = args.model if args.model else bundled_model_path(args.policy, args.beta)
+    model = args.model if args.model else bundled_model_path(args.policy, args.beta,
+                                                             extra.get("kinematics", "holonomic"))
     model = model / "model.pt" if Path(model).is_dir() else model
-    base = _load_trained(args.policy, args.beta, args.model, None, args.stall_window, args.goal_tiebreak)
+    base = _load_trained(args.policy, args.beta, args.model, extra or None, args.stall_window, args.goal_tiebreak)
     site_settings = check_site_args(args, base)
     beeps = base.env_cfg.beep
     out = {"policy": args.policy, "beta": base.env_cfg.beta if args.policy == "l2b_sarl" else None,

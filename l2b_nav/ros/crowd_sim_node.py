@@ -3,7 +3,8 @@
 Publishes  /humans (PointCloud2), /odom (Odometry), /goal (PoseStamped, transient local),
            /crowd_sim/markers (MarkerArray), /clock (simulated time), /crowd_sim/episode (JSON lines).
 Subscribes /cmd_vel (Twist: linear.x/y in the robot's body frame, REP 103, or in frame_id with
-cmd_vel_frame world; angular.z turns the holonomic robot), /beep (Bool).  Service /crowd_sim/reset.
+cmd_vel_frame world; angular.z turns the holonomic robot; with kinematics unicycle, linear.x and angular.z drive
+the differential drive), /beep (Bool).  Service /crowd_sim/reset.
 /odom (REP 105): pose and yaw in frame_id, twist in the body frame; the robot faces its goal at the
 start of every episode and turns only by angular.z.
 
@@ -204,13 +205,18 @@ class CrowdSimNode(Node):
         self.got_cmd = self.got_beep = False
 
     def _step(self, vx: float, vy: float, beep: bool, wz: float = 0.0) -> None:
-        """One simulation step with the command (vx, vy) as received (see cmd_vel_frame) and turn rate wz."""
+        """One simulation step with the command (vx, vy) as received (see cmd_vel_frame) and turn rate wz; a unicycle
+        world (``kinematics: unicycle``) drives the differential drive with (linear.x, angular.z)."""
         w = self.world
-        if self.p["cmd_vel_frame"] == "body":
-            vx, vy = conv.rotate(vx, vy, self.yaw)  # body -> frame_id with the yaw the policy was shown
-        res = w.step(vx, vy, beep)
-        if wz:
-            self.yaw = math.remainder(self.yaw + wz * w.cfg.time_step, math.tau)
+        if w.cfg.unicycle:  # a differential drive: linear.x along the heading and angular.z (linear.y ignored)
+            res = w.step(vx, wz, beep)
+            self.yaw = w.robot_theta
+        else:
+            if self.p["cmd_vel_frame"] == "body":
+                vx, vy = conv.rotate(vx, vy, self.yaw)  # body -> frame_id with the yaw the policy was shown
+            res = w.step(vx, vy, beep)
+            if wz:
+                self.yaw = math.remainder(self.yaw + wz * w.cfg.time_step, math.tau)
         self.obs_ns = None
         if res.outcome is None:
             self._publish_observation()
