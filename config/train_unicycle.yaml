@@ -14,7 +14,7 @@ il_batch: 100             # CrowdNav train.config
 il_safety_space: 0.15     # CrowdNav IL ORCA safety space
 il_in_replay: true        # CrowdNav: demonstrations stay in the replay memory (target = their return) until RL overwrites them
 # V-learning (paper: Adam lr 0.001, batch 100, 20k episodes, eps 0.5->0.1 over the first 5k)
-rl_episodes: 4000         # paper 20000 (budget: <= 15 min on 2 cores)
+rl_episodes: 10000        # paper 20000; config/train.yaml 4000: the differential drive reached 0.912 at N = 20 with it (docs/results.md), budget <= 25 min
 rl_lr: 0.001              # paper
 batch_size: 200           # paper 100; twice the batch in half the updates: the same samples per step, 1.4x faster in bf16
 num_envs: 32              # worlds stepped together (one forward pass for all lookaheads)
