@@ -47,6 +47,6 @@ env_mix:
   - {compliance: 0.0}     # nobody reacts
   - {reaction: steer}     # the push goes through ORCA (pedestrians cannot step into each other), <= escape_speed
 response_tracking: true   # per-pedestrian response estimate from observed velocities after beeps (learn.response), also a value-network input (learn.features)
-compliance_prior: 0.5     # assumed response of a pedestrian not yet beeped; the step's collision check never trusts it
+compliance_prior: 0.0     # assumed response of a pedestrian not yet beeped; config/train.yaml 0.5. A differential drive cannot dodge a pedestrian who ignores a beep it counted on: the prior-0.5 model decided with 0.0 went from 0.915 to 0.955 success at N = 20 (paper world) and 0.815 to 0.875 (nobody reacts) on 200 validation cases (docs/results.md)
 response_pooling: 0.1     # > 0: a pedestrian not yet beeped gets the crowd's mean observed response, the prior worth this many observations (learn.response); chosen on validation
 beep_outcomes: true       # V(s') of a beep reaching unverified pedestrians = p V(they react) + (1 - p) V(they do not), each s' with the response features it would show (learn.planner)

@@ -29,6 +29,26 @@ def test_bundled_model_loads_by_name(policy, beta, actions):
     assert planner.env_cfg.beep == (policy == "l2b_sarl")
 
 
+@pytest.mark.parametrize("policy,beta,actions", [("l2b_sarl", 0.2, 25), ("sarl", None, 13)])
+def test_bundled_unicycle_models(policy, beta, actions):
+    """Issue 38: the differential-drive models load by name, see their heading, record the robot they cover and
+    refuse another (learn.profile)."""
+    from l2b_nav.learn import profile
+
+    path = bundled_model_path(policy, beta, "unicycle")
+    meta = json.loads(path.with_suffix(".json").read_text())
+    assert meta["config"]["env"]["kinematics"] == "unicycle" and meta["evaluation"]["20"]["cases"] == 500
+    planner = load_planner(policy, beta, kinematics="unicycle")
+    assert len(planner.actions) == actions and planner.heading_feature and planner.env_cfg.unicycle
+    assert meta["profile"] == {"kinematics": "unicycle", "robot_radius": [0.3, 0.3], "v_pref": [1.0, 1.0],
+                               "omega_max": 2.0, "accel_max": 2.0, "angular_accel_max": 0.0}
+    profile.check(meta, kinematics="unicycle", robot_radius=0.3, v_pref=1.0, omega_max=2.0, accel_max=2.0)
+    with pytest.raises(ValueError, match="kinematics='holonomic'"):
+        profile.check(meta, kinematics="holonomic")
+    with pytest.raises(ValueError, match="does not cover this robot"):
+        profile.check(load_planner(policy, beta).meta, kinematics="unicycle")  # holonomic: the paper's robot only
+
+
 def test_unknown_beta_names_the_train_command():
     with pytest.raises(ModelError, match=r"l2b_sarl_beta0.35.pt does not exist.*--beta 0.35"):
         load_planner("l2b_sarl", 0.35)
