@@ -14,6 +14,7 @@ crowd_sim:
     plots_dir: ""             # write a trajectory PNG per episode into this folder ("" = none)
     cmd_vel_frame: body       # /cmd_vel linear.x/y: body (REP 103, robot frame) | world (frame_id)
     substeps: 1               # realtime: world steps per time_step (finer motion; a beep lasts time_step)
+    cmd_vel_stamped: false    # true: /cmd_vel is geometry_msgs/TwistStamped (as the policy's cmd_vel_stamped); set at start
     # -- environment (config/env.yaml) --
     num_humans: 5
     time_step: 0.25

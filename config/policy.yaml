@@ -20,4 +20,13 @@ policy:
     goal_tiebreak: 0.01          # value margin; goal tie-break (l2b_nav.learn.progress): where nobody is within 2 m, the action nearest the goal among those within this margin of the best; 0 = off; live
     site_memory: false           # remember over the goals whether this site's crowd obeys beeps (l2b_nav.learn.site): trusted sites start each goal with the bundled beep-trusting model (l2b_sarl_beta0.2_paperworld.pt), judged over the newest 250 observed pedestrians at trust 0.95, no probing beeps; set at start
     site_memory_file: ""         # site_memory: JSON file keeping the site's memory across restarts; "" = this process only; set at start
+    cmd_vel_stamped: false       # true: /cmd_vel is geometry_msgs/TwistStamped (stamp: the time the command was decided for; crowd_sim's cmd_vel_stamped must match); set at start
+    base_frame: base_link        # header.frame_id of a TwistStamped /cmd_vel in the body frame
+    goal_tolerance: 0.0          # m: within this of the goal the robot stops and goal_status says reached; 0.0 = robot_radius (the paper's success test); live
+    kinematics: holonomic        # the robot: holonomic | unicycle (differential drive); the model must cover it; set at start
+    robot_radius: 0.3            # m, the robot's radius (paper 0.3); the model must cover it; set at start
+    v_pref: 1.0                  # m/s, the robot's top speed (paper 1.0); the model must cover it; set at start
+    omega_max: 0.0               # rad/s, unicycle top turn rate; 0.0 = no limit; set at start
+    accel_max: 0.0               # m/s^2, linear acceleration limit of the commands; 0.0 = none (the paper's robot); set at start
+    angular_accel_max: 0.0       # rad/s^2, unicycle angular acceleration limit; 0.0 = none; set at start
     use_sim_time: true           # crowd_sim stamps with simulated time and publishes /clock

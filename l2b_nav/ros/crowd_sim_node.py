@@ -2,8 +2,9 @@
 
 Publishes  /humans (PointCloud2), /odom (Odometry), /goal (PoseStamped, transient local),
            /crowd_sim/markers (MarkerArray), /clock (simulated time), /crowd_sim/episode (JSON lines).
-Subscribes /cmd_vel (Twist: linear.x/y in the robot's body frame, REP 103, or in frame_id with
-cmd_vel_frame world; angular.z turns the holonomic robot), /beep (Bool).  Service /crowd_sim/reset.
+Subscribes /cmd_vel (Twist, or TwistStamped with ``cmd_vel_stamped``: linear.x/y in the robot's body frame,
+REP 103, or in frame_id with cmd_vel_frame world; angular.z turns the holonomic robot), /beep (Bool).  Service
+/crowd_sim/reset.
 /odom (REP 105): pose and yaw in frame_id, twist in the body frame; the robot faces its goal at the
 start of every episode and turns only by angular.z.
 
@@ -22,7 +23,7 @@ import time
 from pathlib import Path
 
 import numpy as np
-from geometry_msgs.msg import Twist
+from geometry_msgs.msg import Twist, TwistStamped
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
@@ -48,7 +49,7 @@ from l2b_nav.sim.scenario import case_rng, circle_crossing
 from l2b_nav.sim.world import World
 
 NODE_NAME = "crowd_sim"
-READ_ONLY = ("mode", "real_time_factor", "first_case", "frame_id", "substeps")
+READ_ONLY = ("mode", "real_time_factor", "first_case", "frame_id", "substeps", "cmd_vel_stamped")
 BODY_FRAME = "base_link"
 
 def _qos(depth: int, durability: DurabilityPolicy = DurabilityPolicy.VOLATILE) -> QoSProfile:
@@ -95,7 +96,9 @@ class CrowdSimNode(Node):
         self.pub_markers = self.create_publisher(MarkerArray, "crowd_sim/markers", MARKER_QOS)
         self.pub_clock = self.create_publisher(ClockMsg, "clock", CLOCK_QOS)
         self.pub_episode = self.create_publisher(String, "crowd_sim/episode", EPISODE_QOS)
-        self.sub_cmd = self.create_subscription(Twist, "cmd_vel", self._on_cmd, CMD_QOS)
+        # one type per topic: Twist, or TwistStamped when the policy publishes that (cmd_vel_stamped on both)
+        cmd_type = TwistStamped if self.p["cmd_vel_stamped"] else Twist
+        self.sub_cmd = self.create_subscription(cmd_type, "cmd_vel", self._on_cmd, CMD_QOS)
         self.sub_beep = self.create_subscription(Bool, "beep", self._on_beep, CMD_QOS)
         self.srv_reset = self.create_service(Trigger, "crowd_sim/reset", self._on_reset)
 
@@ -262,8 +265,9 @@ class CrowdSimNode(Node):
         return response
 
     # -- commands ----------------------------------------------------------------------------------
-    def _on_cmd(self, msg: Twist) -> None:
-        vx, vy, wz = msg.linear.x, msg.linear.y, msg.angular.z
+    def _on_cmd(self, msg: Twist | TwistStamped) -> None:
+        twist = msg.twist if isinstance(msg, TwistStamped) else msg
+        vx, vy, wz = twist.linear.x, twist.linear.y, twist.angular.z
         if not (math.isfinite(vx) and math.isfinite(vy) and math.isfinite(wz)):
             self.get_logger().warning(f"ignoring non-finite /cmd_vel (linear {vx}, {vy}, angular {wz}): robot stops",
                                       throttle_duration_sec=2.0)

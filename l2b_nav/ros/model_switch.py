@@ -40,16 +40,20 @@ def load_bundled_or_file(p: dict):
 
 
 class ModelSwitch:
-    """Loads the planner the parameters name: ``loader(p)`` (default: :func:`load_bundled_or_file`), then, with a
-    ``site`` keeper, the site's robot around it."""
+    """Loads the planner the parameters name: ``loader(p)`` (default: :func:`load_bundled_or_file`), checked by
+    ``check`` (the model covers the node's robot), then, with a ``site`` keeper, the site's robot around it."""
 
-    def __init__(self, site=None, loader: Callable[[dict], Any] = load_bundled_or_file):
+    def __init__(self, site=None, loader: Callable[[dict], Any] = load_bundled_or_file,
+                 check: Callable[[Any], None] | None = None):
         self.site = site
         self.loader = loader
+        self.check = check  # raises (one line) when the loaded model does not cover the node's robot
         self._pending: tuple[tuple, Any] | None = None  # (model key, planner) of the change being validated
 
     def load(self, p: dict):
         planner = self.loader(p)
+        if self.check is not None:
+            self.check(planner)
         if self.site is not None:
             planner = self.site.robot(planner, f"policy={p['policy']!r} model_path={p['model_path']!r}")
         return planner

@@ -40,6 +40,8 @@ class Goal:
     start: int  # ns: the episode's start for the planner's time (the stamp; arrival if the stamp is 0)
     xy: np.ndarray
     frame: str
+    topic: str = "goal"  # goal (latched) or goal_pose (volatile, RViz)
+    state: str = "active"  # goal_status: active, reached or aborted
 
     def same(self, stamp: int, frame: str, xy: np.ndarray) -> bool:
         """The same goal again (a latched re-delivery)."""
@@ -81,9 +83,12 @@ def predict(h: Humans, g: Goal, now_ns: int) -> tuple[np.ndarray, float]:
     return humans, max(0.0, (now_ns - g.start) * 1e-9)
 
 
-def robot_state(o: Odom, g: Goal, radius: float, v_pref: float, beep_range: float) -> np.ndarray:
-    """The planner's robot state (10,): px, py, vx, vy, radius, gx, gy, v_pref, heading 0, beep range."""
-    return np.array([o.pos[0], o.pos[1], o.vel[0], o.vel[1], radius, g.xy[0], g.xy[1], v_pref, 0.0, beep_range])
+def robot_state(o: Odom, g: Goal, radius: float, v_pref: float, beep_range: float,
+                heading: float = 0.0) -> np.ndarray:
+    """The planner's robot state (10,): px, py, vx, vy, radius, gx, gy, v_pref, heading (0 for a holonomic
+    robot, the odometry yaw for a unicycle), beep range."""
+    return np.array([o.pos[0], o.pos[1], o.vel[0], o.vel[1], radius, g.xy[0], g.xy[1], v_pref, heading,
+                     beep_range])
 
 
 def silence(answered_at: tuple[int, float] | None, now_ros: int, now_steady: float, limit: float) -> str | None:

@@ -21,6 +21,7 @@ from l2b_nav.learn.handover import TRUSTING_MODEL
 from l2b_nav.learn.progress import DEPLOYED_TIEBREAK, DEPLOYED_WINDOW, FREE_RADIUS
 from l2b_nav.learn.progress import summary as guard_summary
 from l2b_nav.learn.site import SITE_TRUST, SITE_WINDOW
+from l2b_nav.ros.motion import KINEMATICS
 from l2b_nav.sim.config import BEEP_ZONES, MAX_HUMANS, REACTIONS, EnvConfig
 
 PACKAGE = "l2b_nav"
@@ -136,6 +137,8 @@ SIM_SPECS: dict[str, Spec] = {
                                "robot's yaw), world = frame_id", choices=("body", "world")),
     "substeps": Spec(int, "realtime mode: world steps per time_step (the crowd and the robot move in finer "
                           "steps with the latest command; a beep lasts one time_step); lockstep ignores it", 1, 100),
+    "cmd_vel_stamped": Spec(bool, "subscribe /cmd_vel as geometry_msgs/TwistStamped instead of Twist (as the policy's "
+                                  "cmd_vel_stamped); set at start"),
 }
 
 POLICIES = ("l2b_sarl", "sarl")
@@ -189,16 +192,36 @@ POLICY_SPECS: dict[str, Spec] = {
     "site_memory_file": Spec(str, "site_memory: a JSON file that keeps the site's memory across restarts (read at "
                                   "start if it exists, written after every goal); empty = this process only; set "
                                   "at start"),
+    "cmd_vel_stamped": Spec(bool, "publish /cmd_vel as geometry_msgs/TwistStamped (header: the time the command was "
+                                  "decided for, frame base_frame) instead of Twist; set at start"),
+    "base_frame": Spec(str, "header.frame_id of a TwistStamped /cmd_vel with cmd_vel_frame body (world: /odom's "
+                            "header.frame_id)"),
+    "goal_tolerance": Spec(float, "the goal is reached within this distance [m]: the robot stops, goal_status says "
+                                  "reached; 0 = robot_radius (the paper's success test)", 0.0, 10.0),
+    "kinematics": Spec(str, "the robot's kinematics: holonomic (linear.x, linear.y) or unicycle (differential drive: "
+                            "linear.x, angular.z); the model must cover it; set at start", choices=KINEMATICS),
+    "robot_radius": Spec(float, "the robot's radius r_c [m] (paper 0.3); the model must cover it; set at start",
+                         0.05, 2.0),
+    "v_pref": Spec(float, "the robot's top speed [m/s] (paper 1.0); the model must cover it; set at start", 0.05, 5.0),
+    "omega_max": Spec(float, "unicycle: the robot's top turn rate [rad/s]; 0 = no limit; set at start", 0.0, 100.0),
+    "accel_max": Spec(float, "the robot's linear acceleration limit [m/s^2]: each command differs from the previous "
+                             "by at most accel_max / control_rate; 0 = no limit (the paper's robot); set at start",
+                      0.0, 100.0),
+    "angular_accel_max": Spec(float, "unicycle: the robot's angular acceleration limit [rad/s^2]; 0 = no limit; set "
+                                     "at start", 0.0, 1000.0),
 }
 
 BUILTIN_SIM_DEFAULTS = {"mode": "lockstep", "real_time_factor": 1.0, "episodes": 0, "first_case": 0,
                         "cmd_timeout": 2.0, "frame_id": "map", "plots_dir": "", "cmd_vel_frame": "body",
-                        "substeps": 1}
+                        "substeps": 1, "cmd_vel_stamped": False}
 BUILTIN_POLICY_DEFAULTS = {"policy": "l2b_sarl", "beta": 0.2, "model_path": "", "num_threads": 1,
                            "observation_timeout": 1.0, "latency_report_period": 30.0, "trigger": "auto",
                            "control_rate": 0.0, "prewarm": 0.005, "cmd_vel_frame": "body", "default_human_radius": 0.3,
                            "max_human_speed": 2.0, "stall_window": DEPLOYED_WINDOW,
-                           "goal_tiebreak": DEPLOYED_TIEBREAK, "site_memory": False, "site_memory_file": ""}
+                           "goal_tiebreak": DEPLOYED_TIEBREAK, "site_memory": False, "site_memory_file": "",
+                           "cmd_vel_stamped": False, "base_frame": "base_link", "goal_tolerance": 0.0,
+                           "kinematics": "holonomic", "robot_radius": 0.3, "v_pref": 1.0, "omega_max": 0.0,
+                           "accel_max": 0.0, "angular_accel_max": 0.0}
 
 
 def find_config(filename: str) -> Path | None:

@@ -27,19 +27,22 @@ latencies ``bench ros`` reads).
 """
 from __future__ import annotations
 
+import math
 import sys
 import time
 
 import numpy as np
-from geometry_msgs.msg import Twist
+from geometry_msgs.msg import Twist, TwistStamped
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from std_msgs.msg import Bool
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from std_msgs.msg import Bool, Header, String
 
 from l2b_nav.ros import conversions as conv
 from l2b_nav.ros import model_switch as models
+from l2b_nav.ros import motion
 from l2b_nav.ros import observations as obs
 from l2b_nav.ros.clock_follow import CLOCK_CHECK_S, ClockFollower, resolve_trigger, stamp_order
 from l2b_nav.ros.crowd_sim_node import CMD_QOS, LATCHED_QOS, OBS_QOS
@@ -51,7 +54,11 @@ from l2b_nav.ros.spin import run_node
 from l2b_nav.ros.tracking import VelocityEstimator
 
 NODE_NAME = "policy"
-READ_ONLY = ("num_threads", "trigger", "control_rate", "site_memory", "site_memory_file")
+READ_ONLY = ("num_threads", "trigger", "control_rate", "site_memory", "site_memory_file", "cmd_vel_stamped",
+             *motion.PROFILE_PARAMS)
+GOAL_POSE_QOS = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE,
+                           durability=DurabilityPolicy.VOLATILE)  # RViz's "2D Goal Pose" publisher
+ACTIVE, REACHED, ABORTED = "active", "reached", "aborted"  # goal_status
 WATCHDOG_PERIOD_S = 0.05  # steady clock: how often silence is checked
 GOAL_WAIT_PERIOD_S = 0.05  # steady clock: how often an observation waiting for the first goal is looked at
 
@@ -61,20 +68,31 @@ class PolicyNode(Node):
 
     def __init__(self, planner=None, **node_kwargs):
         super().__init__(NODE_NAME, **node_kwargs)
-        # Publishers first: they exist even if loading the model takes a while (or fails). QoS: reliable,
-        # volatile, depth 10, the usual cmd_vel profile (teleop tools and crowd_sim match it).
-        self.pub_cmd = self.create_publisher(Twist, "cmd_vel", CMD_QOS)
-        self.pub_beep = self.create_publisher(Bool, "beep", CMD_QOS)
         values = defaults(NODE_NAME, POLICY_SPECS, BUILTIN_POLICY_DEFAULTS, "policy.yaml")
         self.p = declare(self, POLICY_SPECS, values, read_only=READ_ONLY)  # descriptors with ranges or choices
+        self.profile = motion.RobotProfile.from_params(self.p)  # the robot this node drives
+        try:
+            self.profile.check()
+        except ValueError as exc:
+            raise ParameterError(str(exc)) from None
+        # Publishers before the model: they exist even if loading it takes a while (or fails). QoS: reliable,
+        # volatile, depth 10, the usual cmd_vel profile (teleop tools and crowd_sim match it); goal_status latched.
+        self.cmd_type = TwistStamped if self.p["cmd_vel_stamped"] else Twist  # one type per topic, set at start
+        self.pub_cmd = self.create_publisher(self.cmd_type, "cmd_vel", CMD_QOS)
+        self.pub_beep = self.create_publisher(Bool, "beep", CMD_QOS)
+        self.pub_status = self.create_publisher(String, "goal_status", LATCHED_QOS)
+        self._last_cmd = (0.0, 0.0)  # the latest command (world vx, vy; unicycle v, omega): the limiter's start
+        self._goal_frames_warned: set[str] = set()
         overrides = getattr(self, "_parameter_overrides", {})  # -p / --params-file / parameter_overrides
         self.clock_follower = ClockFollower(explicit="use_sim_time" in overrides)
         self._auto_clock = False  # True while this node itself changes use_sim_time
         self.site = SiteKeeper(self.p["site_memory_file"], self.get_logger(), self.p["num_threads"]) \
             if self.p["site_memory"] else None
-        self.models = models.ModelSwitch(self.site)
+        self.models = models.ModelSwitch(self.site, check=self._check_covers)
         self.stats = DecisionStats()
         self.planner = None
+        if planner is not None:
+            self._check_covers(planner)
         self._install(planner if planner is not None else self.models.load(self.p))
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.add_post_set_parameters_callback(self._post_set_parameters)
@@ -94,6 +112,8 @@ class PolicyNode(Node):
         # serves entities in creation order, so the observation is decided with the new goal. QoS: the goal
         # latched (transient local, depth 1), observations reliable and volatile with a small queue.
         self.sub_goal = self.create_subscription(conv.PoseStamped, "goal", self._on_goal, LATCHED_QOS)
+        self.sub_goal_pose = self.create_subscription(conv.PoseStamped, "goal_pose", self._on_goal_pose,
+                                                      GOAL_POSE_QOS)  # RViz's "2D Goal Pose": volatile
         self.sub_humans = self.create_subscription(conv.PointCloud2, "humans", self._on_humans, OBS_QOS)
         self.sub_odom = self.create_subscription(conv.Odometry, "odom", self._on_odom, OBS_QOS)
         rate = self.p["control_rate"] or 1.0 / self.planner.env_cfg.time_step
@@ -112,7 +132,8 @@ class PolicyNode(Node):
             self.clock_timer = self.create_timer(CLOCK_CHECK_S, self._follow_clock, clock=self.steady)
         self.get_logger().info(
             f"{self._model_line()} trigger={self.p['trigger']} control_rate={rate:g} Hz "
-            f"cmd_vel_frame={self.p['cmd_vel_frame']} threads={self.p['num_threads']} "
+            f"cmd_vel={self.cmd_type.__name__} cmd_vel_frame={self.p['cmd_vel_frame']} {self._profile_line()} "
+            f"threads={self.p['num_threads']} "
             f"clock: {self.clock_follower.describe(self._sim_time())}")
 
     # -- what bench ros and the tests read ------------------------------------------------------------
@@ -139,7 +160,7 @@ class PolicyNode(Node):
         """Decide with ``planner`` from now on (between two decisions: callbacks never run during one)."""
         self.planner = planner
         cfg = planner.env_cfg
-        self.robot_radius, self.v_pref, self.r_b = cfg.robot_radius, cfg.v_pref, cfg.beep_range
+        self.robot_radius, self.v_pref, self.r_b = self.profile.robot_radius, self.profile.v_pref, cfg.beep_range
         models.apply_guards(planner, self.p)
         failed = models.warm_up(planner)
         if failed:
@@ -151,6 +172,22 @@ class PolicyNode(Node):
         self.planner.reset()
         if self.site is not None:
             self.site.goal_done()
+
+    def _check_covers(self, planner) -> None:
+        """ParameterError (one line) unless the planner's model covers the stated robot."""
+        why = motion.model_covers(planner.env_cfg, self.profile)
+        if why is not None:
+            raise ParameterError(why)
+
+    def _profile_line(self) -> str:
+        pr = self.profile
+        limits = " ".join(f"{k}={getattr(pr, k):g}" for k in ("omega_max", "accel_max", "angular_accel_max")
+                          if getattr(pr, k) > 0)
+        return (f"robot: {pr.kinematics} r={pr.robot_radius:g} m v_pref={pr.v_pref:g} m/s"
+                + (f" {limits}" if limits else "") + f" goal_tolerance={self._tolerance():g} m")
+
+    def _tolerance(self) -> float:
+        return self.p["goal_tolerance"] or self.profile.robot_radius
 
     def _model_line(self) -> str:
         line = models.describe(self.planner, self.p)
@@ -223,21 +260,64 @@ class PolicyNode(Node):
 
     # -- inputs ---------------------------------------------------------------------------------------
     def _on_goal(self, msg) -> None:
+        """/goal (latched, crowd_sim's): the goal starts at its stamp (on arrival if unstamped, rate trigger)."""
+        self._take_goal(msg, "goal")
+
+    def _on_goal_pose(self, msg) -> None:
+        """/goal_pose (volatile, RViz's "2D Goal Pose"): the goal starts on arrival, whatever its stamp says."""
+        self._take_goal(msg, "goal_pose")
+
+    def _take_goal(self, msg, topic: str) -> None:
         try:
             xy = conv.pose_to_goal(msg)
         except conv.ObservationError as exc:
             self.get_logger().error(f"{exc}: goal ignored", throttle_duration_sec=2.0)
             return
         stamp, frame = conv.to_ns(msg.header.stamp), msg.header.frame_id
-        if self.goal is not None and self.goal.same(stamp, frame, xy):
-            return  # the same goal again (latched re-delivery)
-        start = stamp
-        if stamp == 0 and self._trigger() == "rate":  # an unstamped goal (ros2 topic pub): starts on arrival
-            start = self.get_clock().now().nanoseconds
-        self.goal = Goal(stamp, start, xy, frame)
+        if topic == "goal_pose":
+            stamp = start = self.get_clock().now().nanoseconds
+        else:
+            if self.goal is not None and self.goal.same(stamp, frame, xy):
+                return  # the same goal again (latched re-delivery)
+            start = stamp
+            if stamp == 0 and self._trigger() == "rate":  # an unstamped goal (ros2 topic pub): starts on arrival
+                start = self.get_clock().now().nanoseconds
+        self.goal = Goal(stamp, start, xy, frame, topic)
         self._reset_planner()
+        if self.odom is not None and self._goal_frame_differs(self.goal, self.odom):
+            return
+        self._set_goal_state(ACTIVE)
         if self._trigger() == "stamp":
             self._decide_stamp()
+
+    def _set_goal_state(self, state: str) -> None:
+        """The current goal becomes ``state``; goal_status (latched) says so."""
+        self.goal.state = state
+        self.pub_status.publish(String(data=state))
+
+    def _goal_frame_differs(self, g: Goal, o: Odom) -> bool:
+        """A goal in another frame than odometry's (the node has no TF): aborted, one warning per frame."""
+        if g.frame == o.frame:
+            return False
+        if g.state != ABORTED:
+            if g.frame not in self._goal_frames_warned:
+                self._goal_frames_warned.add(g.frame)
+                self.get_logger().warning(
+                    f"frames differ: /{g.topic} is in {g.frame!r} but /odom in {o.frame!r} (the policy has no TF: "
+                    f"publish goals in {o.frame!r}; in RViz set the fixed frame to {o.frame!r}): goal aborted, "
+                    "robot stopped")
+            self._set_goal_state(ABORTED)
+        return True
+
+    def _goal_done(self, g: Goal, o: Odom) -> bool:
+        """True when the robot must stand for this goal: reached (logged once) or aborted."""
+        if self._goal_frame_differs(g, o):
+            return True
+        if g.state == ACTIVE and motion.goal_reached(o.pos, g.xy, self._tolerance()):
+            self.get_logger().info(f"goal ({g.xy[0]:.2f}, {g.xy[1]:.2f}) reached: {math.hypot(*(o.pos - g.xy)):.2f} "
+                                   f"m < goal_tolerance {self._tolerance():g} m, robot stopped")
+            self._set_goal_state(REACHED)
+        return g.state != ACTIVE
 
     def _on_goal_wait(self) -> None:
         if self.waiting_since is not None and time.monotonic() - self.waiting_since >= GOAL_WAIT_S:
@@ -309,6 +389,8 @@ class PolicyNode(Node):
         self.estimator.reset()
         self._reset_planner()
         if self.goal is not None and self.goal.stamp > stamp:
+            if self.goal.state == ACTIVE:
+                self._set_goal_state(ABORTED)
             self.goal = None  # from before the restart; the new source publishes its own (latched)
 
     def _decide(self, robot: np.ndarray, humans: np.ndarray, t: float, ids, observe: bool = True):
@@ -317,7 +399,8 @@ class PolicyNode(Node):
         return self.planner.decide(robot, humans, t, ids=ids, observe=observe)
 
     def _robot(self, o: Odom, g: Goal) -> np.ndarray:
-        return obs.robot_state(o, g, self.robot_radius, self.v_pref, self.r_b)
+        heading = o.yaw if self.profile.kinematics == "unicycle" else 0.0  # a holonomic robot's heading is 0
+        return obs.robot_state(o, g, self.robot_radius, self.v_pref, self.r_b, heading)
 
     def _stale(self, items, future: bool = False) -> str | None:
         return obs.stale(items, self.get_clock().now().nanoseconds, time.monotonic(), self.p["observation_timeout"],
@@ -341,6 +424,9 @@ class PolicyNode(Node):
             self._reply_stop(stamp)
             return
         g = self.goal
+        if self._goal_frame_differs(g, o):
+            self._reply_stop(stamp)
+            return
         why = obs.frames_differ(h, o, g)
         if why is None and g.stamp > stamp:
             why = "observation is older than the current goal: robot stopped"
@@ -350,14 +436,17 @@ class PolicyNode(Node):
             log.warning(why, throttle_duration_sec=5.0)
             self._reply_stop(stamp)
             return
+        if self._goal_done(g, o):
+            self._reply_stop(stamp)
+            return
         try:
             d = self._decide(self._robot(o, g), h.states, (stamp - g.start) * 1e-9, h.ids)
-            vx, vy, beep = float(d.vx), float(d.vy), bool(d.beep)
+            command, beep = self._command(d), bool(d.beep)
         except Exception as exc:  # noqa: BLE001 - any failure must stop the robot, not the node
             log.error(f"decision failed ({exc.__class__.__name__}: {exc}): robot stopped", throttle_duration_sec=5.0)
             self._reply_stop(stamp)
             return
-        self._publish(vx, vy, beep, o.yaw)
+        self._publish(command, beep, o, stamp)
         self.answered_ns = max(self.answered_ns, stamp)
         self.waiting_since = None
         self.stats.decided(time.perf_counter() - t0, beep)
@@ -419,10 +508,16 @@ class PolicyNode(Node):
             return
         self._waiting_stop_sent = False
         now_ros = self.get_clock().now().nanoseconds
+        if self._goal_frame_differs(g, o):
+            self._stop()
+            return
         why = obs.frames_differ(h, o, g) or self._stale([("/humans", h.stamp, h.arrival),
                                                          ("/odom", o.stamp, o.arrival)], future=True)
         if why is not None:
             log.warning(why, throttle_duration_sec=5.0)
+            self._stop()
+            return
+        if self._goal_done(g, o):
             self._stop()
             return
         humans, t = obs.predict(h, g, now_ros)
@@ -430,27 +525,55 @@ class PolicyNode(Node):
             fresh = h.stamp != self._observed_stamp
             self._observed_stamp = h.stamp
             d = self._decide(self._robot(o, g), humans, t, h.ids, fresh)
-            vx, vy, beep = float(d.vx), float(d.vy), bool(d.beep)
+            command, beep = self._command(d), bool(d.beep)
         except Exception as exc:  # noqa: BLE001 - any failure must stop the robot, not the node
             log.error(f"decision failed ({exc.__class__.__name__}: {exc}): robot stopped", throttle_duration_sec=5.0)
             self._stop()
             return
-        self._publish(vx, vy, beep, o.yaw)
+        self._publish(command, beep, o, now_ros)
         self.stats.decided(time.perf_counter() - t0, beep)
 
     # -- outputs --------------------------------------------------------------------------------------
-    def _publish(self, vx: float, vy: float, beep: bool, yaw: float = 0.0) -> None:
-        cmd = Twist()
-        if self.p["cmd_vel_frame"] == "body":
-            vx, vy = conv.rotate(vx, vy, -yaw)  # REP 103: the robot's own frame
-        cmd.linear.x, cmd.linear.y = vx, vy
-        self.pub_cmd.publish(cmd)
+    def _command(self, d) -> tuple[float, float]:
+        """The decision's command within the robot's limits (:mod:`~l2b_nav.ros.motion`): world (vx, vy) for a
+        holonomic robot, (v, omega) for a unicycle; the limits bound its change per control period."""
+        pr, dt = self.profile, 1.0 / self.control_rate
+        if pr.kinematics == "unicycle":
+            return motion.limit_unicycle(self._last_cmd, (float(d.v), float(d.omega)), dt, pr.accel_max,
+                                         pr.angular_accel_max, pr.omega_max)
+        return motion.limit_holonomic(self._last_cmd, (float(d.vx), float(d.vy)), dt, pr.accel_max)
+
+    def _publish(self, command: tuple[float, float], beep: bool, o: Odom | None = None,
+                 stamp_ns: int | None = None) -> None:
+        """/cmd_vel and /beep. Holonomic: ``command`` = world (vx, vy), sent in the body frame (REP 103, rotated by
+        the odometry yaw) or in /odom's frame (cmd_vel_frame world). Unicycle: (v, omega) as linear.x, angular.z,
+        linear.y 0. A TwistStamped is stamped ``stamp_ns``, the time the command was decided for (default now)."""
+        self._last_cmd = command
+        twist = Twist()
+        frame = self.p["base_frame"]
+        if self.profile.kinematics == "unicycle":
+            twist.linear.x, twist.angular.z = command
+        else:
+            vx, vy = command
+            if self.p["cmd_vel_frame"] == "body":
+                vx, vy = conv.rotate(vx, vy, -(o.yaw if o is not None else 0.0))  # REP 103: the robot's own frame
+            elif o is not None:
+                frame = o.frame
+            twist.linear.x, twist.linear.y = vx, vy
+        if self.cmd_type is TwistStamped:
+            now = self.get_clock().now().nanoseconds
+            msg = TwistStamped(header=Header(stamp=conv.to_time(now if stamp_ns is None else stamp_ns),
+                                             frame_id=frame), twist=twist)
+        else:
+            msg = twist
+        self.pub_cmd.publish(msg)
         self.pub_beep.publish(Bool(data=beep))
         self.answered_at = (self.get_clock().now().nanoseconds, time.monotonic())
 
     def _stop(self) -> None:
+        """A zero command at once (a stop is never rate-limited: the base's own limits brake it)."""
         self.stats.stopped()
-        self._publish(0.0, 0.0, False)
+        self._publish((0.0, 0.0), False, self.odom)
         self.answered_at = None  # the robot stands: nothing left for the watchdog to stop
 
     def _on_watchdog(self) -> None:
@@ -460,8 +583,7 @@ class PolicyNode(Node):
         if why is None:
             return
         self.get_logger().warning(why, throttle_duration_sec=10.0)
-        self.pub_cmd.publish(Twist())
-        self.pub_beep.publish(Bool(data=False))
+        self._publish((0.0, 0.0), False, self.odom)
         self.answered_at = None  # one stop per silence
 
 

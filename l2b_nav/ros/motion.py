@@ -1,0 +1,100 @@
+"""The robot the policy node drives: its profile, the acceleration limits on its commands, the goal test (no ROS).
+
+:class:`RobotProfile` is what the node's parameters state (``kinematics``, ``robot_radius``, ``v_pref``,
+``omega_max``, ``accel_max``, ``angular_accel_max``); :meth:`RobotProfile.check` refuses, with one line, a profile
+that cannot be driven. A limit of 0 means none: the paper's robot changes its velocity at once (every default is
+the paper's robot). :func:`limit_holonomic` and :func:`limit_unicycle` bound the change of the command from one
+control period to the next; with no limits they return the command unchanged, bit for bit.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+KINEMATICS = ("holonomic", "unicycle")
+
+
+@dataclass(frozen=True)
+class RobotProfile:
+    """The stated robot: kinematics, radius [m], top speed [m/s] and limits (0 = none)."""
+
+    kinematics: str = "holonomic"
+    robot_radius: float = 0.3
+    v_pref: float = 1.0
+    omega_max: float = 0.0  # rad/s
+    accel_max: float = 0.0  # m/s^2
+    angular_accel_max: float = 0.0  # rad/s^2
+
+    @classmethod
+    def from_params(cls, p: dict) -> RobotProfile:
+        return cls(**{name: p[name] for name in PROFILE_PARAMS})
+
+    def check(self) -> None:
+        """ValueError (one line naming the value and the fix) for an unknown kinematics or a negative limit."""
+        if self.kinematics not in KINEMATICS:
+            raise ValueError(f"kinematics={self.kinematics!r} is unknown: use one of {', '.join(KINEMATICS)}; the "
+                             "robot does not move")
+        for name in ("robot_radius", "v_pref"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0):
+                raise ValueError(f"{name}={value!r} is invalid: expected a positive number; the robot does not move")
+        for name in ("omega_max", "accel_max", "angular_accel_max"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0):
+                raise ValueError(f"{name}={value!r} is invalid: a limit is >= 0 (0 = no limit); the robot does not "
+                                 "move")
+
+
+PROFILE_PARAMS = tuple(RobotProfile.__dataclass_fields__)
+
+
+def _toward(prev: float, cmd: float, step: float) -> float:
+    """``cmd``, or ``prev`` moved by at most ``step`` towards it (``step`` 0: no limit)."""
+    if step <= 0.0 or abs(cmd - prev) <= step:
+        return cmd
+    return prev + math.copysign(step, cmd - prev)
+
+
+def limit_holonomic(prev: tuple[float, float], cmd: tuple[float, float], dt: float,
+                    accel_max: float) -> tuple[float, float]:
+    """The velocity ``cmd`` (vx, vy) with its change from ``prev`` bounded to ``accel_max * dt`` in norm."""
+    if accel_max <= 0.0:
+        return cmd
+    dx, dy = cmd[0] - prev[0], cmd[1] - prev[1]
+    norm, step = math.hypot(dx, dy), accel_max * dt
+    if norm <= step:
+        return cmd
+    return prev[0] + dx * step / norm, prev[1] + dy * step / norm
+
+
+def limit_unicycle(prev: tuple[float, float], cmd: tuple[float, float], dt: float, accel_max: float,
+                   angular_accel_max: float, omega_max: float) -> tuple[float, float]:
+    """The command ``cmd`` (v, omega): omega clipped to ``omega_max``, then each change from ``prev`` bounded by
+    ``accel_max * dt`` and ``angular_accel_max * dt``."""
+    v, w = cmd
+    if omega_max > 0.0:
+        w = max(-omega_max, min(omega_max, w))
+    return _toward(prev[0], v, accel_max * dt), _toward(prev[1], w, angular_accel_max * dt)
+
+
+def goal_reached(pos, goal, tolerance: float) -> bool:
+    """Within ``tolerance`` of the goal: the paper's success test (distance < robot radius) at tolerance r."""
+    return math.hypot(float(pos[0]) - float(goal[0]), float(pos[1]) - float(goal[1])) < tolerance
+
+
+def model_covers(cfg, profile: RobotProfile) -> str | None:
+    """None if the model trained in ``cfg`` (an EnvConfig) can drive the stated robot, else the one-line reason.
+
+    A model records its robot in its environment: it covers that robot's kinematics, radius and top speed only
+    (a model that records no profile was trained for the paper's robot)."""
+    kinematics = getattr(cfg, "kinematics", "holonomic")
+    if profile.kinematics != kinematics:
+        return (f"kinematics={profile.kinematics!r} is not covered: the model drives a {kinematics} robot; load a "
+                f"{profile.kinematics} model (model_path) or set kinematics:={kinematics}; the robot does not move")
+    for name, unit in (("robot_radius", "m"), ("v_pref", "m/s")):
+        stated, trained = getattr(profile, name), getattr(cfg, name)
+        if stated != trained:
+            return (f"{name}={stated!r} is not covered: the model was trained for {name} {trained!r} {unit} only; "
+                    f"set {name}:={trained!r} or load a model trained for this robot (model_path); the robot does "
+                    "not move")
+    return None
