@@ -54,11 +54,11 @@ class StubPlanner:
 class FakePolicy:
     """A test node on the policy side of crowd_sim: records observations, replies on demand."""
 
-    def __init__(self, ctx, ex, auto_reply=None):
+    def __init__(self, ctx, ex, auto_reply=None, cmd_type=Twist):
         from rclpy.node import Node
 
         self.node = Node("fake_policy", context=ctx)
-        self.cmd = self.node.create_publisher(Twist, "cmd_vel", CMD_QOS)
+        self.cmd = self.node.create_publisher(cmd_type, "cmd_vel", CMD_QOS)  # one type per topic in a process
         self.beep = self.node.create_publisher(Bool, "beep", CMD_QOS)
         self.odom, self.humans, self.episodes, self.goals = [], [], [], []
         self.auto_reply = auto_reply
@@ -290,7 +290,7 @@ def test_realtime_substeps_move_the_world_in_finer_steps_and_a_beep_lasts_time_s
 class FakeSim:
     """A test node on the crowd_sim side of the policy: publishes observations, records replies."""
 
-    def __init__(self, ctx, ex):
+    def __init__(self, ctx, ex, cmd_type=Twist):
         from rclpy.node import Node
 
         self.node = Node("fake_sim", context=ctx)
@@ -298,7 +298,7 @@ class FakeSim:
         self.odom = self.node.create_publisher(conv.Odometry, "odom", OBS_QOS)
         self.goal = self.node.create_publisher(conv.PoseStamped, "goal", LATCHED_QOS)
         self.cmds, self.beeps = [], []
-        self.node.create_subscription(Twist, "cmd_vel", self.cmds.append, CMD_QOS)
+        self.node.create_subscription(cmd_type, "cmd_vel", self.cmds.append, CMD_QOS)
         self.node.create_subscription(Bool, "beep", lambda m: self.beeps.append(m.data), CMD_QOS)
         ex.add_node(self.node)
 
@@ -325,7 +325,8 @@ class FakeSim:
 
 
 def policy_setup(ctx, ex, planner, **params):
-    """A policy node (stamp trigger and wall time unless given) and a FakeSim talking to it."""
+    """A policy node (stamp trigger and wall time unless given) and a FakeSim talking to it (its /cmd_vel of the
+    node's type)."""
     params.setdefault("use_sim_time", False)
     params.setdefault("trigger", "stamp")
     params = {k: v for k, v in params.items() if v is not None}  # None: leave the parameter unset
@@ -333,7 +334,7 @@ def policy_setup(ctx, ex, planner, **params):
                       parameter_overrides=[Parameter(k, value=v) for k, v in params.items()])
     ex.add_node(node)
     planner.calls.clear()  # drop the warm-up decisions
-    sim = FakeSim(ctx, ex)
+    sim = FakeSim(ctx, ex, node.cmd_type)
     spin = spinner(ex)
     wait_for(sim.ready, 10, spin, "policy subscriptions")
     return node, sim, spin

@@ -46,6 +46,21 @@ def test_integer_beta_is_rejected_with_one_line():
     assert len([line for line in out.splitlines() if line.strip()]) == 1, out
 
 
+@pytest.mark.parametrize("args, line", [
+    (["-p", "kinematics:=diff_drive"], "kinematics='diff_drive' is invalid: expected one of 'holonomic', 'unicycle'"),
+    (["-p", "accel_max:=-1.0"], "accel_max=-1.0 is out of range"),
+    (["-p", "robot_radius:=0.5"], "robot_radius=0.5 is not covered: the model was trained for robot_radius 0.3 m"),
+])
+def test_bad_robot_profile_is_refused_with_one_line(args, line):
+    """Nothing moves: the node exits with status 2 and one line before it publishes any command."""
+    proc = start_node("l2b_nav.ros.policy_node", args)
+    out, _ = proc.communicate(timeout=60)
+    out = out.decode()
+    assert proc.returncode == 2, out
+    lines = [x for x in out.splitlines() if x.strip()]
+    assert len(lines) == 1 and line in lines[0] and "Traceback" not in out, out
+
+
 def test_out_of_range_crowd_sim_parameter_is_rejected():
     proc = start_node("l2b_nav.ros.crowd_sim_node", ["-p", "num_humans:=77"])
     out, _ = proc.communicate(timeout=60)
