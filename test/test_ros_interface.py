@@ -172,8 +172,12 @@ def test_default_tolerance_is_the_robot_radius():
     ({"accel_max": -1.0}, r"accel_max=-1.0 is out of range: expected .*\[0.0, 100.0\]"),
     ({"omega_max": -2.0}, r"omega_max=-2.0 is out of range"),
     ({"angular_accel_max": -3.0}, r"angular_accel_max=-3.0 is out of range"),
-    ({"robot_radius": 0.4}, r"robot_radius=0.4 is not covered: the model was trained for robot_radius 0.3 m"),
-    ({"v_pref": 0.7}, r"v_pref=0.7 is not covered"),
+    ({"robot_radius": 0.4}, r"the model \(bundled\) does not cover this robot: robot_radius=0.4 m, but it was "
+                            r"trained for 0.3 m; .*; the robot does not move"),
+    ({"v_pref": 0.7}, r"v_pref=0.7 m/s, but it was trained for 1 m/s"),
+    ({"accel_max": 1.5}, r"accel_max=1.5, but it was trained without that limit"),  # the paper's robot: no limits
+    ({"kinematics": "unicycle"}, r"kinematics='unicycle', but it was trained for 'holonomic'"),
+    ({"site_memory": True, "kinematics": "unicycle"}, r"site_memory=True is invalid with kinematics='unicycle'"),
 ])
 def test_bad_profile_refused_with_one_line_and_nothing_published(params, match):
     with ros_context() as (ctx, ex):
@@ -208,10 +212,11 @@ def test_profile_parameters_declared_with_ranges_and_paper_defaults():
 
 def test_a_model_switch_to_a_model_for_another_robot_is_refused(tmp_path):
     from l2b_nav.learn.planner import load_planner
+    from l2b_nav.learn.profile import profile_of
 
     big = load_planner("l2b_sarl", 0.2, num_threads=1)
     big.env_cfg = big.env_cfg.replace(robot_radius=0.45)
-    path = big.save(tmp_path / "big.pt")
+    path = big.save(tmp_path / "big.pt", meta={"profile": profile_of(big.env_cfg)})  # as train records it
     with ros_context() as (ctx, ex):
         node = PolicyNode(planner=load_planner("l2b_sarl", 0.2, num_threads=1), context=ctx,
                           parameter_overrides=[Parameter("use_sim_time", value=False)])
@@ -219,15 +224,25 @@ def test_a_model_switch_to_a_model_for_another_robot_is_refused(tmp_path):
         cur = node.planner
         res = node.set_parameters([Parameter("model_path", value=str(path))])[0]
         assert not res.successful and node.planner is cur and "\n" not in res.reason
-        assert "robot_radius=0.3 is not covered: the model was trained for robot_radius 0.45 m" in res.reason
-        with pytest.raises(ParameterError, match="robot_radius=0.3 is not covered"):
+        assert "does not cover this robot: robot_radius=0.3 m, but it was trained for 0.45 m" in res.reason
+        with pytest.raises(ParameterError, match="robot_radius=0.3 m, but it was trained for 0.45 m"):
             PolicyNode(context=ctx, parameter_overrides=[Parameter("model_path", value=str(path))])
 
 
 # -- acceleration limits -----------------------------------------------------------------------------------
+def limited_stub(**kw):
+    """A stand-in for a model trained with accel_max 1 m/s^2 that ignores it (the node must still hold it)."""
+    from l2b_nav.learn.profile import profile_of
+
+    planner = StubPlanner(**kw)
+    planner.env_cfg = planner.env_cfg.replace(accel_max=1.0)
+    planner.meta = {"policy": "stub", "profile": profile_of(planner.env_cfg)}
+    return planner
+
+
 def test_accel_max_ramps_the_commands_and_a_stop_is_immediate():
     with ros_context() as (ctx, ex):
-        planner = StubPlanner(vx=0.0, vy=1.0)
+        planner = limited_stub(vx=0.0, vy=1.0)
         node, sim, spin = policy_setup(ctx, ex, planner, cmd_vel_frame="world", accel_max=1.0)
         assert node.control_rate == 4.0  # 1 / time_step of the model: 0.25 m/s per decision at 1 m/s^2
         t0 = now_ns(node)
@@ -275,3 +290,86 @@ def test_a_reached_goal_silences_the_beep_too():
         sim.observe(now_ns(node))
         wait_for(lambda: sim.beeps, 5, spin, "a reply")
         assert sim.beeps == [False] and stopped(sim.cmds[0], False) and not planner.calls
+
+
+# -- differential drive (kinematics unicycle) ----------------------------------------------------------------
+class UnicycleStub(StubPlanner):
+    """A unicycle model's stand-in: a fixed (v, omega) command (learn.planner.Decision), recording the turn rate it
+    was given; its profile: a unicycle at 0.3 m, 1 m/s, omega_max 2 rad/s, angular_accel_max 4 rad/s^2."""
+
+    def __init__(self, v=1.0, omega=0.0, **kw):
+        from l2b_nav.learn.profile import profile_of
+        from l2b_nav.sim.config import EnvConfig
+
+        super().__init__(**kw)
+        self.env_cfg = EnvConfig(kinematics="unicycle", omega_max=2.0, angular_accel_max=4.0)
+        self.meta = {"policy": "stub", "profile": profile_of(self.env_cfg)}
+        self.v, self.omega, self.omegas = v, omega, []
+
+    def decide(self, robot, humans, t, ids=None, observe=True, record=True, omega=0.0):
+        from l2b_nav.learn.planner import Decision
+
+        if record:
+            self._answer(robot, humans, t, ids)
+            self.omegas.append(omega)
+        heading = float(robot[8])
+        return Decision(self.v * math.cos(heading), self.v * math.sin(heading), self.beep, 0, self.v, self.omega)
+
+
+def test_unicycle_heading_in_and_linear_x_angular_z_out():
+    with ros_context() as (ctx, ex):
+        planner = UnicycleStub(v=0.8, omega=3.0)  # turns faster than the robot's omega_max
+        node, sim, spin = policy_setup(ctx, ex, planner, kinematics="unicycle", omega_max=2.5,
+                                       angular_accel_max=4.0)
+        planner.omegas.clear()  # the warm-up's
+        t0 = now_ns(node)
+        sim.send_goal(t0)
+        wait_for(lambda: node.goal is not None, 5, spin, "goal")
+        for k, yaw in enumerate((0.4, 0.9, 1.3)):
+            odom = conv.robot_to_odom([0.0, -4.0], [0.0, 0.0], Header(stamp=conv.to_time(t0 + k * 250_000_000),
+                                                                      frame_id="map"), yaw, omega=0.5 * k)
+            sim.send_odom(0, msg=odom)
+            sim.send_humans(t0 + k * 250_000_000)
+            wait_for(lambda k=k: len(sim.cmds) == k + 1, 5, spin, "a reply")
+        assert [c.robot[8] for c in planner.calls] == pytest.approx([0.4, 0.9, 1.3])  # the odometry yaw: heading
+        assert planner.omegas == [0.0, 0.5, 1.0]  # its angular.z reaches the planner's acceleration limit
+        assert [c.linear.x for c in sim.cmds] == pytest.approx([0.8] * 3)
+        # omega: 3.0 clipped to omega_max 2.5, and from rest by at most 4 rad/s^2 * 0.25 s = 1 rad/s per decision
+        assert [c.angular.z for c in sim.cmds] == pytest.approx([1.0, 2.0, 2.5])
+        planner.fail = True
+        sim.observe(t0 + 3 * 250_000_000)
+        wait_for(lambda: len(sim.cmds) == 4, 5, spin, "a stop")
+        assert all(c.linear.y == 0.0 for c in sim.cmds) and stopped(sim.cmds[-1], False)
+
+
+def test_crowd_sim_drives_the_differential_drive_from_linear_x_and_angular_z():
+    """crowd_sim's unicycle world with the node's unicycle path: a robot that turns at first, its heading in /odom
+    fed back, reaches the goal; linear.y is 0 in every command."""
+    with ros_context() as (ctx, ex):
+        sim_node(ctx, ex, num_humans=0, episodes=1, kinematics="unicycle", omega_max=2.0)
+
+        class Steer(UnicycleStub):  # steer towards the goal: omega proportional to the heading error
+            def decide(self, robot, humans, t, ids=None, observe=True, record=True, omega=0.0):
+                err = math.remainder(math.atan2(robot[6] - robot[1], robot[5] - robot[0]) - robot[8], math.tau)
+                self.omega = max(-2.0, min(2.0, 4.0 * err)) + (1.0 if t < 0.5 else 0.0)  # a detour at first
+                return super().decide(robot, humans, t, ids, observe, record, omega)
+
+        planner = Steer(v=1.0)
+        planner.env_cfg = planner.env_cfg.replace(angular_accel_max=0.0)
+        from l2b_nav.learn.profile import profile_of
+        planner.meta["profile"] = profile_of(planner.env_cfg)
+        pol = PolicyNode(planner=planner, context=ctx, parameter_overrides=[
+            Parameter("kinematics", value="unicycle"), Parameter("use_sim_time", value=True)])
+        ex.add_node(pol)
+        fake = FakePolicy(ctx, ex)
+        cmds = []
+        fake.node.create_subscription(Twist, "cmd_vel", cmds.append, CMD_QOS)
+        spin = spinner(ex)
+        wait_for(lambda: fake.episodes, 30, spin, "an episode")
+        ep = fake.episodes[0]
+        assert ep["result"] == "success" and ep["cmd_timeouts"] == 0, ep
+        assert cmds and all(c.linear.y == 0.0 for c in cmds)
+        assert any(abs(c.angular.z) > 0.5 for c in cmds)
+        yaws = [2 * math.atan2(m.pose.pose.orientation.z, m.pose.pose.orientation.w) for m in fake.odom]
+        assert max(yaws) - min(yaws) > 0.2  # the heading turned (0.25 rad, then back), and /odom says so
+        assert [c.robot[8] for c in planner.calls][:len(yaws)] == pytest.approx(yaws[:len(planner.calls)])

@@ -12,7 +12,6 @@ from l2b_nav.ros.motion import (
     goal_reached,
     limit_holonomic,
     limit_unicycle,
-    model_covers,
 )
 from l2b_nav.sim.config import EnvConfig
 
@@ -65,17 +64,17 @@ def test_bad_profile_one_line(change, match):
     assert "\n" not in str(info.value) and "does not move" in str(info.value)
 
 
-def test_paper_robot_defaults_and_coverage():
+def test_paper_robot_defaults():
     paper = RobotProfile()
     paper.check()
     assert PROFILE_PARAMS == ("kinematics", "robot_radius", "v_pref", "omega_max", "accel_max", "angular_accel_max")
     cfg = EnvConfig()
-    assert (paper.robot_radius, paper.v_pref) == (cfg.robot_radius, cfg.v_pref)
-    assert model_covers(cfg, paper) is None
-    assert model_covers(cfg, RobotProfile(accel_max=1.5)) is None  # limits: the node's limiter handles them
-    why = model_covers(cfg, RobotProfile(robot_radius=0.4))
-    assert "robot_radius=0.4 is not covered" in why and "0.3" in why and "\n" not in why
-    why = model_covers(cfg, RobotProfile(v_pref=0.5))
-    assert "v_pref=0.5 is not covered" in why
-    why = model_covers(cfg, RobotProfile(kinematics="unicycle"))
-    assert "kinematics='unicycle' is not covered: the model drives a holonomic robot" in why
+    assert (paper.robot_radius, paper.v_pref, paper.accel_max) == (cfg.robot_radius, cfg.v_pref, cfg.accel_max)
+
+
+def test_a_limit_the_planner_met_passes_unchanged_despite_rounding():
+    """A planner that limited its own command (a model trained with the limit) rounds differently: it passes."""
+    cmd = 0.3 + 0.25 * (1.0 + 1e-12)  # 1 ulp-scale over 0.3 + 1 m/s^2 * 0.25 s
+    assert limit_unicycle((0.3, 0.0), (cmd, 0.0), 0.25, 1.0, 0.0, 0.0)[0] == cmd
+    assert limit_holonomic((0.3, 0.0), (cmd, 0.0), 0.25, 1.0) == (cmd, 0.0)
+    assert limit_unicycle((0.3, 0.0), (0.3 + 0.26, 0.0), 0.25, 1.0, 0.0, 0.0)[0] == pytest.approx(0.55)  # a real excess

@@ -49,7 +49,8 @@ def test_integer_beta_is_rejected_with_one_line():
 @pytest.mark.parametrize("args, line", [
     (["-p", "kinematics:=diff_drive"], "kinematics='diff_drive' is invalid: expected one of 'holonomic', 'unicycle'"),
     (["-p", "accel_max:=-1.0"], "accel_max=-1.0 is out of range"),
-    (["-p", "robot_radius:=0.5"], "robot_radius=0.5 is not covered: the model was trained for robot_radius 0.3 m"),
+    (["-p", "robot_radius:=0.5"], "does not cover this robot: robot_radius=0.5 m, but it was trained for 0.3 m"),
+    (["-p", "accel_max:=2.0"], "accel_max=2, but it was trained without that limit"),
 ])
 def test_bad_robot_profile_is_refused_with_one_line(args, line):
     """Nothing moves: the node exits with status 2 and one line before it publishes any command."""

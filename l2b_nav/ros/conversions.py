@@ -217,14 +217,17 @@ def rotate(vx: float, vy: float, angle: float) -> tuple[float, float]:
     return c * vx - s * vy, s * vx + c * vy
 
 
-def robot_to_odom(pos, vel, header: Header, yaw: float = 0.0, child_frame_id: str = "base_link") -> Odometry:
-    """Holonomic robot (REP 105): pose (x, y, yaw) in ``header.frame_id``, twist in the body frame.
+def robot_to_odom(pos, vel, header: Header, yaw: float = 0.0, child_frame_id: str = "base_link",
+                  omega: float = 0.0) -> Odometry:
+    """The robot (REP 105): pose (x, y, yaw) in ``header.frame_id``, twist in the body frame.
 
-    ``vel`` is the world-frame velocity; the twist carries it rotated by ``-yaw``."""
+    ``vel`` is the world-frame velocity; the twist carries it rotated by ``-yaw``, and ``omega`` (a unicycle's
+    turn rate) as angular.z."""
     msg = Odometry(header=header, child_frame_id=child_frame_id)
     msg.pose.pose.position.x, msg.pose.pose.position.y = float(pos[0]), float(pos[1])
     msg.pose.pose.orientation.z, msg.pose.pose.orientation.w = yaw_to_quaternion(yaw)
     msg.twist.twist.linear.x, msg.twist.twist.linear.y = rotate(float(vel[0]), float(vel[1]), -yaw)
+    msg.twist.twist.angular.z = float(omega)
     return msg
 
 

@@ -3,8 +3,8 @@
 Publishes  /humans (PointCloud2), /odom (Odometry), /goal (PoseStamped, transient local),
            /crowd_sim/markers (MarkerArray), /clock (simulated time), /crowd_sim/episode (JSON lines).
 Subscribes /cmd_vel (Twist, or TwistStamped with ``cmd_vel_stamped``: linear.x/y in the robot's body frame,
-REP 103, or in frame_id with cmd_vel_frame world; angular.z turns the holonomic robot), /beep (Bool).  Service
-/crowd_sim/reset.
+REP 103, or in frame_id with cmd_vel_frame world; angular.z turns the holonomic robot; with kinematics unicycle,
+linear.x and angular.z drive the differential drive), /beep (Bool).  Service /crowd_sim/reset.
 /odom (REP 105): pose and yaw in frame_id, twist in the body frame; the robot faces its goal at the
 start of every episode and turns only by angular.z.
 
@@ -199,7 +199,8 @@ class CrowdSimNode(Node):
         self.sim_ns = self.episode_start_ns + round(w.time * 1e9)
         header = self._header(self.sim_ns)
         self.pub_clock.publish(ClockMsg(clock=header.stamp))
-        self.pub_odom.publish(conv.robot_to_odom(w.robot_pos, w.robot_vel, header, self.yaw, BODY_FRAME))
+        omega = w.robot_omega if w.cfg.unicycle else 0.0  # the executed turn rate of the last step
+        self.pub_odom.publish(conv.robot_to_odom(w.robot_pos, w.robot_vel, header, self.yaw, BODY_FRAME, omega))
         self.pub_humans.publish(conv.humans_to_cloud(w.human_states(), header))
         if self.pub_markers.get_subscription_count() > 0:
             self.pub_markers.publish(self._markers(header))
@@ -207,13 +208,18 @@ class CrowdSimNode(Node):
         self.got_cmd = self.got_beep = False
 
     def _step(self, vx: float, vy: float, beep: bool, wz: float = 0.0) -> None:
-        """One simulation step with the command (vx, vy) as received (see cmd_vel_frame) and turn rate wz."""
+        """One simulation step with the command (vx, vy) as received (see cmd_vel_frame) and turn rate wz; a unicycle
+        world (``kinematics: unicycle``) drives the differential drive with (linear.x, angular.z)."""
         w = self.world
-        if self.p["cmd_vel_frame"] == "body":
-            vx, vy = conv.rotate(vx, vy, self.yaw)  # body -> frame_id with the yaw the policy was shown
-        res = w.step(vx, vy, beep)
-        if wz:
-            self.yaw = math.remainder(self.yaw + wz * w.cfg.time_step, math.tau)
+        if w.cfg.unicycle:  # a differential drive: linear.x along the heading and angular.z (linear.y ignored)
+            res = w.step(vx, wz, beep)
+            self.yaw = w.robot_theta
+        else:
+            if self.p["cmd_vel_frame"] == "body":
+                vx, vy = conv.rotate(vx, vy, self.yaw)  # body -> frame_id with the yaw the policy was shown
+            res = w.step(vx, vy, beep)
+            if wz:
+                self.yaw = math.remainder(self.yaw + wz * w.cfg.time_step, math.tau)
         self.obs_ns = None
         if res.outcome is None:
             self._publish_observation()

@@ -32,11 +32,11 @@ def model_key(p: dict) -> tuple:
 
 
 def load_bundled_or_file(p: dict):
-    """The planner of ``policy`` / ``beta`` (a bundled model) or ``model_path`` (a file)."""
+    """The planner of ``policy`` / ``beta`` / ``kinematics`` (a bundled model) or ``model_path`` (a file)."""
     from l2b_nav.learn.planner import load_planner
 
     return load_planner(policy=p["policy"], beta=p["beta"], model_path=p["model_path"] or None,
-                        num_threads=p["num_threads"])
+                        num_threads=p["num_threads"], kinematics=p.get("kinematics", "holonomic"))
 
 
 class ModelSwitch:

@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-KINEMATICS = ("holonomic", "unicycle")
+from l2b_nav.sim.config import KINEMATICS
 
 
 @dataclass(frozen=True)
@@ -48,9 +48,12 @@ class RobotProfile:
 PROFILE_PARAMS = tuple(RobotProfile.__dataclass_fields__)
 
 
+SLACK = 1e-9  # relative: a command the planner limited itself passes unchanged, whatever its rounding
+
+
 def _toward(prev: float, cmd: float, step: float) -> float:
     """``cmd``, or ``prev`` moved by at most ``step`` towards it (``step`` 0: no limit)."""
-    if step <= 0.0 or abs(cmd - prev) <= step:
+    if step <= 0.0 or abs(cmd - prev) <= step * (1.0 + SLACK):
         return cmd
     return prev + math.copysign(step, cmd - prev)
 
@@ -62,7 +65,7 @@ def limit_holonomic(prev: tuple[float, float], cmd: tuple[float, float], dt: flo
         return cmd
     dx, dy = cmd[0] - prev[0], cmd[1] - prev[1]
     norm, step = math.hypot(dx, dy), accel_max * dt
-    if norm <= step:
+    if norm <= step * (1.0 + SLACK):
         return cmd
     return prev[0] + dx * step / norm, prev[1] + dy * step / norm
 
@@ -81,20 +84,3 @@ def goal_reached(pos, goal, tolerance: float) -> bool:
     """Within ``tolerance`` of the goal: the paper's success test (distance < robot radius) at tolerance r."""
     return math.hypot(float(pos[0]) - float(goal[0]), float(pos[1]) - float(goal[1])) < tolerance
 
-
-def model_covers(cfg, profile: RobotProfile) -> str | None:
-    """None if the model trained in ``cfg`` (an EnvConfig) can drive the stated robot, else the one-line reason.
-
-    A model records its robot in its environment: it covers that robot's kinematics, radius and top speed only
-    (a model that records no profile was trained for the paper's robot)."""
-    kinematics = getattr(cfg, "kinematics", "holonomic")
-    if profile.kinematics != kinematics:
-        return (f"kinematics={profile.kinematics!r} is not covered: the model drives a {kinematics} robot; load a "
-                f"{profile.kinematics} model (model_path) or set kinematics:={kinematics}; the robot does not move")
-    for name, unit in (("robot_radius", "m"), ("v_pref", "m/s")):
-        stated, trained = getattr(profile, name), getattr(cfg, name)
-        if stated != trained:
-            return (f"{name}={stated!r} is not covered: the model was trained for {name} {trained!r} {unit} only; "
-                    f"set {name}:={trained!r} or load a model trained for this robot (model_path); the robot does "
-                    "not move")
-    return None

@@ -32,6 +32,7 @@ class Odom:
     vel: np.ndarray  # world frame
     yaw: float
     frame: str
+    omega: float = 0.0  # turn rate [rad/s], the twist's angular.z
 
 
 @dataclass

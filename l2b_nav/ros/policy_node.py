@@ -86,6 +86,9 @@ class PolicyNode(Node):
         overrides = getattr(self, "_parameter_overrides", {})  # -p / --params-file / parameter_overrides
         self.clock_follower = ClockFollower(explicit="use_sim_time" in overrides)
         self._auto_clock = False  # True while this node itself changes use_sim_time
+        if self.p["site_memory"] and self.profile.kinematics != "holonomic":
+            raise ParameterError(f"parameter site_memory=True is invalid with kinematics={self.profile.kinematics!r}: "
+                                 "the site's beep-trusting model drives a holonomic robot; set site_memory:=false")
         self.site = SiteKeeper(self.p["site_memory_file"], self.get_logger(), self.p["num_threads"]) \
             if self.p["site_memory"] else None
         self.models = models.ModelSwitch(self.site, check=self._check_covers)
@@ -174,10 +177,16 @@ class PolicyNode(Node):
             self.site.goal_done()
 
     def _check_covers(self, planner) -> None:
-        """ParameterError (one line) unless the planner's model covers the stated robot."""
-        why = motion.model_covers(planner.env_cfg, self.profile)
-        if why is not None:
-            raise ParameterError(why)
+        """ParameterError (one line) unless the planner's model covers the stated robot (``learn.profile.check``;
+        a model that records no profile covers the paper's robot only)."""
+        from l2b_nav.learn.profile import check
+
+        meta = getattr(planner, "meta", {}) or {}
+        try:
+            check(meta, name=f"the model ({self.p['model_path'] or 'bundled'})",
+                  **{k: getattr(self.profile, k) for k in motion.PROFILE_PARAMS})
+        except ValueError as exc:
+            raise ParameterError(f"{exc}; the robot does not move") from None
 
     def _profile_line(self) -> str:
         pr = self.profile
@@ -356,10 +365,13 @@ class PolicyNode(Node):
             return
         try:
             pos, vel, yaw = conv.odom_to_robot(msg)
+            omega = float(msg.twist.twist.angular.z)
+            if not math.isfinite(omega):
+                raise conv.ObservationError("/odom: NaN or infinite angular.z")
         except conv.ObservationError as exc:
             self._bad_input(stamp, f"{exc}: observation dropped, robot stopped")
             return
-        self.odom = Odom(stamp, time.monotonic(), pos, vel, yaw, msg.header.frame_id)
+        self.odom = Odom(stamp, time.monotonic(), pos, vel, yaw, msg.header.frame_id, omega)
         self._maybe_follow_clock()
         if self._trigger() == "stamp":
             self._decide_stamp()
@@ -396,7 +408,14 @@ class PolicyNode(Node):
     def _decide(self, robot: np.ndarray, humans: np.ndarray, t: float, ids, observe: bool = True):
         """``observe``: the cloud is new since the last decision (only then does the planner score the
         pedestrians' response to its last beep; a rate trigger may decide twice on one cloud)."""
+        if self.profile.kinematics == "unicycle":  # its turn rate now: the planner's angular acceleration limit
+            return self.planner.decide(robot, humans, t, ids=ids, observe=observe, omega=self._omega)
         return self.planner.decide(robot, humans, t, ids=ids, observe=observe)
+
+    @property
+    def _omega(self) -> float:
+        """The robot's turn rate now (odometry's angular.z), 0 before any odometry."""
+        return self.odom.omega if self.odom is not None else 0.0
 
     def _robot(self, o: Odom, g: Goal) -> np.ndarray:
         heading = o.yaw if self.profile.kinematics == "unicycle" else 0.0  # a holonomic robot's heading is 0
@@ -491,7 +510,8 @@ class PolicyNode(Node):
             return
         try:
             humans, t = obs.predict(h, g, self.get_clock().now().nanoseconds + int(self.p["prewarm"] * 1e9))
-            self.planner.decide(self._robot(o, g), humans, t, ids=h.ids, observe=False, record=False)
+            kw = {"omega": self._omega} if self.profile.kinematics == "unicycle" else {}
+            self.planner.decide(self._robot(o, g), humans, t, ids=h.ids, observe=False, record=False, **kw)
             self.stats.prewarmed(True)
         except Exception:  # noqa: BLE001 - the tick itself decides (and reports) on these inputs
             self.stats.prewarmed(False)
@@ -539,7 +559,8 @@ class PolicyNode(Node):
         holonomic robot, (v, omega) for a unicycle; the limits bound its change per control period."""
         pr, dt = self.profile, 1.0 / self.control_rate
         if pr.kinematics == "unicycle":
-            return motion.limit_unicycle(self._last_cmd, (float(d.v), float(d.omega)), dt, pr.accel_max,
+            v, w = d.command("unicycle")
+            return motion.limit_unicycle(self._last_cmd, (float(v), float(w)), dt, pr.accel_max,
                                          pr.angular_accel_max, pr.omega_max)
         return motion.limit_holonomic(self._last_cmd, (float(d.vx), float(d.vy)), dt, pr.accel_max)
 
