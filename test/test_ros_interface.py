@@ -372,4 +372,5 @@ def test_crowd_sim_drives_the_differential_drive_from_linear_x_and_angular_z():
         assert any(abs(c.angular.z) > 0.5 for c in cmds)
         yaws = [2 * math.atan2(m.pose.pose.orientation.z, m.pose.pose.orientation.w) for m in fake.odom]
         assert max(yaws) - min(yaws) > 0.2  # the heading turned (0.25 rad, then back), and /odom says so
-        assert [c.robot[8] for c in planner.calls][:len(yaws)] == pytest.approx(yaws[:len(planner.calls)])
+        decided = planner.calls[-pol.decisions:]  # after the warm-up's: one decision per observation
+        assert len(decided) == len(yaws) and [c.robot[8] for c in decided] == pytest.approx(yaws)
