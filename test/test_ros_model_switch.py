@@ -121,15 +121,15 @@ def test_one_line():
 
 def test_the_real_planners_share_one_decide_signature():
     """The node calls decide(robot_state, humans, t, ids=..., observe=..., record=...) on a planner and on a site's
-    handover alike."""
+    handover alike; omega= (a unicycle's turn rate) on a planner only (site_memory is refused with unicycle)."""
     import inspect
 
     from l2b_nav.learn.handover import Handover
     from l2b_nav.learn.planner import Planner
 
     names = ["self", "robot_state", "humans", "t", "ids", "observe", "record"]
-    for cls in (Planner, Handover):
-        assert list(inspect.signature(cls.decide).parameters) == names, cls
+    assert list(inspect.signature(Handover.decide).parameters) == names
+    assert list(inspect.signature(Planner.decide).parameters) == names + ["omega"]
 
 
 def test_concern_modules_import_without_ros():
@@ -140,7 +140,8 @@ def test_concern_modules_import_without_ros():
             "'rosgraph_msgs'):\n"
             "    sys.modules[m] = None\n"
             "import l2b_nav.ros.clock_follow, l2b_nav.ros.latency, l2b_nav.ros.model_switch, "
-            "l2b_nav.ros.observations, l2b_nav.ros.site_keeper, l2b_nav.ros.tracking, l2b_nav.ros.params\n"
+            "l2b_nav.ros.observations, l2b_nav.ros.site_keeper, l2b_nav.ros.tracking, l2b_nav.ros.params, "
+            "l2b_nav.ros.motion\n"
             "print('ok')\n")
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0 and proc.stdout.strip() == "ok", proc.stderr

@@ -111,6 +111,37 @@ def test_launcher_lockstep_equals_offline_evaluator(tmp_path, model):
         assert e["time"] == pytest.approx(m.time) and e["path_length"] == pytest.approx(m.path_length, abs=1e-5)
 
 
+def test_launcher_unicycle_lockstep_equals_offline_evaluator(tmp_path):
+    """A differential-drive model (the unicycle recipe's robot: omega_max 2 rad/s, accel_max 2 m/s^2; an untrained
+    network, as only the plumbing is under test): the launcher states the model's robot, crowd_sim runs the
+    differential drive, the node feeds the odometry's heading and turn rate back, and each episode equals the
+    offline evaluator's step for step."""
+    from l2b_nav.eval.runner import run_case
+    from l2b_nav.learn.planner import Planner, load_planner
+    from l2b_nav.learn.profile import profile_of
+    from l2b_nav.sim.config import EnvConfig
+
+    cfg = EnvConfig(kinematics="unicycle", omega_max=2.0, accel_max=2.0)
+    net = Planner.untrained("l2b_sarl", cfg, seed=3)
+    model = net.save(tmp_path / "unicycle.pt", meta={"profile": profile_of(net.env_cfg)})
+    out_json = tmp_path / "demo.json"
+    proc = subprocess.run([sys.executable, "-m", "l2b_nav", "demo", "--humans", "5", "--episodes", "2",
+                           "--first-case", "3", "--model", str(model), "--json", str(out_json),
+                           "--log-dir", str(tmp_path / "logs"), "--cmd-timeout", "20", "--timeout", "240"],
+                          capture_output=True, text=True, env=env_with_repo(), cwd=REPO, timeout=300)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert "unicycle N=5" in proc.stdout
+    policy_log = (tmp_path / "logs" / "policy.log").read_text()
+    assert "robot: unicycle r=0.3 m v_pref=1 m/s omega_max=2 accel_max=2" in policy_log, policy_log
+    eps = json.loads(out_json.read_text())["episodes"]
+    planner = load_planner(policy="l2b_sarl", model_path=model, num_threads=1)  # the node's guards: its defaults
+    for e in eps:
+        m = run_case(planner, planner.env_cfg.replace(num_humans=5), e["case"]).metrics
+        assert e["cmd_timeouts"] == 0
+        assert (e["result"], e["steps"], e["beeps"]) == (m.outcome, m.steps, m.beeps), e
+        assert e["time"] == pytest.approx(m.time) and e["path_length"] == pytest.approx(m.path_length, abs=1e-5)
+
+
 def test_launcher_passes_the_freezing_robot_guard(tmp_path):
     """Test case 43 at N = 5, where the bundled beta = 0.2 model stops beside a pedestrian who stands still
     (test_learn_progress): over ROS with --stall-window 2 (and the goal tie-break off) it arrives, step for step as

@@ -29,6 +29,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--policy", choices=("l2b_sarl", "sarl"), default="l2b_sarl", help="policy (default l2b_sarl)")
     p.add_argument("--beta", type=float, default=0.2, help="beta of the bundled model, 0.1..0.4 (default 0.2)")
     p.add_argument("--model", type=Path, default=None, help="model file instead of the bundled one")
+    p.add_argument("--kinematics", choices=("holonomic", "unicycle"), default="holonomic",
+                   help="the bundled model's robot (default holonomic); the nodes run the model's own robot")
     p.add_argument("--episodes", type=int, default=5, help="episodes to run (default 5)")
     p.add_argument("--first-case", type=int, default=0, help="test-case index of the first episode (default 0)")
     p.add_argument("--mode", choices=("lockstep", "realtime"), default="lockstep", help="crowd_sim mode")
@@ -83,17 +85,30 @@ def _check(args) -> None:
     if args.site_memory and args.policy != "l2b_sarl":
         raise ValueError(f"--site-memory is invalid with --policy={args.policy}: it needs an L2B-SARL model "
                          "(--policy l2b_sarl)")
+    if args.site_memory and args.kinematics != "holonomic":
+        raise ValueError(f"--site-memory is invalid with --kinematics={args.kinematics}: the site's beep-trusting "
+                         "model is holonomic")
     if args.compliance is not None and not 0.0 <= args.compliance <= 1.0:
         raise ValueError(f"--compliance={args.compliance} is invalid: expected a probability in [0, 1]")
 
 
-def model_env(policy: str, beta: float, model: Path | None):
+def model_env(policy: str, beta: float, model: Path | None, kinematics: str = "holonomic"):
     """(model path, EnvConfig it was trained with); ModelError if missing or corrupt."""
     from l2b_nav.learn.planner import bundled_model_path, load_planner
 
-    path = Path(model).resolve() if model is not None else bundled_model_path(policy, beta)
-    planner = load_planner(policy=policy, beta=beta, model_path=path if model is not None else None)
+    path = Path(model).resolve() if model is not None else bundled_model_path(policy, beta, kinematics)
+    planner = load_planner(policy=policy, beta=beta, model_path=path if model is not None else None,
+                           kinematics=kinematics)
     return path, planner.env_cfg
+
+
+def robot_args(env_cfg) -> list[str]:
+    """The policy node's robot parameters: the robot the model was trained for (so it covers it)."""
+    values = {"kinematics": env_cfg.kinematics, "robot_radius": float(env_cfg.robot_radius),
+              "v_pref": float(env_cfg.v_pref), "accel_max": float(env_cfg.accel_max)}
+    if env_cfg.unicycle:
+        values.update(omega_max=float(env_cfg.omega_max), angular_accel_max=float(env_cfg.angular_accel_max))
+    return [arg for k, v in values.items() for arg in ("-p", f"{k}:={v!r}" if isinstance(v, float) else f"{k}:={v}")]
 
 
 def crowd_sim_params(env_cfg, humans: int, mode: str, real_time_factor: float, episodes: int, first_case: int,
@@ -205,7 +220,7 @@ def run(args) -> int:
     from l2b_nav.learn.planner import ModelError
 
     try:
-        model_path, env_cfg = model_env(args.policy, args.beta, args.model)
+        model_path, env_cfg = model_env(args.policy, args.beta, args.model, args.kinematics)
     except ModelError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 1
@@ -253,7 +268,8 @@ def run(args) -> int:
     rc = 0
     t0 = time.monotonic()
     printed = 0
-    print(f"demo: {args.policy} beta={args.beta:g} N={args.humans} {args.episodes} episode(s) {args.mode}"
+    print(f"demo: {args.policy} beta={args.beta:g} {env_cfg.kinematics} N={args.humans} {args.episodes} episode(s) "
+          f"{args.mode}"
           + (f" real_time_factor={args.real_time_factor:g}" if args.mode == "realtime" else "")
           + "".join(f" {k}={v}" for k, v in world.items()) + (" site_memory" if args.site_memory else "")
           + f"; model {model_path}; logs {log_dir}", flush=True)
@@ -263,7 +279,7 @@ def run(args) -> int:
         children.append(Child("policy", node_argv("l2b_nav.ros.policy_node", [
             "-p", f"policy:={args.policy}", "-p", f"beta:={float(args.beta)!r}", "-p", f"model_path:={model_path}",
             "-p", f"num_threads:={args.num_threads}", "-p", f"stall_window:={float(args.stall_window)!r}",
-            "-p", f"goal_tiebreak:={float(args.goal_tiebreak)!r}", *site_args,
+            "-p", f"goal_tiebreak:={float(args.goal_tiebreak)!r}", *robot_args(env_cfg), *site_args,
             "-p", "use_sim_time:=true"]), log_dir, args.verbose))
         while len(records) < args.episodes:
             executor.spin_once(timeout_sec=0.1)
