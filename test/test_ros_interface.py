@@ -72,7 +72,7 @@ def test_crowd_sim_accepts_twist_stamped_end_to_end():
 
 
 # -- RViz's goal_pose ----------------------------------------------------------------------------------
-def test_volatile_goal_pose_starts_an_episode_and_status_is_latched():
+def test_volatile_goal_pose_starts_an_episode_and_status_is_latched(capfd):
     with ros_context() as (ctx, ex):
         planner = StubPlanner(vx=0.0, vy=1.0)
         node, sim, spin = policy_setup(ctx, ex, planner, cmd_vel_frame="world")
@@ -92,6 +92,7 @@ def test_volatile_goal_pose_starts_an_episode_and_status_is_latched():
         late = _status_listener(ctx, ex)  # a late subscriber gets the latched status
         wait_for(lambda: late, 5, spin, "goal_status")
         assert late == ["active"]
+    assert "goal (0.00, 4.00) in 'map' from /goal_pose: active" in capfd.readouterr().err
 
 
 def test_goal_in_another_frame_aborted_with_one_warning_per_frame(capfd):

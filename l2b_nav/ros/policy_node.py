@@ -296,6 +296,8 @@ class PolicyNode(Node):
         if self.odom is not None and self._goal_frame_differs(self.goal, self.odom):
             return
         self._set_goal_state(ACTIVE)
+        if topic == "goal_pose":  # a person's goal (RViz): say so; crowd_sim's per-episode goals stay quiet
+            self.get_logger().info(f"goal ({xy[0]:.2f}, {xy[1]:.2f}) in {frame!r} from /goal_pose: active")
         if self._trigger() == "stamp":
             self._decide_stamp()
 
