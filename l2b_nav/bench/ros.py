@@ -106,7 +106,8 @@ def measure(model: Path, humans: int, episodes: int, first_case: int, tmp: Path,
                                      EPISODE_QOS)
         policy = PolicyNode(planner=planner, context=ctx, parameter_overrides=[
             Parameter("use_sim_time", value=True), Parameter("num_threads", value=1),
-            Parameter("trigger", value="stamp"), *(Parameter(k, value=v) for k, v in (policy_params or {}).items())])
+            Parameter("trigger", value="stamp"), *_robot(planner),
+            *(Parameter(k, value=v) for k, v in (policy_params or {}).items())])
         ex = SingleThreadedExecutor(context=ctx)
         ex.add_node(listener)
         ex.add_node(policy)
@@ -179,6 +180,15 @@ def pin_cpus(allowed: list[int]) -> int:
     return allowed[-1]
 
 
+def _robot(planner) -> list:
+    """The policy node's robot parameters: the model's own robot (ros.launcher.robot_params)."""
+    from rclpy.parameter import Parameter
+
+    from l2b_nav.ros.launcher import robot_params
+
+    return [Parameter(k, value=v) for k, v in robot_params(planner.env_cfg).items()]
+
+
 def _robot_run(planner, sim, relay, episodes: int, policy_params: dict | None, substeps: int,
                policy_cpu: int | None) -> dict:
     import rclpy
@@ -201,7 +211,8 @@ def _robot_run(planner, sim, relay, episodes: int, policy_params: dict | None, s
                                      EPISODE_QOS)
         listener.create_subscription(Twist, "cmd_vel", lambda m: cmd_times.append(time.monotonic()), CMD_QOS)
         policy = PolicyNode(planner=planner, context=ctx, parameter_overrides=[
-            Parameter("num_threads", value=1), *(Parameter(k, value=v) for k, v in (policy_params or {}).items())])
+            Parameter("num_threads", value=1), *_robot(planner),
+            *(Parameter(k, value=v) for k, v in (policy_params or {}).items())])
         ex = SingleThreadedExecutor(context=ctx)
         ex.add_node(listener)
         ex.add_node(policy)
@@ -355,7 +366,7 @@ def soak(episodes: int = 200, humans: int = HUMANS, warmup: int = 10, model: Pat
 
     from l2b_nav.learn.planner import load_planner
     from l2b_nav.ros.crowd_sim_node import EPISODE_QOS
-    from l2b_nav.ros.launcher import Child, node_argv
+    from l2b_nav.ros.launcher import Child, node_argv, robot_args
 
     tmp = Path(tempfile.mkdtemp(prefix="l2b_soak_"))
     model, what = _model(tmp, model)
@@ -369,7 +380,8 @@ def soak(episodes: int = 200, humans: int = HUMANS, warmup: int = 10, model: Pat
     ex.add_node(node)
     sim = _sim_child(tmp, env_cfg, humans, episodes, 0)
     pol = Child("policy", node_argv("l2b_nav.ros.policy_node", ["-p", f"model_path:={model}", "-p",
-                                                                  "use_sim_time:=true"]), tmp, False)
+                                                                  "use_sim_time:=true", *robot_args(env_cfg)]),
+                tmp, False)
     rss = {}
     t0 = time.monotonic()
     try:

@@ -102,13 +102,19 @@ def model_env(policy: str, beta: float, model: Path | None, kinematics: str = "h
     return path, planner.env_cfg
 
 
-def robot_args(env_cfg) -> list[str]:
+def robot_params(env_cfg) -> dict:
     """The policy node's robot parameters: the robot the model was trained for (so it covers it)."""
     values = {"kinematics": env_cfg.kinematics, "robot_radius": float(env_cfg.robot_radius),
               "v_pref": float(env_cfg.v_pref), "accel_max": float(env_cfg.accel_max)}
     if env_cfg.unicycle:
         values.update(omega_max=float(env_cfg.omega_max), angular_accel_max=float(env_cfg.angular_accel_max))
-    return [arg for k, v in values.items() for arg in ("-p", f"{k}:={v!r}" if isinstance(v, float) else f"{k}:={v}")]
+    return values
+
+
+def robot_args(env_cfg) -> list[str]:
+    """:func:`robot_params` as ``-p name:=value`` arguments."""
+    return [arg for k, v in robot_params(env_cfg).items()
+            for arg in ("-p", f"{k}:={v!r}" if isinstance(v, float) else f"{k}:={v}")]
 
 
 def crowd_sim_params(env_cfg, humans: int, mode: str, real_time_factor: float, episodes: int, first_case: int,

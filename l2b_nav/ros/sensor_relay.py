@@ -83,7 +83,7 @@ class SensorRelay(Node):
         self.sim_humans = (time.monotonic(), det, msg.header.frame_id)
 
     def _on_odom(self, msg) -> None:
-        self.sim_odom = (time.monotonic(), conv.odom_to_robot(msg), msg.header.frame_id)
+        self.sim_odom = (time.monotonic(), (*conv.odom_to_robot(msg), msg.twist.twist.angular.z), msg.header.frame_id)
 
     def _on_goal(self, msg) -> None:
         out = conv.goal_to_pose(conv.pose_to_goal(msg), self._header(msg.header.frame_id))
@@ -101,10 +101,11 @@ class SensorRelay(Node):
         age = self._fresh(self.sim_odom)
         if age is None:
             return
-        arrival, (pos, vel, yaw), frame = self.sim_odom
+        arrival, (pos, vel, yaw, omega), frame = self.sim_odom
         if not self.p["extrapolate"]:
             age = 0.0
-        self.pub_odom.publish(conv.robot_to_odom(pos + vel * age, vel, self._header(frame, arrival), yaw, BODY_FRAME))
+        self.pub_odom.publish(conv.robot_to_odom(pos + vel * age, vel, self._header(frame, arrival), yaw + omega * age,
+                                                 BODY_FRAME, omega))
         self.published["odom"] += 1
 
     def _publish_humans(self) -> None:
