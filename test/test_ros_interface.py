@@ -56,6 +56,18 @@ def test_twist_stamped_carries_the_decision_stamp_and_the_body_frame():
         assert not res.successful and "read-only" in res.reason
 
 
+def test_twist_stamped_in_the_world_frame_names_the_odometry_frame():
+    with ros_context() as (ctx, ex):
+        node, sim, spin = policy_setup(ctx, ex, StubPlanner(vx=0.0, vy=1.0), cmd_vel_stamped=True,
+                                       cmd_vel_frame="world")
+        t = now_ns(node)
+        sim.send_goal(t, frame="odom")
+        wait_for(lambda: node.goal is not None, 5, spin, "goal")
+        sim.observe(t, frame="odom", odom_frame="odom")
+        wait_for(lambda: sim.cmds, 5, spin, "a command")
+        assert sim.cmds[0].header.frame_id == "odom" and sim.cmds[0].twist.linear.y == 1.0
+
+
 def test_crowd_sim_accepts_twist_stamped_end_to_end():
     """crowd_sim and the policy both with cmd_vel_stamped: the episode runs as with Twist, one reply per step."""
     with ros_context() as (ctx, ex):
