@@ -411,3 +411,24 @@ def test_a_model_over_a_spread_of_robots_acts_for_the_stated_one():
         assert planner.calls[0].robot[4] == 0.25 and planner.calls[0].robot[7] == 0.8
         with pytest.raises(ParameterError, match=r"v_pref=1.5 m/s, but it was trained for \[0.5, 1.2\] m/s"):
             PolicyNode(planner=spread(), context=ctx, parameter_overrides=[Parameter("v_pref", value=1.5)])
+
+
+def test_odometry_from_before_the_goal_cannot_reach_it():
+    """A simulator's robot jumps back to its start at a new episode, and the last odometry of the old one, still
+    fresh, lies at the new goal: only odometry stamped from the goal's start on can tell it reached."""
+    with ros_context() as (ctx, ex):
+        planner = StubPlanner(vx=0.0, vy=1.0)
+        node, sim, spin = policy_setup(ctx, ex, planner, cmd_vel_frame="world", trigger="rate", control_rate=20.0,
+                                       observation_timeout=1.0)
+        t_goal = now_ns(node)
+        sim.send_goal(t_goal)
+        wait_for(lambda: node.goal is not None, 5, spin, "goal")
+        sim.send_odom(t_goal - 300_000_000, pos=(0.0, 3.9))  # before the goal, at it
+        sim.send_humans(now_ns(node))
+        wait_for(lambda: any(c.linear.y == 1.0 for c in sim.cmds), 5, spin, "a decision that drives")
+        assert node.goal.state == "active"
+        sim.send_odom(now_ns(node), pos=(0.0, 3.9))  # after the goal's start: reached
+        wait_for(lambda: node.goal.state == "reached", 5, spin, "reached")
+        n = len(sim.cmds)
+        wait_for(lambda: len(sim.cmds) > n, 5, spin, "a stop")
+        assert stopped(sim.cmds[-1], sim.beeps[-1])

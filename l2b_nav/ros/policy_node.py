@@ -331,7 +331,8 @@ class PolicyNode(Node):
         """True when the robot must stand for this goal: reached (logged once) or aborted."""
         if self._goal_frame_differs(g, o):
             return True
-        if g.state == ACTIVE and motion.goal_reached(o.pos, g.xy, self._tolerance()):
+        # only odometry from the goal's start on can tell it reached (a simulator's robot teleports at a new episode)
+        if g.state == ACTIVE and o.stamp >= g.start and motion.goal_reached(o.pos, g.xy, self._tolerance()):
             self.get_logger().info(f"goal ({g.xy[0]:.2f}, {g.xy[1]:.2f}) reached: {math.hypot(*(o.pos - g.xy)):.2f} "
                                    f"m < goal_tolerance {self._tolerance():g} m, robot stopped")
             self._set_goal_state(REACHED)
