@@ -164,6 +164,26 @@ def test_goal_tolerance_stops_the_robot_logs_once_and_latches_reached(trigger, c
     assert err.count("goal (0.00, 4.00) reached") == 1, err
 
 
+def test_a_robot_out_of_the_tolerance_again_drives_on(capfd):
+    """Reached is not forever: odometry beyond the tolerance again (pushed off, or odometry that ran ahead of the
+    robot when it stopped) makes the goal active again and the robot drives on; logged once per goal."""
+    with ros_context() as (ctx, ex):
+        planner = StubPlanner(vx=0.0, vy=1.0)
+        node, sim, spin = policy_setup(ctx, ex, planner, cmd_vel_frame="world", goal_tolerance=0.5)
+        sim.send_goal(now_ns(node))  # goal (0, 4)
+        wait_for(lambda: node.goal is not None, 5, spin, "goal")
+        for y, driving, state in ((3.6, False, "reached"), (3.4, True, "active"), (3.7, False, "reached"),
+                                  (3.3, True, "active")):
+            n = len(sim.cmds)
+            t = now_ns(node)
+            sim.send_odom(t, pos=(0.0, y))
+            sim.send_humans(t)
+            wait_for(lambda n=n: len(sim.cmds) > n, 5, spin, "a reply")
+            assert (sim.cmds[-1].linear.y == 1.0) == driving and node.goal.state == state, y
+    err = capfd.readouterr().err
+    assert err.count("away again, beyond goal_tolerance 0.5 m: driving on") == 1, err
+
+
 def test_default_tolerance_is_the_robot_radius():
     with ros_context() as (ctx, ex):
         planner = StubPlanner(vx=0.0, vy=1.0)

@@ -43,6 +43,7 @@ class Goal:
     frame: str
     topic: str = "goal"  # goal (latched) or goal_pose (volatile, RViz)
     state: str = "active"  # goal_status: active, reached or aborted
+    left: bool = False  # the robot has been out of the tolerance again after it reached the goal (logged once)
 
     def same(self, stamp: int, frame: str, xy: np.ndarray) -> bool:
         """The same goal again (a latched re-delivery)."""

@@ -336,6 +336,14 @@ class PolicyNode(Node):
             self.get_logger().info(f"goal ({g.xy[0]:.2f}, {g.xy[1]:.2f}) reached: {math.hypot(*(o.pos - g.xy)):.2f} "
                                    f"m < goal_tolerance {self._tolerance():g} m, robot stopped")
             self._set_goal_state(REACHED)
+        elif g.state == REACHED and not motion.goal_reached(o.pos, g.xy, self._tolerance()):
+            # out of the tolerance again (pushed, or odometry that ran ahead of the robot): drive on to the goal
+            if not g.left:
+                g.left = True
+                self.get_logger().info(f"goal ({g.xy[0]:.2f}, {g.xy[1]:.2f}): the robot is "
+                                       f"{math.hypot(*(o.pos - g.xy)):.2f} m away again, beyond goal_tolerance "
+                                       f"{self._tolerance():g} m: driving on")
+            self._set_goal_state(ACTIVE)
         return g.state != ACTIVE
 
     def _on_goal_wait(self) -> None:
