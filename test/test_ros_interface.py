@@ -409,30 +409,6 @@ def test_crowd_sim_drives_the_differential_drive_from_linear_x_and_angular_z():
         assert len(decided) == len(yaws) and [c.robot[8] for c in decided] == pytest.approx(yaws)
 
 
-def test_a_model_over_a_spread_of_robots_acts_for_the_stated_one():
-    """A model whose profile records ranges (train's profiles) covers every robot within them: the planner acts for
-    the stated radius and top speed (its env, as learn.train acts for each robot); outside them it is refused."""
-    def spread():
-        planner = StubPlanner(vx=0.0, vy=0.8)
-        planner.meta = {"policy": "stub", "profile": {"kinematics": "holonomic", "robot_radius": [0.2, 0.4],
-                                                      "v_pref": [0.5, 1.2], "omega_max": None, "accel_max": 0.0,
-                                                      "angular_accel_max": 0.0}}
-        return planner
-
-    with ros_context() as (ctx, ex):
-        planner = spread()
-        node, sim, spin = policy_setup(ctx, ex, planner, robot_radius=0.25, v_pref=0.8, cmd_vel_frame="world")
-        assert (planner.env_cfg.robot_radius, planner.env_cfg.v_pref) == (0.25, 0.8)
-        assert node._tolerance() == 0.25
-        sim.send_goal(now_ns(node))
-        wait_for(lambda: node.goal is not None, 5, spin, "goal")
-        sim.observe(now_ns(node))
-        wait_for(lambda: planner.calls, 5, spin, "a decision")
-        assert planner.calls[0].robot[4] == 0.25 and planner.calls[0].robot[7] == 0.8
-        with pytest.raises(ParameterError, match=r"v_pref=1.5 m/s, but it was trained for \[0.5, 1.2\] m/s"):
-            PolicyNode(planner=spread(), context=ctx, parameter_overrides=[Parameter("v_pref", value=1.5)])
-
-
 def test_odometry_from_before_the_goal_cannot_reach_it():
     """A simulator's robot jumps back to its start at a new episode, and the last odometry of the old one, still
     fresh, lies at the new goal: only odometry stamped from the goal's start on can tell it reached."""

@@ -156,7 +156,7 @@ def test_profile_check():
         with pytest.raises(ValueError, match=match) as err:
             profile.check(paper, **kwargs)
         assert "\n" not in str(err.value)
-    meta = {"profile": profile.profile_of(UNI.replace(accel_max=2.0), robot_radius=(0.2, 0.4))}
+    meta = {"profile": {**profile.profile_of(UNI.replace(accel_max=2.0)), "robot_radius": [0.2, 0.4]}}  # a range record
     profile.check(meta, kinematics="unicycle", robot_radius=0.25, v_pref=1.0, omega_max=2.5, accel_max=3.0)
     with pytest.raises(ValueError, match="omega_max=1 is below the 2"):
         profile.check(meta, kinematics="unicycle", omega_max=1.0)

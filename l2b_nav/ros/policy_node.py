@@ -167,9 +167,6 @@ class PolicyNode(Node):
         """Decide with ``planner`` from now on (between two decisions: callbacks never run during one)."""
         self.planner = planner
         cfg = planner.env_cfg
-        robot = {"robot_radius": self.profile.robot_radius, "v_pref": self.profile.v_pref}
-        if any(getattr(cfg, k) != v for k, v in robot.items()):  # a model trained over a spread of robots
-            cfg = planner.env_cfg = cfg.replace(**robot)  # acts for this one (action table, discount: learn.train)
         self.robot_radius, self.v_pref, self.r_b = self.profile.robot_radius, self.profile.v_pref, cfg.beep_range
         models.apply_guards(planner, self.p)
         failed = models.warm_up(planner)
