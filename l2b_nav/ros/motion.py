@@ -4,13 +4,15 @@
 ``omega_max``, ``accel_max``, ``angular_accel_max``); :meth:`RobotProfile.check` refuses, with one line, a profile
 that cannot be driven. A limit of 0 means none: the paper's robot changes its velocity at once (every default is
 the paper's robot). :func:`limit_holonomic` and :func:`limit_unicycle` bound the change of the command from one
-control period to the next; with no limits they return the command unchanged, bit for bit.
+control period to the next; with no limits they return the command unchanged, bit for bit (they live in
+``learn.robot_loop``, which ``eval --loop robot`` shares).
 """
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
 
+from l2b_nav.learn.robot_loop import SLACK, limit_holonomic, limit_unicycle  # noqa: F401 - the node's limits
 from l2b_nav.sim.config import KINEMATICS
 
 
@@ -46,38 +48,6 @@ class RobotProfile:
 
 
 PROFILE_PARAMS = tuple(RobotProfile.__dataclass_fields__)
-
-
-SLACK = 1e-9  # relative: a command the planner limited itself passes unchanged, whatever its rounding
-
-
-def _toward(prev: float, cmd: float, step: float) -> float:
-    """``cmd``, or ``prev`` moved by at most ``step`` towards it (``step`` 0: no limit)."""
-    if step <= 0.0 or abs(cmd - prev) <= step * (1.0 + SLACK):
-        return cmd
-    return prev + math.copysign(step, cmd - prev)
-
-
-def limit_holonomic(prev: tuple[float, float], cmd: tuple[float, float], dt: float,
-                    accel_max: float) -> tuple[float, float]:
-    """The velocity ``cmd`` (vx, vy) with its change from ``prev`` bounded to ``accel_max * dt`` in norm."""
-    if accel_max <= 0.0:
-        return cmd
-    dx, dy = cmd[0] - prev[0], cmd[1] - prev[1]
-    norm, step = math.hypot(dx, dy), accel_max * dt
-    if norm <= step * (1.0 + SLACK):
-        return cmd
-    return prev[0] + dx * step / norm, prev[1] + dy * step / norm
-
-
-def limit_unicycle(prev: tuple[float, float], cmd: tuple[float, float], dt: float, accel_max: float,
-                   angular_accel_max: float, omega_max: float) -> tuple[float, float]:
-    """The command ``cmd`` (v, omega): omega clipped to ``omega_max``, then each change from ``prev`` bounded by
-    ``accel_max * dt`` and ``angular_accel_max * dt``."""
-    v, w = cmd
-    if omega_max > 0.0:
-        w = max(-omega_max, min(omega_max, w))
-    return _toward(prev[0], v, accel_max * dt), _toward(prev[1], w, angular_accel_max * dt)
 
 
 def goal_reached(pos, goal, tolerance: float) -> bool:

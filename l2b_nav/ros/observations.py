@@ -12,6 +12,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from l2b_nav.learn import robot_loop
+
 GOAL_WAIT_S = 0.5  # wall seconds an observation may wait for the first goal before the robot is stopped
 
 
@@ -79,18 +81,14 @@ def stale(items, now_ros: int, now_steady: float, limit: float, sim_time: bool, 
 
 def predict(h: Humans, g: Goal, now_ns: int) -> tuple[np.ndarray, float]:
     """The pedestrians predicted forward from their stamp to ``now_ns`` at their velocities, and the episode time
-    then (from the goal's start)."""
-    humans = h.states.copy()
-    humans[:, :2] += humans[:, 2:4] * max(0.0, (now_ns - h.stamp) * 1e-9)
-    return humans, max(0.0, (now_ns - g.start) * 1e-9)
+    then (from the goal's start): ``learn.robot_loop.predict``."""
+    return robot_loop.predict(h.states, h.stamp, now_ns, g.start)
 
 
 def robot_state(o: Odom, g: Goal, radius: float, v_pref: float, beep_range: float,
                 heading: float = 0.0) -> np.ndarray:
-    """The planner's robot state (10,): px, py, vx, vy, radius, gx, gy, v_pref, heading (0 for a holonomic
-    robot, the odometry yaw for a unicycle), beep range."""
-    return np.array([o.pos[0], o.pos[1], o.vel[0], o.vel[1], radius, g.xy[0], g.xy[1], v_pref, heading,
-                     beep_range])
+    """The planner's robot state (10,) (``learn.robot_loop.robot_state``)."""
+    return robot_loop.robot_state(o.pos, o.vel, g.xy, radius, v_pref, beep_range, heading)
 
 
 def silence(answered_at: tuple[int, float] | None, now_ros: int, now_steady: float, limit: float) -> str | None:

@@ -44,6 +44,7 @@ from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Bool, Header, String
 
+from l2b_nav.learn.robot_loop import RateLoop
 from l2b_nav.ros import conversions as conv
 from l2b_nav.ros import model_switch as models
 from l2b_nav.ros import motion
@@ -85,7 +86,9 @@ class PolicyNode(Node):
         self.pub_cmd = self.create_publisher(self.cmd_type, "cmd_vel", CMD_QOS)
         self.pub_beep = self.create_publisher(Bool, "beep", CMD_QOS)
         self.pub_status = self.create_publisher(String, "goal_status", LATCHED_QOS)
-        self._last_cmd = (0.0, 0.0)  # the latest command (world vx, vy; unicycle v, omega): the limiter's start
+        # the rate trigger's robot loop (learn.robot_loop, shared with eval --loop robot): the limiter's last command
+        # and the last cloud observed; period and r_b set below and at each model install
+        self.loop = RateLoop(self.profile, 0.25, 0.0)
         self._goal_frames_warned: set[str] = set()
         overrides = getattr(self, "_parameter_overrides", {})  # -p / --params-file / parameter_overrides
         self.clock_follower = ClockFollower(explicit="use_sim_time" in overrides)
@@ -113,7 +116,6 @@ class PolicyNode(Node):
         self.waiting_since: float | None = None  # wall time an observation started waiting for a goal
         self._said_estimating = False
         self._waiting_stop_sent = False  # rate trigger: the stop for missing inputs went out
-        self._observed_stamp = None  # rate trigger: stamp of the last /humans cloud the planner observed
         self.steady = Clock(clock_type=ClockType.STEADY_TIME)
         # The goal subscription first: when a new goal and an observation are ready at once, the executor
         # serves entities in creation order, so the observation is decided with the new goal. QoS: the goal
@@ -125,6 +127,7 @@ class PolicyNode(Node):
         self.sub_odom = self.create_subscription(conv.Odometry, "odom", self._on_odom, OBS_QOS)
         rate = self.p["control_rate"] or 1.0 / self.planner.env_cfg.time_step
         self.control_rate = rate
+        self.loop.period = 1.0 / rate
         self.control_timer = self.prewarm_timer = None
         if self.p["trigger"] != "stamp":  # on the node's clock: ROS time (simulated time under use_sim_time)
             self.control_timer = self.create_timer(1.0 / rate, self._on_control_tick)
@@ -168,6 +171,7 @@ class PolicyNode(Node):
         self.planner = planner
         cfg = planner.env_cfg
         self.robot_radius, self.v_pref, self.r_b = self.profile.robot_radius, self.profile.v_pref, cfg.beep_range
+        self.loop.beep_range = cfg.beep_range
         models.apply_guards(planner, self.p)
         failed = models.warm_up(planner)
         if failed:
@@ -555,11 +559,9 @@ class PolicyNode(Node):
         if self._goal_done(g, o):
             self._stop()
             return
-        humans, t = obs.predict(h, g, now_ros)
         try:
-            fresh = h.stamp != self._observed_stamp
-            self._observed_stamp = h.stamp
-            d = self._decide(self._robot(o, g), humans, t, h.ids, fresh)
+            inp = self.loop.inputs(h, o, g, now_ros)  # pedestrians predicted to now (learn.robot_loop)
+            d = self._decide(inp.robot, inp.humans, inp.t, inp.ids, inp.observe)
             command, beep = self._command(d), bool(d.beep)
         except Exception as exc:  # noqa: BLE001 - any failure must stop the robot, not the node
             log.error(f"decision failed ({exc.__class__.__name__}: {exc}): robot stopped", throttle_duration_sec=5.0)
@@ -572,19 +574,14 @@ class PolicyNode(Node):
     def _command(self, d) -> tuple[float, float]:
         """The decision's command within the robot's limits (:mod:`~l2b_nav.ros.motion`): world (vx, vy) for a
         holonomic robot, (v, omega) for a unicycle; the limits bound its change per control period."""
-        pr, dt = self.profile, 1.0 / self.control_rate
-        if pr.kinematics == "unicycle":
-            v, w = d.command("unicycle")
-            return motion.limit_unicycle(self._last_cmd, (float(v), float(w)), dt, pr.accel_max,
-                                         pr.angular_accel_max, pr.omega_max)
-        return motion.limit_holonomic(self._last_cmd, (float(d.vx), float(d.vy)), dt, pr.accel_max)
+        return self.loop.command(d)
 
     def _publish(self, command: tuple[float, float], beep: bool, o: Odom | None = None,
                  stamp_ns: int | None = None) -> None:
         """/cmd_vel and /beep. Holonomic: ``command`` = world (vx, vy), sent in the body frame (REP 103, rotated by
         the odometry yaw) or in /odom's frame (cmd_vel_frame world). Unicycle: (v, omega) as linear.x, angular.z,
         linear.y 0. A TwistStamped is stamped ``stamp_ns``, the time the command was decided for (default now)."""
-        self._last_cmd = command
+        self.loop.sent(command)
         twist = Twist()
         frame = self.p["base_frame"]
         if self.profile.kinematics == "unicycle":

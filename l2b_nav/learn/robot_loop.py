@@ -1,0 +1,111 @@
+"""The policy node's robot loop without ROS: what its ``rate`` trigger does at a control tick (issue 39).
+
+At a tick at ``now`` the node takes the latest pedestrians and the latest odometry, moves the pedestrians forward
+from their stamp to ``now`` at their velocities (:func:`predict`), decides with the planner, and bounds the
+command's change from the previous one by the robot's acceleration limits over one control period
+(:func:`limit_holonomic`, :func:`limit_unicycle`). :class:`RateLoop` holds what one robot carries from tick to tick
+(the stamp of the cloud it observed last, the command it sent last). The policy node (``ros.policy_node``) and the
+offline robot loop of ``eval --loop robot`` (``eval.robot_loop``) both decide through it, so they cannot drift.
+"""
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+
+SLACK = 1e-9  # relative: a command the planner limited itself passes unchanged, whatever its rounding
+
+
+def _toward(prev: float, cmd: float, step: float) -> float:
+    """``cmd``, or ``prev`` moved by at most ``step`` towards it (``step`` 0: no limit)."""
+    if step <= 0.0 or abs(cmd - prev) <= step * (1.0 + SLACK):
+        return cmd
+    return prev + math.copysign(step, cmd - prev)
+
+
+def limit_holonomic(prev: tuple[float, float], cmd: tuple[float, float], dt: float,
+                    accel_max: float) -> tuple[float, float]:
+    """The velocity ``cmd`` (vx, vy) with its change from ``prev`` bounded to ``accel_max * dt`` in norm."""
+    if accel_max <= 0.0:
+        return cmd
+    dx, dy = cmd[0] - prev[0], cmd[1] - prev[1]
+    norm, step = math.hypot(dx, dy), accel_max * dt
+    if norm <= step * (1.0 + SLACK):
+        return cmd
+    return prev[0] + dx * step / norm, prev[1] + dy * step / norm
+
+
+def limit_unicycle(prev: tuple[float, float], cmd: tuple[float, float], dt: float, accel_max: float,
+                   angular_accel_max: float, omega_max: float) -> tuple[float, float]:
+    """The command ``cmd`` (v, omega): omega clipped to ``omega_max``, then each change from ``prev`` bounded by
+    ``accel_max * dt`` and ``angular_accel_max * dt``."""
+    v, w = cmd
+    if omega_max > 0.0:
+        w = max(-omega_max, min(omega_max, w))
+    return _toward(prev[0], v, accel_max * dt), _toward(prev[1], w, angular_accel_max * dt)
+
+
+def predict(states: np.ndarray, stamp_ns: int, now_ns: int, start_ns: int) -> tuple[np.ndarray, float]:
+    """Pedestrians (N, 5) observed at ``stamp_ns`` moved forward to ``now_ns`` at their velocities (never backwards),
+    and the episode time then [s] from ``start_ns`` (the goal's start)."""
+    humans = states.copy()
+    humans[:, :2] += humans[:, 2:4] * max(0.0, (now_ns - stamp_ns) * 1e-9)
+    return humans, max(0.0, (now_ns - start_ns) * 1e-9)
+
+
+def robot_state(pos, vel, goal_xy, radius: float, v_pref: float, beep_range: float,
+                heading: float = 0.0) -> np.ndarray:
+    """The planner's robot state (10,): px, py, vx, vy, radius, gx, gy, v_pref, heading (0 for a holonomic
+    robot, the odometry yaw for a unicycle), beep range."""
+    return np.array([pos[0], pos[1], vel[0], vel[1], radius, goal_xy[0], goal_xy[1], v_pref, heading, beep_range])
+
+
+class TickInputs(NamedTuple):
+    """What the planner decides on at a tick: ``Planner.decide(robot, humans, t, ids, observe, omega=omega)``."""
+    robot: np.ndarray
+    humans: np.ndarray
+    t: float
+    ids: np.ndarray | None
+    observe: bool  # the cloud is new since the last tick (only then the planner scores responses to its beep)
+    omega: float  # a unicycle's turn rate now (odometry's angular.z); 0 for a holonomic robot
+
+
+class RateLoop:
+    """One robot's ``rate`` trigger between ticks. ``profile``: the robot (``kinematics``, ``robot_radius``,
+    ``v_pref``, ``omega_max``, ``accel_max``, ``angular_accel_max``: the node's ``motion.RobotProfile`` or an
+    ``EnvConfig``); ``period``: the control period [s]; ``beep_range``: the model's r_b."""
+
+    def __init__(self, profile, period: float, beep_range: float):
+        self.profile, self.period, self.beep_range = profile, float(period), float(beep_range)
+        self.last_cmd = (0.0, 0.0)  # the latest command sent (world vx, vy; unicycle v, omega): the limiter's start
+        self.observed_stamp: int | None = None  # stamp [ns] of the latest cloud the planner observed
+
+    @property
+    def unicycle(self) -> bool:
+        return self.profile.kinematics == "unicycle"
+
+    def inputs(self, h, o, g, now_ns: int) -> TickInputs:
+        """The decision's inputs at ``now_ns`` from the latest pedestrians ``h`` (``states``, ``stamp``, ``ids``),
+        odometry ``o`` (``pos``, ``vel``, ``yaw``, ``omega``) and goal ``g`` (``xy``, ``start``); stamps in ns."""
+        humans, t = predict(h.states, h.stamp, now_ns, g.start)
+        observe = h.stamp != self.observed_stamp
+        self.observed_stamp = h.stamp
+        heading = o.yaw if self.unicycle else 0.0  # a holonomic robot's heading is 0
+        robot = robot_state(o.pos, o.vel, g.xy, self.profile.robot_radius, self.profile.v_pref, self.beep_range,
+                            heading)
+        return TickInputs(robot, humans, t, h.ids, observe, o.omega if self.unicycle else 0.0)
+
+    def command(self, d) -> tuple[float, float]:
+        """Decision ``d``'s command within the robot's limits over one period: world (vx, vy) for a holonomic
+        robot, (v, omega) for a unicycle."""
+        pr = self.profile
+        if self.unicycle:
+            v, w = d.command("unicycle")
+            return limit_unicycle(self.last_cmd, (float(v), float(w)), self.period, pr.accel_max,
+                                  pr.angular_accel_max, pr.omega_max)
+        return limit_holonomic(self.last_cmd, (float(d.vx), float(d.vy)), self.period, pr.accel_max)
+
+    def sent(self, command: tuple[float, float]) -> None:
+        """``command`` went out (a decision's or a stop): the next limit starts from it."""
+        self.last_cmd = command
