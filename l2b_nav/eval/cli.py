@@ -13,6 +13,7 @@ from ..learn.progress import summary as guard_summary
 from ..provenance import file_sha256
 from ..sim.config import EnvConfig
 from ..sim.metrics import density_rows, format_table, summarize
+from .robot_loop import LOOPS, MAX_LATENCY, SUBSTEPS, check_latency, lag_substeps
 from .runner import episode_env, run_case, run_cases
 
 POLICY_CHOICES = ("l2b_sarl", "sarl", "orca")
@@ -22,6 +23,7 @@ WORLD_ONLY = ("reaction", "compliance", "escape_speed")
 #: --env-set keys of the robot's kinematics (``sim.kinematics``): for a holonomic model with kinematics=unicycle they
 #: go to the world only, and the model drives the unicycle through ``learn.tracker`` (issue 38's baseline)
 KINEMATIC_KEYS = ("kinematics", "omega_max", "accel_max", "angular_accel_max")
+DEFAULT_LATENCY = 0.1  # s, --loop robot: a robot's tracker and control loop (issue 39)
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -43,6 +45,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "kinematics=unicycle picks the bundled differential-drive model, and with a holonomic --model "
                         "drives that model's commands through learn.tracker: the holonomic-policy baseline)")
     add_decision_guards(p)
+    p.add_argument("--loop", choices=LOOPS, default="lockstep",
+                   help="lockstep: one decision per 0.25 s world step on the exact state (every table); robot: the "
+                        "policy node's rate trigger on a robot (eval.robot_loop): the world in 0.05 s substeps, a "
+                        "decision every 0.25 s on the observation --latency seconds old, pedestrians predicted to "
+                        "the decision, the command applied from then on")
+    p.add_argument("--latency", type=float, default=None, metavar="S",
+                   help=f"--loop robot: age of the observation at each decision, seconds in [0, {MAX_LATENCY:g}] "
+                        f"(rounded up to the 0.05 s substep; default {DEFAULT_LATENCY:g})")
     p.add_argument("--env", type=Path, default=None, help="env YAML for the orca baseline (default config/env.yaml)")
     p.add_argument("--stored", action="store_true",
                    help="write the model's own final test table (measured by train on test cases 0..cases-1, kept "
@@ -115,7 +125,9 @@ def _orca(env_dict):
     return OrcaPolicy(EnvConfig.from_dict(env_dict))
 
 
-def evaluate(loader, loader_args, densities, cases, first_case=0, workers=None, stream="test") -> dict:
+def evaluate(loader, loader_args, densities, cases, first_case=0, workers=None, stream="test",
+             latency: float | None = None) -> dict:
+    """Every (N, case) of the request, lockstep, or with ``latency`` [s] in the policy node's robot loop."""
     if cases < 1:
         raise ValueError(f"--cases={cases} is invalid: expected an integer >= 1")
     if first_case < 0:
@@ -124,7 +136,7 @@ def evaluate(loader, loader_args, densities, cases, first_case=0, workers=None, 
         if not 0 <= n <= 50:
             raise ValueError(f"--humans {n} is invalid: expected integers in [0, 50]")
     eps = run_cases(loader, loader_args, list(densities), list(range(first_case, first_case + cases)), stream,
-                    workers)
+                    workers, latency)
     return {str(n): {**summarize(e), "outcomes": [x["outcome"] for x in e]} for n, e in eps.items()}
 
 
@@ -154,7 +166,7 @@ def _model_file(args: argparse.Namespace) -> Path:
 def _main_stored(args: argparse.Namespace) -> int:
     changed = [flag for flag, on in (("--env-set", args.env_set), ("--stream val", args.stream != "test"),
                                      ("--first-case", args.first_case != 0), ("--policy orca", args.policy == "orca"),
-                                     ("--plots", args.plots)) if on]
+                                     ("--plots", args.plots), ("--loop robot", args.loop != "lockstep")) if on]
     if changed:
         raise ValueError(f"--stored gives the model's own test table as trained; {', '.join(changed)} asks for "
                          "another evaluation: run it without --stored")
@@ -197,6 +209,30 @@ def stored_table(model: Path, humans: list[int], cases: int) -> dict:
             "wall_time_s": meta.get("final_eval_s")}
 
 
+def loop_latency(args: argparse.Namespace) -> float | None:
+    """--loop and --latency: the robot loop's latency [s], None for lockstep; one-line errors."""
+    if args.loop == "lockstep":
+        if args.latency is not None:
+            raise ValueError(f"--latency {args.latency:g} needs --loop robot: lockstep decides on the exact state")
+        return None
+    if args.policy == "orca":
+        raise ValueError("--loop robot runs the policy node's loop: use --policy l2b_sarl or sarl (the node runs no "
+                         "ORCA)")
+    if args.plots:
+        raise ValueError("--plots draws lockstep episodes: drop --plots, or --loop robot")
+    return check_latency(DEFAULT_LATENCY if args.latency is None else args.latency)
+
+
+def loop_fields(latency: float | None, time_step: float) -> dict:
+    """The eval JSON's ``loop`` (and, for the robot loop, ``latency`` asked for and ``latency_applied``, rounded up
+    to the substep, ``substeps``, ``control_rate``)."""
+    if latency is None:
+        return {"loop": "lockstep"}
+    substep = time_step / SUBSTEPS
+    return {"loop": "robot", "latency": latency, "latency_applied": round(lag_substeps(latency, substep) * substep, 9),
+            "substeps": SUBSTEPS, "control_rate": 1.0 / time_step}
+
+
 def check_decision_guards(stall_window, goal_tiebreak) -> None:
     """--stall-window and --goal-tiebreak: one-line errors."""
     check_tiebreak(goal_tiebreak, "--goal-tiebreak")
@@ -214,6 +250,7 @@ def main(args: argparse.Namespace) -> int:
     if getattr(args, "stored", False):
         return _main_stored(args)
     env_set = _parse_env_set(args.env_set)
+    latency = loop_latency(args)
     if args.policy == "orca":
         env_path = args.env or PACKAGE_DIR.parent / "config" / "env.yaml"
         env_cfg = EnvConfig.from_yaml(env_path) if Path(env_path).is_file() else EnvConfig()
@@ -231,7 +268,7 @@ def main(args: argparse.Namespace) -> int:
         planner = _load_trained(*largs)
         loader = _load_trained
         model = str(_model_file(args))
-    result = evaluate(loader, largs, args.humans, args.cases, args.first_case, args.workers, args.stream)
+    result = evaluate(loader, largs, args.humans, args.cases, args.first_case, args.workers, args.stream, latency)
     beta = planner.env_cfg.beta if args.policy == "l2b_sarl" else None
     result.update({"policy": args.policy, "beta": beta, "model": model, **provenance(model),
                    "value_bound": None if args.policy == "orca" else bool(planner.meta.get("value_bound", False)),
@@ -240,10 +277,12 @@ def main(args: argparse.Namespace) -> int:
                    "response_pooling": getattr(planner, "response_pooling", None),
                    **decision_guards_of(planner),
                    "tracker": (planner.meta or {}).get("tracker"),
+                   **loop_fields(latency, planner.env_cfg.time_step),
                    "env_set": args.env_set, "stream": args.stream, "first_case": args.first_case,
                    "wall_time_s": round(time.time() - t0, 1)})
+    loop = "" if latency is None else f", robot loop, observation {result['latency_applied']:g} s old"
     print(format_table(result, f"{args.policy} (beta={beta}) on {args.stream} cases {args.first_case}.."
-                               f"{args.first_case + args.cases - 1}"))
+                               f"{args.first_case + args.cases - 1}{loop}"))
     print(f"{time.time() - t0:.1f}s")
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)

@@ -92,10 +92,12 @@ def world_config(env_cfg: EnvConfig, substeps: int = SUBSTEPS) -> EnvConfig:
 
 
 def run_loop(planner, env_cfg: EnvConfig, cases: list[int], latency: float, stream: str = "test",
-             crowd_cost: bool = False, substeps: int = SUBSTEPS, size: int | None = None) -> list[World]:
+             crowd_cost: bool = False, substeps: int = SUBSTEPS, size: int | None = None,
+             trace: dict | None = None) -> list[World]:
     """The episodes of ``cases`` (one density, ``env_cfg``) in the robot loop (see the module); the worlds in the
     order of ``cases``. A plain :class:`Planner` decides ``size`` episodes together (default
-    ``eval.batched.batch_size``; the same decisions as one at a time), other decision makers one episode at a time."""
+    ``eval.batched.batch_size``; the same decisions as one at a time), other decision makers one episode at a time.
+    ``trace``: a dict that gets, per case, the list of its ticks (tick time [ns], command, beep)."""
     latency = check_latency(latency)
     m = int(substeps)
     if m < 1:
@@ -122,7 +124,7 @@ def run_loop(planner, env_cfg: EnvConfig, cases: list[int], latency: float, stre
                     run.read(dt_ns)
             ticking = [run for run in active if run.j >= lag and (run.j - lag) % m == 0]
             if ticking:
-                _tick(planner, ticking, together, dt_ns, lag)
+                _tick(planner, ticking, together, dt_ns, lag, trace)
             for run in active:
                 run.world.step(*run.cmd, run.beep_left > 0)
                 run.beep_left = max(0, run.beep_left - 1)
@@ -136,7 +138,7 @@ def run_loop(planner, env_cfg: EnvConfig, cases: list[int], latency: float, stre
                 break
 
 
-def _tick(planner, runs: list[_Run], together: bool, dt_ns: int, lag: int) -> None:
+def _tick(planner, runs: list[_Run], together: bool, dt_ns: int, lag: int, trace: dict | None) -> None:
     """A control tick of every run in ``runs``: decide on the reading ``lag`` substeps old, as the node does."""
     inputs = []
     for run in runs:
@@ -151,8 +153,10 @@ def _tick(planner, runs: list[_Run], together: bool, dt_ns: int, lag: int) -> No
         decisions = [planner.decide(x.robot, x.humans, x.t, ids=x.ids, observe=x.observe,
                                     **({"omega": x.omega} if run.loop.unicycle else {}))
                      for x, run in zip(inputs, runs)]
-    m = round(run.loop.period * 1e9) // dt_ns
+    m = round(runs[0].loop.period * 1e9) // dt_ns  # substeps per control period
     for run, d in zip(runs, decisions):
         run.cmd = run.loop.command(d)
         run.loop.sent(run.cmd)
         run.beep_left = m if d.beep else 0  # a beep lasts one control period
+        if trace is not None:
+            trace.setdefault(run.case, []).append((run.j * dt_ns, run.cmd, bool(d.beep)))

@@ -50,9 +50,15 @@ def _init_worker(loader, loader_args):
 
 
 def _run_chunk(job):
-    n, cases, stream = job
+    n, cases, stream, latency = job
     planner = _WORKER["planner"]
     cfg = episode_env(planner, n)
+    if latency is not None:  # eval --loop robot: the policy node's robot loop (eval.robot_loop)
+        from .robot_loop import run_loop
+
+        extra = getattr(planner, "episode_extra", None)
+        return n, [{**episode_dict(k, w.metrics), **(extra() if extra else {})}
+                   for k, w in zip(cases, run_loop(planner, cfg, cases, latency, stream, True))]
     if batchable(planner):  # the same episodes, decided together (eval.batched)
         return n, [episode_dict(k, w.metrics) for k, w in zip(cases, run_batch(planner, cfg, cases, stream, True))]
     extra = getattr(planner, "episode_extra", None)  # what a decision maker adds to each episode's record
@@ -61,18 +67,19 @@ def _run_chunk(job):
 
 
 def run_cases(loader, loader_args: tuple, densities: list[int], cases: list[int], stream: str = "test",
-              workers: int | None = None) -> dict[int, list[dict]]:
+              workers: int | None = None, latency: float | None = None) -> dict[int, list[dict]]:
     """Exact episodes for every (N, case), spread over ``workers`` processes (default: all cores).
 
     ``loader(*loader_args)`` builds the planner inside each worker (models are not pickled); a planner with an
     ``episode_extra()`` method adds its dict to each episode's record (e.g. when a ``learn.handover`` handed over).
     Results do not depend on the number of workers: every episode is decided as on its own (a plain ``Planner``
-    decides the episodes of a job together, ``eval.batched``, with the same decisions).
+    decides the episodes of a job together, ``eval.batched``, with the same decisions). ``latency`` [s]: run every
+    episode in the policy node's robot loop instead, deciding on readings that old (``eval.robot_loop``).
     """
     workers = workers or os.cpu_count() or 1
     # one process: one job per N, so that the batched runner keeps its batch full
     chunk = len(cases) if workers == 1 else max(1, len(cases) // (4 * workers) + 1)
-    jobs = [(n, cases[i:i + chunk], stream) for n in densities for i in range(0, len(cases), chunk)]
+    jobs = [(n, cases[i:i + chunk], stream, latency) for n in densities for i in range(0, len(cases), chunk)]
     out: dict[int, list[dict]] = {n: [] for n in densities}
     if workers == 1:
         _init_worker(loader, loader_args)
