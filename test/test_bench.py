@@ -143,6 +143,9 @@ def test_bench_eval_times_a_baseline_tree_and_checks_it_gives_the_same_table():
     assert out["episodes"] == 40 and set(out["table"]) == {"5", "10", "15", "20"}
     assert out["baseline"]["same_table"] and out["baseline"]["speedup"] > 0 and out["wall_s"] > 0
     assert all(0.0 <= row["success"] <= 1.0 for row in out["table"].values())
+    loop = out["robot_loop"]  # the same eval in the policy node's robot loop, timed against lockstep
+    assert loop["flags"] == ["--loop", "robot", "--latency", "0.1"] and loop["ratio"] > 0
+    assert set(loop["table"]) == {"5", "10", "15", "20"}
     proc = subprocess.run([sys.executable, "-m", "l2b_nav", "bench", "train", "--baseline", str(tree)],
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode != 0 and "only bench sim, eval and ros compare trees" in proc.stderr
