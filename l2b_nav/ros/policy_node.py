@@ -26,8 +26,9 @@ that memory) and logs each change of the site's verdict.
 This class only wires ROS: parameters, subscriptions, publishers, timers, logs. What it decides with lives in
 ROS-free modules beside it: :mod:`~l2b_nav.ros.clock_follow` (clock, trigger, stamp order),
 :mod:`~l2b_nav.ros.observations` (inputs and their checks), :mod:`~l2b_nav.ros.model_switch` (loading and live
-switching), :mod:`~l2b_nav.ros.site_keeper` (``site_memory``) and :mod:`~l2b_nav.ros.latency` (the counts and
-latencies ``bench ros`` reads).
+switching), :mod:`~l2b_nav.ros.site_keeper` (``site_memory``), :mod:`~l2b_nav.ros.latency` (the counts and
+latencies ``bench ros`` reads) and :mod:`~l2b_nav.learn.robot_loop` (the rate trigger's tick, which ``eval --loop
+robot`` runs offline).
 """
 from __future__ import annotations
 
