@@ -9,7 +9,7 @@ from sensor_msgs.msg import PointField
 from std_msgs.msg import Header
 
 from l2b_nav.ros import conversions as conv
-from l2b_nav.ros.tracking import VelocityEstimator
+from l2b_nav.sense.tracking import VelocityEstimator
 
 
 def humans(n=4, seed=0):

@@ -140,7 +140,7 @@ def test_concern_modules_import_without_ros():
             "'rosgraph_msgs'):\n"
             "    sys.modules[m] = None\n"
             "import l2b_nav.ros.clock_follow, l2b_nav.ros.latency, l2b_nav.ros.model_switch, "
-            "l2b_nav.ros.observations, l2b_nav.ros.site_keeper, l2b_nav.ros.tracking, l2b_nav.ros.params, "
+            "l2b_nav.ros.observations, l2b_nav.ros.site_keeper, l2b_nav.sense.tracking, l2b_nav.ros.params, "
             "l2b_nav.ros.motion\n"
             "print('ok')\n")
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)

@@ -55,7 +55,7 @@ from l2b_nav.ros.observations import GOAL_WAIT_S, Goal, Humans, Odom
 from l2b_nav.ros.params import BUILTIN_POLICY_DEFAULTS, POLICY_SPECS, ParameterError, declare, defaults
 from l2b_nav.ros.site_keeper import SiteKeeper
 from l2b_nav.ros.spin import run_node
-from l2b_nav.ros.tracking import VelocityEstimator
+from l2b_nav.sense.tracking import VelocityEstimator
 
 NODE_NAME = "policy"
 READ_ONLY = ("num_threads", "trigger", "control_rate", "site_memory", "site_memory_file", "cmd_vel_stamped",

@@ -1,4 +1,5 @@
-"""Velocities of pedestrians from a detector that reports positions only (no ROS in here).
+"""Velocities of pedestrians from a detector that reports positions only (ROS-free: the policy node and the
+simulated sensor of ``sense.sensor`` share it).
 
 A leg or person detector publishes x, y (perhaps an id) per pedestrian and no velocity. The planner
 needs velocities, so :class:`VelocityEstimator` differentiates consecutive clouds: by id when the

@@ -1,0 +1,1 @@
+"""What the robot perceives: sensor model and people tracking (ROS-free)."""
