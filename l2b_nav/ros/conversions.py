@@ -2,7 +2,8 @@
 
 ``/humans`` carries one point per pedestrian with FLOAT32 fields x, y, z, vx, vy, radius and a UINT32
 id (what crowd_sim publishes). A detector's cloud may carry only x, y (and optionally id, radius):
-:func:`cloud_to_detections` reads both. Decoding validates the layout (fields, datatypes, offsets,
+:func:`cloud_to_detections` reads both. A detector may also publish ``geometry_msgs/PoseArray`` (DR-SPAAM does):
+:func:`poses_to_detections` reads its positions (orientations and z are ignored). Decoding validates the layout (fields, datatypes, offsets,
 point_step, row_step, data size) and the values (finite, radius > 0, unique ids) and raises
 :class:`ObservationError` with a one-line reason otherwise.
 
@@ -16,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from builtin_interfaces.msg import Time
-from geometry_msgs.msg import PoseStamped
+from geometry_msgs.msg import Pose, PoseArray, PoseStamped
 from nav_msgs.msg import Odometry
 from sensor_msgs.msg import PointCloud2, PointField
 from std_msgs.msg import Header
@@ -191,6 +192,26 @@ def cloud_to_detections(msg: PointCloud2) -> Detections:
         vals, counts = np.unique(ids, return_counts=True)
         raise ObservationError(f"/humans: id {int(vals[counts > 1][0])} appears more than once")
     return Detections(xy, vel, radius, ids)
+
+
+def poses_to_detections(msg: PoseArray) -> Detections:
+    """PoseArray -> :class:`Detections` of positions only; :class:`ObservationError` (one line) on NaN or inf."""
+    xy = np.array([(p.position.x, p.position.y) for p in msg.poses], dtype=float).reshape(-1, 2)
+    bad = int((~np.isfinite(xy).all(axis=1)).sum())
+    if bad:
+        raise ObservationError(f"/humans: {bad} of {len(xy)} pose(s) with NaN or infinite positions")
+    return Detections(xy, None, None, None)
+
+
+def detections_to_poses(xy: np.ndarray, header: Header) -> PoseArray:
+    """Positions (N, 2) -> PoseArray (z 0, identity orientation), as a people detector publishes them."""
+    msg = PoseArray(header=header)
+    for x, y in np.asarray(xy, dtype=float).reshape(-1, 2):
+        p = Pose()
+        p.position.x, p.position.y = float(x), float(y)
+        p.orientation.w = 1.0
+        msg.poses.append(p)
+    return msg
 
 
 def cloud_to_humans(msg: PointCloud2) -> np.ndarray:

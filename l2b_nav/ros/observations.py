@@ -54,11 +54,13 @@ def frames_differ(h: Humans, o: Odom, g: Goal) -> str | None:
     for what, frame in (("/humans", h.frame), ("/goal", g.frame)):
         if frame != o.frame:
             return (f"frames differ: {what} is in {frame!r} but /odom in {o.frame!r} (the policy has no TF; "
-                    "publish /humans, /odom and /goal in one frame): robot stopped")
+                    "publish /goal in odometry's frame and /humans in it, in base_frame or in sensor_frame): "
+                    "robot stopped")
     return None
 
 
-def stale(items, now_ros: int, now_steady: float, limit: float, sim_time: bool, future: bool = False) -> str | None:
+def stale(items, now_ros: int, now_steady: float, limit: float, sim_time: bool, future: bool = False,
+          limit_name: str = "observation_timeout") -> str | None:
     """A reason if any ``(name, stamp, arrival)`` input is older than ``limit`` (``observation_timeout``) by ROS
     time or by wall time since its arrival; with ``future``, also if it is stamped that far ahead of the ROS clock
     (clocks that disagree). ``sim_time``: the node's clock, for the hint."""
@@ -68,13 +70,26 @@ def stale(items, now_ros: int, now_steady: float, limit: float, sim_time: bool, 
         if age > limit or (future and age < -limit):
             hint = "" if sim_time else \
                 " (with crowd_sim, which stamps with simulated time, run with -p use_sim_time:=true)"
-            return (f"stale observation: {name} is {age:.3g} s old by its stamp (> observation_timeout="
+            return (f"stale observation: {name} is {age:.3g} s old by its stamp (> {limit_name}="
                     f"{limit} s): robot stopped{hint}" if age > 0 else
                     f"{name} is stamped {-age:.3g} s in the future (clocks disagree): robot stopped")
         if wall > limit:
-            return (f"stale observation: {name} arrived {wall:.3g} s ago (wall time, > observation_timeout="
+            return (f"stale observation: {name} arrived {wall:.3g} s ago (wall time, > {limit_name}="
                     f"{limit} s): robot stopped")
     return None
+
+
+def humans_rule(h: Humans, now_ros: int, now_steady: float, observation_timeout: float, humans_timeout: float,
+                sim_time: bool) -> tuple[str | None, bool]:
+    """The rate trigger's "no one seen" vs "detector dead" rule for the latest cloud ``h``: (reason to stop, or None;
+    nobody in view). A message, empty or not, proves the detector alive. Silence longer than ``humans_timeout``
+    (by the cloud's stamp or since its arrival) stops the robot; a cloud older than ``observation_timeout`` within
+    that silence is forgotten: nobody is in view."""
+    item = [("/humans", h.stamp, h.arrival)]
+    dead = stale(item, now_ros, now_steady, humans_timeout, sim_time, future=True, limit_name="humans_timeout")
+    if dead is not None:
+        return dead, False
+    return None, stale(item, now_ros, now_steady, observation_timeout, sim_time) is not None
 
 
 def predict(h: Humans, g: Goal, now_ns: int) -> tuple[np.ndarray, float]:

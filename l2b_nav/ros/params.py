@@ -10,6 +10,7 @@ them.
 """
 from __future__ import annotations
 
+import math
 import sys
 from dataclasses import dataclass, fields
 from pathlib import Path
@@ -149,6 +150,7 @@ POLICIES = ("l2b_sarl", "sarl")
 
 TRIGGERS = ("auto", "stamp", "rate")
 CMD_FRAMES = ("body", "world")
+HUMANS_TYPES = ("PointCloud2", "PoseArray")
 
 POLICY_SPECS: dict[str, Spec] = {
     "policy": Spec(str, "l2b_sarl (17 actions, may beep) or sarl (9 actions); changes load the model live",
@@ -213,6 +215,18 @@ POLICY_SPECS: dict[str, Spec] = {
                       0.0, 100.0),
     "angular_accel_max": Spec(float, "unicycle: the robot's angular acceleration limit [rad/s^2]; 0 = no limit; set "
                                      "at start", 0.0, 1000.0),
+    "humans_type": Spec(str, "message type of the humans topic: PointCloud2 (crowd_sim, a tracker's cloud) or PoseArray "
+                             "(a people detector such as DR-SPAAM: positions only, the node tracks them); set at start",
+                        choices=HUMANS_TYPES),
+    "humans_timeout": Spec(float, "trigger rate: silence on humans (no message, empty or not) longer than this [s, ROS "
+                                  "time and wall time] means the detector is dead and stops the robot; a cloud older "
+                                  "than observation_timeout within this silence means nobody is in view", 0.01, 3600.0),
+    "sensor_frame": Spec(str, "frame_id of detections in the sensor's own frame (e.g. laser), placed with the odometry "
+                              "at their stamp and the offset sensor_x, sensor_y, sensor_yaw; empty = none (clouds in "
+                              "base_frame or odometry's child_frame_id are placed with a zero offset)"),
+    "sensor_x": Spec(float, "the sensor's x in the body frame [m] (forward)", -10.0, 10.0),
+    "sensor_y": Spec(float, "the sensor's y in the body frame [m] (left)", -10.0, 10.0),
+    "sensor_yaw": Spec(float, "the sensor's yaw in the body frame [rad]", -math.pi, math.pi),
 }
 
 BUILTIN_SIM_DEFAULTS = {"mode": "lockstep", "real_time_factor": 1.0, "episodes": 0, "first_case": 0,
@@ -225,7 +239,9 @@ BUILTIN_POLICY_DEFAULTS = {"policy": "l2b_sarl", "beta": 0.2, "model_path": "", 
                            "goal_tiebreak": DEPLOYED_TIEBREAK, "site_memory": False, "site_memory_file": "",
                            "cmd_vel_stamped": False, "base_frame": "base_link", "goal_tolerance": 0.0,
                            "kinematics": "holonomic", "robot_radius": 0.3, "v_pref": 1.0, "omega_max": 0.0,
-                           "accel_max": 0.0, "angular_accel_max": 0.0}
+                           "accel_max": 0.0, "angular_accel_max": 0.0, "humans_type": "PointCloud2",
+                           "humans_timeout": 1.0, "sensor_frame": "", "sensor_x": 0.0, "sensor_y": 0.0,
+                           "sensor_yaw": 0.0}
 
 
 def find_config(filename: str) -> Path | None:

@@ -1,6 +1,6 @@
 """policy: runs a trained (L2B-)SARL planner on observed pedestrians; publishes /cmd_vel and /beep.
 
-Subscribes /humans (PointCloud2), /odom (Odometry), /goal (PoseStamped, transient local) and /goal_pose
+Subscribes /humans (PointCloud2, or PoseArray with ``humans_type``), /odom (Odometry), /goal (PoseStamped, transient local) and /goal_pose
 (PoseStamped, volatile: RViz's "2D Goal Pose"); publishes /cmd_vel (Twist, or TwistStamped with
 ``cmd_vel_stamped``), /beep (Bool) and /goal_status (String, transient local: active, reached, aborted). The
 parameters state the robot (``kinematics``, ``robot_radius``, ``v_pref`` and its limits, :mod:`~l2b_nav.ros.motion`);
@@ -23,6 +23,11 @@ live (a failed load keeps the old one and answers the set with the reason). With
 remembers over its goals whether the site's crowd obeys beeps (``l2b_nav.learn.site``; a model switch keeps
 that memory) and logs each change of the site's verdict.
 
+Detections in the body frame (``base_frame`` or odometry's ``child_frame_id``) or in ``sensor_frame`` are placed with
+the odometry at their stamp and the static sensor offset (:mod:`~l2b_nav.ros.placement`). With the rate trigger a
+detector's bad message (NaN, malformed, a frame the node cannot place) is said once and ignored: the robot stops
+only by the rule of :func:`~l2b_nav.ros.observations.humans_rule` (silence longer than ``humans_timeout``).
+
 This class only wires ROS: parameters, subscriptions, publishers, timers, logs. What it decides with lives in
 ROS-free modules beside it: :mod:`~l2b_nav.ros.clock_follow` (clock, trigger, stamp order),
 :mod:`~l2b_nav.ros.observations` (inputs and their checks), :mod:`~l2b_nav.ros.model_switch` (loading and live
@@ -36,7 +41,7 @@ import sys
 import time
 
 import numpy as np
-from geometry_msgs.msg import Twist, TwistStamped
+from geometry_msgs.msg import PoseArray, Twist, TwistStamped
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
@@ -48,6 +53,7 @@ from l2b_nav.ros import conversions as conv
 from l2b_nav.ros import model_switch as models
 from l2b_nav.ros import motion
 from l2b_nav.ros import observations as obs
+from l2b_nav.ros import placement
 from l2b_nav.ros.clock_follow import CLOCK_CHECK_S, ClockFollower, resolve_trigger, stamp_order
 from l2b_nav.ros.crowd_sim_node import CMD_QOS, LATCHED_QOS, OBS_QOS
 from l2b_nav.ros.latency import DecisionStats
@@ -59,6 +65,7 @@ from l2b_nav.sense.tracking import VelocityEstimator
 
 NODE_NAME = "policy"
 READ_ONLY = ("num_threads", "trigger", "control_rate", "site_memory", "site_memory_file", "cmd_vel_stamped",
+             "humans_type",
              *motion.PROFILE_PARAMS)
 GOAL_POSE_QOS = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE,
                            durability=DurabilityPolicy.VOLATILE)  # RViz's "2D Goal Pose" publisher
@@ -108,6 +115,10 @@ class PolicyNode(Node):
         self.odom: Odom | None = None
         self.goal: Goal | None = None
         self.estimator = VelocityEstimator(self.p["max_human_speed"], self.p["observation_timeout"])
+        self.odom_history = placement.OdomHistory(self.p["observation_timeout"] + 1.0)  # places body/sensor clouds
+        self.odom_child = ""  # odometry's child_frame_id: a body frame too
+        self._said: set[str] = set()  # reasons already logged once
+        self._nobody_said = False  # rate trigger: "nobody in view" logged for this silence
         self.answered_ns = -1  # stamp trigger: latest observation stamp answered
         self.answered_at: tuple[int, float] | None = None  # (ROS ns, steady s) of the latest reply
         self.waiting_since: float | None = None  # wall time an observation started waiting for a goal
@@ -121,7 +132,8 @@ class PolicyNode(Node):
         self.sub_goal = self.create_subscription(conv.PoseStamped, "goal", self._on_goal, LATCHED_QOS)
         self.sub_goal_pose = self.create_subscription(conv.PoseStamped, "goal_pose", self._on_goal_pose,
                                                       GOAL_POSE_QOS)  # RViz's "2D Goal Pose": volatile
-        self.sub_humans = self.create_subscription(conv.PointCloud2, "humans", self._on_humans, OBS_QOS)
+        humans_type = PoseArray if self.p["humans_type"] == "PoseArray" else conv.PointCloud2  # one type per topic
+        self.sub_humans = self.create_subscription(humans_type, "humans", self._on_humans, OBS_QOS)
         self.sub_odom = self.create_subscription(conv.Odometry, "odom", self._on_odom, OBS_QOS)
         rate = self.p["control_rate"] or 1.0 / self.planner.env_cfg.time_step
         self.control_rate = rate
@@ -139,7 +151,8 @@ class PolicyNode(Node):
             self.clock_timer = self.create_timer(CLOCK_CHECK_S, self._follow_clock, clock=self.steady)
         self.get_logger().info(
             f"{self._model_line()} trigger={self.p['trigger']} control_rate={rate:g} Hz "
-            f"cmd_vel={self.cmd_type.__name__} cmd_vel_frame={self.p['cmd_vel_frame']} {self._profile_line()} "
+            f"cmd_vel={self.cmd_type.__name__} cmd_vel_frame={self.p['cmd_vel_frame']} humans={humans_type.__name__} "
+            f"{self._profile_line()} "
             f"threads={self.p['num_threads']} "
             f"clock: {self.clock_follower.describe(self._sim_time())}")
 
@@ -241,6 +254,7 @@ class PolicyNode(Node):
         if names & {"max_human_speed", "observation_timeout"}:
             self.estimator.max_speed = self.p["max_human_speed"]
             self.estimator.forget_s = self.p["observation_timeout"]
+            self.odom_history.span_ns = int((self.p["observation_timeout"] + 1.0) * 1e9)
         planner = self.models.take(self.p)
         if planner is not None:
             self._install(planner)
@@ -351,11 +365,37 @@ class PolicyNode(Node):
         stamp = conv.to_ns(msg.header.stamp)
         if self._old(stamp, self.humans):
             return
+        frame = msg.header.frame_id
         try:
-            det = conv.cloud_to_detections(msg)
+            det = conv.poses_to_detections(msg) if isinstance(msg, PoseArray) else conv.cloud_to_detections(msg)
         except conv.ObservationError as exc:
-            self._bad_input(stamp, f"{exc}: observation dropped, robot stopped")
+            self._drop_humans(stamp, str(exc))
             return
+        kind = placement.frame_kind(frame, None if self.odom is None else self.odom.frame, self._body_frames(),
+                                    self.p["sensor_frame"])
+        if kind is None and self._trigger() == "rate":
+            self._say_once(f"frame {frame}", f"frames differ: /humans is in {frame!r} but /odom in "
+                           f"{self.odom.frame!r}, and {frame!r} is neither base_frame {self.p['base_frame']!r}, "
+                           f"odometry's child_frame_id {self.odom_child!r} nor sensor_frame "
+                           f"{self.p['sensor_frame']!r} (the policy has no TF; set -p sensor_frame:={frame} and the "
+                           "sensor_x, sensor_y, sensor_yaw offset, or publish in odometry's frame): clouds in "
+                           f"{frame!r} ignored; the robot stops after humans_timeout={self.p['humans_timeout']} s "
+                           "without a usable one")
+            return
+        if kind in (placement.BODY, placement.SENSOR):  # kind None (stamp trigger): the decision stops the robot
+            offset = (self.p["sensor_x"], self.p["sensor_y"], self.p["sensor_yaw"]) if kind == placement.SENSOR \
+                else (0.0, 0.0, 0.0)
+            try:
+                pos, yaw = self.odom_history.pose_at(stamp, self.p["observation_timeout"])
+            except placement.PlacementError as exc:
+                self._drop_humans(stamp, f"/humans in {frame!r} cannot be placed: {exc}", key=f"place {frame}")
+                return
+            det.xy = placement.place(det.xy, pos, yaw, offset)
+            if det.vel is not None:  # relative to a moving frame: estimated again from the placed positions
+                self._say_once(f"vel {frame}", f"/humans in {frame!r}: vx, vy in a moving frame are ignored, "
+                               "velocities estimated from the positions placed in odometry's frame")
+                det.vel = None
+            frame = self.odom.frame if self.odom is not None else frame
         ids = det.ids
         if det.vel is None:
             if not self._said_estimating:
@@ -369,10 +409,30 @@ class PolicyNode(Node):
         elif ids is None:  # velocities but no ids: nearest-neighbour tracks still tell pedestrians apart
             _, ids = self.estimator.update(stamp * 1e-9, det.xy)
         states = det.humans(self.p["default_human_radius"])
-        self.humans = Humans(stamp, time.monotonic(), states, ids, msg.header.frame_id)
+        self.humans = Humans(stamp, time.monotonic(), states, ids, frame)
+        self._nobody_said = False
         self._maybe_follow_clock()
         if self._trigger() == "stamp":
             self._decide_stamp()
+
+    def _body_frames(self) -> tuple[str, ...]:
+        """Frames of the robot's body: base_frame and odometry's child_frame_id."""
+        return tuple(f for f in (self.p["base_frame"], self.odom_child) if f)
+
+    def _say_once(self, key: str, line: str) -> None:
+        if key not in self._said:
+            self._said.add(key)
+            self.get_logger().warning(line)
+
+    def _drop_humans(self, stamp: int, why: str, key: str | None = None) -> None:
+        """A /humans message the node cannot use. Stamp trigger: a stop for its stamp. Rate trigger: said once and
+        ignored; only the silence rule (humans_timeout) stops the robot."""
+        if self._trigger() == "stamp":
+            self._bad_input(stamp, f"{why}: observation dropped, robot stopped")
+            return
+        self._say_once(key or "".join(c for c in why if not c.isdigit()),  # one line per kind, whatever the counts
+                       f"{why}: message ignored (said once); the robot stops after humans_timeout="
+                       f"{self.p['humans_timeout']} s without a usable one")
 
     def _on_odom(self, msg) -> None:
         stamp = conv.to_ns(msg.header.stamp)
@@ -387,6 +447,8 @@ class PolicyNode(Node):
             self._bad_input(stamp, f"{exc}: observation dropped, robot stopped")
             return
         self.odom = Odom(stamp, time.monotonic(), pos, vel, yaw, msg.header.frame_id, omega)
+        self.odom_history.add(stamp, pos, yaw, vel, omega)
+        self.odom_child = msg.child_frame_id
         self._maybe_follow_clock()
         if self._trigger() == "stamp":
             self._decide_stamp()
@@ -414,6 +476,7 @@ class PolicyNode(Node):
                                "(source restarted?): starting over")
         self.answered_ns, self.humans, self.odom = -1, None, None
         self.estimator.reset()
+        self.odom_history.clear()
         self._reset_planner()
         if self.goal is not None and self.goal.stamp > stamp:
             if self.goal.state == ACTIVE:
@@ -546,8 +609,11 @@ class PolicyNode(Node):
         if self._goal_frame_differs(g, o):
             self._stop()
             return
-        why = obs.frames_differ(h, o, g) or self._stale([("/humans", h.stamp, h.arrival),
-                                                         ("/odom", o.stamp, o.arrival)], future=True)
+        why = obs.frames_differ(h, o, g) or self._stale([("/odom", o.stamp, o.arrival)], future=True)
+        nobody = False
+        if why is None:
+            why, nobody = obs.humans_rule(h, now_ros, time.monotonic(), self.p["observation_timeout"],
+                                          self.p["humans_timeout"], self._sim_time())
         if why is not None:
             log.warning(why, throttle_duration_sec=5.0)
             self._stop()
@@ -556,10 +622,17 @@ class PolicyNode(Node):
             self._stop()
             return
         humans, t = obs.predict(h, g, now_ros)
+        ids = h.ids
+        if nobody:  # the detector is alive but silent: nobody in view
+            if not self._nobody_said:
+                self._nobody_said = True
+                log.info(f"no /humans for more than observation_timeout={self.p['observation_timeout']} s (within "
+                         f"humans_timeout={self.p['humans_timeout']} s): nobody in view")
+            humans, ids = humans[:0], None if ids is None else ids[:0]
         try:
             fresh = h.stamp != self._observed_stamp
             self._observed_stamp = h.stamp
-            d = self._decide(self._robot(o, g), humans, t, h.ids, fresh)
+            d = self._decide(self._robot(o, g), humans, t, ids, fresh)
             command, beep = self._command(d), bool(d.beep)
         except Exception as exc:  # noqa: BLE001 - any failure must stop the robot, not the node
             log.error(f"decision failed ({exc.__class__.__name__}: {exc}): robot stopped", throttle_duration_sec=5.0)
