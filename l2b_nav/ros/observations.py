@@ -68,7 +68,7 @@ def stale(items, now_ros: int, now_steady: float, limit: float, sim_time: bool, 
         age = (now_ros - stamp) * 1e-9
         wall = now_steady - arrival
         if age > limit or (future and age < -limit):
-            hint = "" if sim_time else \
+            hint = "" if sim_time or limit_name != "observation_timeout" else \
                 " (with crowd_sim, which stamps with simulated time, run with -p use_sim_time:=true)"
             return (f"stale observation: {name} is {age:.3g} s old by its stamp (> {limit_name}="
                     f"{limit} s): robot stopped{hint}" if age > 0 else
