@@ -3,9 +3,9 @@
 ``/humans`` carries one point per pedestrian with FLOAT32 fields x, y, z, vx, vy, radius and a UINT32
 id (what crowd_sim publishes). A detector's cloud may carry only x, y (and optionally id, radius):
 :func:`cloud_to_detections` reads both. A detector may also publish ``geometry_msgs/PoseArray`` (DR-SPAAM does):
-:func:`poses_to_detections` reads its positions (orientations and z are ignored). Decoding validates the layout (fields, datatypes, offsets,
-point_step, row_step, data size) and the values (finite, radius > 0, unique ids) and raises
-:class:`ObservationError` with a one-line reason otherwise.
+:func:`poses_to_detections` reads its positions (orientations and z are ignored). Decoding validates the
+layout (fields, datatypes, offsets, point_step, row_step, data size) and the values (finite, radius > 0,
+unique ids) and raises :class:`ObservationError` with a one-line reason otherwise.
 
 ``/odom`` follows REP 105: the pose in ``header.frame_id``, the twist in the robot's body frame
 (``child_frame_id``); :func:`odom_to_robot` returns the world-frame velocity and the yaw.

@@ -215,8 +215,9 @@ POLICY_SPECS: dict[str, Spec] = {
                       0.0, 100.0),
     "angular_accel_max": Spec(float, "unicycle: the robot's angular acceleration limit [rad/s^2]; 0 = no limit; set "
                                      "at start", 0.0, 1000.0),
-    "humans_type": Spec(str, "message type of the humans topic: PointCloud2 (crowd_sim, a tracker's cloud) or PoseArray "
-                             "(a people detector such as DR-SPAAM: positions only, the node tracks them); set at start",
+    "humans_type": Spec(str, "message type of the humans topic: PointCloud2 (crowd_sim, a tracker's cloud) or "
+                             "PoseArray (a people detector such as DR-SPAAM: positions only, the node tracks them); "
+                             "set at start",
                         choices=HUMANS_TYPES),
     "humans_timeout": Spec(float, "trigger rate: silence on humans (no message, empty or not) longer than this [s, ROS "
                                   "time and wall time] means the detector is dead and stops the robot; a cloud older "

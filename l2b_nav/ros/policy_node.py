@@ -1,7 +1,7 @@
 """policy: runs a trained (L2B-)SARL planner on observed pedestrians; publishes /cmd_vel and /beep.
 
-Subscribes /humans (PointCloud2, or PoseArray with ``humans_type``), /odom (Odometry), /goal (PoseStamped, transient local) and /goal_pose
-(PoseStamped, volatile: RViz's "2D Goal Pose"); publishes /cmd_vel (Twist, or TwistStamped with
+Subscribes /humans (PointCloud2, or PoseArray with ``humans_type``), /odom (Odometry), /goal (PoseStamped,
+transient local) and /goal_pose (PoseStamped, volatile: RViz's "2D Goal Pose"); publishes /cmd_vel (Twist, or TwistStamped with
 ``cmd_vel_stamped``), /beep (Bool) and /goal_status (String, transient local: active, reached, aborted). The
 parameters state the robot (``kinematics``, ``robot_radius``, ``v_pref`` and its limits, :mod:`~l2b_nav.ros.motion`);
 a model that does not cover it (``learn.profile``) is refused with one line. Within ``goal_tolerance`` of the goal
@@ -51,9 +51,8 @@ from std_msgs.msg import Bool, Header, String
 
 from l2b_nav.ros import conversions as conv
 from l2b_nav.ros import model_switch as models
-from l2b_nav.ros import motion
+from l2b_nav.ros import motion, placement
 from l2b_nav.ros import observations as obs
-from l2b_nav.ros import placement
 from l2b_nav.ros.clock_follow import CLOCK_CHECK_S, ClockFollower, resolve_trigger, stamp_order
 from l2b_nav.ros.crowd_sim_node import CMD_QOS, LATCHED_QOS, OBS_QOS
 from l2b_nav.ros.latency import DecisionStats
