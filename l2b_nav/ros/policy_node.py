@@ -3,9 +3,9 @@
 Subscribes /humans (PointCloud2, or PoseArray with ``humans_type``), /odom (Odometry), /goal (PoseStamped,
 transient local) and /goal_pose (PoseStamped, volatile: RViz's "2D Goal Pose"); publishes /cmd_vel (Twist, or
 TwistStamped with ``cmd_vel_stamped``), /beep (Bool) and /goal_status (String, transient local: active, reached,
-aborted). The parameters state the robot (``kinematics``, ``robot_radius``, ``v_pref`` and its limits, :mod:`~l2b_nav.ros.motion`);
-a model that does not cover it (``learn.profile``) is refused with one line. Within ``goal_tolerance`` of the goal
-the robot stops. Two triggers (parameter ``trigger``):
+aborted). The parameters state the robot (``kinematics``, ``robot_radius``, ``v_pref`` and its limits,
+:mod:`~l2b_nav.ros.motion`); a model that does not cover it (``learn.profile``) is refused with one line. Within
+``goal_tolerance`` of the goal the robot stops. Two triggers (parameter ``trigger``):
 
 - ``stamp`` (crowd_sim): one reply (/cmd_vel + /beep) for every stamp that /humans and /odom share,
   decided on that pair: exactly the offline evaluator's decisions in lockstep.
