@@ -31,3 +31,8 @@ kinematics: holonomic    # holonomic = the paper's robot, velocity (vx, vy) set 
 omega_max: 2.0           # rad/s; unicycle turn-rate limit; issue 38's probe turned at 2 rad/s (holonomic: unused)
 accel_max: 0.0           # m/s^2; limit of the speed change per step, 0 = unlimited (the paper's robot; unicycle recipe: config/train_unicycle.yaml)
 angular_accel_max: 0.0   # rad/s^2; unicycle limit of the turn-rate change per step, 0 = unlimited (holonomic: unused)
+sensor_range: 0.0        # m; people sensor range from the robot's centre, 0 = unlimited (the paper's ideal sensor; CrowdNav++ trains with 5 m); sense.sensor
+fov: 360.0               # deg; field of view around the heading (holonomic: direction of motion, towards the goal at rest); 360 = all around
+occlusion: false         # true: a pedestrian whose centre bearing a nearer pedestrian's disc covers is hidden (a 2D lidar at the robot's centre)
+position_noise: 0.0      # m; Gaussian sigma per axis of a detection (DSRNN trains with 0.1); velocities then come from the tracker
+miss_rate: 0.0           # probability that a detection is missed per frame (DSRNN: 0.3 unobservable)

@@ -176,3 +176,16 @@ def test_a_calibration_counts_what_its_episodes_cost_the_crowd():
     assert info["calibration_human_overlaps"] == sum(m.human_overlaps for m in runs) > 0
     assert info["calibration_beeps"] == sum(m.beeps for m in runs) and info["calibration_steps"] == sum(
         m.steps for m in runs)
+
+
+def test_sensing_rows_change_what_the_robot_sees_only(tmp_path):
+    out = tmp_path / "sense.json"
+    names = ["range_4m", "noise_0.05", "misses_0.1", "sensing_all", "robot_visible"]
+    assert main(["robustness", "--policy", "sarl", "--worlds", "evac_c1.0", *names, "--humans", "5", "--cases", "2",
+                 "--stream", "val", "--workers", "1", "--json", str(out)]) == 0
+    worlds = json.loads(out.read_text())["worlds"]
+    assert worlds["sensing_all"]["env_set"] == {"reaction": "evac", "compliance": 1.0, "sensor_range": 4.0,
+                                                "position_noise": 0.05, "miss_rate": 0.1}
+    assert worlds["robot_visible"]["env_set"]["robot_visible"] is True
+    assert not any("note" in worlds[n] for n in names)  # another world for SARL too: not the paper world's episodes
+    assert len({world_key(WORLDS[n][0], beeps=False) for n in ["evac_c1.0", *names]}) == 6

@@ -44,10 +44,7 @@ def run_batch(planner, env_cfg: EnvConfig, cases: list[int], stream: str = "test
             active.append((k, world, planner.new_robot()))
         if not active:
             return [done[k] for k in cases]
-        worlds = [w for _, w, _ in active]
-        decisions = planner.decide_all([w.robot_state() for w in worlds], [w.human_states() for w in worlds],
-                                       [w.time for w in worlds], [r for _, _, r in active],
-                                       [w.robot_omega for w in worlds])
+        decisions = decide_grouped(planner, [w for _, w, _ in active], [r for _, _, r in active])
         for (k, world, _), d in zip(active, decisions):
             world.step(*d.command(env_cfg.kinematics), d.beep)
             if world.done:
@@ -55,3 +52,22 @@ def run_batch(planner, env_cfg: EnvConfig, cases: list[int], stream: str = "test
                     world.metrics.crowd_delay = crowd_delay(world)
                 done[k] = world
         active = [a for a in active if not a[1].done]
+
+
+def decide_grouped(planner, worlds: list[World], robots: list[tuple]) -> list:
+    """``Planner.decide_all`` of every world on what it observes (``World.observe``), the worlds grouped by the
+    number of pedestrians they see (decide_all needs one N; a sensor makes it differ); in the order of ``worlds``."""
+    seen = [w.observe() for w in worlds]
+    groups: dict[int, list[int]] = {}
+    for i, (humans, _) in enumerate(seen):
+        groups.setdefault(len(humans), []).append(i)
+    out = [None] * len(worlds)
+    for members in groups.values():
+        ids = [seen[i][1] for i in members]
+        decisions = planner.decide_all([worlds[i].robot_state() for i in members], [seen[i][0] for i in members],
+                                       [worlds[i].time for i in members], [robots[i] for i in members],
+                                       [worlds[i].robot_omega for i in members],
+                                       ids=None if all(x is None for x in ids) else ids)
+        for i, d in zip(members, decisions):
+            out[i] = d
+    return out

@@ -18,7 +18,8 @@ from .runner import episode_env, run_case, run_cases
 POLICY_CHOICES = ("l2b_sarl", "sarl", "orca")
 #: --env-set keys that change only the world (how pedestrians answer a beep), never what a trained planner
 #: assumes: its predictor and response tracker keep the reaction model of the model's metadata
-WORLD_ONLY = ("reaction", "compliance", "escape_speed")
+WORLD_ONLY = ("reaction", "compliance", "escape_speed",
+              "sensor_range", "fov", "occlusion", "position_noise", "miss_rate")  # + what the robot's sensor gives
 #: --env-set keys of the robot's kinematics (``sim.kinematics``): for a holonomic model with kinematics=unicycle they
 #: go to the world only, and the model drives the unicycle through ``learn.tracker`` (issue 38's baseline)
 KINEMATIC_KEYS = ("kinematics", "omega_max", "accel_max", "angular_accel_max")
@@ -38,7 +39,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--plots", type=Path, default=None, help="write trajectory PNGs of chosen cases here")
     p.add_argument("--plot-cases", type=int, nargs="*", default=[0, 1, 2], help="case offsets to plot")
     p.add_argument("--env-set", nargs="*", default=[], metavar="KEY=VALUE",
-                   help="evaluate in a world with these env parameters changed (e.g. compliance=0.5 reaction=steer; "
+                   help="evaluate in a world with these env parameters changed (e.g. compliance=0.5 reaction=steer, "
+                        "sensing: sensor_range=4 fov=180 occlusion=true position_noise=0.05 miss_rate=0.1; "
                         f"{', '.join(WORLD_ONLY)} change the world only, not what a trained planner assumes; "
                         "kinematics=unicycle picks the bundled differential-drive model, and with a holonomic --model "
                         "drives that model's commands through learn.tracker: the holonomic-policy baseline)")

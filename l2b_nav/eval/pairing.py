@@ -1,8 +1,8 @@
 """Pair two sets of evaluation tables case by case (``report --pair BEFORE AFTER``).
 
 A table with per-case ``outcomes`` (``eval --json``, ``robustness --json``) is keyed by the model's sha256, the
-world (its reaction and compliance, the only things a grid world changes), the case stream, the first case, the
-decision guards (``stall_window``, ``goal_tiebreak``) and N.
+world (its reaction and compliance, and its sensing keys or ``robot_visible`` where set), the case stream, the
+first case, the decision guards (``stall_window``, ``goal_tiebreak``) and N.
 Every key found on both sides is paired with McNemar's test on success (``stats.mcnemar``): a change that leaves
 every case's outcome is 0 discordant, and "no success rate falls significantly" reads off the last column.
 """
@@ -32,7 +32,14 @@ def world_name(env_set: dict) -> str:
     """``<reaction>_c<compliance>``, with ``nobody`` for compliance 0 (the names of ``robustness``'s grid)."""
     world = {**DEFAULT_WORLD, **env_set}
     compliance = float(world["compliance"])
-    return f"{'nobody' if compliance == 0.0 else world['reaction']}_c{compliance}"
+    base = f"{'nobody' if compliance == 0.0 else world['reaction']}_c{compliance}"
+    return base + "".join(f"+{k}={world[k]}" for k in SEEN_KEYS if k in env_set and str(env_set[k]) != SEEN_KEYS[k])
+
+
+#: the other keys a grid world changes (issue 39: what the robot's sensor gives, a crowd that sees the robot), with
+#: their defaults as ``eval --env-set`` writes them: a world that sets one is another world
+SEEN_KEYS = {"sensor_range": "0.0", "fov": "360.0", "occlusion": "False", "position_noise": "0.0",
+             "miss_rate": "0.0", "robot_visible": "False"}
 
 
 def tables(data: dict) -> dict[tuple, list[str]]:

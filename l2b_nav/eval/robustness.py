@@ -1,7 +1,8 @@
 """``python -m l2b_nav robustness``: one model over a grid of worlds in which a beep may fail.
 
 Every world is the model's own environment with a few parameters changed (``eval --env-set``):
-who reacts to beeps at all (``compliance``) and how (``reaction``). The first four worlds are the
+who reacts to beeps at all (``compliance``) and how (``reaction``); what the robot's sensor gives (issue 39:
+range, noise, misses, all together) and a crowd that sees the robot. The first four worlds are the
 robustness issue's bar; the ``held_out`` ones are in no training mix of this project (the robust
 recipe trains in evac with compliance 1.0 / 0.5 / 0.0 and steer with 1.0). Every world runs the
 same test cases, so rows compare case by case. One JSON, one table.
@@ -24,6 +25,7 @@ from .cli import (
     provenance,
 )
 
+PAPER = {"reaction": "evac", "compliance": 1.0}
 #: name -> (env overrides, held out of the training mix)
 WORLDS: dict[str, tuple[dict, bool]] = {
     "evac_c1.0": ({"reaction": "evac", "compliance": 1.0}, False),  # the paper's world
@@ -33,6 +35,14 @@ WORLDS: dict[str, tuple[dict, bool]] = {
     "evac_c0.25": ({"reaction": "evac", "compliance": 0.25}, True),
     "steer_c0.5": ({"reaction": "steer", "compliance": 0.5}, True),
     "gaussian_c1.0": ({"reaction": "gaussian", "compliance": 1.0}, True),
+    # what a robot really sees (issue 39, ``sense.sensor``), in the paper's world; a crowd that sees the robot
+    "range_4m": ({**PAPER, "sensor_range": 4.0}, True),
+    "noise_0.05": ({**PAPER, "position_noise": 0.05}, True),
+    "misses_0.1": ({**PAPER, "miss_rate": 0.1}, True),
+    # HOOK (issue 39 item 2): the command one step late / ~0.1 s latency joins this row and gets rows of its own
+    # when the robot-loop eval mode lands
+    "sensing_all": ({**PAPER, "sensor_range": 4.0, "position_noise": 0.05, "miss_rate": 0.1}, True),
+    "robot_visible": ({**PAPER, "robot_visible": True}, True),
 }
 BAR_WORLDS = ["evac_c1.0", "evac_c0.5", "steer_c1.0", "nobody_c0.0"]
 #: parameters that only matter when the robot beeps (a policy without beeps meets one world in all)

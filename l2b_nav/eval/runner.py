@@ -25,7 +25,10 @@ def run_case(planner, env_cfg: EnvConfig, case_index: int, stream: str = "test",
     turn = env_cfg.unicycle  # a unicycle's planner reads its current turn rate (angular_accel_max)
     while not world.done:
         extra = {"omega": world.robot_omega} if turn else {}
-        d = planner.decide(world.robot_state(), world.human_states(), world.time, **extra)
+        humans, ids = world.observe()  # the ideal sensor: the world's state, ids None (``sense.sensor``)
+        if ids is not None:
+            extra["ids"] = ids
+        d = planner.decide(world.robot_state(), humans, world.time, **extra)
         world.step(*d.command(env_cfg.kinematics), d.beep)
     if crowd_cost:
         world.metrics.crowd_delay = crowd_delay(world)

@@ -441,12 +441,14 @@ class Planner:
         return self._decision(obs, scores[0], look, 0, self._tracker, self._guard, record)
 
     def decide_all(self, robot_states: list, humans: list, t: list, robots: list[tuple],
-                   omega: list | None = None) -> list[Decision]:
+                   omega: list | None = None, ids: list | None = None) -> list[Decision]:
         """:meth:`decide` for several robots at once, each with its own (tracker, guard) of ``robots`` (from
         :meth:`new_robot`), all with the same number of pedestrians: every robot's decision is the one
         :meth:`decide` takes with that tracker and guard (the same bits), and all lookaheads share one forward
-        pass."""
-        obs = [self._observe(r, h, ti, None, True, *robot) for r, h, ti, robot in zip(robot_states, humans, t, robots)]
+        pass. ``ids``: each robot's pedestrian ids (as :meth:`decide`'s; default: row indices)."""
+        ids = ids if ids is not None else [None] * len(robots)
+        obs = [self._observe(r, h, ti, i, True, *robot)
+               for r, h, ti, i, robot in zip(robot_states, humans, t, ids, robots)]
         gain = None if obs[0].gain is None else np.concatenate([o.gain for o in obs])
         verified = None if gain is None else np.concatenate([o.verified for o in obs])
         scores, look = self._lookahead(np.concatenate([o.robot for o in obs]), np.concatenate([o.h for o in obs]),

@@ -119,6 +119,13 @@ ENV_SPECS: dict[str, Spec] = {
     "omega_max": Spec(float, "unicycle turn-rate limit [rad/s]", 0.01, 20.0),
     "accel_max": Spec(float, "limit of the speed change [m/s^2], 0 = unlimited", 0.0, 100.0),
     "angular_accel_max": Spec(float, "unicycle limit of the turn-rate change [rad/s^2], 0 = unlimited", 0.0, 1000.0),
+    "sensor_range": Spec(float, "people sensor range [m] from the robot's centre, 0 = unlimited (sense.sensor)",
+                         0.0, 1000.0),
+    "fov": Spec(float, "people sensor field of view [deg] around the heading (holonomic: the direction of motion, "
+                       "towards the goal at rest); 360 = all around", 1e-3, 360.0),
+    "occlusion": Spec(bool, "a pedestrian whose centre bearing a nearer one covers is hidden (a 2D lidar)"),
+    "position_noise": Spec(float, "detection noise sigma [m] per axis", 0.0, 10.0),
+    "miss_rate": Spec(float, "probability that a detection is missed per frame", 0.0, 0.999),
 }
 assert set(ENV_SPECS) == {f.name for f in fields(EnvConfig)}, "ENV_SPECS out of sync with EnvConfig"
 

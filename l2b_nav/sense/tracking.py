@@ -13,6 +13,8 @@ from __future__ import annotations
 import numpy as np
 
 GATE_MARGIN_M = 0.1  # association slack on top of max_speed * dt (detector noise)
+MAX_SPEED = 2.0  # m/s: the policy node's max_human_speed default (fastest plausible pedestrian)
+FORGET_S = 1.0  # s: the policy node's observation_timeout default (a track unseen longer is forgotten)
 
 
 class VelocityEstimator:

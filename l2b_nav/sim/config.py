@@ -54,6 +54,11 @@ class EnvConfig:
     omega_max: float = 2.0
     accel_max: float = 0.0
     angular_accel_max: float = 0.0
+    sensor_range: float = 0.0  # m; 0 (or inf) = unlimited
+    fov: float = 360.0
+    occlusion: bool = False
+    position_noise: float = 0.0
+    miss_rate: float = 0.0
 
     def __post_init__(self) -> None:
         _check_int(self, "num_humans", 0, MAX_HUMANS)
@@ -76,7 +81,8 @@ class EnvConfig:
         _check_float(self, "omega_max", lo=0.0, lo_open=True)
         for name in ("accel_max", "angular_accel_max"):  # 0 = unlimited
             _check_float(self, name, lo=0.0)
-        for name in ("robot_visible", "beep"):
+        _check_sensing(self)
+        for name in ("robot_visible", "beep", "occlusion"):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"{name}={getattr(self, name)!r} must be true or false")
 
@@ -84,6 +90,13 @@ class EnvConfig:
     def unicycle(self) -> bool:
         """The robot is a differential drive: command (v, omega), a heading (``sim.kinematics``)."""
         return self.kinematics == "unicycle"
+
+    @property
+    def ideal_sensor(self) -> bool:
+        """The robot sees every pedestrian exactly, 360 degrees at any range (``sense.sensor``; every table before
+        issue 39): its observation is the world's state, with no tracker in the loop."""
+        return (self.sensor_range in (0.0, math.inf) and self.fov == 360.0 and not self.occlusion
+                and self.position_noise == 0.0 and self.miss_rate == 0.0)
 
     @property
     def t_lim(self) -> float:
@@ -140,6 +153,24 @@ def _check_float(cfg: EnvConfig, name: str, lo: float | None = None, hi: float |
         rng = " and ".join(s for s in (lo_s, hi_s) if s)
         raise ValueError(f"{name}={value!r} is invalid: expected a finite number {rng}")
     object.__setattr__(cfg, name, float(value))
+
+
+def _check_sensing(cfg: EnvConfig) -> None:
+    """The sensing keys (``sense.sensor``): range >= 0 (0 or inf = unlimited), fov in (0, 360] degrees, noise
+    sigma >= 0, miss rate in [0, 1)."""
+    r = cfg.sensor_range
+    if isinstance(r, bool) or not isinstance(r, (int, float)) or math.isnan(r) or r < 0.0:
+        raise ValueError(f"sensor_range={r!r} is invalid: expected a range in m >= 0 (0 or inf = unlimited)")
+    object.__setattr__(cfg, "sensor_range", float(r))
+    fov = cfg.fov
+    if isinstance(fov, bool) or not isinstance(fov, (int, float)) or not 0.0 < fov <= 360.0:
+        raise ValueError(f"fov={fov!r} is invalid: expected a field of view in degrees in (0, 360] (360 = all around)")
+    object.__setattr__(cfg, "fov", float(fov))
+    _check_float(cfg, "position_noise", lo=0.0)
+    m = cfg.miss_rate
+    if isinstance(m, bool) or not isinstance(m, (int, float)) or not 0.0 <= m < 1.0:
+        raise ValueError(f"miss_rate={m!r} is invalid: expected a probability per detection in [0, 1)")
+    object.__setattr__(cfg, "miss_rate", float(m))
 
 
 def _check_choice(cfg: EnvConfig, name: str, choices: tuple[str, ...]) -> None:

@@ -22,7 +22,9 @@ class CrowdNavEnv(gym.Env):
 
     Observation (Dict): ``robot`` (10: px, py, vx, vy, radius, gx, gy, v_pref, theta, r_b),
     ``humans`` (N x 5: px, py, vx, vy, radius) and ``closest`` (5, the crowd-agent state of
-    Eq. 11). ``options={"stream": "test", "case": k}`` in ``reset`` replays a fixed case.
+    Eq. 11). ``options={"stream": "test", "case": k}`` in ``reset`` replays a fixed case. With a limited sensor
+    (``sensor_range``, ``fov``, ``occlusion``, ``position_noise``, ``miss_rate``: ``sense.sensor``) ``humans`` holds
+    the detections with tracked velocities in its first rows, ``observed`` (N, 1 = a detection) says which.
     Use :meth:`step_command` for a raw (u0, u1, beep) command (``World.step``: (vx, vy) holonomic, (v, omega)
     unicycle; ``kinematics=unicycle`` gives the unicycle action set of ``sim.actions`` and a heading in theta).
     ``measure_crowd``: the worlds also
@@ -50,6 +52,8 @@ class CrowdNavEnv(gym.Env):
             "humans": spaces.Box(-big, big, (n, len(HUMAN_FIELDS)), np.float32),
             "closest": spaces.Box(-big, big, (len(HUMAN_FIELDS),), np.float32),
         })
+        if not self.cfg.ideal_sensor:  # rows 0..M-1 of humans are the M detections (sense.sensor), 1 in observed
+            self.observation_space["observed"] = spaces.Box(0, 1, (n,), np.int8)
         self.world: World | None = None
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
@@ -88,11 +92,29 @@ class CrowdNavEnv(gym.Env):
 
     def _obs(self) -> dict:
         w = self.world
+        if w.sensor is not None:
+            return self._sensed_obs()
         humans = w.human_states().astype(np.float32).reshape(self.cfg.num_humans, 5)
         i = w.closest_index()
         return {"robot": w.robot_state().astype(np.float32),
                 "humans": humans,
                 "closest": humans[i].copy() if i >= 0 else np.zeros(5, np.float32)}
+
+    def _sensed_obs(self) -> dict:
+        """The observation of a limited sensor (``World.observe``): the M detections first, zero rows after."""
+        w, n = self.world, self.cfg.num_humans
+        seen, _ = w.observe()
+        m = len(seen)
+        humans = np.zeros((n, 5), np.float32)
+        humans[:m] = seen
+        observed = np.zeros(n, np.int8)
+        observed[:m] = 1
+        closest = np.zeros(5, np.float32)
+        if m:
+            rel = seen[:, :2] - w.robot_pos
+            closest = humans[int(np.argmin(np.hypot(rel[:, 0], rel[:, 1]) - seen[:, 4]))].copy()
+        return {"robot": w.robot_state().astype(np.float32), "humans": humans, "closest": closest,
+                "observed": observed}
 
     def render(self):
         if self.render_mode is None:

@@ -6,6 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..sense.sensor import sense_seed
 from .config import EnvConfig
 
 #: Seed streams never overlap: the stream id is part of the seed entropy.
@@ -24,6 +25,8 @@ class Scenario:
     #: (N,) uniforms in [0, 1) from their own stream: pedestrian i reacts to beeps iff u_i < compliance
     #: (None: every pedestrian does for any compliance > 0, e.g. in hand-made test scenes)
     compliance_u: np.ndarray | None = None
+    #: root of the case's sensing streams (``sense.sensor``; None: seed 0, e.g. in hand-made test scenes)
+    sense_seed: np.random.SeedSequence | None = None
 
 
 def compliance_draws(rng: np.random.Generator, n: int) -> np.ndarray:
@@ -50,7 +53,7 @@ def circle_crossing(cfg: EnvConfig, rng: np.random.Generator, max_tries: int = 1
     """Humans on a circle with uniform noise, goals opposite; rejection as in CrowdNav.
 
     Each pedestrian's responsiveness uniform (:func:`compliance_draws`) comes from a separate
-    stream, so a case keeps its layout for every ``compliance``.
+    stream, so a case keeps its layout for every ``compliance``; so do the sensing streams (``sense_seed``).
     A human is redrawn while it is closer than r_i + r_j + d_disc to any placed agent's start
     or goal. Random sequential placement can jam (about 1 in 4 layouts at N = 20 on the 4 m
     circle), so a jammed layout is restarted from scratch with the same generator: the result
@@ -60,7 +63,7 @@ def circle_crossing(cfg: EnvConfig, rng: np.random.Generator, max_tries: int = 1
     for _ in range(max_restarts):
         scenario = _place(cfg, rng, max_tries)
         if scenario is not None:
-            return dataclasses.replace(scenario, compliance_u=u)
+            return dataclasses.replace(scenario, compliance_u=u, sense_seed=sense_seed(rng))
     raise RuntimeError(f"could not place num_humans={cfg.num_humans} on a circle of radius "
                        f"{cfg.circle_radius} m; use fewer humans or a larger circle_radius")
 

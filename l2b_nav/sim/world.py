@@ -8,6 +8,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..sense.sensor import Sensor
 from .config import EnvConfig
 from .crowd import Crowd
 from .geometry import closest_distance
@@ -95,6 +96,8 @@ class World:
         self.measure_crowd = measure_crowd
         self.metrics = EpisodeMetrics(human_overlaps=0 if measure_crowd else None)
         self.last_beep = False
+        #: the robot's people sensor (``sense.sensor``); None with the ideal sensor: it sees the world's state
+        self.sensor = None if cfg.ideal_sensor else Sensor(cfg, scenario.sense_seed, self.crowd.n)
         if record:
             self._record()
 
@@ -122,6 +125,14 @@ class World:
         """Observable state of every human: px, py, vx, vy, radius (N, 5)."""
         return np.concatenate([self.human_pos, self.human_vel, self.human_radii[:, None]], axis=1)
 
+    def observe(self) -> tuple[np.ndarray, np.ndarray | None]:
+        """What the robot perceives now, once per decision: humans (M, 5) and their track ids (M,). With the ideal
+        sensor every pedestrian's exact state (:meth:`human_states`) and ids None (row indices); else the
+        detections of ``sense.sensor`` (range, field of view, occlusion, misses, noise) with tracked velocities."""
+        if self.sensor is None:
+            return self.human_states(), None
+        return self.sensor.observe(self.time, self.robot_state(), self.human_pos, self.human_radii)
+
     def closest_index(self) -> int:
         """Index of the pedestrian closest to the robot (surface distance), -1 if there is none."""
         if self.crowd.n == 0:
@@ -139,6 +150,7 @@ class World:
         twin.human_arrival = self.human_arrival.copy()
         twin.metrics = dataclasses.replace(self.metrics, trajectory=[])
         twin.record = False
+        twin.sensor = copy.deepcopy(self.sensor)
         return twin
 
     def _clip(self, vx: float, vy: float) -> tuple[float, float]:
