@@ -15,6 +15,7 @@ crowd_sim:
     cmd_vel_frame: body       # /cmd_vel linear.x/y: body (REP 103, robot frame) | world (frame_id)
     substeps: 1               # realtime: world steps per time_step (finer motion; a beep lasts time_step)
     cmd_vel_stamped: false    # true: /cmd_vel is geometry_msgs/TwistStamped (as the policy's cmd_vel_stamped); set at start
+    cmd_latency: 0.0          # realtime: wall s between a /cmd_vel or /beep's arrival and its effect; 0 = on arrival
     # -- environment (config/env.yaml) --
     num_humans: 5
     time_step: 0.25

@@ -13,6 +13,12 @@ Modes: ``lockstep`` publishes an observation, then steps once a /cmd_vel and a /
 evaluator case by case. ``realtime`` steps on a wall-clock timer at real_time_factor / time_step Hz
 (times ``substeps``: the world then moves in time_step / substeps steps and a beep lasts time_step)
 with the latest command; a command older than ``cmd_timeout`` stops the robot.
+
+Sensing faults: with a limited people sensor (the environment keys ``sensor_range``, ``fov``, ``occlusion``,
+``position_noise``, ``miss_rate``: ``sense.sensor``, the evaluator's own model and seeded streams) /humans carries
+that sensor's detections of each published frame: x, y, radius and the track id, without vx, vy, so the policy
+estimates the velocities as it does from a real detector. ``cmd_latency`` (realtime) applies each /cmd_vel and /beep
+that many seconds after it arrived, as a robot's command pipeline does.
 """
 from __future__ import annotations
 
@@ -20,6 +26,7 @@ import json
 import math
 import sys
 import time
+from collections import deque
 from pathlib import Path
 
 import numpy as np
@@ -49,7 +56,7 @@ from l2b_nav.sim.scenario import case_rng, circle_crossing
 from l2b_nav.sim.world import World
 
 NODE_NAME = "crowd_sim"
-READ_ONLY = ("mode", "real_time_factor", "first_case", "frame_id", "substeps", "cmd_vel_stamped")
+READ_ONLY = ("mode", "real_time_factor", "first_case", "frame_id", "substeps", "cmd_vel_stamped", "cmd_latency")
 BODY_FRAME = "base_link"
 
 def _qos(depth: int, durability: DurabilityPolicy = DurabilityPolicy.VOLATILE) -> QoSProfile:
@@ -88,6 +95,9 @@ class CrowdSimNode(Node):
             self.cfg = env_config(self.p)
         except ValueError as exc:
             raise ParameterError(str(exc)) from None
+        if self.p["cmd_latency"] > 0.0 and self.p["mode"] != "realtime":
+            raise ParameterError(f"parameter cmd_latency={self.p['cmd_latency']} is invalid with mode lockstep (it "
+                                 "steps on each reply): set mode:=realtime or cmd_latency:=0.0")
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
         self.pub_humans = self.create_publisher(conv.PointCloud2, "humans", OBS_QOS)
@@ -119,6 +129,7 @@ class CrowdSimNode(Node):
         self.beep = False
         self.beep_left = 0  # realtime: substeps the latest beep still lasts
         self.timeouts = 0
+        self.pending: deque = deque()  # realtime with cmd_latency: (arrival, "cmd" | "beep", message) not yet applied
         self.markers_cleared = False
         self.wall_clock = Clock(clock_type=ClockType.STEADY_TIME)
         self.started = False
@@ -201,7 +212,11 @@ class CrowdSimNode(Node):
         self.pub_clock.publish(ClockMsg(clock=header.stamp))
         omega = w.robot_omega if w.cfg.unicycle else 0.0  # the executed turn rate of the last step
         self.pub_odom.publish(conv.robot_to_odom(w.robot_pos, w.robot_vel, header, self.yaw, BODY_FRAME, omega))
-        self.pub_humans.publish(conv.humans_to_cloud(w.human_states(), header))
+        if w.sensor is None:  # the ideal sensor: every pedestrian's exact state
+            self.pub_humans.publish(conv.humans_to_cloud(w.human_states(), header))
+        else:  # a limited sensor (sense.sensor): this frame's detections, no velocities (the policy tracks them)
+            idx, xy, ids = w.sensor.detect(w.time, w.robot_state(), w.human_pos, w.human_radii)
+            self.pub_humans.publish(conv.detections_to_cloud(xy, header, radius=w.human_radii[idx], ids=ids))
         if self.pub_markers.get_subscription_count() > 0:
             self.pub_markers.publish(self._markers(header))
         self.obs_ns, self.obs_wall = self.sim_ns, time.monotonic()
@@ -272,6 +287,29 @@ class CrowdSimNode(Node):
 
     # -- commands ----------------------------------------------------------------------------------
     def _on_cmd(self, msg: Twist | TwistStamped) -> None:
+        if self._delay("cmd", msg):
+            return
+        self._take_cmd(msg)
+
+    def _delay(self, kind: str, msg) -> bool:
+        """With cmd_latency: keep ``msg`` until it is due (:meth:`_release`); True if kept."""
+        if self.p["cmd_latency"] <= 0.0:
+            return False
+        self.pending.append((time.monotonic(), kind, msg))
+        return True
+
+    def _release(self) -> None:
+        """Apply the commands and beeps that arrived at least cmd_latency ago, in arrival order."""
+        due = time.monotonic() - self.p["cmd_latency"]
+        while self.pending and self.pending[0][0] <= due:
+            arrival, kind, msg = self.pending.popleft()
+            if kind == "cmd":
+                self._take_cmd(msg)
+                self.cmd_wall = arrival + self.p["cmd_latency"]  # its age counts from when it applies
+            else:
+                self._take_beep(msg)
+
+    def _take_cmd(self, msg: Twist | TwistStamped) -> None:
         twist = msg.twist if isinstance(msg, TwistStamped) else msg
         vx, vy, wz = twist.linear.x, twist.linear.y, twist.angular.z
         if not (math.isfinite(vx) and math.isfinite(vy) and math.isfinite(wz)):
@@ -287,6 +325,11 @@ class CrowdSimNode(Node):
         self._maybe_step_lockstep()
 
     def _on_beep(self, msg: Bool) -> None:
+        if self._delay("beep", msg):
+            return
+        self._take_beep(msg)
+
+    def _take_beep(self, msg: Bool) -> None:
         self.beep = bool(msg.data)
         self.beep_left = self.p["substeps"] if msg.data else 0  # realtime: a beep lasts one time_step
         self.got_beep = True
@@ -333,6 +376,7 @@ class CrowdSimNode(Node):
             self._step(0.0, 0.0, False)
 
     def _realtime_tick(self) -> None:
+        self._release()
         if self.world is None:
             return
         age = time.monotonic() - self.cmd_wall

@@ -151,6 +151,8 @@ SIM_SPECS: dict[str, Spec] = {
                           "steps with the latest command; a beep lasts one time_step); lockstep ignores it", 1, 100),
     "cmd_vel_stamped": Spec(bool, "subscribe /cmd_vel as geometry_msgs/TwistStamped instead of Twist (as the policy's "
                                   "cmd_vel_stamped); set at start"),
+    "cmd_latency": Spec(float, "realtime mode: each /cmd_vel and /beep applies this many wall seconds after it "
+                               "arrived (a robot's command pipeline); 0 = on arrival", 0.0, 5.0),
 }
 
 POLICIES = ("l2b_sarl", "sarl")
@@ -239,7 +241,7 @@ POLICY_SPECS: dict[str, Spec] = {
 
 BUILTIN_SIM_DEFAULTS = {"mode": "lockstep", "real_time_factor": 1.0, "episodes": 0, "first_case": 0,
                         "cmd_timeout": 2.0, "frame_id": "map", "plots_dir": "", "cmd_vel_frame": "body",
-                        "substeps": 1, "cmd_vel_stamped": False}
+                        "substeps": 1, "cmd_vel_stamped": False, "cmd_latency": 0.0}
 BUILTIN_POLICY_DEFAULTS = {"policy": "l2b_sarl", "beta": 0.2, "model_path": "", "num_threads": 1,
                            "observation_timeout": 1.0, "latency_report_period": 30.0, "trigger": "auto",
                            "control_rate": 0.0, "prewarm": 0.005, "cmd_vel_frame": "body", "default_human_radius": 0.3,
