@@ -22,6 +22,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--baseline", type=Path, default=None,
                    help="sim, eval, ros: also time this source tree of l2b_nav (e.g. a git worktree of efec798), runs "
                         "alternating")
+    p.add_argument("--faults", action="store_true",
+                   help="ros: the robot feed only, 10 goals at N = 20, with crowd_sim injecting sensor range 4 m, "
+                        "noise 0.05 m, 10 %% misses and the command 0.25 s late")
 
 
 def main(args: argparse.Namespace) -> int:
@@ -40,6 +43,11 @@ def main(args: argparse.Namespace) -> int:
             raise ValueError(f"--baseline is invalid for bench {args.target}: only bench "
                              f"{', '.join(BASELINE_TARGETS[:-1])} and {BASELINE_TARGETS[-1]} compare trees")
         extra["baseline"] = args.baseline
+    if getattr(args, "faults", False):
+        if args.target != "ros":
+            raise ValueError(f"--faults is invalid for bench {args.target}: only bench ros injects faults; "
+                             "drop --faults")
+        extra["faults"] = True
     result = importlib.import_module(TARGETS[args.target]).run(repeats=args.repeats, quick=args.quick, **extra)
     if args.json is not None:
         args.json.parent.mkdir(parents=True, exist_ok=True)

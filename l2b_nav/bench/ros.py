@@ -33,6 +33,12 @@ in a fresh process of its tree, the two trees alternating (which goes first rota
 file and cases: their p50 / p99 and the ratios baseline / today. crowd_sim and the relay, which only feed the
 measured node, are today's in both.
 
+With ``--faults`` (``python -m l2b_nav bench ros --faults``) the bench runs the robot feed alone, once, for 10 goals,
+with crowd_sim injecting the issue-39 faults all together: a people sensor of range 4 m, position noise sigma
+0.05 m and 10 % missed detections per frame (``sense.sensor``, the evaluator's model) and every command applied
+one time step (0.25 s) late (``cmd_latency``). It reports the goals reached and the decision p99 (target >= 9 of
+10 goals, p99 <= 5 ms).
+
 ``python -m l2b_nav.bench.ros --soak 200`` runs both nodes as child processes for 200 lockstep
 episodes and reports their resident memory after a warm-up and at the end (target growth < 20 MB).
 """
@@ -145,10 +151,19 @@ def measure(model: Path, humans: int, episodes: int, first_case: int, tmp: Path,
             "cmd_timeouts": sum(r.get("cmd_timeouts", 0) for r in records)}
 
 
+#: bench ros --faults: the issue-39 bar's sensing faults (crowd_sim's environment keys, sense.sensor) ...
+FAULTS = {"sensor_range": 4.0, "position_noise": 0.05, "miss_rate": 0.1}
+FAULT_LATENCY_S = 0.25  # ... and the command one time step late (crowd_sim's cmd_latency)
+FAULT_GOALS = 10
+TARGET_FAULT_GOALS = 9
+
+
 def measure_robot(model: Path, humans: int, episodes: int, first_case: int, tmp: Path,
                   relay_args: tuple[str, ...] = ("-p", "velocities:=false", "-p", "ids:=false"),
-                  policy_params: dict | None = None, substeps: int = ROBOT_SUBSTEPS, pin: bool = False) -> dict:
+                  policy_params: dict | None = None, substeps: int = ROBOT_SUBSTEPS, pin: bool = False,
+                  faults: bool = False) -> dict:
     """One run fed like on a robot (crowd_sim realtime behind sensor_relay, no /clock): latency and rate.
+    ``faults``: crowd_sim injects :data:`FAULTS` and :data:`FAULT_LATENCY_S`.
 
     ``pin``: the policy node gets a core of its own (the last CPU this process may use) and crowd_sim and
     the relay the others, as ``taskset -c`` would on a robot; needs 2 CPUs or more. The bench's listener
@@ -162,8 +177,10 @@ def measure_robot(model: Path, humans: int, episodes: int, first_case: int, tmp:
     try:
         if pin:  # children inherit the affinity at fork, and their threads at creation
             os.sched_setaffinity(0, set(allowed) - {policy_cpu})
-        sim = _sim_child(tmp, planner.env_cfg, humans, episodes, first_case, "crowd_sim_rt", "realtime",
-                         [*ROBOT_REMAPS, "-p", f"substeps:={substeps}"])
+        env = planner.env_cfg.replace(**FAULTS) if faults else planner.env_cfg
+        sim = _sim_child(tmp, env, humans, episodes, first_case, "crowd_sim_rt", "realtime",
+                         [*ROBOT_REMAPS, "-p", f"substeps:={substeps}",
+                          *(["-p", f"cmd_latency:={FAULT_LATENCY_S}"] if faults else [])])
         relay = None
         try:
             relay = Child("sensor_relay", node_argv("l2b_nav.ros.sensor_relay", list(relay_args)), tmp, False)
@@ -332,12 +349,50 @@ def compare(baseline: Path, repeats: int = 5, quick: bool = False, model: Path |
     return out
 
 
+def run_faults(quick: bool = False, model: Path | None = None) -> dict:
+    """The robot feed at N = 20 for :data:`FAULT_GOALS` goals with crowd_sim injecting the sensing faults and the
+    command latency: goals reached and decision latency."""
+    from l2b_nav.provenance import file_sha256, git_commit
+
+    goals = 2 if quick else FAULT_GOALS
+    t0 = time.monotonic()
+    with tempfile.TemporaryDirectory(prefix="l2b_bench_ros_") as d:
+        tmp = Path(d)
+        model, what = _model(tmp, model)
+        r = measure_robot(model, HUMANS, goals, 4000, tmp, faults=True)
+        sha = file_sha256(model)
+    out = {"humans": HUMANS, "goals": goals, "model": what, "model_sha256": sha, "commit": git_commit(),
+           "faults": {**FAULTS, "cmd_latency": FAULT_LATENCY_S}, "first_case": 4000, "wall_s": time.monotonic() - t0,
+           "cpus": os.cpu_count(), "loadavg_1min_after": os.getloadavg()[0], "robot": r,
+           "goals_reached": r["outcomes"]["success"],
+           "targets": {"goals_reached": TARGET_FAULT_GOALS if goals == FAULT_GOALS else None,
+                       "latency_p99_ms": TARGET_P99_MS},
+           "feed": "crowd_sim realtime (rtf 1, substeps 5) with the faults -> sensor_relay: /odom 50 Hz, /humans 10 Hz "
+                   "without velocities and ids, wall stamps, no /clock"}
+    print(f"bench ros --faults: N={HUMANS}, {goals} goals, model: {what}; crowd_sim injects sensor_range "
+          f"{FAULTS['sensor_range']:g} m, position_noise {FAULTS['position_noise']:g} m, miss_rate "
+          f"{FAULTS['miss_rate']:g}, cmd_latency {FAULT_LATENCY_S:g} s; {os.cpu_count()} CPUs, load average "
+          f"{out['loadavg_1min_after']:.1f} afterwards")
+    print(f"{'figure':<42} {'value':>10} {'target':>12}")
+    print(f"{'goals reached':<42} {r['outcomes']['success']:>7} / {goals:<2} {'>= 9 of 10':>12}")
+    print(f"{'outcomes':<42} {json.dumps(r['outcomes']):>10}")
+    print(f"{'decision latency p50 [ms]':<42} {r['latency_p50_ms']:>10.2f} {'':>12}")
+    print(f"{'decision latency p99 [ms]':<42} {r['latency_p99_ms']:>10.2f} {'<= 5':>12}")
+    print(f"{'tick -> publication p99 [ms]':<42} {r['tick_to_publish_p99_ms']:>10.2f} {'':>12}")
+    print(f"{'cmd_vel rate [Hz]':<42} {r['cmd_vel_hz']:>10.2f} {'':>12}")
+    return out
+
+
 def run(repeats: int = 5, quick: bool = False, model: Path | None = None, prewarm: float = 0.005,
-        baseline: Path | None = None) -> dict:
+        baseline: Path | None = None, faults: bool = False) -> dict:
     from l2b_nav.provenance import file_sha256, git_commit
 
     if repeats < 1:
         raise ValueError(f"repeats={repeats} is invalid: expected an integer >= 1")
+    if faults:
+        if baseline is not None:
+            raise ValueError("--faults and --baseline are invalid together: drop one")
+        return run_faults(quick, model)
     if baseline is not None:
         return compare(baseline, repeats, quick, model)
     episodes = 3 if quick else 10
