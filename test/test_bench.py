@@ -146,3 +146,11 @@ def test_bench_eval_times_a_baseline_tree_and_checks_it_gives_the_same_table():
     proc = subprocess.run([sys.executable, "-m", "l2b_nav", "bench", "train", "--baseline", str(tree)],
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode != 0 and "only bench sim, eval and ros compare trees" in proc.stderr
+
+
+def test_bench_faults_is_for_bench_ros_only():
+    """``--faults`` names bench ros's fault run; elsewhere (or with --baseline) one clear line, exit status 2."""
+    for args in (["sim", "--faults"], ["ros", "--faults", "--baseline", "."]):
+        proc = subprocess.run([sys.executable, "-m", "l2b_nav", "bench", *args], capture_output=True, text=True,
+                              timeout=120)
+        assert proc.returncode != 0 and "--faults" in proc.stderr and "Traceback" not in proc.stderr, proc.stderr

@@ -359,7 +359,9 @@ def run_faults(quick: bool = False, model: Path | None = None) -> dict:
     with tempfile.TemporaryDirectory(prefix="l2b_bench_ros_") as d:
         tmp = Path(d)
         model, what = _model(tmp, model)
-        r = measure_robot(model, HUMANS, goals, 4000, tmp, faults=True)
+        # the detections keep the sensor's track ids, as the evaluator's sense.sensor gives them to the tracker:
+        # the faults are range, noise, misses and latency, not association
+        r = measure_robot(model, HUMANS, goals, 4000, tmp, relay_args=("-p", "velocities:=false"), faults=True)
         sha = file_sha256(model)
     out = {"humans": HUMANS, "goals": goals, "model": what, "model_sha256": sha, "commit": git_commit(),
            "faults": {**FAULTS, "cmd_latency": FAULT_LATENCY_S}, "first_case": 4000, "wall_s": time.monotonic() - t0,
@@ -368,7 +370,7 @@ def run_faults(quick: bool = False, model: Path | None = None) -> dict:
            "targets": {"goals_reached": TARGET_FAULT_GOALS if goals == FAULT_GOALS else None,
                        "latency_p99_ms": TARGET_P99_MS},
            "feed": "crowd_sim realtime (rtf 1, substeps 5) with the faults -> sensor_relay: /odom 50 Hz, /humans 10 Hz "
-                   "without velocities and ids, wall stamps, no /clock"}
+                   "with the sensor's track ids, without velocities, wall stamps, no /clock"}
     print(f"bench ros --faults: N={HUMANS}, {goals} goals, model: {what}; crowd_sim injects sensor_range "
           f"{FAULTS['sensor_range']:g} m, position_noise {FAULTS['position_noise']:g} m, miss_rate "
           f"{FAULTS['miss_rate']:g}, cmd_latency {FAULT_LATENCY_S:g} s; {os.cpu_count()} CPUs, load average "
