@@ -30,7 +30,7 @@ policy:
     accel_max: 0.0               # m/s^2, linear acceleration limit of the commands; 0.0 = none (the paper's robot); set at start
     angular_accel_max: 0.0       # rad/s^2, unicycle angular acceleration limit; 0.0 = none; set at start
     humans_type: PointCloud2     # humans topic type: PointCloud2 | PoseArray (a people detector, e.g. DR-SPAAM; positions only); set at start
-    humans_timeout: 1.0          # s, trigger rate: silence on humans (no message, empty or not) this long = detector dead, robot stopped; shorter silence past observation_timeout = nobody in view
+    humans_timeout: 0.0          # s, trigger rate: silence on humans (no message, empty or not) this long = detector dead, robot stopped; shorter silence past observation_timeout = nobody in view; 0.0 = observation_timeout
     sensor_frame: ""             # frame_id of detections in the sensor's frame (e.g. laser), placed with the odometry at their stamp + the offset below; "" = none
     sensor_x: 0.0                # m, the sensor's position in the body frame (forward)
     sensor_y: 0.0                # m (left)

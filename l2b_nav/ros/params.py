@@ -230,7 +230,8 @@ POLICY_SPECS: dict[str, Spec] = {
                         choices=HUMANS_TYPES),
     "humans_timeout": Spec(float, "trigger rate: silence on humans (no message, empty or not) longer than this [s, ROS "
                                   "time and wall time] means the detector is dead and stops the robot; a cloud older "
-                                  "than observation_timeout within this silence means nobody is in view", 0.01, 3600.0),
+                                  "than observation_timeout within this silence means nobody is in view; 0 = "
+                                  "observation_timeout", 0.0, 3600.0),
     "sensor_frame": Spec(str, "frame_id of detections in the sensor's own frame (e.g. laser), placed with the odometry "
                               "at their stamp and the offset sensor_x, sensor_y, sensor_yaw; empty = none (clouds in "
                               "base_frame or odometry's child_frame_id are placed with a zero offset)"),
@@ -250,7 +251,7 @@ BUILTIN_POLICY_DEFAULTS = {"policy": "l2b_sarl", "beta": 0.2, "model_path": "", 
                            "cmd_vel_stamped": False, "base_frame": "base_link", "goal_tolerance": 0.0,
                            "kinematics": "holonomic", "robot_radius": 0.3, "v_pref": 1.0, "omega_max": 0.0,
                            "accel_max": 0.0, "angular_accel_max": 0.0, "humans_type": "PointCloud2",
-                           "humans_timeout": 1.0, "sensor_frame": "", "sensor_x": 0.0, "sensor_y": 0.0,
+                           "humans_timeout": 0.0, "sensor_frame": "", "sensor_x": 0.0, "sensor_y": 0.0,
                            "sensor_yaw": 0.0}
 
 

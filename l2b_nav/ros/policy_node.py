@@ -378,7 +378,7 @@ class PolicyNode(Node):
                            f"odometry's child_frame_id {self.odom_child!r} nor sensor_frame "
                            f"{self.p['sensor_frame']!r} (the policy has no TF; set -p sensor_frame:={frame} and the "
                            "sensor_x, sensor_y, sensor_yaw offset, or publish in odometry's frame): clouds in "
-                           f"{frame!r} ignored; the robot stops after humans_timeout={self.p['humans_timeout']} s "
+                           f"{frame!r} ignored; the robot stops after humans_timeout={self._humans_timeout():g} s "
                            "without a usable one")
             return
         if kind in (placement.BODY, placement.SENSOR):  # kind None (stamp trigger): the decision stops the robot
@@ -414,6 +414,10 @@ class PolicyNode(Node):
         if self._trigger() == "stamp":
             self._decide_stamp()
 
+    def _humans_timeout(self) -> float:
+        """The longest silence on /humans before the robot stops (humans_timeout; 0 = observation_timeout)."""
+        return self.p["humans_timeout"] or self.p["observation_timeout"]
+
     def _body_frames(self) -> tuple[str, ...]:
         """Frames of the robot's body: base_frame and odometry's child_frame_id."""
         return tuple(f for f in (self.p["base_frame"], self.odom_child) if f)
@@ -431,7 +435,7 @@ class PolicyNode(Node):
             return
         self._say_once(key or "".join(c for c in why if not c.isdigit()),  # one line per kind, whatever the counts
                        f"{why}: message ignored (said once); the robot stops after humans_timeout="
-                       f"{self.p['humans_timeout']} s without a usable one")
+                       f"{self._humans_timeout():g} s without a usable one")
 
     def _on_odom(self, msg) -> None:
         stamp = conv.to_ns(msg.header.stamp)
@@ -612,7 +616,7 @@ class PolicyNode(Node):
         nobody = False
         if why is None:
             why, nobody = obs.humans_rule(h, now_ros, time.monotonic(), self.p["observation_timeout"],
-                                          self.p["humans_timeout"], self._sim_time())
+                                          self._humans_timeout(), self._sim_time())
         if why is not None:
             log.warning(why, throttle_duration_sec=5.0)
             self._stop()
@@ -626,7 +630,7 @@ class PolicyNode(Node):
             if not self._nobody_said:
                 self._nobody_said = True
                 log.info(f"no /humans for more than observation_timeout={self.p['observation_timeout']} s (within "
-                         f"humans_timeout={self.p['humans_timeout']} s): nobody in view")
+                         f"humans_timeout={self._humans_timeout():g} s): nobody in view")
             humans, ids = humans[:0], None if ids is None else ids[:0]
         try:
             fresh = h.stamp != self._observed_stamp
