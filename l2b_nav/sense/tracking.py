@@ -1,4 +1,5 @@
-"""Velocities of pedestrians from a detector that reports positions only (no ROS in here).
+"""Velocities of pedestrians from a detector that reports positions only (ROS-free: the policy node and the
+simulated sensor of ``sense.sensor`` share it).
 
 A leg or person detector publishes x, y (perhaps an id) per pedestrian and no velocity. The planner
 needs velocities, so :class:`VelocityEstimator` differentiates consecutive clouds: by id when the
@@ -12,6 +13,8 @@ from __future__ import annotations
 import numpy as np
 
 GATE_MARGIN_M = 0.1  # association slack on top of max_speed * dt (detector noise)
+MAX_SPEED = 2.0  # m/s: the policy node's max_human_speed default (fastest plausible pedestrian)
+FORGET_S = 1.0  # s: the policy node's observation_timeout default (a track unseen longer is forgotten)
 
 
 class VelocityEstimator:
