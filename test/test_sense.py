@@ -127,18 +127,22 @@ def test_noise_and_miss_streams_are_seeded_and_independent():
     assert 0.15 * total < missed < 0.45 * total  # about 30 %
 
 
-def test_a_track_keeps_its_id_within_the_forget_window():
+def test_a_track_keeps_its_id_and_is_coasted_within_the_forget_window():
     cfg = EnvConfig(num_humans=1, miss_rate=0.5)
     sensor = Sensor(cfg, None, 1)
     sensor._miss = _Scripted([0.9, 0.1, 0.1, 0.9] + [0.1] * 5 + [0.9, 0.9])  # seen, 2 missed, seen, 5 missed, seen
-    ids, t = [], 0.0
+    ids, xs, t = [], [], 0.0
     for k in range(11):
         pos = np.array([[1.0 + 0.25 * k, 0.0]])  # walking at 1 m/s
         humans, i = sensor.observe(t, _robot(), pos, np.full(1, 0.3))
         ids.append((i.tolist(), humans[:, 2].round(9).tolist()))
+        xs.append(humans[:, 0].round(9).tolist())
         t += 0.25
     assert ids[0] == ([0], [0.0])  # first sight: standing
+    assert ids[1] == ([0], [0.0]) and xs[1] == [1.0]  # missed: the tracker coasts it where it was last seen
     assert ids[3] == ([0], [1.0])  # back after 0.75 s: the same track, velocity over the gap
+    assert xs[4:8] == [[2.0], [2.25], [2.5], [2.75]]  # missed again: coasted at 1 m/s for up to FORGET_S
+    assert ids[8] == ([], [])  # 1.25 s unseen: forgotten
     assert ids[9] == ([1], [0.0])  # after 1.5 s unseen (> FORGET_S): a new track
     assert ids[10] == ([1], [1.0])
 

@@ -201,7 +201,8 @@ class CrowdSimNode(Node):
         self.pub_clock.publish(ClockMsg(clock=header.stamp))
         omega = w.robot_omega if w.cfg.unicycle else 0.0  # the executed turn rate of the last step
         self.pub_odom.publish(conv.robot_to_odom(w.robot_pos, w.robot_vel, header, self.yaw, BODY_FRAME, omega))
-        self.pub_humans.publish(conv.humans_to_cloud(w.human_states(), header))
+        humans, ids = w.observe()  # once per step: the world's state, or what its sensor gives (sense.sensor)
+        self.pub_humans.publish(conv.humans_to_cloud(humans, header, ids))
         if self.pub_markers.get_subscription_count() > 0:
             self.pub_markers.publish(self._markers(header))
         self.obs_ns, self.obs_wall = self.sim_ns, time.monotonic()

@@ -17,7 +17,8 @@ with d_i = |p_i - c| and bearing phi_i = atan2(p_i - c):
 Misses and noise draw from two streams of their own, spawned from the case's seed (``Scenario.sense_seed``) and
 drawn for every pedestrian every frame, so the crowd's layout and each other's draws do not depend on them.
 The detections go through :class:`~l2b_nav.sense.tracking.VelocityEstimator`, the policy node's own tracker, with
-track ids that persist while a pedestrian is unseen for at most its forget window (a new id after that).
+track ids that persist while a pedestrian is unseen for at most its forget window (a new id after that); the
+robot also gets the tracks the tracker coasts through a missed frame (``VelocityEstimator.coasted``).
 """
 from __future__ import annotations
 
@@ -85,6 +86,7 @@ class Sensor:
         self.track_id = np.arange(n, dtype=np.int64)  # pedestrian i's current track id (its index at first sight)
         self.last_seen = np.full(n, -math.inf)  # time of i's last detection
         self.next_id = n
+        self.radius_of: dict[int, float] = {}  # track id -> its pedestrian's radius
 
     def detect(self, t: float, robot_state: np.ndarray, pos: np.ndarray, radii: np.ndarray
                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -109,7 +111,13 @@ class Sensor:
     def observe(self, t: float, robot_state: np.ndarray, pos: np.ndarray, radii: np.ndarray
                 ) -> tuple[np.ndarray, np.ndarray]:
         """What the planner gets: humans (M, 5) px, py, vx, vy, radius of the detections, velocities from the
-        tracker, and their track ids (M,)."""
+        tracker, then the tracks it coasts (missed this frame, seen within its forget window: predicted at constant
+        velocity), and their track ids (M,)."""
         idx, xy, ids = self.detect(t, robot_state, pos, radii)
         vel, ids = self.tracker.update(t, xy, ids)
-        return np.concatenate([xy, vel, np.asarray(radii, float)[idx, None]], axis=1), ids
+        cxy, cvel, cids = self.tracker.coasted(t, ids)  # tracks missed this frame, predicted (their last radius)
+        r = np.asarray(radii, float)[idx]
+        self.radius_of.update(zip(ids.tolist(), r.tolist()))
+        radius = np.concatenate([r, [self.radius_of[i] for i in cids.tolist()]])
+        humans = np.concatenate([np.concatenate([xy, cxy]), np.concatenate([vel, cvel]), radius[:, None]], axis=1)
+        return humans, np.concatenate([ids, cids])

@@ -2,11 +2,13 @@
 simulated sensor of ``sense.sensor`` share it).
 
 A leg or person detector publishes x, y (perhaps an id) per pedestrian and no velocity. The planner
-needs velocities, so :class:`VelocityEstimator` differentiates consecutive clouds: by id when the
+needs velocities, so :class:`VelocityEstimator` tracks consecutive clouds: by id when the
 cloud has ids, else by nearest neighbour (greedy, closest pairs first, within the distance a
 pedestrian can walk at ``max_speed`` between the two clouds). A pedestrian seen for the first time
 (or after more than ``forget_s`` unseen) gets velocity 0. In nearest-neighbour mode every track gets a
-stable id, so the planner can still tell pedestrians apart across decisions.
+stable id, so the planner can still tell pedestrians apart across decisions. By id,
+:meth:`VelocityEstimator.coasted` predicts the tracks missed in a cloud. (An alpha-beta filter measured no better
+than finite differences on validation cases: docs/results.md, issue 39.)
 """
 from __future__ import annotations
 
@@ -50,6 +52,17 @@ class VelocityEstimator:
             self.tracks[i] = (t, p.copy(), vel[k].copy())
         self.tracks = {i: tp for i, tp in self.tracks.items() if t - tp[0] <= self.forget_s}
         return vel, ids
+
+    def coasted(self, t: float, seen: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The id tracks that are not in ``seen`` (ids of this cloud) and were seen within
+        ``forget_s`` before ``t``: their positions (K, 2) predicted at constant velocity, velocities (K, 2) and
+        ids (K,), as a tracker reports a person a detector missed for a frame or two."""
+        seen = set(np.asarray(seen, dtype=np.int64).tolist())
+        out = [(i, tr) for i, tr in self.tracks.items() if i not in seen and 0.0 < t - tr[0] <= self.forget_s]
+        if not out:
+            return np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0, dtype=np.int64)
+        xy = np.array([tr[1] + tr[2] * (t - tr[0]) for _, tr in out])
+        return xy, np.array([tr[2] for _, tr in out]), np.array([i for i, _ in out], dtype=np.int64)
 
     def _by_nn(self, t: float, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         n = len(xy)
