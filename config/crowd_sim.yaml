@@ -47,3 +47,8 @@ crowd_sim:
     omega_max: 2.0
     accel_max: 0.0
     angular_accel_max: 0.0
+    sensor_range: 0.0
+    fov: 360.0
+    occlusion: false
+    position_noise: 0.0
+    miss_rate: 0.0
