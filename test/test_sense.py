@@ -208,3 +208,15 @@ def test_bad_sensing_values_give_one_clear_line(key, value, says):
         EnvConfig(**{key: value})
     msg = str(err.value)
     assert "\n" not in msg and msg.startswith(f"{key}=") and says in msg
+
+
+def test_eval_cli_takes_sensing_keys_for_every_policy(tmp_path, capsys):
+    from l2b_nav.__main__ import main
+
+    for policy in ("orca", "sarl"):
+        out = tmp_path / f"{policy}.json"
+        assert main(["eval", "--policy", policy, "--humans", "5", "--cases", "2", "--stream", "val", "--workers", "1",
+                     "--env-set", "sensor_range=4", "miss_rate=0.1", "--json", str(out)]) == 0
+        assert out.exists()
+    assert main(["eval", "--policy", "sarl", "--cases", "1", "--env-set", "fov=0"]) == 2
+    assert "fov=0 is invalid" in capsys.readouterr().err

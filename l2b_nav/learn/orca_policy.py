@@ -18,7 +18,8 @@ class OrcaPolicy:
         self.safety_space = safety_space
         self.meta = {"policy": "orca", "safety_space": safety_space}
 
-    def decide(self, robot_state: np.ndarray, humans: np.ndarray, t: float = 0.0) -> Decision:
+    def decide(self, robot_state: np.ndarray, humans: np.ndarray, t: float = 0.0, ids=None) -> Decision:
+        """ORCA's velocity among ``humans`` (``ids``, a tracker's, are not needed: ORCA keeps no history)."""
         c = self.env_cfg
         px, py, vx, vy, rc, gx, gy, vpref = [float(x) for x in robot_state[:8]]
         sim = pyrvo.RVOSimulator(c.time_step, c.neighbor_dist, c.max_neighbors, c.time_horizon,
