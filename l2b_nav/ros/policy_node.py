@@ -118,6 +118,7 @@ class PolicyNode(Node):
         self.odom: Odom | None = None
         self.goal: Goal | None = None
         self.estimator = VelocityEstimator(self.p["max_human_speed"], self.p["observation_timeout"])
+        self._radius_of: dict[int, float] = {}  # track id -> radius last detected (coasted tracks keep it)
         self.odom_history = placement.OdomHistory(self.p["observation_timeout"] + 1.0)  # places body/sensor clouds
         self.odom_child = ""  # odometry's child_frame_id: a body frame too
         self._said: set[str] = set()  # reasons already logged once
@@ -400,7 +401,7 @@ class PolicyNode(Node):
                                "velocities estimated from the positions placed in odometry's frame")
                 det.vel = None
             frame = self.odom.frame if self.odom is not None else frame
-        ids = det.ids
+        ids, coast = det.ids, None
         if det.vel is None:
             if not self._said_estimating:
                 self._said_estimating = True
@@ -410,9 +411,19 @@ class PolicyNode(Node):
                                           f", radius {self.p['default_human_radius']} m (no radius field)"))
             vel, ids = self.estimator.update(stamp * 1e-9, det.xy, ids)
             det.vel = vel
+            coast = self.estimator.coasted(stamp * 1e-9, ids)  # id tracks missed in this cloud (sense.tracking)
         elif ids is None:  # velocities but no ids: nearest-neighbour tracks still tell pedestrians apart
             _, ids = self.estimator.update(stamp * 1e-9, det.xy)
         states = det.humans(self.p["default_human_radius"])
+        if coast is not None and len(coast[2]):  # a tracker reports a pedestrian missed for a frame where it goes
+            self._radius_of.update(zip(ids.tolist(), states[:, 4].tolist()))
+            r = [self._radius_of.get(i, self.p["default_human_radius"]) for i in coast[2].tolist()]
+            states = np.concatenate([states, np.column_stack([coast[0], coast[1], r])])
+            ids = np.concatenate([ids, coast[2]])
+        elif coast is not None:
+            self._radius_of.update(zip(ids.tolist(), states[:, 4].tolist()))
+        if len(self._radius_of) > 64 + 4 * len(self.estimator.tracks):  # forget tracks the estimator forgot
+            self._radius_of = {i: r for i, r in self._radius_of.items() if i in self.estimator.tracks}
         self.humans = Humans(stamp, time.monotonic(), states, ids, frame)
         self._nobody_said = False
         self._maybe_follow_clock()
@@ -484,6 +495,7 @@ class PolicyNode(Node):
                                "(source restarted?): starting over")
         self.answered_ns, self.humans, self.odom = -1, None, None
         self.estimator.reset()
+        self._radius_of.clear()
         self.odom_history.clear()
         self._reset_planner()
         if self.goal is not None and self.goal.stamp > stamp:
