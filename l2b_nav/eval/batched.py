@@ -55,19 +55,25 @@ def run_batch(planner, env_cfg: EnvConfig, cases: list[int], stream: str = "test
 
 
 def decide_grouped(planner, worlds: list[World], robots: list[tuple]) -> list:
-    """``Planner.decide_all`` of every world on what it observes (``World.observe``), the worlds grouped by the
-    number of pedestrians they see (decide_all needs one N; a sensor makes it differ); in the order of ``worlds``."""
+    """``Planner.decide_all`` of every world on what it observes (``World.observe``); in the order of ``worlds``."""
     seen = [w.observe() for w in worlds]
+    return decide_by_count(planner, [w.robot_state() for w in worlds], [h for h, _ in seen], [w.time for w in worlds],
+                           robots, [w.robot_omega for w in worlds], [i for _, i in seen])
+
+
+def decide_by_count(planner, robot_states: list, humans: list, t: list, robots: list[tuple], omega: list,
+                    ids: list) -> list:
+    """``Planner.decide_all`` of every robot, grouped by the number of pedestrians it sees (decide_all needs one N;
+    a sensor makes it differ); ``ids`` per robot (None: row indices); in the order given."""
     groups: dict[int, list[int]] = {}
-    for i, (humans, _) in enumerate(seen):
-        groups.setdefault(len(humans), []).append(i)
-    out = [None] * len(worlds)
+    for i, h in enumerate(humans):
+        groups.setdefault(len(h), []).append(i)
+    out = [None] * len(robots)
     for members in groups.values():
-        ids = [seen[i][1] for i in members]
-        decisions = planner.decide_all([worlds[i].robot_state() for i in members], [seen[i][0] for i in members],
-                                       [worlds[i].time for i in members], [robots[i] for i in members],
-                                       [worlds[i].robot_omega for i in members],
-                                       ids=None if all(x is None for x in ids) else ids)
+        part = [ids[i] for i in members]
+        decisions = planner.decide_all([robot_states[i] for i in members], [humans[i] for i in members],
+                                       [t[i] for i in members], [robots[i] for i in members],
+                                       [omega[i] for i in members], ids=None if all(x is None for x in part) else part)
         for i, d in zip(members, decisions):
             out[i] = d
     return out

@@ -27,7 +27,7 @@ from ..sim.config import EnvConfig
 from ..sim.crowd_cost import crowd_delay
 from ..sim.scenario import case_rng, circle_crossing
 from ..sim.world import World
-from .batched import batch_size, batchable
+from .batched import batch_size, batchable, decide_by_count
 
 SUBSTEPS = 5  # world steps per time_step in the robot loop (0.05 s at the paper's 0.25 s)
 MAX_LATENCY = 1.0  # s: the node stops on an observation older than observation_timeout (1 s by default)
@@ -57,7 +57,7 @@ class _Seen:
     (``pos``, ``vel``, ``yaw``, ``omega``) of one instant."""
     stamp: int
     states: np.ndarray
-    ids: None
+    ids: np.ndarray | None
     pos: np.ndarray
     vel: np.ndarray
     yaw: float
@@ -82,7 +82,8 @@ class _Run:
 
     def read(self, dt_ns: int) -> None:
         w = self.world
-        self.seen[self.j] = _Seen(self.j * dt_ns, w.human_states(), None, w.robot_pos.copy(), w.robot_vel.copy(),
+        humans, ids = w.observe()  # the world's people sensor (sense.sensor; ideal: every exact state, ids None)
+        self.seen[self.j] = _Seen(self.j * dt_ns, humans, ids, w.robot_pos.copy(), w.robot_vel.copy(),
                                   w.robot_theta, w.robot_omega)
 
 
@@ -146,9 +147,10 @@ def _tick(planner, runs: list[_Run], together: bool, dt_ns: int, lag: int, trace
         for old in [i for i in run.seen if i < run.j - lag]:
             del run.seen[old]
         inputs.append(run.loop.inputs(seen, seen, run.goal, run.j * dt_ns))
-    if together:  # ideal sensor: ids are the row indices (decide_all's default), every reading is new
-        decisions = planner.decide_all([x.robot for x in inputs], [x.humans for x in inputs], [x.t for x in inputs],
-                                       [run.robot for run in runs], [x.omega for x in inputs])
+    if together:  # every reading is new at a tick (one reading per control period)
+        decisions = decide_by_count(planner, [x.robot for x in inputs], [x.humans for x in inputs],
+                                    [x.t for x in inputs], [run.robot for run in runs], [x.omega for x in inputs],
+                                    [x.ids for x in inputs])
     else:
         decisions = [planner.decide(x.robot, x.humans, x.t, ids=x.ids, observe=x.observe,
                                     **({"omega": x.omega} if run.loop.unicycle else {}))
@@ -156,7 +158,7 @@ def _tick(planner, runs: list[_Run], together: bool, dt_ns: int, lag: int, trace
     m = round(runs[0].loop.period * 1e9) // dt_ns  # substeps per control period
     for run, d in zip(runs, decisions):
         run.cmd = run.loop.command(d)
-        run.loop.sent(run.cmd)
+        run.loop.sent(run.cmd, run.j * dt_ns)
         run.beep_left = m if d.beep else 0  # a beep lasts one control period
         if trace is not None:
             trace.setdefault(run.case, []).append((run.j * dt_ns, run.cmd, bool(d.beep)))

@@ -1,7 +1,8 @@
 """The policy node's robot loop without ROS: what its ``rate`` trigger does at a control tick (issue 39).
 
 At a tick at ``now`` the node takes the latest pedestrians and the latest odometry, moves the pedestrians forward
-from their stamp to ``now`` at their velocities (:func:`predict`), decides with the planner, and bounds the
+from their stamp to ``now`` at their velocities (:func:`predict`) and the robot from the odometry's stamp to ``now``
+along the commands it sent since (:meth:`RateLoop.reckon`, dead reckoning), decides with the planner, and bounds the
 command's change from the previous one by the robot's acceleration limits over one control period
 (:func:`limit_holonomic`, :func:`limit_unicycle`). :class:`RateLoop` holds what one robot carries from tick to tick
 (the stamp of the cloud it observed last, the command it sent last). The policy node (``ros.policy_node``) and the
@@ -14,6 +15,9 @@ from typing import NamedTuple
 
 import numpy as np
 
+from ..sim.kinematics import arc
+
+HISTORY_NS = 2_000_000_000  # commands kept for dead reckoning: 2 s, beyond any observation_timeout that still decides
 SLACK = 1e-9  # relative: a command the planner limited itself passes unchanged, whatever its rounding
 
 
@@ -80,6 +84,7 @@ class RateLoop:
         self.profile, self.period, self.beep_range = profile, float(period), float(beep_range)
         self.last_cmd = (0.0, 0.0)  # the latest command sent (world vx, vy; unicycle v, omega): the limiter's start
         self.observed_stamp: int | None = None  # stamp [ns] of the latest cloud the planner observed
+        self.history: list[tuple[int, tuple[float, float]]] = []  # (time sent [ns], command), oldest first
 
     @property
     def unicycle(self) -> bool:
@@ -91,10 +96,43 @@ class RateLoop:
         humans, t = predict(h.states, h.stamp, now_ns, g.start)
         observe = h.stamp != self.observed_stamp
         self.observed_stamp = h.stamp
-        heading = o.yaw if self.unicycle else 0.0  # a holonomic robot's heading is 0
-        robot = robot_state(o.pos, o.vel, g.xy, self.profile.robot_radius, self.profile.v_pref, self.beep_range,
-                            heading)
-        return TickInputs(robot, humans, t, h.ids, observe, o.omega if self.unicycle else 0.0)
+        pos, vel, yaw, omega = self.reckon(o, now_ns)
+        heading = yaw if self.unicycle else 0.0  # a holonomic robot's heading is 0
+        robot = robot_state(pos, vel, g.xy, self.profile.robot_radius, self.profile.v_pref, self.beep_range, heading)
+        return TickInputs(robot, humans, t, h.ids, observe, omega if self.unicycle else 0.0)
+
+    def reckon(self, o, now_ns: int) -> tuple[np.ndarray, np.ndarray, float, float]:
+        """The robot at ``now_ns`` (position, world velocity, yaw, turn rate) from odometry ``o`` at its stamp: it
+        moves on at the odometry's own motion until the first command sent at or after that stamp, then along each
+        command sent (a unicycle on its exact arcs). Odometry as new as ``now_ns`` is taken as it is."""
+        pos, vel, yaw, omega = np.array(o.pos, float), np.array(o.vel, float), float(o.yaw), float(o.omega)
+        if now_ns <= o.stamp:
+            return pos, vel, yaw, omega
+        if self.unicycle:
+            v = float(vel[0] * math.cos(yaw) + vel[1] * math.sin(yaw))  # the speed along the heading
+            segments, cmd = [], (v, omega)
+        else:
+            segments, cmd = [], (float(vel[0]), float(vel[1]))
+        t = o.stamp
+        for sent_ns, c in self.history:
+            if sent_ns < o.stamp:
+                continue
+            if sent_ns >= now_ns:
+                break
+            segments.append((cmd, (sent_ns - t) * 1e-9))
+            t, cmd = sent_ns, c
+        segments.append((cmd, (now_ns - t) * 1e-9))
+        x, y = float(pos[0]), float(pos[1])
+        for c, dt in segments:
+            if self.unicycle:
+                x, y, yaw = (float(z) for z in arc(x, y, yaw, c[0], c[1], dt))
+            else:
+                x, y = x + c[0] * dt, y + c[1] * dt
+        if self.unicycle:
+            vel, omega = np.array((cmd[0] * math.cos(yaw), cmd[0] * math.sin(yaw))), float(cmd[1])
+        else:
+            vel = np.array(cmd, float)
+        return np.array((x, y)), vel, yaw, omega
 
     def command(self, d) -> tuple[float, float]:
         """Decision ``d``'s command within the robot's limits over one period: world (vx, vy) for a holonomic
@@ -106,6 +144,14 @@ class RateLoop:
                                   pr.angular_accel_max, pr.omega_max)
         return limit_holonomic(self.last_cmd, (float(d.vx), float(d.vy)), self.period, pr.accel_max)
 
-    def sent(self, command: tuple[float, float]) -> None:
-        """``command`` went out (a decision's or a stop): the next limit starts from it."""
+    def sent(self, command: tuple[float, float], now_ns: int | None = None) -> None:
+        """``command`` went out at ``now_ns`` (a decision's or a stop): the next limit starts from it, and dead
+        reckoning (:meth:`reckon`) follows it from then on (``now_ns`` None: not recorded)."""
         self.last_cmd = command
+        if now_ns is None:
+            return
+        if self.history and now_ns < self.history[-1][0]:  # time went back (a restarted simulator): start over
+            self.history.clear()
+        self.history.append((int(now_ns), (float(command[0]), float(command[1]))))
+        while len(self.history) > 1 and self.history[1][0] <= now_ns - HISTORY_NS:
+            self.history.pop(0)

@@ -670,7 +670,8 @@ class PolicyNode(Node):
         """/cmd_vel and /beep. Holonomic: ``command`` = world (vx, vy), sent in the body frame (REP 103, rotated by
         the odometry yaw) or in /odom's frame (cmd_vel_frame world). Unicycle: (v, omega) as linear.x, angular.z,
         linear.y 0. A TwistStamped is stamped ``stamp_ns``, the time the command was decided for (default now)."""
-        self.loop.sent(command)
+        now = self.get_clock().now().nanoseconds
+        self.loop.sent(command, now if stamp_ns is None else stamp_ns)
         twist = Twist()
         frame = self.p["base_frame"]
         if self.profile.kinematics == "unicycle":
@@ -683,7 +684,6 @@ class PolicyNode(Node):
                 frame = o.frame
             twist.linear.x, twist.linear.y = vx, vy
         if self.cmd_type is TwistStamped:
-            now = self.get_clock().now().nanoseconds
             msg = TwistStamped(header=Header(stamp=conv.to_time(now if stamp_ns is None else stamp_ns),
                                              frame_id=frame), twist=twist)
         else:

@@ -1,0 +1,52 @@
+"""learn.robot_loop.RateLoop.reckon: the robot moved from its odometry's stamp to the tick along the commands sent."""
+import math
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from l2b_nav.learn.robot_loop import HISTORY_NS, RateLoop
+from l2b_nav.sim.config import EnvConfig
+
+MS = 1_000_000
+
+
+def odom(stamp_ms, pos=(0.0, 0.0), vel=(0.0, 0.0), yaw=0.0, omega=0.0):
+    return SimpleNamespace(stamp=stamp_ms * MS, pos=np.array(pos), vel=np.array(vel), yaw=yaw, omega=omega)
+
+
+def test_holonomic_reckoning_follows_the_odometry_then_each_command():
+    loop = RateLoop(EnvConfig(), 0.25, 1.0)
+    loop.sent((0.0, 1.0), 100 * MS)
+    pos, vel, yaw, omega = loop.reckon(odom(0, vel=(1.0, 0.0)), 300 * MS)
+    assert pos == pytest.approx([0.1, 0.2]) and vel == pytest.approx([0.0, 1.0]) and yaw == 0.0
+    loop.sent((-0.5, 0.0), 200 * MS)
+    pos, vel, _, _ = loop.reckon(odom(0, vel=(1.0, 0.0)), 300 * MS)
+    assert pos == pytest.approx([0.1 - 0.05, 0.1]) and vel == pytest.approx([-0.5, 0.0])
+    # commands sent before the odometry's stamp are in the odometry already (its own velocity); fresh odometry is
+    # taken as it is
+    pos, vel, _, _ = loop.reckon(odom(250, pos=(2.0, 2.0), vel=(0.3, 0.0)), 300 * MS)
+    assert pos == pytest.approx([2.015, 2.0]) and vel == pytest.approx([0.3, 0.0])
+    pos, vel, _, _ = loop.reckon(odom(300, pos=(2.0, 2.0), vel=(0.3, 0.0)), 300 * MS)
+    assert pos == pytest.approx([2.0, 2.0]) and vel == pytest.approx([0.3, 0.0])
+
+
+def test_unicycle_reckoning_drives_the_exact_arc():
+    loop = RateLoop(EnvConfig(kinematics="unicycle"), 0.25, 1.0)
+    loop.sent((1.0, math.pi), 0)  # half a turn per second: a circle of radius 1 / pi
+    pos, vel, yaw, omega = loop.reckon(odom(0, vel=(0.5, 0.0)), 1000 * MS)
+    assert pos == pytest.approx([0.0, 2.0 / math.pi]) and abs(abs(yaw) - math.pi) < 1e-9
+    assert vel == pytest.approx([-1.0, 0.0], abs=1e-9) and omega == pytest.approx(math.pi)
+    # before the first command after the stamp, the odometry's own motion: speed along the heading, its turn rate
+    loop = RateLoop(EnvConfig(kinematics="unicycle"), 0.25, 1.0)
+    pos, vel, yaw, omega = loop.reckon(odom(0, vel=(0.0, 0.8), yaw=math.pi / 2), 500 * MS)
+    assert pos == pytest.approx([0.0, 0.4], abs=1e-12) and yaw == pytest.approx(math.pi / 2) and omega == 0.0
+
+
+def test_history_is_bounded_and_restarts_when_time_goes_back():
+    loop = RateLoop(EnvConfig(), 0.25, 1.0)
+    for k in range(100):
+        loop.sent((1.0, 0.0), k * 250 * MS)
+    assert loop.history[-1][0] - loop.history[0][0] <= HISTORY_NS
+    loop.sent((0.0, 0.0), 0)
+    assert loop.history == [(0, (0.0, 0.0))]
