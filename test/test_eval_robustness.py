@@ -189,3 +189,20 @@ def test_sensing_rows_change_what_the_robot_sees_only(tmp_path):
     assert worlds["robot_visible"]["env_set"]["robot_visible"] is True
     assert not any("note" in worlds[n] for n in names)  # another world for SARL too: not the paper world's episodes
     assert len({world_key(WORLDS[n][0], beeps=False) for n in ["evac_c1.0", *names]}) == 6
+
+
+def test_robot_loop_rows_run_the_node_loop_with_their_latency(tmp_path, capsys):
+    out, ref = tmp_path / "grid.json", tmp_path / "eval.json"
+    assert main(["robustness", "--policy", "l2b_sarl", "--worlds", "latency_0.25", "evac_c1.0", "--humans", "5",
+                 "--cases", "3", "--stream", "val", "--workers", "1", "--json", str(out)]) == 0
+    assert main(["eval", "--policy", "l2b_sarl", "--loop", "robot", "--latency", "0.25", "--humans", "5",
+                 "--cases", "3", "--stream", "val", "--workers", "1", "--json", str(ref)]) == 0
+    worlds, alone = json.loads(out.read_text())["worlds"], json.loads(ref.read_text())
+    assert (worlds["latency_0.25"]["loop"], worlds["latency_0.25"]["latency"]) == ("robot", 0.25)
+    assert worlds["evac_c1.0"]["loop"] == "lockstep" and "latency" not in worlds["evac_c1.0"]
+    assert worlds["latency_0.25"]["5"]["outcomes"] == alone["5"]["outcomes"]
+    assert worlds["latency_0.25"]["5"]["time"] == alone["5"]["time"]
+    capsys.readouterr()
+    assert main(["robustness", "--policy", "l2b_sarl", "--worlds", "latency_0.1", "--site-memory", "--cases",
+                 "1"]) == 2
+    assert "--site-memory runs lockstep only" in capsys.readouterr().err

@@ -39,11 +39,16 @@ WORLDS: dict[str, tuple[dict, bool]] = {
     "range_4m": ({**PAPER, "sensor_range": 4.0}, True),
     "noise_0.05": ({**PAPER, "position_noise": 0.05}, True),
     "misses_0.1": ({**PAPER, "miss_rate": 0.1}, True),
-    # HOOK (issue 39 item 2): the command one step late / ~0.1 s latency joins this row and gets rows of its own
-    # when the robot-loop eval mode lands
     "sensing_all": ({**PAPER, "sensor_range": 4.0, "position_noise": 0.05, "miss_rate": 0.1}, True),
+    # the control loop as deployed (eval.robot_loop, LATENCY below): a tracker's ~0.1 s, the one-step stress case
+    "latency_0.1": (dict(PAPER), True),
+    "latency_0.25": (dict(PAPER), True),
+    "all_faults": ({**PAPER, "sensor_range": 4.0, "position_noise": 0.05, "miss_rate": 0.1}, True),
     "robot_visible": ({**PAPER, "robot_visible": True}, True),
 }
+#: worlds run in the policy node's robot loop (``eval --loop robot``), with this observation age [s]; the others
+#: are lockstep
+LATENCY = {"latency_0.1": 0.1, "latency_0.25": 0.25, "all_faults": 0.25}
 BAR_WORLDS = ["evac_c1.0", "evac_c0.5", "steer_c1.0", "nobody_c0.0"]
 #: parameters that only matter when the robot beeps (a policy without beeps meets one world in all)
 BEEP_ONLY = ("reaction", "compliance", "escape_speed")
@@ -82,9 +87,10 @@ def resolve_worlds(names: list[str]) -> list[str]:
     return out
 
 
-def world_key(env_set: dict, beeps: bool) -> tuple:
+def world_key(env_set: dict, beeps: bool, latency: float | None = None) -> tuple:
     """What makes two worlds differ for a policy: without beeps, the beep reaction does not matter."""
-    return tuple(sorted((k, v) for k, v in env_set.items() if beeps or k not in BEEP_ONLY))
+    key = tuple(sorted((k, v) for k, v in env_set.items() if beeps or k not in BEEP_ONLY))
+    return key if latency is None else key + (("latency", latency),)
 
 
 def main(args: argparse.Namespace) -> int:
@@ -103,6 +109,9 @@ def main(args: argparse.Namespace) -> int:
     model = model / "model.pt" if Path(model).is_dir() else model
     base = _load_trained(args.policy, args.beta, args.model, extra or None, args.stall_window, args.goal_tiebreak)
     site_settings = check_site_args(args, base)
+    if site_settings and any(n in LATENCY for n in names):
+        raise ValueError(f"--site-memory runs lockstep only: leave out the robot-loop worlds "
+                         f"{[n for n in names if n in LATENCY]} (or pass --worlds without them)")
     beeps = base.env_cfg.beep
     out = {"policy": args.policy, "beta": base.env_cfg.beta if args.policy == "l2b_sarl" else None,
            "model": str(model), **provenance(str(model)), "stream": args.stream, "first_case": args.first_case,
@@ -114,7 +123,8 @@ def main(args: argparse.Namespace) -> int:
     done: dict[tuple, dict] = {}
     for name in names:
         env_set = {**WORLDS[name][0], **extra}
-        key = world_key(env_set, beeps)
+        latency = LATENCY.get(name)
+        key = world_key(env_set, beeps, latency)
         t1 = time.time()
         if site_settings:
             table, note = site_grid(args, model, env_set, site_settings), None
@@ -124,10 +134,12 @@ def main(args: argparse.Namespace) -> int:
         else:
             largs = (args.policy, args.beta, args.model, env_set, args.stall_window, args.goal_tiebreak)
             table = evaluate(_load_trained, largs, args.humans, args.cases, args.first_case, args.workers,
-                             args.stream)
+                             args.stream, latency=latency)
             note = None
             done[key] = {**table, "name": name}
-        out["worlds"][name] = {"env_set": env_set, "held_out": WORLDS[name][1], **table,
+        out["worlds"][name] = {"env_set": env_set, "held_out": WORLDS[name][1],
+                               "loop": "lockstep" if latency is None else "robot",
+                               **({} if latency is None else {"latency": latency}), **table,
                                **({"note": note} if note else {}), "wall_time_s": round(time.time() - t1, 1)}
         print(format_grid({"worlds": {name: out["worlds"][name]}}, header=name == names[0]), flush=True)
     out["wall_time_s"] = round(time.time() - t0, 1)
