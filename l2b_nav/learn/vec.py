@@ -19,7 +19,8 @@ class VecWorlds:
     case indices (so train, validation and test episodes come from disjoint, fixed streams).
     ``variant(case)`` returns environment overrides of that case's world (e.g. a compliance);
     ``tracker`` makes one :class:`~l2b_nav.learn.response.ResponseTracker` per world (the planner's
-    ``new_tracker``), fed with every decision and observation of its world.
+    ``new_tracker``), fed with every decision and observation of its world. The robots see what their world's
+    people sensor gives (``World.observe``: every exact state with the ideal sensor), read once per step.
     """
 
     def __init__(self, cfg: EnvConfig, num: int, stream: str, cases, density: Callable[[], int], n_max: int,
@@ -27,6 +28,7 @@ class VecWorlds:
         self.cfg, self.stream, self.cases, self.density, self.n_max = cfg, stream, iter(cases), density, n_max
         self.variant = variant
         self.worlds: list[World | None] = [None] * num
+        self.seen: list[tuple | None] = [None] * num  # each world's latest observation: (humans (M, 5), ids (M,))
         self.trackers = [tracker() for _ in range(num)] if tracker is not None else None
         self.case_of = [-1] * num
         for i in range(num):
@@ -41,7 +43,13 @@ class VecWorlds:
         if self.trackers is not None:
             self.trackers[i].reset()
         self.worlds[i] = World(cfg, circle_crossing(cfg, case_rng(self.stream, k)))
+        self._look(i)
         self.case_of[i] = k
+
+    def _look(self, i: int) -> None:
+        """World ``i``'s observation now (once per step: a sensor's tracker moves on with every reading)."""
+        humans, ids = self.worlds[i].observe()
+        self.seen[i] = (humans, np.arange(len(humans)) if ids is None else ids)
 
     @property
     def active(self) -> list[int]:
@@ -50,7 +58,7 @@ class VecWorlds:
     def observe(self, idx: list[int]):
         """(robot (B, 10), humans (B, n_max, 5), mask (B, n_max), t (B,)) of worlds ``idx``."""
         ws = [self.worlds[i] for i in idx]
-        humans, mask = pad_humans([w.human_states() for w in ws], self.n_max)
+        humans, mask = pad_humans([self.seen[i][0] for i in idx], self.n_max)
         return np.stack([w.robot_state() for w in ws]), humans, mask, np.array([w.time for w in ws])
 
     def omegas(self, idx: list[int]) -> np.ndarray:
@@ -65,8 +73,7 @@ class VecWorlds:
         gain = np.ones((len(idx), self.n_max))
         verified = np.ones((len(idx), self.n_max), dtype=bool)
         for row, i in enumerate(idx):
-            w = self.worlds[i]
-            g, v = self.trackers[i].gains(np.arange(w.crowd.n))
+            g, v = self.trackers[i].gains(self.seen[i][1])
             gain[row, :len(g)], verified[row, :len(v)] = g, v
         return gain, verified
 
@@ -80,6 +87,7 @@ class VecWorlds:
         for i, vx, vy, beep in steps:
             w = worlds[i]
             results.append(w.step(vx, vy, beep))
+            self._look(i)
             if w.done:
                 finished.append((self.case_of[i], w.crowd.n, w.metrics))
         return results, finished
@@ -91,10 +99,10 @@ class VecWorlds:
             w, tracker = self.worlds[i], self.trackers[i]
             # the beep's front faces the step's motion: a unicycle's chord velocity (World.motion)
             mx, my = w.motion(vx, vy)[1] if w.cfg.unicycle else (vx, vy)
-            tracker.record(w.robot_state(), w.human_states(), np.arange(w.crowd.n), mx, my, beep)
+            tracker.record(w.robot_state(), *self.seen[i], mx, my, beep)
             results.append(w.step(vx, vy, beep))
-            # the final state too: its response features enter s' of the transition
-            tracker.observe(w.human_states(), np.arange(w.crowd.n))
+            self._look(i)  # the final state too: its response features enter s' of the transition
+            tracker.observe(*self.seen[i])
             if w.done:
                 finished.append((self.case_of[i], w.crowd.n, w.metrics))
         return results, finished
