@@ -506,7 +506,8 @@ def test_rate_trigger_latest_inputs_predicted_forward_body_frame():
         sim.humans.publish(conv.detections_to_cloud(  # a tracker's cloud with velocities but no id field
             [[1.0, 2.0]], Header(stamp=conv.to_time(t_h), frame_id="map"), vel=[[1.0, 0.5]], radius=0.3))
         for k in range(5):  # odometry with stamps of its own, never equal to the cloud's
-            sim.send_odom(time.time_ns() - 1_000_000, yaw=math.pi / 2, pos=(0.0, -4.0 + 0.01 * k))
+            t_odom = time.time_ns() - 1_000_000
+            sim.send_odom(t_odom, yaw=math.pi / 2, pos=(0.0, -4.0 + 0.01 * k))
             spin(0.01)
         wait_for(lambda: len(planner.calls) >= 3, 5, spin, "decisions at the control rate")
         for call in planner.calls:
@@ -514,7 +515,10 @@ def test_rate_trigger_latest_inputs_predicted_forward_body_frame():
             x, y = call.humans[0, :2]
             assert x == pytest.approx(1.0 + dt, abs=0.01) and y == pytest.approx(2.0 + 0.5 * dt, abs=0.01)
             assert 0.0 <= call.t <= (call.wall_ns - goal_arrival) * 1e-9 + 0.05  # not 1.7e9 s
-        assert planner.calls[-1].robot[1] == pytest.approx(-3.96)  # the latest odometry
+        # the latest odometry (standing), moved on from its stamp along the commands sent since, (0, 1) m/s at most
+        last = planner.calls[-1]
+        assert -3.96 - 1e-9 <= last.robot[1] <= -3.96 + (last.wall_ns - t_odom) * 1e-9 + 1e-9
+        assert last.robot[0] == pytest.approx(0.0, abs=1e-9)
         assert planner.calls[-1].ids is not None and len(planner.calls[-1].ids) == 1  # a track id without an id field
         c = sim.cmds[-1]
         assert (c.linear.x, c.linear.y) == pytest.approx((1.0, 0.0), abs=1e-12)  # facing +y: (0, 1) is ahead
