@@ -126,11 +126,6 @@ def test_bad_training_config_is_rejected():
     for bad in (1.5, -0.1, "late", True):
         with pytest.raises(ValueError, match=f"val_from={bad!r}.*fraction of rl_episodes"):
             TrainConfig(val_from=bad)
-    for bad in ({"robot_radius": 0.2}, [{"beta": 0.3}], [{}]):
-        with pytest.raises(ValueError, match="profiles=.*is invalid: expected a list of robots"):
-            TrainConfig(profiles=bad)
-    with pytest.raises(ValueError, match="v_pref=-1"):
-        TrainConfig(profiles=[{"v_pref": -1.0}])
 
 
 @pytest.mark.parametrize("native", [True, False])

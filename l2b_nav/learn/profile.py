@@ -17,14 +17,12 @@ LIMITS = ("omega_max", "accel_max", "angular_accel_max")
 TOL = 1e-9
 
 
-def profile_of(cfg: EnvConfig, robot_radius: tuple[float, float] | None = None,
-               v_pref: tuple[float, float] | None = None) -> dict:
-    """The profile a model trained in ``cfg`` records (radius and speed ranges: ``cfg``'s values unless a spread is
-    given); omega_max is None for a holonomic robot."""
+def profile_of(cfg: EnvConfig) -> dict:
+    """The profile a model trained in ``cfg`` records: radius and speed as [lo, hi] ranges (both ``cfg``'s value:
+    every model is trained for one robot); omega_max is None for a holonomic robot."""
     unicycle = cfg.unicycle
     return {"kinematics": cfg.kinematics,
-            "robot_radius": [float(x) for x in (robot_radius or (cfg.robot_radius, cfg.robot_radius))],
-            "v_pref": [float(x) for x in (v_pref or (cfg.v_pref, cfg.v_pref))],
+            "robot_radius": [float(cfg.robot_radius)] * 2, "v_pref": [float(cfg.v_pref)] * 2,
             "omega_max": cfg.omega_max if unicycle else None, "accel_max": cfg.accel_max,
             "angular_accel_max": cfg.angular_accel_max if unicycle else 0.0}
 

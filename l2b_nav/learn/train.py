@@ -38,8 +38,6 @@ from .tracker import track
 from .vec import VecWorlds, run_batched
 
 DEFAULT_CONFIG = PACKAGE_DIR.parent / "config" / "train.yaml"
-#: what a robot of ``TrainConfig.profiles`` may set
-PROFILE_KEYS = ("robot_radius", "v_pref")
 
 
 def native_bf16() -> bool:
@@ -98,9 +96,6 @@ class TrainConfig:
     response_tracking: bool = True
     compliance_prior: float = 0.5  # assumed response of a pedestrian not yet beeped (response_tracking)
     response_pooling: float = 0.1  # > 0: unobserved pedestrians get the crowd's observed response (learn.response)
-    # robots of a spread (issue 38 profiles): episode k's robot is profiles[k % len] (robot_radius / v_pref
-    # overrides of env); [] = the env's one robot
-    profiles: list = field(default_factory=list)
     beep_outcomes: bool = True  # lookahead: V(s') of a beep reaching unverified pedestrians = its expectation over
     # "they react" and "they do not", each with the response features it would show (learn.planner)
     # validation / checkpoints
@@ -147,24 +142,10 @@ class TrainConfig:
         base = EnvConfig().to_dict()
         for world in self.env_mix:  # names and values are checked now, not mid-run
             EnvConfig.from_dict({**base, **self.env, **world})
-        if not isinstance(self.profiles, list) or not all(isinstance(p, dict) and p and set(p) <= set(PROFILE_KEYS)
-                                                          for p in self.profiles):
-            raise ValueError(f"profiles={self.profiles!r} is invalid: expected a list of robots, each overriding "
-                             f"some of {list(PROFILE_KEYS)}, e.g. [{{robot_radius: 0.2, v_pref: 0.5}}]")
-        for robot in self.profiles:
-            EnvConfig.from_dict({**base, **self.env, **robot})
 
     def world_variant(self, case: int) -> dict:
         """Environment overrides of the world of ``case`` (``env_mix``; {} without a mix)."""
         return dict(self.env_mix[case % len(self.env_mix)]) if self.env_mix else {}
-
-    def robot_variant(self, case: int) -> dict:
-        """The robot of training episode ``case`` (``profiles``; {} without a spread)."""
-        return dict(self.profiles[case % len(self.profiles)]) if self.profiles else {}
-
-    def train_variant(self, case: int) -> dict:
-        """World and robot overrides of training episode ``case``."""
-        return {**self.world_variant(case), **self.robot_variant(case)}
 
     @classmethod
     def load(cls, path: Path | None, **overrides) -> TrainConfig:
@@ -219,7 +200,7 @@ def collect_demonstrations(cfg: TrainConfig, env_cfg: EnvConfig, discount: float
     robots, humans_list, values, outcomes = [], [], [], []
     for k in range(cfg.il_episodes):
         n = int(rng.choice(cfg.il_densities))
-        wcfg = env_cfg.replace(num_humans=n, **cfg.robot_variant(k))
+        wcfg = env_cfg.replace(num_humans=n)
         world = World(wcfg, circle_crossing(wcfg, case_rng("train", 10_000_000 + k)))
         states, rewards = [], []
         while not world.done:
@@ -230,8 +211,7 @@ def collect_demonstrations(cfg: TrainConfig, env_cfg: EnvConfig, discount: float
             rewards.append(world.step(*u, False).reward)
         outcomes.append(world.metrics.outcome)
         if world.metrics.outcome in ("success", "collision"):
-            disc = cfg.gamma ** (wcfg.time_step * wcfg.v_pref) if cfg.profiles else discount
-            for (r, h), v in zip(states, discounted_values(rewards, disc)):
+            for (r, h), v in zip(states, discounted_values(rewards, discount)):
                 robots.append(r)
                 humans_list.append(h)
                 values.append(v)
@@ -301,43 +281,12 @@ def densities_at(cfg: TrainConfig, episode: int) -> list[int]:
 
 
 def validate(planner: Planner, cfg: TrainConfig, env_cfg: EnvConfig) -> dict:
-    """Greedy validation on the val stream, each case in its ``env_mix`` world; with ``profiles``, every case with
-    every robot of the spread, pooled."""
-    eps: dict[int, list] = {}
-    for robot in cfg.profiles or [{}]:
-        planner.env_cfg = env_cfg.replace(**robot)
-        part = run_batched(planner, planner.env_cfg, cfg.val_densities, list(range(cfg.val_cases)), stream="val",
-                           variant=cfg.world_variant if cfg.env_mix else None)
-        for n, e in part.items():
-            eps.setdefault(n, []).extend(e)
-    planner.env_cfg = env_cfg
+    """Greedy validation on the val stream, each case in its ``env_mix`` world."""
+    eps = run_batched(planner, env_cfg, cfg.val_densities, list(range(cfg.val_cases)), stream="val",
+                      variant=cfg.world_variant if cfg.env_mix else None)
     table = {str(n): summarize(e) for n, e in eps.items()}
     table["score"] = selection_score(table)
     return table
-
-
-def act_by_robot(planner: Planner, env_cfg: EnvConfig, world_cfgs: list, robot, humans, mask, t, epsilon, rng, gain,
-                 verified, omega) -> np.ndarray:
-    """Command rows (B, 3) of a batch of worlds whose robots differ (``profiles``): each group of equal robots
-    decided with ``planner`` set to that robot; the planner is left with ``env_cfg``."""
-    keys = [(c.robot_radius, c.v_pref) for c in world_cfgs]
-    rows = np.empty((len(keys), 3))
-    for key in sorted(set(keys)):
-        sel = np.array([k == key for k in keys])
-        planner.env_cfg = env_cfg.replace(robot_radius=key[0], v_pref=key[1])
-        part = [None if x is None else x[sel] for x in (gain, verified, omega)]
-        a = planner.act_batch(robot[sel], humans[sel], mask[sel], t[sel], epsilon, rng, *part)
-        rows[sel] = planner.actions[a]
-    planner.env_cfg = env_cfg
-    return rows
-
-
-def spread(cfg: TrainConfig, env_cfg: EnvConfig) -> tuple:
-    """(robot_radius range, v_pref range) of the robots a run trains (None, None: the env's one robot)."""
-    if not cfg.profiles:
-        return None, None
-    robots = [env_cfg.replace(**p) for p in cfg.profiles]
-    return tuple((min(getattr(r, k) for r in robots), max(getattr(r, k) for r in robots)) for k in PROFILE_KEYS)
 
 
 class Progress:
@@ -436,8 +385,7 @@ def train(cfg: TrainConfig, out: Path, resume: bool = False, progress: bool = Tr
     tracking = cfg.response_tracking and env_cfg.beep
     vec = VecWorlds(env_cfg, cfg.num_envs, "train", case_counter,
                     lambda: int(rng.choice(densities_at(cfg, state["episode"]))), n_max,
-                    cfg.train_variant if cfg.env_mix or cfg.profiles else None,
-                    planner.new_tracker if tracking else None)
+                    cfg.world_variant if cfg.env_mix else None, planner.new_tracker if tracking else None)
     recent: list[str] = []
     beeps = steps = 0
     loss_val = float("nan")
@@ -463,14 +411,9 @@ def train(cfg: TrainConfig, out: Path, resume: bool = False, progress: bool = Tr
         t0 = time.perf_counter()
         robot, humans, mask, t = obs
         gain, verified = vec.gains(idx)  # response estimates (None without response_tracking)
-        omega = vec.omegas(idx) if heading else None
-        if cfg.profiles:  # one lookahead per robot of the spread (its action table, discount and t_lim)
-            commands = act_by_robot(planner, env_cfg, [vec.worlds[i].cfg for i in idx], robot, humans, mask, t,
-                                    epsilon_at(cfg, state["episode"]), rng, gain, verified, omega)
-        else:
-            a = planner.act_batch(robot, humans, mask, t, epsilon_at(cfg, state["episode"]), rng, gain, verified, omega)
-            commands = planner.actions[a]
-        results, finished = vec.step(idx, commands)
+        a = planner.act_batch(robot, humans, mask, t, epsilon_at(cfg, state["episode"]), rng, gain, verified,
+                              vec.omegas(idx) if heading else None)
+        results, finished = vec.step(idx, planner.actions[a])
         obs = vec.observe(idx)
         s2 = (*rotate(obs[0], obs[1], response(idx), heading), obs[2])
         rewards = np.array([r.reward for r in results])
@@ -499,9 +442,7 @@ def train(cfg: TrainConfig, out: Path, resume: bool = False, progress: bool = Tr
                 bs, br, bs2, bt = memory.sample(cfg.batch_size, gen)
                 with torch.no_grad(), autocast:
                     v2 = v_target(*bs2).float()
-                    # a spread's discount gamma^(dt v_pref) per transition: v_pref is self feature 1 of s'
-                    disc = cfg.gamma ** (env_cfg.time_step * bs2[0][:, 1]) if cfg.profiles else discount
-                    y = br + disc * v2 * (~bt).float()
+                    y = br + discount * v2 * (~bt).float()
                 with autocast:
                     pred = v_net(*bs).float()
                 loss = torch.nn.functional.mse_loss(pred, y)
@@ -563,7 +504,7 @@ def train(cfg: TrainConfig, out: Path, resume: bool = False, progress: bool = Tr
             "timing": {"acting_s": round(t_act, 1), "learning_s": round(t_learn, 1),
                        "env_steps_per_s": round(steps / max(t_act, 1e-9), 1),
                        "grad_steps_per_s": round(state["grad_steps"] / max(t_learn, 1e-9), 1)},
-            "profile": profile_of(env_cfg, *spread(cfg, env_cfg)),  # the robots this model covers (learn.profile)
+            "profile": profile_of(env_cfg),  # the robot this model covers (learn.profile)
             "best_episode": state.get("best_episode"),
             "validation": state.get("best_val"), "torch": torch.__version__,
             "cpu": cpu_info(),  # the host of the session that finished the run
