@@ -6,13 +6,8 @@ import math
 import numpy as np
 import pytest
 
-from l2b_nav.ros.motion import (
-    PROFILE_PARAMS,
-    RobotProfile,
-    goal_reached,
-    limit_holonomic,
-    limit_unicycle,
-)
+from l2b_nav.learn.robot_loop import limit_holonomic, limit_unicycle
+from l2b_nav.ros.motion import PROFILE_PARAMS, RobotProfile, goal_reached
 from l2b_nav.sim.config import EnvConfig
 
 

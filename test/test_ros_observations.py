@@ -4,7 +4,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from l2b_nav.ros.observations import Goal, Humans, Odom, frames_differ, predict, robot_state, silence, stale
+from l2b_nav.learn.robot_loop import predict as predict_states
+from l2b_nav.ros.observations import Goal, Humans, Odom, frames_differ, robot_state, silence, stale
 
 S = 10**9
 
@@ -41,6 +42,11 @@ def test_stale_by_stamp_by_arrival_and_from_the_future():
     assert "stamped 2 s in the future (clocks disagree)" in stale(ahead, 10 * S, 100.0, 1.0, True, future=True)
     assert stale([("a", 10 * S, 100.0), ("b", 5 * S, 100.0)], 10 * S, 100.0, 1.0, True).startswith(
         "stale observation: b")  # each input has its own age
+
+
+def predict(h, g, now_ns):
+    """The node's pedestrian prediction (``learn.robot_loop.predict``) of a cloud and a goal."""
+    return predict_states(h.states, h.stamp, now_ns, g.start)
 
 
 def test_predict_moves_pedestrians_to_the_decision_time_and_times_the_episode_from_the_goal():

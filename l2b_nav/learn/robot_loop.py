@@ -92,10 +92,16 @@ class RateLoop:
 
     def inputs(self, h, o, g, now_ns: int) -> TickInputs:
         """The decision's inputs at ``now_ns`` from the latest pedestrians ``h`` (``states``, ``stamp``, ``ids``),
-        odometry ``o`` (``pos``, ``vel``, ``yaw``, ``omega``) and goal ``g`` (``xy``, ``start``); stamps in ns."""
+        odometry ``o`` (``pos``, ``vel``, ``yaw``, ``omega``) and goal ``g`` (``xy``, ``start``); stamps in ns. The
+        cloud counts as observed from now on."""
+        inp = self.peek(h, o, g, now_ns)
+        self.observed_stamp = h.stamp
+        return inp
+
+    def peek(self, h, o, g, now_ns: int) -> TickInputs:
+        """:meth:`inputs` without marking the cloud observed (the node's prewarm scores the next tick's inputs)."""
         humans, t = predict(h.states, h.stamp, now_ns, g.start)
         observe = h.stamp != self.observed_stamp
-        self.observed_stamp = h.stamp
         pos, vel, yaw, omega = self.reckon(o, now_ns)
         heading = yaw if self.unicycle else 0.0  # a holonomic robot's heading is 0
         robot = robot_state(pos, vel, g.xy, self.profile.robot_radius, self.profile.v_pref, self.beep_range, heading)

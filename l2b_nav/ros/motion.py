@@ -3,16 +3,15 @@
 :class:`RobotProfile` is what the node's parameters state (``kinematics``, ``robot_radius``, ``v_pref``,
 ``omega_max``, ``accel_max``, ``angular_accel_max``); :meth:`RobotProfile.check` refuses, with one line, a profile
 that cannot be driven. A limit of 0 means none: the paper's robot changes its velocity at once (every default is
-the paper's robot). :func:`limit_holonomic` and :func:`limit_unicycle` bound the change of the command from one
-control period to the next; with no limits they return the command unchanged, bit for bit (they live in
-``learn.robot_loop``, which ``eval --loop robot`` shares).
+the paper's robot). ``learn.robot_loop.limit_holonomic`` and ``limit_unicycle`` (shared with ``eval --loop robot``)
+bound the change of the command from one control period to the next; with no limits they return the command
+unchanged, bit for bit.
 """
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
 
-from l2b_nav.learn.robot_loop import SLACK, limit_holonomic, limit_unicycle  # noqa: F401 - the node's limits
 from l2b_nav.sim.config import KINEMATICS
 
 

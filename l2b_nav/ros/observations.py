@@ -94,12 +94,6 @@ def humans_rule(h: Humans, now_ros: int, now_steady: float, observation_timeout:
     return None, stale(item, now_ros, now_steady, observation_timeout, sim_time) is not None
 
 
-def predict(h: Humans, g: Goal, now_ns: int) -> tuple[np.ndarray, float]:
-    """The pedestrians predicted forward from their stamp to ``now_ns`` at their velocities, and the episode time
-    then (from the goal's start): ``learn.robot_loop.predict``."""
-    return robot_loop.predict(h.states, h.stamp, now_ns, g.start)
-
-
 def robot_state(o: Odom, g: Goal, radius: float, v_pref: float, beep_range: float,
                 heading: float = 0.0) -> np.ndarray:
     """The planner's robot state (10,) (``learn.robot_loop.robot_state``)."""

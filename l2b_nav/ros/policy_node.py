@@ -415,13 +415,11 @@ class PolicyNode(Node):
         elif ids is None:  # velocities but no ids: nearest-neighbour tracks still tell pedestrians apart
             _, ids = self.estimator.update(stamp * 1e-9, det.xy)
         states = det.humans(self.p["default_human_radius"])
-        if coast is not None and len(coast[2]):  # a tracker reports a pedestrian missed for a frame where it goes
+        if coast is not None:  # a tracker reports a pedestrian missed for a frame where it goes, at its last radius
             self._radius_of.update(zip(ids.tolist(), states[:, 4].tolist()))
             r = [self._radius_of.get(i, self.p["default_human_radius"]) for i in coast[2].tolist()]
             states = np.concatenate([states, np.column_stack([coast[0], coast[1], r])])
             ids = np.concatenate([ids, coast[2]])
-        elif coast is not None:
-            self._radius_of.update(zip(ids.tolist(), states[:, 4].tolist()))
         if len(self._radius_of) > 64 + 4 * len(self.estimator.tracks):  # forget tracks the estimator forgot
             self._radius_of = {i: r for i, r in self._radius_of.items() if i in self.estimator.tracks}
         self.humans = Humans(stamp, time.monotonic(), states, ids, frame)
@@ -607,9 +605,9 @@ class PolicyNode(Node):
         if self._trigger() != "rate" or h is None or o is None or g is None:
             return
         try:
-            humans, t = obs.predict(h, g, self.get_clock().now().nanoseconds + int(self.p["prewarm"] * 1e9))
-            kw = {"omega": self._omega} if self.profile.kinematics == "unicycle" else {}
-            self.planner.decide(self._robot(o, g), humans, t, ids=h.ids, observe=False, record=False, **kw)
+            inp = self.loop.peek(h, o, g, self.get_clock().now().nanoseconds + int(self.p["prewarm"] * 1e9))
+            kw = {"omega": inp.omega} if self.profile.kinematics == "unicycle" else {}
+            self.planner.decide(inp.robot, inp.humans, inp.t, ids=inp.ids, observe=False, record=False, **kw)
             self.stats.prewarmed(True)
         except Exception:  # noqa: BLE001 - the tick itself decides (and reports) on these inputs
             self.stats.prewarmed(False)
