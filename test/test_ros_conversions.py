@@ -158,26 +158,26 @@ def test_crowd_sim_cloud_reads_as_detections_with_everything():
 # -- velocity estimation -----------------------------------------------------------------------------
 def test_velocities_by_id_from_consecutive_clouds():
     est = VelocityEstimator(max_speed=2.0, forget_s=1.0)
-    v0, ids = est.update(10.0, [[0.0, 0.0], [5.0, 5.0]], [1, 2])
+    _, v0, ids = est.update(10.0, [[0.0, 0.0], [5.0, 5.0]], [1, 2])
     assert v0.tolist() == [[0.0, 0.0], [0.0, 0.0]] and ids.tolist() == [1, 2]  # first sight: standing
-    v1, _ = est.update(10.1, [[5.0, 4.9], [0.1, 0.0]], [2, 1])  # rows reordered: matched by id
+    _, v1, _ = est.update(10.1, [[5.0, 4.9], [0.1, 0.0]], [2, 1])  # rows reordered: matched by id
     np.testing.assert_allclose(v1, [[0.0, -1.0], [1.0, 0.0]], atol=1e-9)
-    v2, _ = est.update(10.2, [[0.2, 0.0], [3.0, 3.0]], [1, 8])  # 8 is new
+    _, v2, _ = est.update(10.2, [[0.2, 0.0], [3.0, 3.0]], [1, 8])  # 8 is new
     np.testing.assert_allclose(v2, [[1.0, 0.0], [0.0, 0.0]], atol=1e-9)
-    v3, _ = est.update(11.5, [[0.3, 0.0]], [1])  # unseen for longer than forget_s: a new track
+    _, v3, _ = est.update(11.5, [[0.3, 0.0]], [1])  # unseen for longer than forget_s: a new track
     assert v3.tolist() == [[0.0, 0.0]]
-    v4, _ = est.update(11.6, [[2.3, 0.0]], [1])  # 20 m/s: not plausible, a new pedestrian
+    _, v4, _ = est.update(11.6, [[2.3, 0.0]], [1])  # 20 m/s: not plausible, a new pedestrian
     assert v4.tolist() == [[0.0, 0.0]]
 
 
 def test_velocities_by_nearest_neighbour_without_ids():
     est = VelocityEstimator(max_speed=2.0, forget_s=1.0)
-    _, ids0 = est.update(0.0, [[0.0, 0.0], [3.0, 0.0]])
-    v1, ids1 = est.update(0.1, [[3.0, 0.1], [0.1, 0.0], [8.0, 8.0]])
+    _, _, ids0 = est.update(0.0, [[0.0, 0.0], [3.0, 0.0]])
+    _, v1, ids1 = est.update(0.1, [[3.0, 0.1], [0.1, 0.0], [8.0, 8.0]])
     np.testing.assert_allclose(v1, [[0.0, 1.0], [1.0, 0.0], [0.0, 0.0]], atol=1e-9)
     assert ids1[0] == ids0[1] and ids1[1] == ids0[0]  # tracks keep their ids
     assert ids1[2] not in ids0 and len(set(ids1.tolist())) == 3
-    v2, ids2 = est.update(0.2, [[0.2, 0.0]])
+    _, v2, ids2 = est.update(0.2, [[0.2, 0.0]])
     np.testing.assert_allclose(v2, [[1.0, 0.0]], atol=1e-9)
     assert ids2[0] == ids0[0]
 

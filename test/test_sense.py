@@ -11,7 +11,7 @@ from l2b_nav.eval.cli import _load_trained
 from l2b_nav.eval.runner import episode_env, run_case
 from l2b_nav.ros.params import BUILTIN_POLICY_DEFAULTS
 from l2b_nav.sense.sensor import Sensor, facing, visible
-from l2b_nav.sense.tracking import FORGET_S, MAX_SPEED
+from l2b_nav.sense.tracking import FORGET_S, MARGIN_SIGMAS, MAX_SPEED, VelocityEstimator
 from l2b_nav.sim.config import EnvConfig
 from l2b_nav.sim.env import CrowdNavEnv
 from l2b_nav.sim.scenario import Scenario, case_rng, circle_crossing
@@ -168,6 +168,53 @@ def test_exact_positions_give_the_world_velocities_after_first_sight():
         world.step(0.0, 0.5, False)
         humans, ids = world.observe()
         np.testing.assert_allclose(humans, world.human_states()[ids], atol=1e-9)
+
+
+def _walk_errors(sigma: float, tracker_sigma: float, seed: int = 0):
+    """RMS errors (position, velocity) of a tracker told ``tracker_sigma`` on a pedestrian who walks at 1 m/s and
+    turns halfway, detected every 0.25 s with noise ``sigma``, after a 2 s warm-up."""
+    rng = np.random.default_rng(seed)
+    est = VelocityEstimator(MAX_SPEED, FORGET_S, tracker_sigma)
+    pos, vel, errs = np.zeros(2), np.array([1.0, 0.0]), []
+    for k in range(80):
+        if k == 40:
+            vel = np.array([0.0, 1.0])
+        pos = pos + 0.25 * vel
+        xy, v, _ = est.update(0.25 * k, (pos + sigma * rng.standard_normal(2))[None], [7])
+        if k >= 8:
+            errs.append((np.hypot(*(xy[0] - pos)), np.hypot(*(v[0] - vel))))
+    return np.sqrt(np.mean(np.square(errs), axis=0))
+
+
+def test_the_filter_smooths_noisy_positions_and_velocities():
+    raw_pos, raw_vel = _walk_errors(0.05, 0.0)  # finite differences: positions as detected
+    pos, vel = _walk_errors(0.05, 0.05)
+    assert 0.05 < raw_pos < 0.1 and raw_vel > 0.25  # sqrt(2) sigma and 2 sigma / dt
+    assert pos < 0.95 * raw_pos and vel < 0.6 * raw_vel  # mostly the velocities: pedestrians turn
+
+
+def test_exact_detections_are_tracked_as_detected_with_no_margin():
+    est = VelocityEstimator(MAX_SPEED, FORGET_S, 0.0)
+    assert est.margin == 0.0
+    xy, v, _ = est.update(0.0, [[1.0, 2.0]], [3])
+    xy, v, _ = est.update(0.25, [[1.25, 2.0]], [3])
+    assert xy.tolist() == [[1.25, 2.0]] and np.allclose(v, [[1.0, 0.0]])
+    assert VelocityEstimator(position_noise=0.05).margin == pytest.approx(MARGIN_SIGMAS * 0.05)
+    with pytest.raises(ValueError, match="position_noise"):
+        VelocityEstimator(position_noise=-0.1)
+
+
+def test_a_noisy_sensor_widens_every_pedestrian_by_the_margin():
+    cfg = EnvConfig(num_humans=8, position_noise=0.05, miss_rate=0.3)
+    world = World(cfg, circle_crossing(cfg, case_rng("val", 3)))
+    widened = 0
+    for _ in range(8):
+        humans, ids = world.observe()
+        r = world.human_radii[np.asarray(ids) % cfg.num_humans]
+        np.testing.assert_allclose(humans[:, 4], r + MARGIN_SIGMAS * 0.05)  # detected and coasted alike
+        widened += len(ids)
+        world.step(0.0, 0.5, False)
+    assert widened > 8
 
 
 # -- evaluation with a sensor ---------------------------------------------------------------------------------

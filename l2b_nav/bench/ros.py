@@ -153,6 +153,8 @@ def measure(model: Path, humans: int, episodes: int, first_case: int, tmp: Path,
 
 #: bench ros --faults: the issue-39 bar's sensing faults (crowd_sim's environment keys, sense.sensor) ...
 FAULTS = {"sensor_range": 4.0, "position_noise": 0.05, "miss_rate": 0.1}
+#: ... and what the policy node is told of them: its detector's noise (ros.params detection_noise)
+FAULT_POLICY_PARAMS = {"detection_noise": FAULTS["position_noise"]}
 FAULT_LATENCY_S = 0.25  # ... and the command one time step late (crowd_sim's cmd_latency)
 FAULT_GOALS = 10
 TARGET_FAULT_GOALS = 9
@@ -361,10 +363,13 @@ def run_faults(quick: bool = False, model: Path | None = None) -> dict:
         model, what = _model(tmp, model)
         # the detections keep the sensor's track ids, as the evaluator's sense.sensor gives them to the tracker:
         # the faults are range, noise, misses and latency, not association
-        r = measure_robot(model, HUMANS, goals, 4000, tmp, relay_args=("-p", "velocities:=false"), faults=True)
+        # the policy node is told its detector's noise, as the evaluator's robot knows it (sense.tracking)
+        r = measure_robot(model, HUMANS, goals, 4000, tmp, relay_args=("-p", "velocities:=false"),
+                          policy_params=FAULT_POLICY_PARAMS, faults=True)
         sha = file_sha256(model)
     out = {"humans": HUMANS, "goals": goals, "model": what, "model_sha256": sha, "commit": git_commit(),
-           "faults": {**FAULTS, "cmd_latency": FAULT_LATENCY_S}, "first_case": 4000, "wall_s": time.monotonic() - t0,
+           "faults": {**FAULTS, "cmd_latency": FAULT_LATENCY_S}, "policy_params": FAULT_POLICY_PARAMS,
+           "first_case": 4000, "wall_s": time.monotonic() - t0,
            "cpus": os.cpu_count(), "loadavg_1min_after": os.getloadavg()[0], "robot": r,
            "goals_reached": r["outcomes"]["success"],
            "targets": {"goals_reached": TARGET_FAULT_GOALS if goals == FAULT_GOALS else None,

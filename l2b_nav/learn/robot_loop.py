@@ -16,6 +16,7 @@ from typing import NamedTuple
 import numpy as np
 
 from ..sim.kinematics import arc
+from ..sense.tracking import prediction_margin
 
 HISTORY_NS = 2_000_000_000  # commands kept for dead reckoning: 2 s, beyond any observation_timeout that still decides
 SLACK = 1e-9  # relative: a command the planner limited itself passes unchanged, whatever its rounding
@@ -51,10 +52,13 @@ def limit_unicycle(prev: tuple[float, float], cmd: tuple[float, float], dt: floa
 
 
 def predict(states: np.ndarray, stamp_ns: int, now_ns: int, start_ns: int) -> tuple[np.ndarray, float]:
-    """Pedestrians (N, 5) observed at ``stamp_ns`` moved forward to ``now_ns`` at their velocities (never backwards),
-    and the episode time then [s] from ``start_ns`` (the goal's start)."""
+    """Pedestrians (N, 5) observed at ``stamp_ns`` moved forward to ``now_ns`` at their velocities (never backwards)
+    and widened by the prediction's margin (``sense.tracking.prediction_margin``), and the episode time then [s]
+    from ``start_ns`` (the goal's start)."""
     humans = states.copy()
-    humans[:, :2] += humans[:, 2:4] * max(0.0, (now_ns - stamp_ns) * 1e-9)
+    age = max(0.0, (now_ns - stamp_ns) * 1e-9)
+    humans[:, :2] += humans[:, 2:4] * age
+    humans[:, 4] += prediction_margin(age)
     return humans, max(0.0, (now_ns - start_ns) * 1e-9)
 
 

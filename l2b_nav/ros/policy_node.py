@@ -117,7 +117,7 @@ class PolicyNode(Node):
         self.humans: Humans | None = None
         self.odom: Odom | None = None
         self.goal: Goal | None = None
-        self.estimator = VelocityEstimator(self.p["max_human_speed"], self.p["observation_timeout"])
+        self.estimator = self._new_estimator()
         self._radius_of: dict[int, float] = {}  # track id -> radius last detected (coasted tracks keep it)
         self.odom_history = placement.OdomHistory(self.p["observation_timeout"] + 1.0)  # places body/sensor clouds
         self.odom_child = ""  # odometry's child_frame_id: a body frame too
@@ -256,6 +256,9 @@ class PolicyNode(Node):
             self.clock_follower.explicit = True  # the user chose: stop following /clock on our own
         if names & set(models.GUARDS):
             models.apply_guards(self.planner, self.p)
+        if "detection_noise" in names:  # another filter: tracks start again
+            self.estimator = self._new_estimator()
+            self._radius_of.clear()
         if names & {"max_human_speed", "observation_timeout"}:
             self.estimator.max_speed = self.p["max_human_speed"]
             self.estimator.forget_s = self.p["observation_timeout"]
@@ -409,17 +412,17 @@ class PolicyNode(Node):
                 self.get_logger().info(f"/humans has no vx, vy: velocities estimated from consecutive clouds {how}"
                                        + ("" if det.radius is not None else
                                           f", radius {self.p['default_human_radius']} m (no radius field)"))
-            vel, ids = self.estimator.update(stamp * 1e-9, det.xy, ids)
-            det.vel = vel
+            det.xy, det.vel, ids = self.estimator.update(stamp * 1e-9, det.xy, ids)  # smoothed when noisy
             coast = self.estimator.coasted(stamp * 1e-9, ids)  # id tracks missed in this cloud (sense.tracking)
         elif ids is None:  # velocities but no ids: nearest-neighbour tracks still tell pedestrians apart
-            _, ids = self.estimator.update(stamp * 1e-9, det.xy)
+            ids = self.estimator.update(stamp * 1e-9, det.xy)[2]
         states = det.humans(self.p["default_human_radius"])
         if coast is not None:  # a tracker reports a pedestrian missed for a frame where it goes, at its last radius
             self._radius_of.update(zip(ids.tolist(), states[:, 4].tolist()))
             r = [self._radius_of.get(i, self.p["default_human_radius"]) for i in coast[2].tolist()]
             states = np.concatenate([states, np.column_stack([coast[0], coast[1], r])])
             ids = np.concatenate([ids, coast[2]])
+        states[:, 4] += self.estimator.margin  # detection_noise: the planner keeps clear of where they may be
         if len(self._radius_of) > 64 + 4 * len(self.estimator.tracks):  # forget tracks the estimator forgot
             self._radius_of = {i: r for i, r in self._radius_of.items() if i in self.estimator.tracks}
         self.humans = Humans(stamp, time.monotonic(), states, ids, frame)
@@ -427,6 +430,9 @@ class PolicyNode(Node):
         self._maybe_follow_clock()
         if self._trigger() == "stamp":
             self._decide_stamp()
+
+    def _new_estimator(self) -> VelocityEstimator:
+        return VelocityEstimator(self.p["max_human_speed"], self.p["observation_timeout"], self.p["detection_noise"])
 
     def _humans_timeout(self) -> float:
         """The longest silence on /humans before the robot stops (humans_timeout; 0 = observation_timeout)."""

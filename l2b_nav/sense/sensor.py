@@ -18,7 +18,9 @@ Misses and noise draw from two streams of their own, spawned from the case's see
 drawn for every pedestrian every frame, so the crowd's layout and each other's draws do not depend on them.
 The detections go through :class:`~l2b_nav.sense.tracking.VelocityEstimator`, the policy node's own tracker, with
 track ids that persist while a pedestrian is unseen for at most its forget window (a new id after that); the
-robot also gets the tracks the tracker coasts through a missed frame (``VelocityEstimator.coasted``).
+robot also gets the tracks the tracker coasts through a missed frame (``VelocityEstimator.coasted``). The robot
+knows its sensor's noise: with ``position_noise`` > 0 the tracker filters the positions too, and every pedestrian
+reaches the planner widened by the tracker's margin (``sense.tracking``).
 """
 from __future__ import annotations
 
@@ -82,7 +84,7 @@ class Sensor:
         root = seed if seed is not None else np.random.SeedSequence(0)
         self._noise = np.random.default_rng(np.random.SeedSequence(root.entropy, spawn_key=(*root.spawn_key, NOISE)))
         self._miss = np.random.default_rng(np.random.SeedSequence(root.entropy, spawn_key=(*root.spawn_key, MISSES)))
-        self.tracker = VelocityEstimator(MAX_SPEED, FORGET_S)
+        self.tracker = VelocityEstimator(MAX_SPEED, FORGET_S, cfg.position_noise)  # the robot knows its sensor's sigma
         self.track_id = np.arange(n, dtype=np.int64)  # pedestrian i's current track id (its index at first sight)
         self.last_seen = np.full(n, -math.inf)  # time of i's last detection
         self.next_id = n
@@ -110,14 +112,14 @@ class Sensor:
 
     def observe(self, t: float, robot_state: np.ndarray, pos: np.ndarray, radii: np.ndarray
                 ) -> tuple[np.ndarray, np.ndarray]:
-        """What the planner gets: humans (M, 5) px, py, vx, vy, radius of the detections, velocities from the
-        tracker, then the tracks it coasts (missed this frame, seen within its forget window: predicted at constant
+        """What the planner gets: humans (M, 5) px, py, vx, vy, radius of the detections (positions and velocities
+        from the tracker, radii widened by its margin), then the tracks it coasts (missed this frame, seen within its forget window: predicted at constant
         velocity), and their track ids (M,)."""
         idx, xy, ids = self.detect(t, robot_state, pos, radii)
-        vel, ids = self.tracker.update(t, xy, ids)
+        xy, vel, ids = self.tracker.update(t, xy, ids)
         cxy, cvel, cids = self.tracker.coasted(t, ids)  # tracks missed this frame, predicted (their last radius)
         r = np.asarray(radii, float)[idx]
         self.radius_of.update(zip(ids.tolist(), r.tolist()))
-        radius = np.concatenate([r, [self.radius_of[i] for i in cids.tolist()]])
+        radius = np.concatenate([r, [self.radius_of[i] for i in cids.tolist()]]) + self.tracker.margin
         humans = np.concatenate([np.concatenate([xy, cxy]), np.concatenate([vel, cvel]), radius[:, None]], axis=1)
         return humans, np.concatenate([ids, cids])

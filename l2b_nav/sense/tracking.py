@@ -1,92 +1,147 @@
-"""Velocities of pedestrians from a detector that reports positions only (ROS-free: the policy node and the
-simulated sensor of ``sense.sensor`` share it).
+"""Tracks of pedestrians from a detector that reports positions only (ROS-free: the policy node and the simulated
+sensor of ``sense.sensor`` share it).
 
-A leg or person detector publishes x, y (perhaps an id) per pedestrian and no velocity. The planner
-needs velocities, so :class:`VelocityEstimator` tracks consecutive clouds: by id when the
-cloud has ids, else by nearest neighbour (greedy, closest pairs first, within the distance a
-pedestrian can walk at ``max_speed`` between the two clouds). A pedestrian seen for the first time
-(or after more than ``forget_s`` unseen) gets velocity 0. In nearest-neighbour mode every track gets a
-stable id, so the planner can still tell pedestrians apart across decisions. By id,
-:meth:`VelocityEstimator.coasted` predicts the tracks missed in a cloud. (An alpha-beta filter measured no better
-than finite differences on validation cases: docs/results.md, issue 39.)
+A leg or person detector publishes x, y (perhaps an id) per pedestrian and no velocity. The planner needs
+velocities, so :class:`VelocityEstimator` tracks consecutive clouds: by id when the cloud has ids, else by
+nearest neighbour (greedy, closest pairs first, within the distance a pedestrian can walk at ``max_speed``
+between the two clouds, and every track gets a stable id). A pedestrian seen for the first time (or after more
+than ``forget_s`` unseen) gets velocity 0. :meth:`VelocityEstimator.coasted` predicts the tracks missed in a
+cloud.
+
+How a track follows its detections depends on the detector's position noise sigma (``position_noise``, m per
+axis):
+
+- sigma = 0 (exact detections): finite differences of consecutive positions, the positions as detected;
+- sigma > 0: a constant-velocity Kalman filter per track and axis (state x, v; white acceleration of
+  ``ACCEL_NOISE`` m/s^2; measurement variance sigma^2), which smooths the positions as well as the velocities.
+  The planner also widens every pedestrian by ``margin`` = ``MARGIN_SIGMAS`` sigma, so that it keeps clear of
+  where the pedestrian may be. A pedestrian predicted forward to a later decision (the policy node's ``rate``
+  trigger, ``learn.robot_loop``) is widened by :func:`prediction_margin` as well, for any sigma. (Chosen on validation cases, docs/results.md "Noisy detections": at sigma = 0.05
+  finite differences lost 0.12-0.22 success at N = 15-20, the filter and the margin none measurable.)
 """
 from __future__ import annotations
+
+from typing import NamedTuple
 
 import numpy as np
 
 GATE_MARGIN_M = 0.1  # association slack on top of max_speed * dt (detector noise)
 MAX_SPEED = 2.0  # m/s: the policy node's max_human_speed default (fastest plausible pedestrian)
 FORGET_S = 1.0  # s: the policy node's observation_timeout default (a track unseen longer is forgotten)
+ACCEL_NOISE = 1.0  # m/s^2: the Kalman filter's white acceleration (validation: 0.5 and 2 measured no better)
+MARGIN_SIGMAS = 3.0  # the planner's margin around a noisy pedestrian, in sigmas (validation: 2 and 4 were worse)
+START_SPEED_VAR = 1.0  # (m/s)^2: a new track's velocity variance (it starts at 0, pedestrians walk ~1 m/s)
+
+
+def prediction_margin(age: float) -> float:
+    """How much wider [m] the planner should see a pedestrian predicted ``age`` seconds ahead at constant velocity:
+    ``MARGIN_SIGMAS`` times the position error that the filter's white acceleration gives, ACCEL_NOISE age^2 / 2."""
+    return MARGIN_SIGMAS * ACCEL_NOISE * max(0.0, float(age)) ** 2 / 2.0
+
+
+class Track(NamedTuple):
+    """One pedestrian's track: time of its last detection [s], position (2,), velocity (2,), and its Kalman
+    covariance (2, 2) of (x, v) per axis (None for finite differences)."""
+    t: float
+    pos: np.ndarray
+    vel: np.ndarray
+    cov: np.ndarray | None
 
 
 class VelocityEstimator:
-    """Finite-difference velocities per pedestrian from consecutive position clouds."""
+    """Velocities (and, for noisy detections, smoothed positions) per pedestrian from consecutive clouds."""
 
-    def __init__(self, max_speed: float = 2.0, forget_s: float = 1.0):
-        self.max_speed, self.forget_s = float(max_speed), float(forget_s)
+    def __init__(self, max_speed: float = MAX_SPEED, forget_s: float = FORGET_S, position_noise: float = 0.0):
+        if not (np.isfinite(position_noise) and position_noise >= 0.0):
+            raise ValueError(f"position_noise={position_noise!r}: expected a standard deviation >= 0 m")
+        self.max_speed, self.forget_s, self.position_noise = float(max_speed), float(forget_s), float(position_noise)
         self.reset()
 
+    @property
+    def margin(self) -> float:
+        """How much wider [m] the planner should see every pedestrian: ``MARGIN_SIGMAS`` sigma (0 when exact)."""
+        return MARGIN_SIGMAS * self.position_noise
+
     def reset(self) -> None:
-        self.tracks: dict[int, tuple[float, np.ndarray, np.ndarray]] = {}  # id -> (time s, position, velocity)
+        self.tracks: dict[int, Track] = {}
         self.prev: tuple[float, np.ndarray, np.ndarray] | None = None  # NN mode: (t, xy (N, 2), track ids)
         self.next_id = 1 << 20  # synthetic ids of nearest-neighbour tracks (far from typical detector ids)
 
-    def update(self, t: float, xy: np.ndarray, ids: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
-        """Velocities (N, 2) of the detections ``xy`` (N, 2) at time ``t`` [s], and their ids (N,)."""
+    def update(self, t: float, xy: np.ndarray, ids: np.ndarray | None = None
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The detections ``xy`` (N, 2) at time ``t`` [s] tracked: positions (N, 2) (smoothed when noisy, else
+        ``xy``), velocities (N, 2) and track ids (N,)."""
         xy = np.asarray(xy, dtype=float).reshape(-1, 2)
-        return self._by_id(t, xy, np.asarray(ids, dtype=np.int64)) if ids is not None else self._by_nn(t, xy)
-
-    def _by_id(self, t: float, xy: np.ndarray, ids: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        vel = np.zeros_like(xy)
-        for k, (i, p) in enumerate(zip(ids.tolist(), xy)):
+        ids = np.asarray(ids, dtype=np.int64) if ids is not None else self._associate(t, xy)
+        pos, vel = xy.copy(), np.zeros_like(xy)
+        for k, (i, z) in enumerate(zip(ids.tolist(), xy)):
             old = self.tracks.get(i)
-            if old is not None:
-                dt = t - old[0]
-                if dt <= 0.0:  # the same (or an older) stamp again: keep the estimate
-                    vel[k] = old[2]
-                    continue
-                if dt <= self.forget_s:
-                    v = (p - old[1]) / dt
-                    if np.hypot(*v) <= self.max_speed + GATE_MARGIN_M / dt:  # else: a new pedestrian, v = 0
-                        vel[k] = v
-            self.tracks[i] = (t, p.copy(), vel[k].copy())
-        self.tracks = {i: tp for i, tp in self.tracks.items() if t - tp[0] <= self.forget_s}
-        return vel, ids
+            if old is not None and t - old.t <= 0.0:  # the same (or an older) stamp again: keep the estimate
+                vel[k] = old.vel
+                if old.cov is not None:
+                    pos[k] = old.pos
+                continue
+            live = old is not None and t - old.t <= self.forget_s
+            track = self._follow(old, t, z) if live else None
+            if track is None:  # first sight, forgotten, or not plausibly the same pedestrian: standing
+                track = Track(t, z.copy(), np.zeros(2), self._start_cov())
+            pos[k], vel[k] = track.pos, track.vel
+            self.tracks[i] = track
+        self.tracks = {i: tr for i, tr in self.tracks.items() if t - tr.t <= self.forget_s}
+        return pos, vel, ids
+
+    def _start_cov(self) -> np.ndarray | None:
+        return None if self.position_noise == 0.0 else np.diag([self.position_noise ** 2, START_SPEED_VAR])
+
+    def _follow(self, old: Track, t: float, z: np.ndarray) -> Track | None:
+        """``old`` moved on to detection ``z`` at ``t`` (None: ``z`` is too far to be the same pedestrian)."""
+        dt = t - old.t
+        if old.cov is None:  # exact detections: finite differences
+            v = (z - old.pos) / dt
+            return Track(t, z.copy(), v, None) if np.hypot(*v) <= self.max_speed + GATE_MARGIN_M / dt else None
+        f = np.array([[1.0, dt], [0.0, 1.0]])
+        q = ACCEL_NOISE ** 2 * np.array([[dt ** 4 / 4.0, dt ** 3 / 2.0], [dt ** 3 / 2.0, dt ** 2]])
+        x = f @ np.stack([old.pos, old.vel])  # (x, v) rows, one column per axis
+        p = f @ old.cov @ f.T + q
+        innovation = z - x[0]
+        if np.hypot(*innovation) > self.max_speed * dt + GATE_MARGIN_M + self.margin:
+            return None
+        gain = p[:, 0] / (p[0, 0] + self.position_noise ** 2)
+        x = x + gain[:, None] * innovation[None, :]
+        return Track(t, x[0], x[1], p - np.outer(gain, p[0]))
 
     def coasted(self, t: float, seen: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """The id tracks that are not in ``seen`` (ids of this cloud) and were seen within
-        ``forget_s`` before ``t``: their positions (K, 2) predicted at constant velocity, velocities (K, 2) and
-        ids (K,), as a tracker reports a person a detector missed for a frame or two."""
+        """The tracks that are not in ``seen`` (ids of this cloud) and were seen within ``forget_s`` before
+        ``t``: their positions (K, 2) predicted at constant velocity, velocities (K, 2) and ids (K,), as a tracker
+        reports a person a detector missed for a frame or two."""
         seen = set(np.asarray(seen, dtype=np.int64).tolist())
-        out = [(i, tr) for i, tr in self.tracks.items() if i not in seen and 0.0 < t - tr[0] <= self.forget_s]
+        out = [(i, tr) for i, tr in self.tracks.items() if i not in seen and 0.0 < t - tr.t <= self.forget_s]
         if not out:
             return np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0, dtype=np.int64)
-        xy = np.array([tr[1] + tr[2] * (t - tr[0]) for _, tr in out])
-        return xy, np.array([tr[2] for _, tr in out]), np.array([i for i, _ in out], dtype=np.int64)
+        xy = np.array([tr.pos + tr.vel * (t - tr.t) for _, tr in out])
+        return xy, np.array([tr.vel for _, tr in out]), np.array([i for i, _ in out], dtype=np.int64)
 
-    def _by_nn(self, t: float, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def _associate(self, t: float, xy: np.ndarray) -> np.ndarray:
+        """Track ids of a cloud without ids: each detection takes the nearest unused one of the previous cloud
+        within a walk at ``max_speed`` (closest pairs first), else a new id."""
         n = len(xy)
-        vel = np.zeros_like(xy)
         ids = np.full(n, -1, dtype=np.int64)
         prev = self.prev
-        if prev is not None and n and len(prev[1]):
-            dt = t - prev[0]
-            if 0.0 < dt <= self.forget_s:
-                d = np.linalg.norm(xy[:, None, :] - prev[1][None, :, :], axis=2)
-                gate = self.max_speed * dt + GATE_MARGIN_M
-                used_new, used_old = np.zeros(n, bool), np.zeros(len(prev[1]), bool)
-                for flat in np.argsort(d, axis=None):
-                    a, b = divmod(int(flat), d.shape[1])
-                    if d[a, b] > gate:
-                        break
-                    if used_new[a] or used_old[b]:
-                        continue
-                    used_new[a] = used_old[b] = True
-                    vel[a] = (xy[a] - prev[1][b]) / dt
-                    ids[a] = prev[2][b]
+        if prev is not None and n and len(prev[1]) and 0.0 < t - prev[0] <= self.forget_s:
+            d = np.linalg.norm(xy[:, None, :] - prev[1][None, :, :], axis=2)
+            gate = self.max_speed * (t - prev[0]) + GATE_MARGIN_M + self.margin
+            used_new, used_old = np.zeros(n, bool), np.zeros(len(prev[1]), bool)
+            for flat in np.argsort(d, axis=None):
+                a, b = divmod(int(flat), d.shape[1])
+                if d[a, b] > gate:
+                    break
+                if used_new[a] or used_old[b]:
+                    continue
+                used_new[a] = used_old[b] = True
+                ids[a] = prev[2][b]
         for a in np.flatnonzero(ids < 0):
             ids[a] = self.next_id
             self.next_id += 1
         if prev is None or t > prev[0]:
             self.prev = (t, xy.copy(), ids.copy())
-        return vel, ids
+        return ids
