@@ -43,6 +43,31 @@ def test_unicycle_reckoning_drives_the_exact_arc():
     assert pos == pytest.approx([0.0, 0.4], abs=1e-12) and yaw == pytest.approx(math.pi / 2) and omega == 0.0
 
 
+@pytest.mark.parametrize("kinematics", ["holonomic", "unicycle"])
+def test_reckoning_reaches_each_command_at_the_robots_acceleration_limits(kinematics):
+    """A robot with accel_max drives the world's substep ramp (World.motion at 0.05 s steps): reckoning lands on it."""
+    from l2b_nav.sim.scenario import case_rng, circle_crossing
+    from l2b_nav.sim.world import World
+
+    cfg = EnvConfig(kinematics=kinematics, accel_max=2.0, num_humans=0, time_step=0.05, v_pref=1.0,
+                    **({"omega_max": 2.0, "angular_accel_max": 4.0} if kinematics == "unicycle" else {}))
+    world = World(cfg, circle_crossing(cfg, case_rng("val", 0)))
+    loop = RateLoop(cfg, 0.25, 1.0)
+    start = odom(0, pos=world.robot_pos.copy(), yaw=world.robot_theta)
+    cmds = [(1.0, 1.5), (0.2, -1.0)] if kinematics == "unicycle" else [(0.0, 1.0), (0.8, -0.2)]
+    for k, cmd in enumerate(cmds):  # each command for 0.25 s: five world substeps
+        loop.sent(cmd, 250 * k * MS)
+        for _ in range(5):
+            world.step(*cmd, False)
+    pos, vel, yaw, _ = loop.reckon(start, 500 * MS)
+    assert pos == pytest.approx(world.robot_pos, abs=1e-9) and vel == pytest.approx(world.robot_vel, abs=1e-9)
+    assert yaw == pytest.approx(world.robot_theta, abs=1e-9)
+    unlimited = RateLoop(cfg.replace(accel_max=0.0, angular_accel_max=0.0), 0.25, 1.0)
+    for k, cmd in enumerate(cmds):
+        unlimited.sent(cmd, 250 * k * MS)
+    assert np.hypot(*(unlimited.reckon(start, 500 * MS)[0] - world.robot_pos)) > 0.03  # the commands as sent: off
+
+
 def test_history_is_bounded_and_restarts_when_time_goes_back():
     loop = RateLoop(EnvConfig(), 0.25, 1.0)
     for k in range(100):

@@ -141,3 +141,31 @@ def test_detector_faults_stop_the_robot_only_by_the_rule(case, capfd):
     assert sum(reason in line for line in err.splitlines()) == (0 if case == "empty" else 1), err
     if case != "empty":
         assert "humans_timeout=1.2 s): robot stopped" in err, err
+
+
+@pytest.mark.parametrize("noise", [0.0, 0.05])
+def test_detection_noise_filters_the_tracks_and_widens_the_pedestrians(noise, capfd):
+    """detection_noise sigma: the planner sees each pedestrian 3 sigma wider (sense.tracking), plus the rate
+    trigger's prediction margin, and the filtered velocity of a pedestrian standing in noisy detections stays small."""
+    rng = np.random.default_rng(0)
+    with ros_context() as (ctx, ex):
+        planner = StubPlanner(vx=0.0, vy=0.0)
+        node, sim, people, spin = detector_setup(ctx, ex, planner, detection_noise=noise)
+        sim.send_goal(time.time_ns(), frame="odom")
+        t0 = time.time_ns()
+        next_scan = t0 + 100_000_000
+        while len(planner.calls) < 30 and time.time_ns() - t0 < 10 * 10**9:
+            now = time.time_ns()
+            sim.send_odom(now, frame="odom", pos=np.array([0.0, -4.0]), vel=np.zeros(2))
+            if now >= next_scan:
+                xy = PED + noise * rng.standard_normal(2)
+                people.publish(conv.detections_to_poses(xy[None], Header(stamp=conv.to_time(now), frame_id="odom")))
+                next_scan = now + 100_000_000
+            spin(0.015)
+        assert len(planner.calls) >= 30
+        radius = np.array([c.humans[0, 4] for c in planner.calls[10:]])
+        assert np.all(radius >= 0.3 + 3 * noise) and np.all(radius < 0.3 + 3 * noise + 0.03)  # age <= ~0.15 s
+        speed = np.array([np.hypot(*c.humans[0, 2:4]) for c in planner.calls[10:]])
+        assert speed.max() < (0.01 if noise == 0.0 else 0.5)  # finite differences of sigma 0.05 at 10 Hz: ~0.7 m/s
+    err = capfd.readouterr().err
+    assert "Traceback" not in err, err

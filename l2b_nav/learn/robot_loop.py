@@ -18,6 +18,7 @@ import numpy as np
 from ..sim.kinematics import arc
 from ..sense.tracking import prediction_margin
 
+RECKON_STEP = 0.05  # s: dead reckoning's step where the robot has acceleration limits (a world substep)
 HISTORY_NS = 2_000_000_000  # commands kept for dead reckoning: 2 s, beyond any observation_timeout that still decides
 SLACK = 1e-9  # relative: a command the planner limited itself passes unchanged, whatever its rounding
 
@@ -114,7 +115,8 @@ class RateLoop:
     def reckon(self, o, now_ns: int) -> tuple[np.ndarray, np.ndarray, float, float]:
         """The robot at ``now_ns`` (position, world velocity, yaw, turn rate) from odometry ``o`` at its stamp: it
         moves on at the odometry's own motion until the first command sent at or after that stamp, then along each
-        command sent (a unicycle on its exact arcs). Odometry as new as ``now_ns`` is taken as it is."""
+        command sent (a unicycle on its exact arcs), reaching each at the robot's acceleration limits where it has
+        them. Odometry as new as ``now_ns`` is taken as it is."""
         pos, vel, yaw, omega = np.array(o.pos, float), np.array(o.vel, float), float(o.yaw), float(o.omega)
         if now_ns <= o.stamp:
             return pos, vel, yaw, omega
@@ -132,6 +134,9 @@ class RateLoop:
             segments.append((cmd, (sent_ns - t) * 1e-9))
             t, cmd = sent_ns, c
         segments.append((cmd, (now_ns - t) * 1e-9))
+        pr = self.profile
+        if pr.accel_max > 0.0 or (self.unicycle and pr.angular_accel_max > 0.0):
+            segments, cmd = self._ramped(segments, segments[0][0])  # from the odometry's own velocity
         x, y = float(pos[0]), float(pos[1])
         for c, dt in segments:
             if self.unicycle:
@@ -143,6 +148,20 @@ class RateLoop:
         else:
             vel = np.array(cmd, float)
         return np.array((x, y)), vel, yaw, omega
+
+    def _ramped(self, segments: list, start: tuple[float, float]) -> tuple[list, tuple[float, float]]:
+        """``segments`` (command, seconds) as the robot drives them from velocity ``start``: it reaches each command
+        at its acceleration limits, in :data:`RECKON_STEP` steps (crowd_sim's and the robot loop's substeps); the
+        velocity at the end."""
+        pr, out, cur = self.profile, [], start
+        for c, dt in segments:
+            while dt > 1e-12:
+                h = min(RECKON_STEP, dt)
+                cur = limit_unicycle(cur, c, h, pr.accel_max, pr.angular_accel_max, 0.0) if self.unicycle \
+                    else limit_holonomic(cur, c, h, pr.accel_max)
+                out.append((cur, h))
+                dt -= h
+        return out, cur
 
     def command(self, d) -> tuple[float, float]:
         """Decision ``d``'s command within the robot's limits over one period: world (vx, vy) for a holonomic
