@@ -1,6 +1,8 @@
 """Benchmarks run end to end and report what they claim to measure (figures are not asserted)."""
 import json
 import subprocess
+
+import pytest
 import sys
 
 
@@ -151,9 +153,11 @@ def test_bench_eval_times_a_baseline_tree_and_checks_it_gives_the_same_table():
     assert proc.returncode != 0 and "only bench sim, eval and ros compare trees" in proc.stderr
 
 
-def test_bench_faults_is_for_bench_ros_only():
-    """``--faults`` names bench ros's fault run; elsewhere (or with --baseline) one clear line, exit status 2."""
-    for args in (["sim", "--faults"], ["ros", "--faults", "--baseline", "."]):
+@pytest.mark.parametrize("flag", ["--faults", "--match"])
+def test_bench_faults_and_match_are_for_bench_ros_only(flag):
+    """``--faults`` and ``--match`` name bench ros's own runs; elsewhere (or with --baseline, or together) one clear
+    line, exit status 2."""
+    for args in (["sim", flag], ["ros", flag, "--baseline", "."], ["ros", "--faults", "--match"]):
         proc = subprocess.run([sys.executable, "-m", "l2b_nav", "bench", *args], capture_output=True, text=True,
                               timeout=120)
-        assert proc.returncode != 0 and "--faults" in proc.stderr and "Traceback" not in proc.stderr, proc.stderr
+        assert proc.returncode != 0 and flag in proc.stderr and "Traceback" not in proc.stderr, proc.stderr

@@ -303,3 +303,19 @@ def test_bench_ros_baseline_times_both_trees_on_the_same_model(tmp_path, model):
             assert side[mode]["latency_p99_ms"] >= side[mode]["latency_p50_ms"] > 0
     assert all(r > 0 for r in data["baseline"]["p99_ratio_baseline_over_today"].values())
     assert "base/today" in proc.stdout
+
+
+def test_bench_ros_match_compares_wall_time_with_the_offline_loop(tmp_path, model):
+    """``bench ros --match --quick``: each case's outcome on wall time through ROS beside the offline robot loop's,
+    and the count of matches is the rows' own."""
+    out = tmp_path / "match.json"
+    proc = subprocess.run([sys.executable, "-m", "l2b_nav", "bench", "ros", "--match", "--quick", "--model",
+                           str(model), "--json", str(out)], capture_output=True, text=True, env=env_with_repo(),
+                          cwd=REPO, timeout=360)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    data = json.loads(out.read_text())
+    outcomes = {"success", "collision", "timeout"}
+    assert [row["case"] for row in data["rows"]] == data["cases"] and len(data["cases"]) == 2
+    assert all(row["ros"] in outcomes and row["offline"] in outcomes for row in data["rows"])
+    assert data["matched"] == sum(row["ros"] == row["offline"] for row in data["rows"])
+    assert data["offline_latency_s"] == 0.1 and "outcomes matched" in proc.stdout

@@ -25,6 +25,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--faults", action="store_true",
                    help="ros: the robot feed only, 10 goals at N = 20, with crowd_sim injecting sensor range 4 m, "
                         "noise 0.05 m, 10 %% misses and the command 0.25 s late")
+    p.add_argument("--match", action="store_true",
+                   help="ros: 10 cases at N = 20 on wall time through the robot feed against the offline robot loop "
+                        "(eval --loop robot --latency 0.1): on how many the outcomes match")
 
 
 def main(args: argparse.Namespace) -> int:
@@ -48,6 +51,11 @@ def main(args: argparse.Namespace) -> int:
             raise ValueError(f"--faults is invalid for bench {args.target}: only bench ros injects faults; "
                              "drop --faults")
         extra["faults"] = True
+    if getattr(args, "match", False):
+        if args.target != "ros":
+            raise ValueError(f"--match is invalid for bench {args.target}: only bench ros compares with the offline "
+                             "loop; drop --match")
+        extra["match"] = True
     result = importlib.import_module(TARGETS[args.target]).run(repeats=args.repeats, quick=args.quick, **extra)
     if args.json is not None:
         args.json.parent.mkdir(parents=True, exist_ok=True)

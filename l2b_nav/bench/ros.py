@@ -39,6 +39,11 @@ with crowd_sim injecting the issue-39 faults all together: a people sensor of ra
 one time step (0.25 s) late (``cmd_latency``). It reports the goals reached and the decision p99 (target >= 9 of
 10 goals, p99 <= 5 ms).
 
+With ``--match`` (``python -m l2b_nav bench ros --match``) the bench runs the robot feed for 10 cases on wall time
+(the ideal sensor, the relay's clouds with velocities and ids) and the same cases offline in
+``eval --loop robot --latency 0.1`` (``eval.robot_loop``), and reports on how many the outcomes match (target >=
+9 of 10).
+
 ``python -m l2b_nav.bench.ros --soak 200`` runs both nodes as child processes for 200 lockstep
 episodes and reports their resident memory after a warm-up and at the end (target growth < 20 MB).
 """
@@ -273,6 +278,7 @@ def _robot_run(planner, sim, relay, episodes: int, policy_params: dict | None, s
             **{k: stats.get(k, 0.0) for k in ("tick_late_p50_ms", "tick_late_p99_ms", "tick_to_publish_p50_ms",
                                               "tick_to_publish_p99_ms")},
             "outcomes": {k: sum(r["result"] == k for r in records) for k in ("success", "collision", "timeout")},
+            "episodes": [{k: r.get(k) for k in ("case", "result", "time")} for r in records],
             "substeps": substeps, "policy_cpu": policy_cpu}
 
 
@@ -390,16 +396,65 @@ def run_faults(quick: bool = False, model: Path | None = None) -> dict:
     return out
 
 
+#: bench ros --match: cases on wall time against the offline robot loop at this latency (the realistic one)
+MATCH_CASES, MATCH_FIRST_CASE, MATCH_LATENCY_S, TARGET_MATCH = 10, 6000, 0.1, 9
+
+
+def run_match(quick: bool = False, model: Path | None = None) -> dict:
+    """:data:`MATCH_CASES` test cases at N = 20 through the policy node's robot feed on wall time, and the same
+    cases in the offline robot loop (``eval.robot_loop.run_loop`` at :data:`MATCH_LATENCY_S`): outcomes side by
+    side and how many match."""
+    from l2b_nav.eval.robot_loop import run_loop
+    from l2b_nav.learn.planner import load_planner
+    from l2b_nav.learn.progress import DEPLOYED_TIEBREAK, DEPLOYED_WINDOW
+    from l2b_nav.provenance import file_sha256, git_commit
+
+    n_cases = 2 if quick else MATCH_CASES
+    cases = list(range(MATCH_FIRST_CASE, MATCH_FIRST_CASE + n_cases))
+    t0 = time.monotonic()
+    with tempfile.TemporaryDirectory(prefix="l2b_bench_ros_") as d:
+        tmp = Path(d)
+        model, what = _model(tmp, model)
+        r = measure_robot(model, HUMANS, n_cases, MATCH_FIRST_CASE, tmp, relay_args=())
+        sha = file_sha256(model)
+        planner = load_planner(policy="l2b_sarl", model_path=model, num_threads=1, stall_window=DEPLOYED_WINDOW,
+                               goal_tiebreak=DEPLOYED_TIEBREAK)  # the node's deployed guards
+        worlds = run_loop(planner, planner.env_cfg.replace(num_humans=HUMANS), cases, MATCH_LATENCY_S)
+    offline = {k: w.metrics.outcome for k, w in zip(cases, worlds)}
+    rows = [{"case": e["case"], "ros": e["result"], "offline": offline.get(e["case"]),
+             "ros_time": e["time"], "offline_time": round(worlds[cases.index(e["case"])].metrics.time, 6)
+             if e["case"] in offline else None} for e in r["episodes"]]
+    matched = sum(row["ros"] == row["offline"] for row in rows)
+    out = {"humans": HUMANS, "cases": cases, "model": what, "model_sha256": sha, "commit": git_commit(),
+           "offline_latency_s": MATCH_LATENCY_S, "wall_s": time.monotonic() - t0, "cpus": os.cpu_count(),
+           "loadavg_1min_after": os.getloadavg()[0], "rows": rows, "matched": matched,
+           "target": TARGET_MATCH if n_cases == MATCH_CASES else None, "robot": {k: v for k, v in r.items()
+                                                                              if k != "episodes"},
+           "feed": "crowd_sim realtime (rtf 1, substeps 5) -> sensor_relay: /odom 50 Hz, /humans 10 Hz with "
+                   "velocities and ids, wall stamps, no /clock; offline: eval --loop robot --latency "
+                   f"{MATCH_LATENCY_S:g}"}
+    print(f"bench ros --match: N={HUMANS}, cases {cases[0]}..{cases[-1]}, model: {what}; offline robot loop at "
+          f"latency {MATCH_LATENCY_S:g} s; {os.cpu_count()} CPUs, load average {out['loadavg_1min_after']:.1f} "
+          "afterwards")
+    print(f"{'case':>6} {'ros (wall time)':>16} {'offline':>10}")
+    for row in rows:
+        print(f"{row['case']:>6} {row['ros']:>16} {str(row['offline']):>10}")
+    print(f"outcomes matched: {matched} of {len(rows)} (target >= {TARGET_MATCH} of {MATCH_CASES})")
+    return out
+
+
 def run(repeats: int = 5, quick: bool = False, model: Path | None = None, prewarm: float = 0.005,
-        baseline: Path | None = None, faults: bool = False) -> dict:
+        baseline: Path | None = None, faults: bool = False, match: bool = False) -> dict:
     from l2b_nav.provenance import file_sha256, git_commit
 
     if repeats < 1:
         raise ValueError(f"repeats={repeats} is invalid: expected an integer >= 1")
+    if faults + match + (baseline is not None) > 1:
+        raise ValueError("--faults, --match and --baseline are invalid together: give one of them")
     if faults:
-        if baseline is not None:
-            raise ValueError("--faults and --baseline are invalid together: drop one")
         return run_faults(quick, model)
+    if match:
+        return run_match(quick, model)
     if baseline is not None:
         return compare(baseline, repeats, quick, model)
     episodes = 3 if quick else 10
