@@ -18,6 +18,7 @@ from l2b_nav.ros import conversions as conv
 from l2b_nav.ros.crowd_sim_node import CMD_QOS, EPISODE_QOS, LATCHED_QOS, OBS_QOS, CrowdSimNode
 from l2b_nav.ros.params import ENV_SPECS, ParameterError
 from l2b_nav.ros.policy_node import PolicyNode
+from l2b_nav.sense.tracking import prediction_margin
 from l2b_nav.sim.config import EnvConfig
 
 from .ros_util import REPO, ros_context, spinner, wait_for
@@ -569,7 +570,8 @@ def test_rate_trigger_estimates_velocities_of_a_detector_cloud():
         h = planner.calls[-1].humans
         order = np.argsort(h[:, 0])[::-1]  # the +x walker first
         np.testing.assert_allclose(h[order, 2:4], [[1.0, 0.0], [0.0, -1.0]], atol=1e-3)
-        assert h[:, 4].tolist() == [0.25, 0.25]
+        # default_human_radius, widened by the prediction's margin to the tick (sense.tracking.prediction_margin)
+        assert h[0, 4] == h[1, 4] and 0.25 < h[0, 4] < 0.25 + prediction_margin(0.3)
         ids = planner.calls[-1].ids
         assert ids is not None and len(set(ids.tolist())) == 2  # nearest-neighbour tracks keep ids
 
