@@ -1,9 +1,9 @@
 """Benchmarks run end to end and report what they claim to measure (figures are not asserted)."""
 import json
 import subprocess
+import sys
 
 import pytest
-import sys
 
 
 def test_bench_planner_quick_times_both_settings(tmp_path):

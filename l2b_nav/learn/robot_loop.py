@@ -15,8 +15,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ..sim.kinematics import arc
 from ..sense.tracking import prediction_margin
+from ..sim.kinematics import arc
 
 RECKON_STEP = 0.05  # s: dead reckoning's step where the robot has acceleration limits (a world substep)
 HISTORY_NS = 2_000_000_000  # commands kept for dead reckoning: 2 s, beyond any observation_timeout that still decides

@@ -190,9 +190,9 @@ POLICY_SPECS: dict[str, Spec] = {
     "max_human_speed": Spec(float, "clouds without vx, vy: fastest plausible pedestrian [m/s] (associates "
                                    "detections between clouds)", 0.1, 10.0),
     "detection_noise": Spec(float, "standard deviation [m per axis] of the detector's positions "
-                                   "(l2b_nav.sense.tracking): > 0 tracks clouds without vx, vy with a constant-velocity "
-                                   "Kalman filter and widens every pedestrian by 3 sigma; 0 = exact detections "
-                                   "(finite differences, no margin)", 0.0, 0.5),
+                                   "(l2b_nav.sense.tracking): > 0 tracks clouds without vx, vy with a "
+                                   "constant-velocity Kalman filter and widens every pedestrian by 3 sigma; "
+                                   "0 = exact detections (finite differences, no margin)", 0.0, 0.5),
     "stall_window": Spec(float, f"freezing-robot guard [s, ROS time] (l2b_nav.learn.progress): {guard_summary()}; "
                                 f"0 = off; the default {DEPLOYED_WINDOW:g} is the deployed window "
                                 "(learn.progress.DEPLOYED_WINDOW)", 0.0, 60.0),

@@ -113,8 +113,8 @@ class Sensor:
     def observe(self, t: float, robot_state: np.ndarray, pos: np.ndarray, radii: np.ndarray
                 ) -> tuple[np.ndarray, np.ndarray]:
         """What the planner gets: humans (M, 5) px, py, vx, vy, radius of the detections (positions and velocities
-        from the tracker, radii widened by its margin), then the tracks it coasts (missed this frame, seen within its forget window: predicted at constant
-        velocity), and their track ids (M,)."""
+        from the tracker, radii widened by its margin), then the tracks it coasts (missed this frame, seen within
+        its forget window: predicted at constant velocity), and their track ids (M,)."""
         idx, xy, ids = self.detect(t, robot_state, pos, radii)
         xy, vel, ids = self.tracker.update(t, xy, ids)
         cxy, cvel, cids = self.tracker.coasted(t, ids)  # tracks missed this frame, predicted (their last radius)

@@ -16,8 +16,10 @@ axis):
   ``ACCEL_NOISE`` m/s^2; measurement variance sigma^2), which smooths the positions as well as the velocities.
   The planner also widens every pedestrian by ``margin`` = ``MARGIN_SIGMAS`` sigma, so that it keeps clear of
   where the pedestrian may be. A pedestrian predicted forward to a later decision (the policy node's ``rate``
-  trigger, ``learn.robot_loop``) is widened by :func:`prediction_margin` as well, for any sigma. (Chosen on validation cases, docs/results.md "Noisy detections": at sigma = 0.05
-  finite differences lost 0.12-0.22 success at N = 15-20, the filter and the margin none measurable.)
+  trigger, ``learn.robot_loop``) is widened by :func:`prediction_margin` as well, for any sigma.
+
+Chosen on validation cases (docs/results.md, "What a robot sees, and when"): at sigma = 0.05 m finite differences
+lost 0.12-0.22 success at N = 15-20, the filter with the margin nothing measurable.
 """
 from __future__ import annotations
 
