@@ -16,6 +16,7 @@ policy:
     cmd_vel_frame: body          # body (REP 103) | world (/odom's header.frame_id)
     default_human_radius: 0.3    # m, for /humans clouds without a radius field
     max_human_speed: 2.0         # m/s, clouds without vx, vy: association gate between clouds
+    actuation_delay: 0.0         # s, rate trigger: cmd_vel published -> the robot acts on it; ticks decide for then
     detection_noise: 0.0         # m, sigma of the detector's positions: > 0 = Kalman tracks and a 3-sigma margin
     stall_window: 2.0            # s; freezing-robot guard (l2b_nav.learn.progress): force progress after this long without it, among pedestrians who stand still; 0 = off; live
     goal_tiebreak: 0.01          # value margin; goal tie-break (l2b_nav.learn.progress): where nobody is within 2 m, the action nearest the goal among those within this margin of the best; 0 = off; live

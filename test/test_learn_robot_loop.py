@@ -68,6 +68,20 @@ def test_reckoning_reaches_each_command_at_the_robots_acceleration_limits(kinema
     assert np.hypot(*(unlimited.reckon(start, 500 * MS)[0] - world.robot_pos)) > 0.03  # the commands as sent: off
 
 
+def test_an_actuation_delay_decides_for_the_moment_the_command_acts():
+    """delay_ns: a command sent at t acts from t + delay; the tick's inputs are those of now + delay."""
+    loop = RateLoop(EnvConfig(), 0.25, 1.0)
+    loop.delay_ns = 250 * MS
+    loop.sent((0.0, 1.0), 0)  # acts from 250 ms
+    pos, vel, _, _ = loop.reckon(odom(0, vel=(1.0, 0.0)), 300 * MS)
+    assert pos == pytest.approx([0.25, 0.05]) and vel == pytest.approx([0.0, 1.0])
+    h = SimpleNamespace(states=np.array([[0.0, 2.0, 0.0, -1.0, 0.3]]), stamp=0, ids=None)
+    g = SimpleNamespace(xy=np.array([0.0, 5.0]), start=0)
+    inp = loop.peek(h, odom(0, vel=(1.0, 0.0)), g, 50 * MS)  # for 300 ms: 0.3 s of walking and of reckoning
+    assert inp.humans[0, :2] == pytest.approx([0.0, 1.7]) and inp.t == pytest.approx(0.3)
+    assert inp.robot[:2] == pytest.approx([0.25, 0.05])
+
+
 def test_history_is_bounded_and_restarts_when_time_goes_back():
     loop = RateLoop(EnvConfig(), 0.25, 1.0)
     for k in range(100):

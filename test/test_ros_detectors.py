@@ -169,3 +169,31 @@ def test_detection_noise_filters_the_tracks_and_widens_the_pedestrians(noise, ca
         assert speed.max() < (0.01 if noise == 0.0 else 0.5)  # finite differences of sigma 0.05 at 10 Hz: ~0.7 m/s
     err = capfd.readouterr().err
     assert "Traceback" not in err, err
+
+
+def test_actuation_delay_moves_the_ticks_inputs_to_when_the_command_acts(capfd):
+    """actuation_delay: the rate trigger predicts a walker to tick + delay (RateLoop.delay_ns), at start and when
+    set at run time."""
+    with ros_context() as (ctx, ex):
+        planner = StubPlanner(vx=0.0, vy=0.0)
+        node, sim, people, spin = detector_setup(ctx, ex, planner, actuation_delay=0.5)
+        assert node.loop.delay_ns == 500_000_000
+        sim.send_goal(time.time_ns(), frame="odom")
+        t0 = time.time_ns()
+        next_scan = t0
+        while len(planner.calls) < 8 and time.time_ns() - t0 < 10 * 10**9:
+            now = time.time_ns()
+            sim.send_odom(now, frame="odom", pos=np.array([0.0, -4.0]), vel=np.zeros(2))
+            if now >= next_scan:  # walking +x at 1 m/s
+                xy = np.array([[1.0 + (now - t0) * 1e-9, 0.5]])
+                people.publish(conv.detections_to_poses(xy, Header(stamp=conv.to_time(now), frame_id="odom")))
+                next_scan = now + 100_000_000
+            spin(0.015)
+        assert len(planner.calls) >= 8
+        lead = [c.humans[0, 0] - (1.0 + c.t) for c in planner.calls[4:]]  # c.t: the episode time decided for
+        assert np.allclose(lead, 0.0, atol=0.05)  # where the walker is when the command acts
+        assert min(c.t for c in planner.calls[4:]) > 0.5  # the first tick already decides for 0.5 s ahead
+        node.set_parameters([Parameter("actuation_delay", value=0.0)])
+        assert node.loop.delay_ns == 0
+    err = capfd.readouterr().err
+    assert "Traceback" not in err, err

@@ -158,9 +158,9 @@ def measure(model: Path, humans: int, episodes: int, first_case: int, tmp: Path,
 
 #: bench ros --faults: the issue-39 bar's sensing faults (crowd_sim's environment keys, sense.sensor) ...
 FAULTS = {"sensor_range": 4.0, "position_noise": 0.05, "miss_rate": 0.1}
-#: ... and what the policy node is told of them: its detector's noise (ros.params detection_noise)
-FAULT_POLICY_PARAMS = {"detection_noise": FAULTS["position_noise"]}
 FAULT_LATENCY_S = 0.25  # ... and the command one time step late (crowd_sim's cmd_latency)
+#: ... and what the policy node is told of them: its detector's noise and its robot's actuation delay
+FAULT_POLICY_PARAMS = {"detection_noise": FAULTS["position_noise"], "actuation_delay": FAULT_LATENCY_S}
 FAULT_GOALS = 10
 TARGET_FAULT_GOALS = 9
 

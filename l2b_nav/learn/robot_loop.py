@@ -5,7 +5,9 @@ from their stamp to ``now`` at their velocities (:func:`predict`) and the robot 
 along the commands it sent since (:meth:`RateLoop.reckon`, dead reckoning), decides with the planner, and bounds the
 command's change from the previous one by the robot's acceleration limits over one control period
 (:func:`limit_holonomic`, :func:`limit_unicycle`). :class:`RateLoop` holds what one robot carries from tick to tick
-(the stamp of the cloud it observed last, the command it sent last). The policy node (``ros.policy_node``) and the
+(the stamp of the cloud it observed last, the command it sent last). A robot whose commands act a known delay
+after they are sent (``RateLoop.delay_ns``, the node's ``actuation_delay``) is decided for the moment the command
+acts: pedestrians and robot are moved forward to it. The policy node (``ros.policy_node``) and the
 offline robot loop of ``eval --loop robot`` (``eval.robot_loop``) both decide through it, so they cannot drift.
 """
 from __future__ import annotations
@@ -89,7 +91,8 @@ class RateLoop:
         self.profile, self.period, self.beep_range = profile, float(period), float(beep_range)
         self.last_cmd = (0.0, 0.0)  # the latest command sent (world vx, vy; unicycle v, omega): the limiter's start
         self.observed_stamp: int | None = None  # stamp [ns] of the latest cloud the planner observed
-        self.history: list[tuple[int, tuple[float, float]]] = []  # (time sent [ns], command), oldest first
+        self.history: list[tuple[int, tuple[float, float]]] = []  # (time it acts [ns], command), oldest first
+        self.delay_ns = 0  # actuation delay [ns]: a command sent at t acts from t + delay_ns (the node's parameter)
 
     @property
     def unicycle(self) -> bool:
@@ -104,17 +107,19 @@ class RateLoop:
         return inp
 
     def peek(self, h, o, g, now_ns: int) -> TickInputs:
-        """:meth:`inputs` without marking the cloud observed (the node's prewarm scores the next tick's inputs)."""
-        humans, t = predict(h.states, h.stamp, now_ns, g.start)
+        """:meth:`inputs` without marking the cloud observed (the node's prewarm scores the next tick's inputs).
+        With an actuation delay the inputs are those of the moment the tick's command acts, ``now_ns + delay_ns``."""
+        acts = now_ns + self.delay_ns
+        humans, t = predict(h.states, h.stamp, acts, g.start)
         observe = h.stamp != self.observed_stamp
-        pos, vel, yaw, omega = self.reckon(o, now_ns)
+        pos, vel, yaw, omega = self.reckon(o, acts)
         heading = yaw if self.unicycle else 0.0  # a holonomic robot's heading is 0
         robot = robot_state(pos, vel, g.xy, self.profile.robot_radius, self.profile.v_pref, self.beep_range, heading)
         return TickInputs(robot, humans, t, h.ids, observe, omega if self.unicycle else 0.0)
 
     def reckon(self, o, now_ns: int) -> tuple[np.ndarray, np.ndarray, float, float]:
         """The robot at ``now_ns`` (position, world velocity, yaw, turn rate) from odometry ``o`` at its stamp: it
-        moves on at the odometry's own motion until the first command sent at or after that stamp, then along each
+        moves on at the odometry's own motion until the first command acting at or after that stamp, then along each
         command sent (a unicycle on its exact arcs), reaching each at the robot's acceleration limits where it has
         them. Odometry as new as ``now_ns`` is taken as it is."""
         pos, vel, yaw, omega = np.array(o.pos, float), np.array(o.vel, float), float(o.yaw), float(o.omega)
@@ -126,13 +131,13 @@ class RateLoop:
         else:
             segments, cmd = [], (float(vel[0]), float(vel[1]))
         t = o.stamp
-        for sent_ns, c in self.history:
-            if sent_ns < o.stamp:
+        for acts_ns, c in self.history:
+            if acts_ns < o.stamp:
                 continue
-            if sent_ns >= now_ns:
+            if acts_ns >= now_ns:
                 break
-            segments.append((cmd, (sent_ns - t) * 1e-9))
-            t, cmd = sent_ns, c
+            segments.append((cmd, (acts_ns - t) * 1e-9))
+            t, cmd = acts_ns, c
         segments.append((cmd, (now_ns - t) * 1e-9))
         pr = self.profile
         if pr.accel_max > 0.0 or (self.unicycle and pr.angular_accel_max > 0.0):
@@ -175,12 +180,13 @@ class RateLoop:
 
     def sent(self, command: tuple[float, float], now_ns: int | None = None) -> None:
         """``command`` went out at ``now_ns`` (a decision's or a stop): the next limit starts from it, and dead
-        reckoning (:meth:`reckon`) follows it from then on (``now_ns`` None: not recorded)."""
+        reckoning (:meth:`reckon`) follows it from ``now_ns + delay_ns`` on (``now_ns`` None: not recorded)."""
         self.last_cmd = command
         if now_ns is None:
             return
-        if self.history and now_ns < self.history[-1][0]:  # time went back (a restarted simulator): start over
+        acts = int(now_ns) + self.delay_ns
+        if self.history and acts < self.history[-1][0]:  # time went back (a restarted simulator): start over
             self.history.clear()
-        self.history.append((int(now_ns), (float(command[0]), float(command[1]))))
+        self.history.append((acts, (float(command[0]), float(command[1]))))
         while len(self.history) > 1 and self.history[1][0] <= now_ns - HISTORY_NS:
             self.history.pop(0)

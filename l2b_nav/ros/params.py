@@ -189,6 +189,9 @@ POLICY_SPECS: dict[str, Spec] = {
                                  0.05, 2.0),
     "max_human_speed": Spec(float, "clouds without vx, vy: fastest plausible pedestrian [m/s] (associates "
                                    "detections between clouds)", 0.1, 10.0),
+    "actuation_delay": Spec(float, "rate trigger: seconds from publishing cmd_vel to the robot acting on it (its "
+                                   "drivers' latency, crowd_sim's cmd_latency): each tick decides for the moment its "
+                                   "command acts, pedestrians and robot moved forward to it; 0 = at once", 0.0, 1.0),
     "detection_noise": Spec(float, "standard deviation [m per axis] of the detector's positions "
                                    "(l2b_nav.sense.tracking): > 0 tracks clouds without vx, vy with a "
                                    "constant-velocity Kalman filter and widens every pedestrian by 3 sigma; "
@@ -250,7 +253,8 @@ BUILTIN_SIM_DEFAULTS = {"mode": "lockstep", "real_time_factor": 1.0, "episodes":
 BUILTIN_POLICY_DEFAULTS = {"policy": "l2b_sarl", "beta": 0.2, "model_path": "", "num_threads": 1,
                            "observation_timeout": 1.0, "latency_report_period": 30.0, "trigger": "auto",
                            "control_rate": 0.0, "prewarm": 0.005, "cmd_vel_frame": "body", "default_human_radius": 0.3,
-                           "max_human_speed": 2.0, "detection_noise": 0.0, "stall_window": DEPLOYED_WINDOW,
+                           "max_human_speed": 2.0, "detection_noise": 0.0, "actuation_delay": 0.0,
+                           "stall_window": DEPLOYED_WINDOW,
                            "goal_tiebreak": DEPLOYED_TIEBREAK, "site_memory": False, "site_memory_file": "",
                            "cmd_vel_stamped": False, "base_frame": "base_link", "goal_tolerance": 0.0,
                            "kinematics": "holonomic", "robot_radius": 0.3, "v_pref": 1.0, "omega_max": 0.0,

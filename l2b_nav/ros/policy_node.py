@@ -96,6 +96,7 @@ class PolicyNode(Node):
         # the rate trigger's robot loop (learn.robot_loop, shared with eval --loop robot): the limiter's last command
         # and the last cloud observed; period and r_b set below and at each model install
         self.loop = RateLoop(self.profile, 0.25, 0.0)
+        self.loop.delay_ns = round(self.p["actuation_delay"] * 1e9)
         self._goal_frames_warned: set[str] = set()
         overrides = getattr(self, "_parameter_overrides", {})  # -p / --params-file / parameter_overrides
         self.clock_follower = ClockFollower(explicit="use_sim_time" in overrides)
@@ -256,6 +257,8 @@ class PolicyNode(Node):
             self.clock_follower.explicit = True  # the user chose: stop following /clock on our own
         if names & set(models.GUARDS):
             models.apply_guards(self.planner, self.p)
+        if "actuation_delay" in names:
+            self.loop.delay_ns = round(self.p["actuation_delay"] * 1e9)
         if "detection_noise" in names:  # another filter: tracks start again
             self.estimator = self._new_estimator()
             self._radius_of.clear()
