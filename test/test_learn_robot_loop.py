@@ -62,6 +62,14 @@ def test_reckoning_reaches_each_command_at_the_robots_acceleration_limits(kinema
     pos, vel, yaw, _ = loop.reckon(start, 500 * MS)
     assert pos == pytest.approx(world.robot_pos, abs=1e-9) and vel == pytest.approx(world.robot_vel, abs=1e-9)
     assert yaw == pytest.approx(world.robot_theta, abs=1e-9)
+    # odometry stamped in the middle of the first ramp: the reckoning ramps on from there
+    mid = World(cfg, circle_crossing(cfg, case_rng("val", 0)))
+    mid.step(*cmds[0], False)
+    mid.step(*cmds[0], False)
+    halfway = odom(100, pos=mid.robot_pos.copy(), vel=mid.robot_vel.copy(), yaw=mid.robot_theta,
+                   omega=mid.robot_omega if kinematics == "unicycle" else 0.0)
+    pos, vel, yaw, _ = loop.reckon(halfway, 500 * MS)
+    assert pos == pytest.approx(world.robot_pos, abs=1e-9) and vel == pytest.approx(world.robot_vel, abs=1e-9)
     unlimited = RateLoop(cfg.replace(accel_max=0.0, angular_accel_max=0.0), 0.25, 1.0)
     for k, cmd in enumerate(cmds):
         unlimited.sent(cmd, 250 * k * MS)

@@ -182,6 +182,32 @@ def test_velocities_by_nearest_neighbour_without_ids():
     assert ids2[0] == ids0[0]
 
 
+def test_nearest_neighbour_tracks_keep_their_ids_through_a_missed_cloud():
+    """Without ids a pedestrian missed for a cloud is coasted under its id and matched again at its prediction; no
+    second track appears for it."""
+    est = VelocityEstimator(max_speed=2.0, forget_s=1.0)
+    _, _, ids0 = est.update(0.0, [[0.0, 0.0], [3.0, 0.0]])
+    est.update(0.1, [[0.1, 0.0], [3.0, 0.0]])  # the first walks +x at 1 m/s
+    _, _, ids2 = est.update(0.2, [[3.0, 0.0]])  # the walker missed
+    xy, vel, cids = est.coasted(0.2, ids2)
+    assert cids.tolist() == [ids0[0]] and np.allclose(xy, [[0.2, 0.0]]) and np.allclose(vel, [[1.0, 0.0]])
+    _, v3, ids3 = est.update(0.3, [[0.3, 0.0], [3.0, 0.0]])  # back where its prediction says
+    assert ids3.tolist() == ids0.tolist() and np.allclose(v3, [[1.0, 0.0], [0.0, 0.0]])
+    assert len(est.coasted(0.3, ids3)[2]) == 0 and len(est.tracks) == 2
+
+
+def test_a_new_detector_noise_keeps_the_tracks():
+    est = VelocityEstimator(max_speed=2.0, forget_s=1.0)
+    est.update(0.0, [[0.0, 0.0]], [4])
+    est.update(0.25, [[0.25, 0.0]], [4])
+    est.set_noise(0.05)
+    assert est.margin == pytest.approx(0.15) and est.tracks[4].cov is not None
+    _, v, ids = est.update(0.5, [[0.5, 0.0]], [4])
+    assert ids.tolist() == [4] and 0.5 < v[0, 0] < 1.5  # the filter starts from the track's velocity
+    with pytest.raises(ValueError, match="position_noise"):
+        est.set_noise(float("nan"))
+
+
 def test_stamps():
     ns = 12 * 10**9 + 250_000_000
     assert conv.to_ns(conv.to_time(ns)) == ns

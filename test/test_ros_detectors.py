@@ -15,6 +15,7 @@ from l2b_nav.ros import conversions as conv
 from l2b_nav.ros.crowd_sim_node import OBS_QOS
 from l2b_nav.ros.placement import place
 from l2b_nav.ros.policy_node import PolicyNode
+from l2b_nav.sense.tracking import prediction_margin
 
 from .ros_util import ros_context, spinner, wait_for
 from .test_ros_nodes import FakeSim, StubPlanner
@@ -164,7 +165,7 @@ def test_detection_noise_filters_the_tracks_and_widens_the_pedestrians(noise, ca
             spin(0.015)
         assert len(planner.calls) >= 30
         radius = np.array([c.humans[0, 4] for c in planner.calls[10:]])
-        assert np.all(radius >= 0.3 + 3 * noise) and np.all(radius < 0.3 + 3 * noise + 0.03)  # age <= ~0.15 s
+        assert np.all(radius >= 0.3 + 3 * noise) and np.all(radius < 0.3 + 3 * noise + prediction_margin(0.35))
         speed = np.array([np.hypot(*c.humans[0, 2:4]) for c in planner.calls[10:]])
         assert speed.max() < (0.01 if noise == 0.0 else 0.5)  # finite differences of sigma 0.05 at 10 Hz: ~0.7 m/s
     err = capfd.readouterr().err

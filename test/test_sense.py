@@ -206,11 +206,14 @@ def test_exact_detections_are_tracked_as_detected_with_no_margin():
 
 def test_a_noisy_sensor_widens_every_pedestrian_by_the_margin():
     cfg = EnvConfig(num_humans=8, position_noise=0.05, miss_rate=0.3)
-    world = World(cfg, circle_crossing(cfg, case_rng("val", 3)))
+    scenario = circle_crossing(cfg, case_rng("val", 3))
+    scenario = dataclasses.replace(scenario, human_radii=np.linspace(0.2, 0.4, 8))  # a wrong mapping would show
+    world = World(cfg, scenario)
     widened = 0
     for _ in range(8):
         humans, ids = world.observe()
-        r = world.human_radii[np.asarray(ids) % cfg.num_humans]
+        person = {int(t): i for i, t in enumerate(world.sensor.track_id)}  # track id -> pedestrian
+        r = world.human_radii[[person[int(i)] for i in ids]]
         np.testing.assert_allclose(humans[:, 4], r + MARGIN_SIGMAS * 0.05)  # detected and coasted alike
         widened += len(ids)
         world.step(0.0, 0.5, False)

@@ -93,6 +93,7 @@ class RateLoop:
         self.observed_stamp: int | None = None  # stamp [ns] of the latest cloud the planner observed
         self.history: list[tuple[int, tuple[float, float]]] = []  # (time it acts [ns], command), oldest first
         self.delay_ns = 0  # actuation delay [ns]: a command sent at t acts from t + delay_ns (the node's parameter)
+        self._last_sent_ns = -(1 << 62)  # when the latest command was sent [ns]
 
     @property
     def unicycle(self) -> bool:
@@ -120,8 +121,9 @@ class RateLoop:
     def reckon(self, o, now_ns: int) -> tuple[np.ndarray, np.ndarray, float, float]:
         """The robot at ``now_ns`` (position, world velocity, yaw, turn rate) from odometry ``o`` at its stamp: it
         moves on at the odometry's own motion until the first command acting at or after that stamp, then along each
-        command sent (a unicycle on its exact arcs), reaching each at the robot's acceleration limits where it has
-        them. Odometry as new as ``now_ns`` is taken as it is."""
+        command sent (a unicycle on its exact arcs). A robot with acceleration limits reaches each command at them,
+        from the odometry's velocity on towards the command acting at the stamp. Odometry as new as ``now_ns`` is
+        taken as it is."""
         pos, vel, yaw, omega = np.array(o.pos, float), np.array(o.vel, float), float(o.yaw), float(o.omega)
         if now_ns <= o.stamp:
             return pos, vel, yaw, omega
@@ -130,9 +132,10 @@ class RateLoop:
             segments, cmd = [], (v, omega)
         else:
             segments, cmd = [], (float(vel[0]), float(vel[1]))
-        t = o.stamp
+        t, start, acting = o.stamp, cmd, None  # acting: the latest command that acts before the stamp
         for acts_ns, c in self.history:
             if acts_ns < o.stamp:
+                acting = c
                 continue
             if acts_ns >= now_ns:
                 break
@@ -141,7 +144,9 @@ class RateLoop:
         segments.append((cmd, (now_ns - t) * 1e-9))
         pr = self.profile
         if pr.accel_max > 0.0 or (self.unicycle and pr.angular_accel_max > 0.0):
-            segments, cmd = self._ramped(segments, segments[0][0])  # from the odometry's own velocity
+            if acting is not None:  # a ramp under way at the stamp goes on towards that command
+                segments[0] = (acting, segments[0][1])
+            segments, cmd = self._ramped(segments, start)  # from the odometry's own velocity
         x, y = float(pos[0]), float(pos[1])
         for c, dt in segments:
             if self.unicycle:
@@ -185,8 +190,9 @@ class RateLoop:
         if now_ns is None:
             return
         acts = int(now_ns) + self.delay_ns
-        if self.history and acts < self.history[-1][0]:  # time went back (a restarted simulator): start over
+        if now_ns < self._last_sent_ns:  # time went back (a restarted simulator): start over
             self.history.clear()
+        self._last_sent_ns = int(now_ns)
         self.history.append((acts, (float(command[0]), float(command[1]))))
         while len(self.history) > 1 and self.history[1][0] <= now_ns - HISTORY_NS:
             self.history.pop(0)

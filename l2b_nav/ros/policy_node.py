@@ -259,9 +259,8 @@ class PolicyNode(Node):
             models.apply_guards(self.planner, self.p)
         if "actuation_delay" in names:
             self.loop.delay_ns = round(self.p["actuation_delay"] * 1e9)
-        if "detection_noise" in names:  # another filter: tracks start again
-            self.estimator = self._new_estimator()
-            self._radius_of.clear()
+        if "detection_noise" in names:  # another filter from the next cloud on; tracks and ids are kept
+            self.estimator.set_noise(self.p["detection_noise"])
         if names & {"max_human_speed", "observation_timeout"}:
             self.estimator.max_speed = self.p["max_human_speed"]
             self.estimator.forget_s = self.p["observation_timeout"]

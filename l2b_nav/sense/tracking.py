@@ -3,8 +3,9 @@ sensor of ``sense.sensor`` share it).
 
 A leg or person detector publishes x, y (perhaps an id) per pedestrian and no velocity. The planner needs
 velocities, so :class:`VelocityEstimator` tracks consecutive clouds: by id when the cloud has ids, else by
-nearest neighbour (greedy, closest pairs first, within the distance a pedestrian can walk at ``max_speed``
-between the two clouds, and every track gets a stable id). A pedestrian seen for the first time (or after more
+nearest neighbour (greedy, closest pairs first, each live track predicted to the cloud at constant velocity and
+matched within the distance a pedestrian can walk at ``max_speed`` since its last detection; every track gets a
+stable id). A pedestrian seen for the first time (or after more
 than ``forget_s`` unseen) gets velocity 0. :meth:`VelocityEstimator.coasted` predicts the tracks missed in a
 cloud.
 
@@ -18,8 +19,9 @@ axis):
   where the pedestrian may be. A pedestrian predicted forward to a later decision (the policy node's ``rate``
   trigger, ``learn.robot_loop``) is widened by :func:`prediction_margin` as well, for any sigma.
 
-Chosen on validation cases (docs/results.md, "What a robot sees, and when"): at sigma = 0.05 m finite differences
-lost 0.12-0.22 success at N = 15-20, the filter with the margin nothing measurable.
+Chosen on validation cases 0-199 (docs/results.md, "What a robot sees, and when"): at sigma = 0.05 m finite
+differences lost 0.12 and 0.23 success at N = 15 and 20 against the ideal sensor, the filter with the margin nothing
+measurable.
 """
 from __future__ import annotations
 
@@ -66,15 +68,25 @@ class VelocityEstimator:
 
     def reset(self) -> None:
         self.tracks: dict[int, Track] = {}
-        self.prev: tuple[float, np.ndarray, np.ndarray] | None = None  # NN mode: (t, xy (N, 2), track ids)
         self.next_id = 1 << 20  # synthetic ids of nearest-neighbour tracks (far from typical detector ids)
+
+    def set_noise(self, position_noise: float) -> None:
+        """Another detector sigma from now on: the tracks (and the ids to come) are kept, each with a new track's
+        covariance (the policy node's ``detection_noise`` set at run time)."""
+        if not (np.isfinite(position_noise) and position_noise >= 0.0):
+            raise ValueError(f"position_noise={position_noise!r}: expected a standard deviation >= 0 m")
+        self.position_noise = float(position_noise)
+        self.tracks = {i: tr._replace(cov=self._start_cov()) for i, tr in self.tracks.items()}
 
     def update(self, t: float, xy: np.ndarray, ids: np.ndarray | None = None
                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The detections ``xy`` (N, 2) at time ``t`` [s] tracked: positions (N, 2) (smoothed when noisy, else
         ``xy``), velocities (N, 2) and track ids (N,)."""
         xy = np.asarray(xy, dtype=float).reshape(-1, 2)
-        ids = np.asarray(ids, dtype=np.int64) if ids is not None else self._associate(t, xy)
+        if ids is not None:
+            ids, matched = np.asarray(ids, dtype=np.int64), np.zeros(len(xy), bool)
+        else:
+            ids, matched = self._associate(t, xy)
         pos, vel = xy.copy(), np.zeros_like(xy)
         for k, (i, z) in enumerate(zip(ids.tolist(), xy)):
             old = self.tracks.get(i)
@@ -84,7 +96,7 @@ class VelocityEstimator:
                     pos[k] = old.pos
                 continue
             live = old is not None and t - old.t <= self.forget_s
-            track = self._follow(old, t, z) if live else None
+            track = self._follow(old, t, z, gate=not matched[k]) if live else None
             if track is None:  # first sight, forgotten, or not plausibly the same pedestrian: standing
                 track = Track(t, z.copy(), np.zeros(2), self._start_cov())
             pos[k], vel[k] = track.pos, track.vel
@@ -95,18 +107,20 @@ class VelocityEstimator:
     def _start_cov(self) -> np.ndarray | None:
         return None if self.position_noise == 0.0 else np.diag([self.position_noise ** 2, START_SPEED_VAR])
 
-    def _follow(self, old: Track, t: float, z: np.ndarray) -> Track | None:
-        """``old`` moved on to detection ``z`` at ``t`` (None: ``z`` is too far to be the same pedestrian)."""
+    def _follow(self, old: Track, t: float, z: np.ndarray, gate: bool = True) -> Track | None:
+        """``old`` moved on to detection ``z`` at ``t`` (None: ``z`` is too far to be the same pedestrian; ``gate``
+        False: the association already judged it)."""
         dt = t - old.t
         if old.cov is None:  # exact detections: finite differences
             v = (z - old.pos) / dt
-            return Track(t, z.copy(), v, None) if np.hypot(*v) <= self.max_speed + GATE_MARGIN_M / dt else None
+            ok = not gate or np.hypot(*v) <= self.max_speed + GATE_MARGIN_M / dt
+            return Track(t, z.copy(), v, None) if ok else None
         f = np.array([[1.0, dt], [0.0, 1.0]])
         q = ACCEL_NOISE ** 2 * np.array([[dt ** 4 / 4.0, dt ** 3 / 2.0], [dt ** 3 / 2.0, dt ** 2]])
         x = f @ np.stack([old.pos, old.vel])  # (x, v) rows, one column per axis
         p = f @ old.cov @ f.T + q
         innovation = z - x[0]
-        if np.hypot(*innovation) > self.max_speed * dt + GATE_MARGIN_M + self.margin:
+        if gate and np.hypot(*innovation) > self.max_speed * dt + GATE_MARGIN_M + self.margin:
             return None
         gain = p[:, 0] / (p[0, 0] + self.position_noise ** 2)
         x = x + gain[:, None] * innovation[None, :]
@@ -123,27 +137,27 @@ class VelocityEstimator:
         xy = np.array([tr.pos + tr.vel * (t - tr.t) for _, tr in out])
         return xy, np.array([tr.vel for _, tr in out]), np.array([i for i, _ in out], dtype=np.int64)
 
-    def _associate(self, t: float, xy: np.ndarray) -> np.ndarray:
-        """Track ids of a cloud without ids: each detection takes the nearest unused one of the previous cloud
-        within a walk at ``max_speed`` (closest pairs first), else a new id."""
+    def _associate(self, t: float, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Track ids of a cloud without ids, and which detections were matched to a track: each detection takes the
+        nearest unused live track (seen within ``forget_s`` before ``t``, predicted to ``t`` at constant velocity)
+        within a walk at ``max_speed`` of the prediction (closest pairs first), else a new id. A pedestrian missed
+        for a frame so keeps its id, as with a detector's ids."""
         n = len(xy)
-        ids = np.full(n, -1, dtype=np.int64)
-        prev = self.prev
-        if prev is not None and n and len(prev[1]) and 0.0 < t - prev[0] <= self.forget_s:
-            d = np.linalg.norm(xy[:, None, :] - prev[1][None, :, :], axis=2)
-            gate = self.max_speed * (t - prev[0]) + GATE_MARGIN_M + self.margin
-            used_new, used_old = np.zeros(n, bool), np.zeros(len(prev[1]), bool)
-            for flat in np.argsort(d, axis=None):
+        ids, matched = np.full(n, -1, dtype=np.int64), np.zeros(n, bool)
+        live = [(i, tr) for i, tr in self.tracks.items() if 0.0 < t - tr.t <= self.forget_s]
+        if n and live:
+            dt = np.array([t - tr.t for _, tr in live])
+            pred = np.array([tr.pos + tr.vel * (t - tr.t) for _, tr in live])
+            d = np.linalg.norm(xy[:, None, :] - pred[None, :, :], axis=2)
+            gate = self.max_speed * dt + GATE_MARGIN_M + self.margin  # (K,) per track
+            used_old = np.zeros(len(live), bool)
+            for flat in np.argsort(d, axis=None, kind="stable"):
                 a, b = divmod(int(flat), d.shape[1])
-                if d[a, b] > gate:
-                    break
-                if used_new[a] or used_old[b]:
+                if matched[a] or used_old[b] or d[a, b] > gate[b]:
                     continue
-                used_new[a] = used_old[b] = True
-                ids[a] = prev[2][b]
+                matched[a] = used_old[b] = True
+                ids[a] = live[b][0]
         for a in np.flatnonzero(ids < 0):
             ids[a] = self.next_id
             self.next_id += 1
-        if prev is None or t > prev[0]:
-            self.prev = (t, xy.copy(), ids.copy())
-        return ids
+        return ids, matched
