@@ -148,8 +148,12 @@ def test_goal_tolerance_stops_the_robot_logs_once_and_latches_reached(trigger, c
             sim.send_odom(t, pos=(0.0, y))
             sim.send_humans(t)
             wait_for(lambda n=n: len(sim.cmds) > n and len(sim.beeps) > n, 5, spin, "a reply")
+            # a rate tick may still answer the previous odometry: wait for one on this one (a loaded host is slow)
+            driving = y == 3.0
+            wait_for(lambda d=driving: (sim.cmds[-1].linear.y == 1.0) == d, 5, spin, f"the reply to y={y}")
+            n = len(sim.cmds)
             spin(0.1)
-            assert (sim.cmds[-1].linear.y == 1.0) == (y == 3.0), y
+            assert all((c.linear.y == 1.0) == driving for c in sim.cmds[n:]), y  # and it stays so
         assert stopped(sim.cmds[-1], sim.beeps[-1]) and node.goal.state == "reached"
         late = _status_listener(ctx, ex)
         wait_for(lambda: late, 5, spin, "goal_status")

@@ -6,6 +6,7 @@ import pytest
 
 from l2b_nav.learn.robot_loop import predict as predict_states
 from l2b_nav.ros.observations import Goal, Humans, Odom, frames_differ, robot_state, silence, stale
+from l2b_nav.sense.tracking import prediction_margin
 
 S = 10**9
 
@@ -52,7 +53,7 @@ def predict(h, g, now_ns):
 def test_predict_moves_pedestrians_to_the_decision_time_and_times_the_episode_from_the_goal():
     h = humans(stamp=10 * S)
     moved, t = predict(h, goal(start=8 * S), 10 * S + S // 2)
-    np.testing.assert_allclose(moved[0], [1.5, 1.75, 1.0, -0.5, 0.3])
+    np.testing.assert_allclose(moved[0], [1.5, 1.75, 1.0, -0.5, 0.3 + prediction_margin(0.5)])  # widened
     assert t == pytest.approx(2.5)
     assert h.states[0, 0] == 1.0  # the kept cloud is untouched
     same, t = predict(h, goal(start=20 * S), 9 * S)  # never backwards, never a negative time
