@@ -46,16 +46,11 @@ def main(args: argparse.Namespace) -> int:
             raise ValueError(f"--baseline is invalid for bench {args.target}: only bench "
                              f"{', '.join(BASELINE_TARGETS[:-1])} and {BASELINE_TARGETS[-1]} compare trees")
         extra["baseline"] = args.baseline
-    if getattr(args, "faults", False):
-        if args.target != "ros":
-            raise ValueError(f"--faults is invalid for bench {args.target}: only bench ros injects faults; "
-                             "drop --faults")
-        extra["faults"] = True
-    if getattr(args, "match", False):
-        if args.target != "ros":
-            raise ValueError(f"--match is invalid for bench {args.target}: only bench ros compares with the offline "
-                             "loop; drop --match")
-        extra["match"] = True
+    for flag, what in (("faults", "injects faults"), ("match", "compares with the offline loop")):
+        if getattr(args, flag, False):
+            if args.target != "ros":
+                raise ValueError(f"--{flag} is invalid for bench {args.target}: only bench ros {what}; drop --{flag}")
+            extra[flag] = True
     result = importlib.import_module(TARGETS[args.target]).run(repeats=args.repeats, quick=args.quick, **extra)
     if args.json is not None:
         args.json.parent.mkdir(parents=True, exist_ok=True)

@@ -406,7 +406,6 @@ def run_match(quick: bool = False, model: Path | None = None) -> dict:
     side and how many match."""
     from l2b_nav.eval.robot_loop import run_loop
     from l2b_nav.learn.planner import load_planner
-    from l2b_nav.learn.progress import DEPLOYED_TIEBREAK, DEPLOYED_WINDOW
     from l2b_nav.provenance import file_sha256, git_commit
 
     n_cases = 2 if quick else MATCH_CASES
@@ -417,13 +416,12 @@ def run_match(quick: bool = False, model: Path | None = None) -> dict:
         model, what = _model(tmp, model)
         r = measure_robot(model, HUMANS, n_cases, MATCH_FIRST_CASE, tmp, relay_args=())
         sha = file_sha256(model)
-        planner = load_planner(policy="l2b_sarl", model_path=model, num_threads=1, stall_window=DEPLOYED_WINDOW,
-                               goal_tiebreak=DEPLOYED_TIEBREAK)  # the node's deployed guards
+        planner = load_planner(policy="l2b_sarl", model_path=model, num_threads=1)  # the node's guards: defaults
         worlds = run_loop(planner, planner.env_cfg.replace(num_humans=HUMANS), cases, MATCH_LATENCY_S)
-    offline = {k: w.metrics.outcome for k, w in zip(cases, worlds)}
-    rows = [{"case": e["case"], "ros": e["result"], "offline": offline.get(e["case"]),
-             "ros_time": e["time"], "offline_time": round(worlds[cases.index(e["case"])].metrics.time, 6)
-             if e["case"] in offline else None} for e in r["episodes"]]
+    offline = {k: w.metrics for k, w in zip(cases, worlds)}
+    rows = [{"case": e["case"], "ros": e["result"], "ros_time": e["time"],
+             **({"offline": offline[e["case"]].outcome, "offline_time": round(offline[e["case"]].time, 6)}
+                if e["case"] in offline else {"offline": None, "offline_time": None})} for e in r["episodes"]]
     matched = sum(row["ros"] == row["offline"] for row in rows)
     out = {"humans": HUMANS, "cases": cases, "model": what, "model_sha256": sha, "commit": git_commit(),
            "offline_latency_s": MATCH_LATENCY_S, "wall_s": time.monotonic() - t0, "cpus": os.cpu_count(),

@@ -118,7 +118,8 @@ class PolicyNode(Node):
         self.humans: Humans | None = None
         self.odom: Odom | None = None
         self.goal: Goal | None = None
-        self.estimator = self._new_estimator()
+        self.estimator = VelocityEstimator(self.p["max_human_speed"], self.p["observation_timeout"],
+                                           self.p["detection_noise"])
         self._radius_of: dict[int, float] = {}  # track id -> radius last detected (coasted tracks keep it)
         self.odom_history = placement.OdomHistory(self.p["observation_timeout"] + 1.0)  # places body/sensor clouds
         self.odom_child = ""  # odometry's child_frame_id: a body frame too
@@ -432,9 +433,6 @@ class PolicyNode(Node):
         self._maybe_follow_clock()
         if self._trigger() == "stamp":
             self._decide_stamp()
-
-    def _new_estimator(self) -> VelocityEstimator:
-        return VelocityEstimator(self.p["max_human_speed"], self.p["observation_timeout"], self.p["detection_noise"])
 
     def _humans_timeout(self) -> float:
         """The longest silence on /humans before the robot stops (humans_timeout; 0 = observation_timeout)."""

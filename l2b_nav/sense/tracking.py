@@ -51,15 +51,18 @@ class Track(NamedTuple):
     vel: np.ndarray
     cov: np.ndarray | None
 
+    def at(self, t: float) -> np.ndarray:
+        """The position (2,) predicted at ``t`` at constant velocity."""
+        return self.pos + self.vel * (t - self.t)
+
 
 class VelocityEstimator:
     """Velocities (and, for noisy detections, smoothed positions) per pedestrian from consecutive clouds."""
 
     def __init__(self, max_speed: float = MAX_SPEED, forget_s: float = FORGET_S, position_noise: float = 0.0):
-        if not (np.isfinite(position_noise) and position_noise >= 0.0):
-            raise ValueError(f"position_noise={position_noise!r}: expected a standard deviation >= 0 m")
-        self.max_speed, self.forget_s, self.position_noise = float(max_speed), float(forget_s), float(position_noise)
+        self.max_speed, self.forget_s = float(max_speed), float(forget_s)
         self.reset()
+        self.set_noise(position_noise)
 
     @property
     def margin(self) -> float:
@@ -134,7 +137,7 @@ class VelocityEstimator:
         out = [(i, tr) for i, tr in self.tracks.items() if i not in seen and 0.0 < t - tr.t <= self.forget_s]
         if not out:
             return np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0, dtype=np.int64)
-        xy = np.array([tr.pos + tr.vel * (t - tr.t) for _, tr in out])
+        xy = np.array([tr.at(t) for _, tr in out])
         return xy, np.array([tr.vel for _, tr in out]), np.array([i for i, _ in out], dtype=np.int64)
 
     def _associate(self, t: float, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -147,7 +150,7 @@ class VelocityEstimator:
         live = [(i, tr) for i, tr in self.tracks.items() if 0.0 < t - tr.t <= self.forget_s]
         if n and live:
             dt = np.array([t - tr.t for _, tr in live])
-            pred = np.array([tr.pos + tr.vel * (t - tr.t) for _, tr in live])
+            pred = np.array([tr.at(t) for _, tr in live])
             d = np.linalg.norm(xy[:, None, :] - pred[None, :, :], axis=2)
             gate = self.max_speed * dt + GATE_MARGIN_M + self.margin  # (K,) per track
             used_old = np.zeros(len(live), bool)
